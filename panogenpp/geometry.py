@@ -1,0 +1,104 @@
+"""Camera and skybox conventions of Matterport3D and its simulator (see FORMATS.md).
+
+World frame: z up, metres. Heading 0 looks along world +y and increases turning right
+(toward +x); positive elevation looks up. The skybox frame is x right, y down, z forward
+("facing skybox 3"); the upper 3x3 of a viewpoint's pose maps it to the world.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# (forward, right, down) of each skybox face, in the skybox frame.
+FACE_AXES = np.array(
+    [
+        [[0, -1, 0], [-1, 0, 0], [0, 0, -1]],  # 0: up
+        [[0, 0, -1], [-1, 0, 0], [0, 1, 0]],  # 1
+        [[-1, 0, 0], [0, 0, 1], [0, 1, 0]],  # 2
+        [[0, 0, 1], [1, 0, 0], [0, 1, 0]],  # 3
+        [[1, 0, 0], [0, 0, -1], [0, 1, 0]],  # 4
+        [[0, 1, 0], [-1, 0, 0], [0, 0, 1]],  # 5: down
+    ],
+    dtype=np.float64,
+)
+
+# R2R discretisation: 12 headings x 3 elevations, 30 degrees apart.
+N_VIEWS = 36
+
+
+def view_angles(ix: int | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Heading and elevation (radians) of view index 0..35."""
+    ix = np.asarray(ix)
+    return np.radians((ix % 12) * 30.0), np.radians((ix // 12 - 1) * 30.0)
+
+
+def camera_basis(heading: float, elevation: float) -> np.ndarray:
+    """Rows: forward, right, up of the simulator camera, in world coordinates."""
+    sh, ch, se, ce = math.sin(heading), math.cos(heading), math.sin(elevation), math.cos(elevation)
+    return np.array(
+        [
+            [sh * ce, ch * ce, se],
+            [ch, -sh, 0.0],
+            [-sh * se, -ch * se, ce],
+        ]
+    )
+
+
+def perspective_rays(
+    heading: float, elevation: float, width: int, height: int, vfov: float
+) -> np.ndarray:
+    """World ray directions (H, W, 3), not normalised, of the simulator's pinhole camera.
+
+    vfov is in radians. Pixel centres: x = (2(c+0.5)/W - 1)(W/H)t, y = (1 - 2(r+0.5)/H)t.
+    """
+    t = math.tan(vfov / 2)
+    x = (2 * (np.arange(width) + 0.5) / width - 1) * (width / height) * t
+    y = (1 - 2 * (np.arange(height) + 0.5) / height) * t
+    f, r, u = camera_basis(heading, elevation)
+    return f + x[None, :, None] * r + y[:, None, None] * u
+
+
+def face_rays(face: int, size: int) -> np.ndarray:
+    """Skybox-frame ray directions (size, size, 3) of one face's pixel centres."""
+    fwd, right, down = FACE_AXES[face]
+    uv = 2 * (np.arange(size) + 0.5) / size - 1
+    return fwd + uv[None, :, None] * right + uv[:, None, None] * down
+
+
+def cube_lookup(dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Skybox-frame directions (..., 3) -> (face index, u, v) with u, v in [-1, 1]."""
+    dirs = np.asarray(dirs, dtype=np.float64)
+    # dot with each face's forward axis; the face whose forward is most aligned wins
+    fwd_dot = dirs @ FACE_AXES[:, 0].T  # (..., 6)
+    face = np.argmax(fwd_dot, axis=-1)
+    axes = FACE_AXES[face]  # (..., 3, 3)
+    f = np.einsum("...k,...k->...", dirs, axes[..., 0, :])
+    u = np.einsum("...k,...k->...", dirs, axes[..., 1, :]) / f
+    v = np.einsum("...k,...k->...", dirs, axes[..., 2, :]) / f
+    return face, u, v
+
+
+def heading_elevation(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World direction(s) -> simulator heading in [0, 2pi) and elevation (radians)."""
+    vec = np.asarray(vec, dtype=np.float64)
+    heading = np.mod(np.arctan2(vec[..., 0], vec[..., 1]), 2 * np.pi)
+    elevation = np.arctan2(vec[..., 2], np.hypot(vec[..., 0], vec[..., 1]))
+    return heading, elevation
+
+
+def level_skybox_rotation(yaw: float) -> np.ndarray:
+    """Pose rotation of an untilted skybox whose face 3 looks at simulator heading `yaw`.
+
+    Columns map the skybox frame's x (right), y (down), z (forward) into the world.
+    """
+    f, r, u = camera_basis(yaw, 0.0)
+    return np.stack([r, -u, f], axis=1)
+
+
+def tilt_rotation(angle: float, axis_angle: float) -> np.ndarray:
+    """Rotation by `angle` about the horizontal world axis at compass angle `axis_angle`."""
+    k = np.array([math.sin(axis_angle), math.cos(axis_angle), 0.0])
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx

@@ -1,0 +1,392 @@
+"""Matterport3D connectivity graphs, scan lists and R2R-family annotations.
+
+Formats follow /work/shared/FORMATS.md exactly, so files written here plug into the upstream
+tools (Matterport3DSimulator, DUET, PanoGen) and the real data loads unchanged.  Every reader
+validates strictly and raises a one-line `PanogenError` naming the file, the entry and the field,
+because a bad entry would otherwise surface much later as a wrong distance or a KeyError.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import json
+import math
+from collections.abc import Collection, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from panogenpp.errors import PanogenError, check_id
+from panogenpp.io import atomic_path, write_json, write_text
+
+CONNECTIVITY_FIX = "fix or regenerate the file"
+R2R_FIX = "fix the annotation file"
+
+
+# --------------------------------------------------------------------------- validation helpers
+
+
+def _describe(value: object) -> str:
+    """A short, single-line description of a bad value (never a full repr of a big list)."""
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, str):
+        return f"string {value[:40]!r}"
+    if value is None or isinstance(value, (bool, int, float)):
+        return repr(value)
+    return type(value).__name__
+
+
+def _is_number(value: object) -> bool:
+    # bool is a subclass of int, but `true` as a coordinate is a corrupt file, not 1.0.
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return isinstance(value, int) or math.isfinite(value)
+
+
+def _read_json(path: Path, fix: str):
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PanogenError(f"{path}: file not found; check the path or {fix}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = str(exc).replace("\n", " ")
+        raise PanogenError(f"{path}: cannot be read ({reason}); {fix}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PanogenError(
+            f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}); {fix}"
+        ) from None
+
+
+def _read_list(path: Path, what: str, fix: str) -> list:
+    data = _read_json(path, fix)
+    if not isinstance(data, list):
+        raise PanogenError(
+            f"{path}: top level must be a JSON list of {what} (got {type(data).__name__}); {fix}"
+        )
+    return data
+
+
+def _field(entry: dict, name: str, where: str, fix: str):
+    if name not in entry:
+        raise PanogenError(f"{where}: missing field '{name}'; {fix}")
+    return entry[name]
+
+
+def _bad(where: str, name: str, expected: str, value: object, fix: str) -> PanogenError:
+    return PanogenError(f"{where}: field '{name}' must be {expected} (got {_describe(value)}); {fix}")
+
+
+# --------------------------------------------------------------------------- connectivity
+
+
+@dataclass(frozen=True)
+class Viewpoint:
+    """One entry of `{scan}_connectivity.json`; `visible`/`unobstructed` are indexed like the file."""
+
+    image_id: str
+    pose: tuple[float, ...]
+    included: bool
+    visible: tuple[bool, ...]
+    unobstructed: tuple[bool, ...]
+    height: float
+
+    @property
+    def position(self) -> np.ndarray:
+        """Translation of the row-major 4x4 pose (world metres, z up)."""
+        return np.array([self.pose[3], self.pose[7], self.pose[11]], dtype=float)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Upper 3x3 of the pose: maps the skybox frame to the world."""
+        return np.array(self.pose, dtype=float).reshape(4, 4)[:3, :3]
+
+
+def _bool_list(entry: dict, name: str, count: int, where: str) -> tuple[bool, ...]:
+    value = _field(entry, name, where, CONNECTIVITY_FIX)
+    expected = f"a list of {count} booleans (one per entry)"
+    if not isinstance(value, list) or len(value) != count:
+        raise _bad(where, name, expected, value, CONNECTIVITY_FIX)
+    for k, flag in enumerate(value):
+        if not isinstance(flag, bool):
+            raise _bad(where, f"{name}[{k}]", "true or false", flag, CONNECTIVITY_FIX)
+    return tuple(value)
+
+
+def _parse_viewpoint(entry: object, where: str, count: int) -> Viewpoint:
+    if not isinstance(entry, dict):
+        raise PanogenError(
+            f"{where}: must be a JSON object (got {_describe(entry)}); {CONNECTIVITY_FIX}"
+        )
+    image_id = check_id(
+        _field(entry, "image_id", where, CONNECTIVITY_FIX), "viewpoint id", f"{where}: field 'image_id'"
+    )
+    pose = _field(entry, "pose", where, CONNECTIVITY_FIX)
+    if not isinstance(pose, list) or len(pose) != 16:
+        raise _bad(where, "pose", "a list of 16 numbers", pose, CONNECTIVITY_FIX)
+    for k, x in enumerate(pose):
+        if not _is_number(x):
+            raise _bad(where, f"pose[{k}]", "a finite number", x, CONNECTIVITY_FIX)
+    included = _field(entry, "included", where, CONNECTIVITY_FIX)
+    if not isinstance(included, bool):
+        raise _bad(where, "included", "true or false", included, CONNECTIVITY_FIX)
+    height = _field(entry, "height", where, CONNECTIVITY_FIX)
+    if not _is_number(height):
+        raise _bad(where, "height", "a number", height, CONNECTIVITY_FIX)
+    return Viewpoint(
+        image_id=image_id,
+        pose=tuple(float(x) for x in pose),
+        included=included,
+        visible=_bool_list(entry, "visible", count, where),
+        unobstructed=_bool_list(entry, "unobstructed", count, where),
+        height=float(height),
+    )
+
+
+def load_connectivity(path: str | Path) -> list[Viewpoint]:
+    """Read and validate a Matterport3D `{scan}_connectivity.json`; extra keys are ignored."""
+    path = Path(path)
+    entries = _read_list(path, "viewpoints", CONNECTIVITY_FIX)
+    viewpoints: list[Viewpoint] = []
+    first_index: dict[str, int] = {}
+    for i, entry in enumerate(entries):
+        where = f"{path}: entry {i}"
+        vp = _parse_viewpoint(entry, where, len(entries))
+        if vp.image_id in first_index:
+            raise PanogenError(
+                f"{where}: field 'image_id' {vp.image_id!r} duplicates entry "
+                f"{first_index[vp.image_id]}; {CONNECTIVITY_FIX}"
+            )
+        first_index[vp.image_id] = i
+        viewpoints.append(vp)
+    return viewpoints
+
+
+def write_connectivity(path: str | Path, viewpoints: Iterable[Viewpoint]) -> None:
+    """Write exactly the upstream format, keys in a fixed order, so the bytes are reproducible."""
+    entries = [
+        {
+            "image_id": vp.image_id,
+            "pose": [float(x) for x in vp.pose],
+            "included": bool(vp.included),
+            "visible": [bool(x) for x in vp.visible],
+            "unobstructed": [bool(x) for x in vp.unobstructed],
+            "height": float(vp.height),
+        }
+        for vp in viewpoints
+    ]
+    write_json(path, entries)
+
+
+# --------------------------------------------------------------------------- scans.txt
+
+
+def load_scans(path: str | Path) -> list[str]:
+    """Read `scans.txt`: one scan id per line, blank lines ignored."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise PanogenError(f"{path}: file not found; list one scan id per line") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = str(exc).replace("\n", " ")
+        raise PanogenError(f"{path}: cannot be read ({reason}); list one scan id per line") from None
+    scans: list[str] = []
+    seen: dict[str, int] = {}
+    for number, line in enumerate(lines, start=1):
+        scan = line.strip()
+        if not scan:
+            continue
+        check_id(scan, "scan id", f"{path}: line {number}")
+        if scan in seen:
+            raise PanogenError(
+                f"{path}: line {number}: scan id {scan!r} repeats line {seen[scan]}; "
+                "remove the duplicate"
+            )
+        seen[scan] = number
+        scans.append(scan)
+    return scans
+
+
+def write_scans(path: str | Path, scans: Iterable[str]) -> None:
+    scans = [check_id(scan, "scan id", path) for scan in scans]
+    write_text(path, "".join(f"{scan}\n" for scan in scans))
+
+
+# --------------------------------------------------------------------------- navigation graph
+
+
+class ScanGraph:
+    """The navigation graph of one scan: included viewpoints, unobstructed edges, metric weights.
+
+    All-pairs shortest paths are computed on first use and kept, because metrics ask for
+    thousands of distances per scan.
+    """
+
+    def __init__(self, viewpoints: Sequence[Viewpoint], scan: str):
+        self.scan = scan
+        count = len(viewpoints)
+        for vp in viewpoints:
+            if len(vp.unobstructed) != count:
+                raise PanogenError(
+                    f"scan {scan}: viewpoint {vp.image_id} has {len(vp.unobstructed)} "
+                    f"unobstructed flags for {count} viewpoints; fix or regenerate its connectivity"
+                )
+        self.viewpoints: dict[str, Viewpoint] = {vp.image_id: vp for vp in viewpoints if vp.included}
+        self.nodes: list[str] = list(self.viewpoints)
+        self.positions: dict[str, np.ndarray] = {
+            vid: vp.position for vid, vp in self.viewpoints.items()
+        }
+        self.graph = nx.Graph()
+        self.graph.add_nodes_from(self.nodes)
+        # Undirected: the flag in either direction makes the edge, as in the simulator's graph.
+        for vp in viewpoints:
+            if not vp.included:
+                continue
+            for j, flag in enumerate(vp.unobstructed):
+                other = viewpoints[j]
+                if flag and other.included and other.image_id != vp.image_id:
+                    weight = float(np.linalg.norm(vp.position - other.position))
+                    self.graph.add_edge(vp.image_id, other.image_id, weight=weight)
+        self._order = {vid: k for k, vid in enumerate(self.nodes)}
+        self._distances: dict[str, dict[str, float]] | None = None
+        self._paths: dict[str, dict[str, list[str]]] | None = None
+
+    def _check_node(self, node: str) -> None:
+        if node not in self.viewpoints:
+            raise PanogenError(
+                f"scan {self.scan}: viewpoint {node!r} is not an included node of the "
+                "navigation graph; check the annotation against the connectivity file"
+            )
+
+    def _all_pairs(self) -> tuple[dict, dict]:
+        if self._distances is None:
+            distances, paths = {}, {}
+            for source, (dist, path) in nx.all_pairs_dijkstra(self.graph, weight="weight"):
+                distances[source] = dist
+                paths[source] = path
+            self._distances, self._paths = distances, paths
+        return self._distances, self._paths
+
+    def distance(self, u: str, v: str) -> float:
+        """Shortest-path distance in metres; math.inf between components."""
+        self._check_node(u)
+        self._check_node(v)
+        return float(self._all_pairs()[0][u].get(v, math.inf))
+
+    def path(self, u: str, v: str) -> list[str]:
+        """Shortest path from u to v, both ends included."""
+        self._check_node(u)
+        self._check_node(v)
+        path = self._all_pairs()[1][u].get(v)
+        if path is None:
+            raise PanogenError(
+                f"scan {self.scan}: no path from {u!r} to {v!r} (different components of the "
+                "navigation graph); check the connectivity file"
+            )
+        return list(path)
+
+    def neighbours(self, u: str) -> list[str]:
+        """Adjacent viewpoints, in file order so callers see a deterministic list."""
+        self._check_node(u)
+        return sorted(self.graph.neighbors(u), key=self._order.__getitem__)
+
+    def is_connected(self) -> bool:
+        return self.graph.number_of_nodes() > 0 and nx.is_connected(self.graph)
+
+    def path_length(self, path: Sequence[str]) -> float:
+        """Summed edge lengths; a non-adjacent step counts as its shortest-path distance."""
+        total = 0.0
+        for a, b in zip(path, path[1:]):
+            if self.graph.has_edge(a, b):
+                total += self.graph[a][b]["weight"]
+            else:
+                total += self.distance(a, b)
+        return total
+
+
+@functools.lru_cache(maxsize=128)
+def _cached_graph(resolved: str, mtime_ns: int, size: int, scan: str) -> ScanGraph:
+    # mtime_ns and size are only part of the key, so a rewritten file gets a fresh entry.
+    return ScanGraph(load_connectivity(resolved), scan=scan)
+
+
+def load_graph(connectivity_dir: str | Path, scan: str) -> ScanGraph:
+    """The navigation graph of `scan`, cached in-process until its file changes."""
+    check_id(scan, "scan id", connectivity_dir)
+    path = Path(connectivity_dir) / f"{scan}_connectivity.json"
+    try:
+        stat = path.stat()
+    except FileNotFoundError:
+        raise PanogenError(
+            f"{path}: file not found; check the connectivity directory and the scan id"
+        ) from None
+    except OSError as exc:
+        raise PanogenError(f"{path}: cannot be read ({exc}); check its permissions") from None
+    return _cached_graph(str(path.resolve()), stat.st_mtime_ns, stat.st_size, scan)
+
+
+# --------------------------------------------------------------------------- R2R annotations
+
+
+def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> dict:
+    if not isinstance(item, dict):
+        raise PanogenError(f"{where}: must be a JSON object (got {_describe(item)}); {R2R_FIX}")
+    for name in ("distance", "heading"):
+        value = _field(item, name, where, R2R_FIX)
+        if not _is_number(value):
+            raise _bad(where, name, "a number", value, R2R_FIX)
+    scan = check_id(_field(item, "scan", where, R2R_FIX), "scan id", f"{where}: field 'scan'")
+    if scans is not None and scan not in scans:
+        raise PanogenError(
+            f"{where}: field 'scan' {scan!r} is not in scans.txt; "
+            "add the scan or drop the item"
+        )
+    path_id = _field(item, "path_id", where, R2R_FIX)
+    if isinstance(path_id, bool) or not isinstance(path_id, int):
+        raise _bad(where, "path_id", "an integer", path_id, R2R_FIX)
+    path = _field(item, "path", where, R2R_FIX)
+    if not isinstance(path, list) or not path:
+        raise _bad(where, "path", "a non-empty list of viewpoint ids", path, R2R_FIX)
+    for k, viewpoint in enumerate(path):
+        check_id(viewpoint, "viewpoint id", f"{where}: field 'path'[{k}]")
+    instructions = _field(item, "instructions", where, R2R_FIX)
+    if not isinstance(instructions, list):
+        raise _bad(where, "instructions", "a list of strings", instructions, R2R_FIX)
+    for k, text in enumerate(instructions):
+        if not isinstance(text, str):
+            raise _bad(where, f"instructions[{k}]", "a string", text, R2R_FIX)
+    return item
+
+
+def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dict]:
+    """Read and validate an R2R-family file; extra keys (R4R, CVDN) are kept as they are."""
+    path = Path(path)
+    items = _read_list(path, "annotation items", R2R_FIX)
+    return [_check_r2r_item(item, f"{path}: item {i}", scans) for i, item in enumerate(items)]
+
+
+def write_r2r(path: str | Path, items: Sequence[dict]) -> None:
+    text = json.dumps(list(items), indent=None, sort_keys=False, ensure_ascii=False) + "\n"
+    # Explicit UTF-8 (not the locale's encoding) because ensure_ascii=False keeps non-ASCII text.
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def expand_episodes(items: Iterable[dict]) -> list[dict]:
+    """One episode per instruction, `instr_id = "{path_id}_{j}"`, as the R2R evaluation expects."""
+    episodes = []
+    for item in items:
+        rest = {key: value for key, value in item.items() if key != "instructions"}
+        for j, instruction in enumerate(item["instructions"]):
+            # Deep copy so that editing one episode's path never changes its siblings'.
+            episode = copy.deepcopy(rest)
+            episode["instr_id"] = f"{item['path_id']}_{j}"
+            episode["instruction"] = instruction
+            episodes.append(episode)
+    return episodes

@@ -1,0 +1,190 @@
+"""R2R-format episodes for the synthetic world, and R4R made from them.
+
+Paths are shortest paths of 4-7 viewpoints and at least 5 m. Instructions come from templates
+that name the rooms and objects along the path, the turns (from the headings), the stairs and
+where to stop; each template slot has several wordings so the three instructions differ.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..mp3d import ScanGraph
+
+MIN_NODES, MAX_NODES, MIN_DIST = 4, 7, 5.0
+NEAR_OBJECT = 2.2  # metres: objects this close to a viewpoint are "by" it
+R4R_THRESHOLD = 3.0
+
+ARTICLE_FREE = {"stairs"}
+
+
+def candidate_pairs(graph: ScanGraph) -> list[tuple[str, str]]:
+    """All (start, goal) whose shortest path has 4-7 nodes and is at least 5 m long."""
+    out = []
+    for s in graph.nodes:
+        for g in graph.nodes:
+            if s != g and graph.distance(s, g) >= MIN_DIST and MIN_NODES <= len(graph.path(s, g)) <= MAX_NODES:
+                out.append((s, g))
+    return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _turn(rel: float) -> str | None:
+    deg = math.degrees(rel)
+    if abs(deg) < 35:
+        return None
+    if abs(deg) > 145:
+        return "around"
+    return "right" if deg > 0 else "left"
+
+
+def _the(name: str) -> str:
+    return name if name in ARTICLE_FREE else f"the {name}"
+
+
+class Describer:
+    """Turns a path through a house into instructions."""
+
+    def __init__(self, house_meta: dict):
+        self.rooms = {r["index"]: r["type"] for r in house_meta["rooms"]}
+        self.vp = {v["image_id"]: v for v in house_meta["viewpoints"]}
+        self.objects = house_meta["objects"]
+
+    def room(self, vp: str) -> str:
+        return self.rooms[self.vp[vp]["room"]]
+
+    def near_objects(self, vp: str) -> list[str]:
+        v = self.vp[vp]
+        p = np.array(v["position"][:2])
+        found = []
+        for o in self.objects:
+            if o["room"] == v["room"] and np.hypot(*(np.array(o["centre"][:2]) - p)) <= NEAR_OBJECT:
+                if o["class"] not in found:
+                    found.append(o["class"])
+        return found
+
+    def instruction(self, path: list[str], heading: float, rng: np.random.Generator) -> str:
+        pos = {p: np.array(self.vp[p]["position"]) for p in path}
+        phrases = []
+        cur = heading
+        prev_room = self.room(path[0])
+        phrases.append(str(rng.choice([
+            f"You are in {_the(prev_room)}.", f"Start in {_the(prev_room)}.", "", "",
+        ])))
+        for k in range(len(path) - 1):
+            a, b = pos[path[k]], pos[path[k + 1]]
+            d = b - a
+            move = math.atan2(d[0], d[1])
+            turn = _turn(_wrap(move - cur))
+            cur = move
+            room_b = self.room(path[k + 1])
+            bits = []
+            if turn == "around":
+                bits.append(str(rng.choice(["turn around", "turn around", "face the other way"])))
+            elif turn:
+                bits.append(str(rng.choice([f"turn {turn}", f"go {turn}", f"make a {turn}", f"bear {turn}"])))
+            if d[2] > 1.0:
+                bits.append(str(rng.choice(["go up the stairs", "walk up the stairs", "climb the stairs"])))
+            elif d[2] < -1.0:
+                bits.append(str(rng.choice(["go down the stairs", "walk down the stairs", "head down the stairs"])))
+            elif room_b != prev_room and room_b != "stairs":
+                bits.append(str(rng.choice([f"enter {_the(room_b)}", f"walk into {_the(room_b)}",
+                                            f"go through the doorway into {_the(room_b)}",
+                                            f"head into {_the(room_b)}"])))
+            elif k == 0 or rng.uniform() < 0.5:
+                objs = self.near_objects(path[k + 1])
+                if objs and rng.uniform() < 0.8:
+                    bits.append(str(rng.choice([f"walk past the {objs[0]}", f"go past the {objs[0]}",
+                                                f"continue by the {objs[0]}"])))
+                else:
+                    bits.append(str(rng.choice(["walk forward", "go straight", "keep going",
+                                                f"walk through {_the(room_b)}"])))
+            prev_room = room_b
+            if bits:
+                phrases.append(" and ".join(bits))
+        goal = path[-1]
+        objs = self.near_objects(goal)
+        room_g = self.room(goal)
+        if objs:
+            o = objs[int(rng.integers(len(objs)))]
+            phrases.append(str(rng.choice([f"stop next to the {o}", f"wait by the {o} in {_the(room_g)}",
+                                           f"stop in front of the {o}", f"stop near the {o}"])))
+        else:
+            phrases.append(str(rng.choice([f"stop in {_the(room_g)}", f"wait inside {_the(room_g)}",
+                                           f"stop once you are in {_the(room_g)}"])))
+        return _join(phrases, rng)
+
+
+def _join(phrases: list[str], rng: np.random.Generator) -> str:
+    lead, steps = phrases[0], [p for p in phrases[1:] if p]
+    out, sentence = [], []
+    for i, p in enumerate(steps):
+        sentence.append(p)
+        if len(sentence) == 2 or i == len(steps) - 1 or rng.uniform() < 0.35:
+            glue = str(rng.choice([", then ", " and then ", ", "]))
+            text = glue.join(sentence)
+            out.append(text[0].upper() + text[1:] + ".")
+            sentence = []
+    return " ".join(([lead] if lead else []) + out)
+
+
+def make_r2r(graph: ScanGraph, house_meta: dict, n_paths: int, rng: np.random.Generator,
+             exclude: set[tuple[str, str]] = frozenset()) -> list[dict]:
+    """R2R items (path_id left to the caller) for n_paths distinct (start, goal) pairs."""
+    pairs = [p for p in candidate_pairs(graph) if p not in exclude]
+    order = rng.permutation(len(pairs))[:n_paths]
+    describer = Describer(house_meta)
+    items = []
+    for i in order:
+        s, g = pairs[i]
+        path = graph.path(s, g)
+        heading = float(rng.uniform(0, 2 * math.pi))
+        instructions = []
+        for _ in range(50):  # three different wordings
+            text = describer.instruction(path, heading, rng)
+            if text not in instructions:
+                instructions.append(text)
+            if len(instructions) == 3:
+                break
+        while len(instructions) < 3:
+            instructions.append(instructions[-1])
+        items.append({"distance": round(graph.distance(s, g), 6), "scan": graph.scan, "path_id": -1,
+                      "path": path, "heading": round(heading, 6), "instructions": instructions})
+    return items
+
+
+def make_r4r(items: list[dict], graphs: dict[str, ScanGraph], threshold: float = R4R_THRESHOLD) -> list[dict]:
+    """Join R2R paths like google-research's R4R generator: the first path's end within
+    `threshold` metres (graph distance) of the second's start, joined by the shortest path,
+    with every pairing of their instructions (joined with a space)."""
+    out = []
+    by_scan: dict[str, list[dict]] = {}
+    for it in items:
+        by_scan.setdefault(it["scan"], []).append(it)
+    for scan in sorted(by_scan):
+        g = graphs[scan]
+        for first in by_scan[scan]:
+            for second in by_scan[scan]:
+                gap = g.distance(first["path"][-1], second["path"][0])
+                if gap > threshold:
+                    continue
+                link = g.path(first["path"][-1], second["path"][0])
+                path = first["path"][:-1] + link + second["path"][1:]
+                out.append({
+                    "distance": round(first["distance"] + gap + second["distance"], 6),
+                    "scan": scan,
+                    "path_id": len(out),
+                    "path": path,
+                    "heading": first["heading"],
+                    "instructions": [f"{x} {y}" for x in first["instructions"] for y in second["instructions"]],
+                    "shortest_path_distance": round(g.distance(path[0], path[-1]), 6),
+                    "shortest_path": g.path(path[0], path[-1]),
+                    "first_path_id": first["path_id"],
+                    "second_path_id": second["path_id"],
+                })
+    return out
