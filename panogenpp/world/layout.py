@@ -169,14 +169,14 @@ def _assign_types(rng, rects, floor, two_floor):
     order = sorted(range(len(rects)), key=lambda i: -(rects[i][2] - rects[i][0]) * (rects[i][3] - rects[i][1]))
     types = [None] * len(rects)
     if not two_floor:
-        fixed = ["living room", "kitchen", "bedroom"]
-        pool = ["dining room", "office", "laundry room", "bedroom"]
+        fixed = ["living room", "kitchen"]
+        pool = ["bedroom", "bedroom", "dining room", "office", "laundry room"]
     elif floor == 0:
         fixed = ["living room", "kitchen"]
         pool = ["dining room", "laundry room", "office"]
     else:
-        fixed = ["bedroom"]
-        pool = ["bedroom", "office"]
+        fixed = []
+        pool = ["bedroom", "bedroom", "office"]
     smallest = order[-1]
     if not two_floor or floor == 1:
         types[smallest] = "bathroom"
@@ -184,9 +184,9 @@ def _assign_types(rng, rects, floor, two_floor):
     for i, t in zip(free, fixed):
         types[i] = t
     rest = [i for i in free if types[i] is None]
-    extra = list(rng.permutation(pool))
+    extra = [str(t) for t in rng.permutation(pool)]
     for i in rest:
-        types[i] = str(extra.pop()) if extra else "bedroom"
+        types[i] = extra.pop() if extra else "bedroom"
     return types
 
 
@@ -451,9 +451,6 @@ def _viewpoint_sites(rng, rooms, doors, stairs, blocked):
     def far(x, y, z):
         return all(np.hypot(x - s[0], y - s[1]) >= MIN_SPACING or abs(z - s[2]) > 1.0 for s in sites)
 
-    for i, j, axis, c, centre in doors:
-        x, y = (c, centre) if axis == 0 else (centre, c)
-        sites.append((x, y, rooms[i].z0, j if rooms[i].type == "hallway" else i, (i, j)))
     if stairs:
         sw, ys, L = stairs
         hall0 = next(r.index for r in rooms if r.type == "hallway" and r.floor == 0)
@@ -463,6 +460,10 @@ def _viewpoint_sites(rng, rooms, doors, stairs, blocked):
         sites.append((sw / 2, ys - 0.6, 0.0, hall0, None))
         sites.append((sw / 2, ys + 5.5 * STAIR_RUN, 6 * FLOOR_HEIGHT / STAIR_STEPS, stair_room, None))
         sites.append((sw / 2, ys + L + 0.5, FLOOR_HEIGHT, hall1, None))
+    for i, j, axis, c, centre in doors:
+        x, y = (c, centre) if axis == 0 else (centre, c)
+        if far(x, y, rooms[i].z0):
+            sites.append((x, y, rooms[i].z0, j if rooms[i].type == "hallway" else i, (i, j)))
     for r in rooms:
         if r.type in ("stairs", "closet"):
             continue

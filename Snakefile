@@ -1,0 +1,25 @@
+# PanoGen++ workflow. Targets:
+#   world    the procedural Matterport3D-format world of the embedded default
+# Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
+from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
+
+from panogenpp.config import check_config
+from panogenpp.errors import PanogenError
+
+configfile: "config.yaml"
+
+try:  # one clear line naming the key; then snakemake's own validation (which sets defaults)
+    check_config(config, " + ".join(map(str, workflow.configfiles)) or "config")
+except PanogenError as exc:
+    raise WorkflowError(str(exc)) from None
+validate(config, "configs/schema.yaml")
+
+DATA = config["data_dir"]
+RESULTS = config["results_dir"]
+LOGS = f"{RESULTS}/logs"
+
+wildcard_constraints:
+    scan="[A-Za-z0-9]+",
+
+include: "rules/world.smk"

@@ -1,0 +1,51 @@
+# The procedural world, written in the Matterport3D / R2R file layout under data_dir.
+from panogenpp.world import plan
+
+WORLD = {e["scan"]: e for e in plan(config["seed"], config["world"])}
+R2R_SPLITS = ["train", "val_seen", "val_unseen", "test"]
+R4R_SPLITS = ["train", "val_seen", "val_unseen"]
+
+
+rule world_scan:
+    output:
+        connectivity=f"{DATA}/connectivity/{{scan}}_connectivity.json",
+        skybox=directory(f"{DATA}/v1/scans/{{scan}}/matterport_skybox_images"),
+        metadata=f"{DATA}/v1/scans/{{scan}}/world_metadata.json",
+    params:
+        entry=lambda w: WORLD[w.scan],
+        seed=config["seed"],
+        world=config["world"],
+        data_dir=DATA,
+    log:
+        f"{LOGS}/world_scan/{{scan}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/world_scan/{{scan}}.tsv"
+    script:
+        "../workflow_scripts/world_scan.py"
+
+
+rule world_annotations:
+    input:
+        connectivity=expand(f"{DATA}/connectivity/{{scan}}_connectivity.json", scan=WORLD),
+        metadata=expand(f"{DATA}/v1/scans/{{scan}}/world_metadata.json", scan=WORLD),
+    output:
+        r2r=expand(f"{DATA}/annotations/R2R_{{split}}.json", split=R2R_SPLITS),
+        r4r=expand(f"{DATA}/annotations/R4R_{{split}}.json", split=R4R_SPLITS),
+        splits=f"{DATA}/annotations/splits.json",
+        scans=f"{DATA}/connectivity/scans.txt",
+    params:
+        seed=config["seed"],
+        world=config["world"],
+        data_dir=DATA,
+    log:
+        f"{LOGS}/world_annotations.log",
+    benchmark:
+        f"{LOGS}/benchmarks/world_annotations.tsv"
+    script:
+        "../workflow_scripts/world_annotations.py"
+
+
+rule world:
+    input:
+        rules.world_annotations.output,
+        expand(f"{DATA}/v1/scans/{{scan}}/matterport_skybox_images", scan=WORLD),
