@@ -10,7 +10,7 @@ from panogenpp.errors import PanogenError
 configfile: "config.yaml"
 
 try:  # one clear line naming the key; then snakemake's own validation (which sets defaults)
-    check_config(config, " + ".join(map(str, workflow.configfiles)) or "config")
+    check_config(config, " + ".join(map(str, reversed(workflow.configfiles))) or "config")
 except PanogenError as exc:
     raise WorkflowError(str(exc)) from None
 validate(config, "configs/schema.yaml")

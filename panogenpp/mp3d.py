@@ -390,3 +390,43 @@ def expand_episodes(items: Iterable[dict]) -> list[dict]:
             episode["instruction"] = instruction
             episodes.append(episode)
     return episodes
+
+
+# --------------------------------------------------------------------------- dataset check
+
+
+def check_dataset(data_dir: str | Path) -> dict[str, int]:
+    """Validate a Matterport3D-layout folder: scans.txt, every scan's connectivity and every
+    annotations/*.json file, including that each path's viewpoints exist in its scan.
+    Returns counts; raises PanogenError at the first problem."""
+    data_dir = Path(data_dir)
+    conn = data_dir / "connectivity"
+    scans = load_scans(conn / "scans.txt")
+    graphs = {scan: load_graph(conn, scan) for scan in scans}
+    counts = {"scans": len(scans), "viewpoints": sum(len(g.nodes) for g in graphs.values()), "paths": 0}
+    for path in sorted((data_dir / "annotations").glob("R*_*.json")):
+        for i, item in enumerate(load_r2r(path, scans)):
+            nodes = graphs[item["scan"]].viewpoints
+            for k, vp in enumerate(item["path"]):
+                if vp not in nodes:
+                    raise PanogenError(f"{path}: item {i}: field 'path'[{k}] {vp!r} is not an included "
+                                       f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
+            counts["paths"] += 1
+    return counts
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    from .errors import exit_on_error
+
+    ap = argparse.ArgumentParser(prog="python -m panogenpp.mp3d",
+                                 description="Check a Matterport3D-layout data folder (connectivity/, annotations/).")
+    ap.add_argument("data_dir", help="folder holding connectivity/scans.txt and annotations/")
+    args = ap.parse_args(argv)
+    counts = exit_on_error(lambda: check_dataset(args.data_dir))
+    print(f"{args.data_dir}: ok ({counts['scans']} scans, {counts['viewpoints']} viewpoints, {counts['paths']} paths)")
+
+
+if __name__ == "__main__":
+    main()

@@ -50,8 +50,10 @@ class Renderer:
         self.lights = np.array([r.light for r in house.rooms])
 
     # ------------------------------------------------------------------ ray casting
-    def cast(self, origin: np.ndarray, dirs: np.ndarray):
-        """dirs (H, W, 3) -> box index (H, W) (-1 for none), distance t, hit axis."""
+    def cast(self, origin: np.ndarray, dirs: np.ndarray, cull: bool = True):
+        """dirs (H, W, 3) -> box index (H, W) (-1 for none), distance t, hit axis.
+
+        cull=False tests every box for every ray (the benchmark's baseline)."""
         H, W, _ = dirs.shape
         ph, pw = -H % TILE, -W % TILE
         d = np.pad(dirs, ((0, ph), (0, pw), (0, 0)), mode="edge")
@@ -68,7 +70,7 @@ class Renderer:
         ang_r = np.arcsin(np.clip(self.radius / np.maximum(dist, 1e-9), 0, 1))
         box_dir = to_box / np.maximum(dist, 1e-9)[:, None]
         ang = np.arccos(np.clip(cone @ box_dir.T, -1, 1))  # (T, B)
-        cand_mask = near[None] | (ang <= half[:, None] + ang_r[None] + 1e-6)
+        cand_mask = near[None] | (ang <= half[:, None] + ang_r[None] + 1e-6) | (not cull)
 
         lo_o, hi_o = self.lo - origin, self.hi - origin
         n_t = len(tiles)

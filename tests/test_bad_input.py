@@ -1,0 +1,93 @@
+"""Bad input in a whole data folder: one line naming the file and the field, nothing lost."""
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from panogenpp.errors import PanogenError
+from panogenpp.mp3d import check_dataset
+
+
+def _check(folder):
+    return subprocess.run([sys.executable, "-m", "panogenpp.mp3d", str(folder)], capture_output=True, text=True)
+
+
+@pytest.fixture
+def world_copy(world_dir, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(world_dir / "connectivity", out / "connectivity")
+    shutil.copytree(world_dir / "annotations", out / "annotations")
+    return out
+
+
+def test_the_generated_world_passes_the_check(world_copy):
+    run = _check(world_copy)
+    assert run.returncode == 0, run.stderr
+    assert "3 scans" in run.stdout
+
+
+def _one_line_error(run, *words):
+    assert run.returncode == 1
+    assert "Traceback" not in run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1, run.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def test_malformed_connectivity(world_copy):
+    f = sorted((world_copy / "connectivity").glob("*_connectivity.json"))[0]
+    f.write_text(f.read_text()[:-20])
+    _one_line_error(_check(world_copy), f.name)
+
+
+def test_connectivity_field_of_wrong_type(world_copy):
+    f = sorted((world_copy / "connectivity").glob("*_connectivity.json"))[0]
+    data = json.loads(f.read_text())
+    data[2]["pose"] = data[2]["pose"][:12]
+    f.write_text(json.dumps(data))
+    _one_line_error(_check(world_copy), f.name, "entry 2", "pose")
+
+
+def test_annotation_with_unknown_scan(world_copy):
+    f = world_copy / "annotations" / "R2R_train.json"
+    data = json.loads(f.read_text())
+    data[1]["scan"] = "NoSuchScan1"
+    f.write_text(json.dumps(data))
+    before = f.read_bytes()
+    _one_line_error(_check(world_copy), "R2R_train.json", "item 1", "scan", "NoSuchScan1")
+    assert f.read_bytes() == before  # the check never rewrites input
+
+
+def test_annotation_path_with_viewpoint_of_another_scan(world_copy):
+    f = world_copy / "annotations" / "R2R_val_unseen.json"
+    data = json.loads(f.read_text())
+    data[0]["path"][1] = "0" * 32
+    f.write_text(json.dumps(data))
+    _one_line_error(_check(world_copy), "R2R_val_unseen.json", "item 0", "path", "0" * 32)
+
+
+@pytest.mark.parametrize("bad", ["17DRP5sb8fy_x", "scan/../../etc", "ünïcode", ""])
+def test_ids_with_other_characters(world_copy, bad):
+    f = world_copy / "annotations" / "R2R_test.json"
+    data = json.loads(f.read_text())
+    data[0]["scan"] = bad
+    f.write_text(json.dumps(data))
+    _one_line_error(_check(world_copy), "R2R_test.json", "scan")
+
+
+def test_bad_viewpoint_id_in_connectivity(world_copy):
+    f = sorted((world_copy / "connectivity").glob("*_connectivity.json"))[0]
+    data = json.loads(f.read_text())
+    data[0]["image_id"] = "abc_def"
+    f.write_text(json.dumps(data))
+    with pytest.raises(PanogenError, match="image_id"):
+        check_dataset(world_copy)
+
+
+def test_scans_txt_with_bad_id(world_copy):
+    f = world_copy / "connectivity" / "scans.txt"
+    f.write_text(f.read_text() + "bad id\n")
+    _one_line_error(_check(world_copy), "scans.txt", "line 4")

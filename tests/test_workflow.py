@@ -1,0 +1,78 @@
+"""End-to-end: the Snakemake world target on the tiny config, and bad configs."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
+
+
+def _config(tmp_path, test_config, **changes):
+    cfg = yaml.safe_load(yaml.safe_dump(test_config))
+    cfg["data_dir"] = str(tmp_path / "data")
+    cfg["results_dir"] = str(tmp_path / "results")
+    for key, value in changes.items():
+        node = cfg
+        *parents, last = key.split(".")
+        for p in parents:
+            node = node[p]
+        if value is None:
+            del node[last]
+        else:
+            node[last] = value
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def _snakemake(*args):
+    return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_world_target_writes_the_world_and_a_second_run_does_nothing(tmp_path, test_config):
+    cfg = _config(tmp_path, test_config)
+    run = _snakemake("world", "--cores", "2", "--configfile", str(cfg))
+    assert run.returncode == 0, run.stderr[-3000:]
+    data = tmp_path / "data"
+    scans = (data / "connectivity" / "scans.txt").read_text().split()
+    assert len(scans) == 3
+    for scan in scans:
+        assert any((data / "v1" / "scans" / scan / "matterport_skybox_images").glob("*_skybox3_sami.jpg"))
+    for split in ("train", "val_seen", "val_unseen", "test"):
+        assert (data / "annotations" / f"R2R_{split}.json").stat().st_size > 100
+    assert (tmp_path / "results" / "logs" / "world_annotations.log").exists()
+    assert list((tmp_path / "results" / "logs" / "benchmarks" / "world_scan").glob("*.tsv"))
+    again = _snakemake("world", "--cores", "2", "--configfile", str(cfg), "-n")
+    assert again.returncode == 0
+    assert "Nothing to be done" in again.stdout + again.stderr
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"world.houses.train": "eight"}, ["world.houses.train", "integer"]),
+    ({"world.skybox.size": None}, ["missing key", "world.skybox.size"]),
+    ({"world.colour": 3}, ["unknown key", "world.colour"]),
+    ({"world.two_floor_prob": 2}, ["world.two_floor_prob", "[0, 1]"]),
+])
+def test_bad_config_stops_with_the_key_named(tmp_path, test_config, change, words):
+    cfg = _config(tmp_path, test_config, **change)
+    run = _snakemake("world", "-n", "--configfile", str(cfg))
+    out = run.stdout + run.stderr
+    assert run.returncode != 0
+    for w in words:
+        assert w in out, out
+    cli = subprocess.run([sys.executable, "-m", "panogenpp.world", "--config", str(cfg)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert cli.returncode == 1 and "Traceback" not in cli.stderr
+    lines = [ln for ln in cli.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and all(w in lines[0] for w in words), cli.stderr
+
+
+def test_unknown_scan_on_the_command_line(tmp_path, test_config):
+    cfg = _config(tmp_path, test_config)
+    cli = subprocess.run([sys.executable, "-m", "panogenpp.world", "--config", str(cfg), "--scan", "nosuchscan"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert cli.returncode == 1 and "Traceback" not in cli.stderr
+    assert "nosuchscan" in cli.stderr and len(cli.stderr.strip().splitlines()) == 1
