@@ -1,5 +1,7 @@
 # PanoGen++ workflow. Targets:
-#   world    the procedural Matterport3D-format world of the embedded default
+#   world       the procedural Matterport3D-format world of the embedded default
+#   views       the 36 views of every viewpoint of every scan
+#   panoramas   stitched equirect panoramas of the original views
 # Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
@@ -17,9 +19,24 @@ validate(config, "configs/schema.yaml")
 
 DATA = config["data_dir"]
 RESULTS = config["results_dir"]
+WORK = config["work_dir"]
 LOGS = f"{RESULTS}/logs"
 
 wildcard_constraints:
     scan="[A-Za-z0-9]+",
 
 include: "rules/world.smk"
+include: "rules/views.smk"
+include: "rules/panoramas.smk"
+
+SCANS = list(WORLD)
+
+
+rule all_views:
+    input:
+        expand(f"{WORK}/views/{{scan}}", scan=SCANS),
+
+
+rule all_panoramas:
+    input:
+        expand(f"{WORK}/panoramas/original/{{scan}}", scan=SCANS),

@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: panogenpp workflow configuration
 type: object
 additionalProperties: false
-required: [seed, data_dir, results_dir, world]
+required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions]
 properties:
   seed:
     type: integer
@@ -14,6 +14,45 @@ properties:
   results_dir:
     type: string
     description: folder for tables, figures and the report
+  work_dir:
+    type: string
+    description: folder for intermediate files (views, captions, weights, generated views, features)
+  views:
+    type: object
+    additionalProperties: false
+    required: [source, width, height, vfov, format]
+    description: the 36 discretised views of each viewpoint
+    properties:
+      source: {enum: [skybox, skybox_small, equirect], description: "skybox, skybox_small or equirect"}
+      width: {type: integer, minimum: 8, description: integer >= 8}
+      height: {type: integer, minimum: 8, description: integer >= 8}
+      vfov: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 180, description: "vertical field of view in degrees, (0, 180)"}
+      format: {enum: [png, jpg], description: png or jpg}
+  panoramas:
+    type: object
+    additionalProperties: false
+    required: [width, height]
+    description: stitched equirect panoramas (width = 2 x height)
+    properties:
+      width: {type: integer, minimum: 8}
+      height: {type: integer, minimum: 4}
+  captions:
+    type: object
+    additionalProperties: false
+    required: [backend, model, prompt, batch_size, dtype, device, max_new_tokens, splits]
+    properties:
+      backend: {enum: [world, blip2], description: world or blip2}
+      model: {type: string, description: "model id or local folder for blip2 (e.g. Salesforce/blip2-flan-t5-xxl)"}
+      prompt: {type: string}
+      batch_size: {type: integer, minimum: 1}
+      dtype: {enum: [float32, bfloat16, float16]}
+      device: {type: string, description: "cpu, cuda, cuda:0, ..."}
+      max_new_tokens: {type: integer, minimum: 1}
+      splits:
+        type: array
+        minItems: 1
+        items: {enum: [train, val_unseen, test]}
+        description: splits whose scans are captioned
   world:
     type: object
     description: the procedural Matterport3D-format world of the embedded default

@@ -102,3 +102,28 @@ def tilt_rotation(angle: float, axis_angle: float) -> np.ndarray:
     k = np.array([math.sin(axis_angle), math.cos(axis_angle), 0.0])
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+
+
+# Equirectangular panoramas: the centre column looks "forward", columns turn right, row 0 is
+# straight up. For stitched panoramas the basis is the world (forward = heading 0 = +y); for
+# equirect inputs it is the skybox frame (forward = face 3 = +z), so the pose applies as usual.
+WORLD_BASIS = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # forward, right, up
+SKYBOX_BASIS = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def equirect_rays(width: int, height: int, basis: np.ndarray = WORLD_BASIS) -> np.ndarray:
+    """Unit directions (H, W, 3) of equirect pixel centres: longitude -pi..pi, latitude pi/2..-pi/2."""
+    lon = (np.arange(width) + 0.5) / width * 2 * np.pi - np.pi
+    lat = np.pi / 2 - (np.arange(height) + 0.5) / height * np.pi
+    lon, lat = np.meshgrid(lon, lat)
+    f, r, u = basis
+    return (np.cos(lat) * np.cos(lon))[..., None] * f + (np.cos(lat) * np.sin(lon))[..., None] * r \
+        + np.sin(lat)[..., None] * u
+
+
+def equirect_pixel(dirs: np.ndarray, width: int, height: int, basis: np.ndarray = WORLD_BASIS):
+    """Directions (..., 3) -> continuous (col, row) in an equirect image (pixel centres at +0.5)."""
+    f, r, u = basis
+    lon = np.arctan2(dirs @ r, dirs @ f)
+    lat = np.arctan2(dirs @ u, np.hypot(dirs @ r, dirs @ f))
+    return (lon + np.pi) / (2 * np.pi) * width, (np.pi / 2 - lat) / np.pi * height

@@ -49,3 +49,18 @@ def write_json(path: str | Path, obj, indent: int | None = None) -> None:
 def write_text(path: str | Path, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def partial_dir(final: str | Path) -> Path:
+    """Staging folder for a long job's per-item outputs: not a declared output, so it survives
+    a kill (and Snakemake's clean-up of incomplete outputs) and the restarted job resumes."""
+    final = Path(final)
+    return final.parent / f".{final.name}.partial"
+
+
+def commit_dir(partial: str | Path, final: str | Path) -> None:
+    """Move a finished staging folder onto its final name."""
+    final = Path(final)
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(partial, final)

@@ -221,13 +221,9 @@ class Renderer:
         return (_downsample(rgb, supersample) if rgb is not None else None), cls, room
 
     def equirect(self, vp: int, width: int, height: int):
-        """Equirectangular panorama: column -> heading 0..2pi (left edge heading 0), row -> +90..-90 deg."""
+        """World-aligned equirectangular panorama (geometry.equirect_rays: centre column = heading 0)."""
         v = self.house.viewpoints[vp]
-        h = (np.arange(width) + 0.5) / width * 2 * np.pi
-        e = np.pi / 2 - (np.arange(height) + 0.5) / height * np.pi
-        H, E = np.meshgrid(h, e)
-        dirs = np.stack([np.sin(H) * np.cos(E), np.cos(H) * np.cos(E), np.sin(E)], axis=-1)
-        rgb, _, _ = self.render(v.position, dirs)
+        rgb, _, _ = self.render(v.position, geometry.equirect_rays(width, height))
         return rgb
 
 

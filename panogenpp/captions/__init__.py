@@ -1,0 +1,186 @@
+"""Captions of the 36 views of every panorama (rule `captions`).
+
+    views:  {views_dir}/{scan}/{viewpoint}/{ix}.png (or .jpg), ix = 0..35
+    output: {out_dir}/{scan}.jsonl, one line per view {"scan", "viewpoint", "view", "caption"},
+            viewpoints sorted, views 0..35; and optionally PanoGen's captions.json
+            {"{scan}_{viewpoint}_{view}": [caption]}.
+
+Two backends behind one interface (`Captioner.caption(items) -> list[str]`):
+    world  captions written from the procedural world's per-view metadata (panogenpp.captions.world)
+    blip2  transformers BLIP-2 from a model id or a local folder (panogenpp.captions.blip2)
+
+`caption_scan` is resumable: it appends finished batches to `{out}.partial`, keeps them on restart
+(a line cut short by a kill is dropped and its view captioned again), captions only what is
+missing, and writes `{out}` atomically at the end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+from ..errors import PanogenError, check_id
+from ..io import write_json
+from .jsonl import N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, write_final
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg")
+DEFAULTS = {
+    "backend": "world",
+    "model": "Salesforce/blip2-flan-t5-xxl",
+    "prompt": "a photo of",
+    "batch_size": 8,
+    "dtype": "float32",
+    "device": "cpu",
+    "max_new_tokens": 30,
+}
+
+
+@dataclass(frozen=True)
+class ViewItem:
+    scan: str
+    viewpoint: str
+    view: int
+    image_path: Path
+
+
+class Captioner(Protocol):
+    def caption(self, items: list[ViewItem]) -> list[str]: ...
+
+
+def load_image(path: str | Path):
+    """An RGB PIL image, or one PanogenError naming the file and the fix."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    try:
+        with Image.open(path) as im:
+            im.load()
+            return im.convert("RGB")
+    except FileNotFoundError:
+        raise PanogenError(f"{path}: view image not found; re-run the views rule for this scan") from None
+    except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise PanogenError(f"{path}: corrupt view image ({why}); re-run the views rule for this scan") from None
+
+
+def list_scans(views_dir: str | Path) -> list[str]:
+    """Every scan folder in the views folder, sorted."""
+    d = Path(views_dir)
+    if not d.is_dir():
+        raise PanogenError(f"{d}: views folder not found; run the views rule first")
+    scans = sorted(p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
+    for s in scans:
+        check_id(s, "scan", d / s)
+    if not scans:
+        raise PanogenError(f"{d}: no scan folders in the views folder; run the views rule first")
+    return scans
+
+
+def list_views(views_dir: str | Path, scan: str) -> list[ViewItem]:
+    """The 36 views of every viewpoint of a scan, viewpoints sorted, views 0..35."""
+    d = Path(views_dir) / check_id(scan, "scan", Path(views_dir))
+    if not d.is_dir():
+        raise PanogenError(f"{d}: views of scan {scan} not found; run the views rule for this scan")
+    viewpoints = sorted(p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
+    if not viewpoints:
+        raise PanogenError(f"{d}: no viewpoint folders; re-run the views rule for this scan")
+    items = []
+    for vp in viewpoints:
+        check_id(vp, "viewpoint", d / vp)
+        for ix in range(N_VIEWS):
+            path = next((d / vp / f"{ix}{ext}" for ext in IMAGE_EXTS if (d / vp / f"{ix}{ext}").is_file()), None)
+            if path is None:
+                raise PanogenError(f"{d / vp / f'{ix}.png'}: view image not found; re-run the views rule for this scan")
+            items.append(ViewItem(scan, vp, ix, path))
+    return items
+
+
+def make_captioner(cfg: dict, seed: int, data_dir: str | None) -> Captioner:
+    """A captioner from the `captions` config section (missing keys take DEFAULTS)."""
+    c = {**DEFAULTS, **(cfg or {})}
+    backend = c["backend"]
+    if backend == "world":
+        from .world import WorldCaptioner
+
+        return WorldCaptioner(data_dir, seed, prompt=c["prompt"])
+    if backend == "blip2":
+        from .blip2 import Blip2Captioner
+
+        return Blip2Captioner(c["model"], prompt=c["prompt"], batch_size=c["batch_size"], dtype=c["dtype"],
+                              device=c["device"], max_new_tokens=c["max_new_tokens"],
+                              prepend_prompt=c.get("prepend_prompt", True))
+    raise PanogenError(f"captions.backend: {backend!r} is not one of world, blip2")
+
+
+def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jsonl: str | Path,
+                 batch_size: int, progress: bool = True) -> dict:
+    """Caption every view of a scan into `out_jsonl`, resuming from `{out_jsonl}.partial`.
+
+    Returns {"scan", "views", "done_before", "captioned"}.
+    """
+    from tqdm import tqdm
+
+    items = list_views(views_dir, scan)
+    out = Path(out_jsonl)
+    part = partial_path(out)
+    batch_size = max(1, int(batch_size))
+    done: dict[tuple[str, int], dict] = {}
+    final_records = None
+    keep = None
+    # Read everything first: a corrupt file stops the job before anything is written.
+    if out.exists():
+        final_records = parse(out)[0]
+        sources = [(out, final_records)]
+    else:
+        sources = []
+    if part.exists():
+        recs, keep = parse(part, allow_truncated_tail=True)
+        sources.append((part, recs))
+    for path, recs in sources:
+        for r in recs:
+            if r["scan"] != scan:
+                raise PanogenError(f"{path}: holds captions of scan {r['scan']}, not {scan}; "
+                                   "delete it or give the right output path")
+            done[(r["viewpoint"], r["view"])] = r
+    todo = [it for it in items if (it.viewpoint, it.view) not in done]
+    counts = {"scan": scan, "views": len(items), "done_before": len(items) - len(todo), "captioned": len(todo)}
+    if todo:
+        with PartialWriter(part, keep_bytes=keep) as w, \
+                tqdm(total=len(items), initial=counts["done_before"], desc=f"captions {scan}",
+                     disable=not progress) as bar:
+            for i in range(0, len(todo), batch_size):
+                batch = todo[i:i + batch_size]
+                caps = captioner.caption(batch)
+                if len(caps) != len(batch) or not all(isinstance(c, str) for c in caps):
+                    raise RuntimeError(f"captioner returned {len(caps)} captions for {len(batch)} views")
+                recs = [make_record(it.scan, it.viewpoint, it.view, c) for it, c in zip(batch, caps)]
+                w.write(recs)
+                for r in recs:
+                    done[(r["viewpoint"], r["view"])] = r
+                bar.update(len(batch))
+    records = [done[(it.viewpoint, it.view)] for it in items]
+    if records != final_records:
+        write_final(out, records)
+    part.unlink(missing_ok=True)
+    return counts
+
+
+def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
+    """PanoGen's captions.json: {"{scan}_{viewpoint}_{view}": [caption]}, in file order."""
+    merged: dict[str, list[str]] = {}
+    for p in jsonl_paths:
+        for r in read_captions(p):
+            key = f"{r['scan']}_{r['viewpoint']}_{r['view']}"
+            if key in merged and merged[key] != [r["caption"]]:
+                raise PanogenError(f"{p}: {key} is captioned differently in another file; "
+                                   "give each scan's caption file once")
+            merged[key] = [r["caption"]]
+    write_json(out_json, merged)
+    return merged
+
+
+__all__ = [
+    "ViewItem", "Captioner", "make_captioner", "caption_scan", "export_captions_json", "read_captions",
+    "list_views", "list_scans", "load_image", "DEFAULTS",
+]

@@ -1,0 +1,123 @@
+"""Stitching: 36 views -> one world-aligned equirectangular panorama.
+
+Inverse warping: every panorama pixel is projected into each view whose image contains it and
+sampled bilinearly; overlapping views are blended with a feather weight that falls to zero at
+each view's border, so seams fade instead of cutting. Views cover elevations of about -60..+60
+degrees; the bands above and below are marked transparent (alpha 0), not invented. The same
+function stitches original and generated views.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from . import geometry
+
+
+@lru_cache(maxsize=8)
+def _plan(pano_w: int, pano_h: int, view_w: int, view_h: int, vfov: float):
+    """Per view: the panorama pixels it covers, where they land in the view, and their weights.
+    Depends only on the sizes (views are world-aligned), so it is computed once."""
+    d = geometry.equirect_rays(pano_w, pano_h).reshape(-1, 3)
+    t = math.tan(vfov / 2)
+    aspect = view_w / view_h
+    plan = []
+    for ix in range(geometry.N_VIEWS):
+        h, e = geometry.view_angles(ix)
+        f, r, u = geometry.camera_basis(float(h), float(e))
+        z = d @ f
+        front = z > 1e-6
+        xn = np.where(front, (d @ r) / np.where(front, z, 1) / (aspect * t), 9)  # in [-1, 1] inside
+        yn = np.where(front, (d @ u) / np.where(front, z, 1) / t, 9)
+        inside = (np.abs(xn) <= 1) & (np.abs(yn) <= 1)
+        idx = np.nonzero(inside)[0]
+        col = (xn[idx] + 1) / 2 * view_w - 0.5
+        row = (1 - yn[idx]) / 2 * view_h - 0.5
+        weight = (1 - np.abs(xn[idx])) * (1 - np.abs(yn[idx]))
+        plan.append((idx, col, row, weight))
+    return plan
+
+
+def _sample(img: np.ndarray, col: np.ndarray, row: np.ndarray) -> np.ndarray:
+    H, W = img.shape[:2]
+    c0, r0 = np.floor(col), np.floor(row)
+    fc, fr = (col - c0)[:, None], (row - r0)[:, None]
+    ca, cb = np.clip(c0, 0, W - 1).astype(int), np.clip(c0 + 1, 0, W - 1).astype(int)
+    ra, rb = np.clip(r0, 0, H - 1).astype(int), np.clip(r0 + 1, 0, H - 1).astype(int)
+    top = img[ra, ca] * (1 - fc) + img[ra, cb] * fc
+    bot = img[rb, ca] * (1 - fc) + img[rb, cb] * fc
+    return top * (1 - fr) + bot * fr
+
+
+def stitch(views: np.ndarray, width: int, height: int, vfov_deg: float) -> np.ndarray:
+    """views (36, h, w, 3) uint8 -> RGBA panorama (height, width, 4) uint8; alpha 0 = not covered."""
+    n, vh, vw, _ = views.shape
+    if n != geometry.N_VIEWS:
+        raise ValueError(f"expected 36 views, got {n}")
+    acc = np.zeros((width * height, 3))
+    wsum = np.zeros(width * height)
+    for ix, (idx, col, row, weight) in enumerate(_plan(width, height, vw, vh, math.radians(vfov_deg))):
+        acc[idx] += _sample(views[ix].astype(np.float64), col, row) * weight[:, None]
+        wsum[idx] += weight
+    covered = wsum > 1e-9
+    rgb = np.zeros_like(acc)
+    rgb[covered] = acc[covered] / wsum[covered, None]
+    out = np.zeros((height * width, 4), np.uint8)
+    out[:, :3] = np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
+    out[:, 3] = np.where(covered, 255, 0)
+    return out.reshape(height, width, 4)
+
+
+def stitch_scan(views_dir, out_dir, width: int, height: int, vfov_deg: float, fmt: str,
+                progress: bool = True) -> int:
+    """{views_dir}/{viewpoint}/{ix}.{fmt} -> {out_dir}/{viewpoint}.png (RGBA). Resumable like slicing."""
+    from pathlib import Path
+
+    from PIL import Image
+    from tqdm import tqdm
+
+    from .errors import PanogenError
+    from .io import atomic_path, commit_dir, partial_dir
+    from .views import read_views
+
+    views_dir = Path(views_dir)
+    if not views_dir.is_dir():
+        raise PanogenError(f"{views_dir}: views folder missing; run the views rule first")
+    stage = partial_dir(out_dir)
+    stage.mkdir(parents=True, exist_ok=True)
+    done = 0
+    for vp in tqdm(sorted(p.name for p in views_dir.iterdir() if p.is_dir()), desc="stitch", disable=not progress):
+        target = stage / f"{vp}.png"
+        if target.exists():
+            continue
+        pano = stitch(read_views(views_dir, vp, fmt), width, height, vfov_deg)
+        with atomic_path(target) as tmp:
+            Image.fromarray(pano, "RGBA").save(tmp, format="PNG")
+        done += 1
+    commit_dir(stage, out_dir)
+    return done
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    from .errors import exit_on_error
+
+    ap = argparse.ArgumentParser(prog="python -m panogenpp.panoramas",
+                                 description="Stitch the 36 views of each viewpoint into an equirect panorama "
+                                             "(RGBA; alpha 0 above and below the views' coverage).")
+    ap.add_argument("--views", required=True, help="folder {views}/{viewpoint}/{ix}.{format}")
+    ap.add_argument("--out", required=True, help="output folder: {out}/{viewpoint}.png")
+    ap.add_argument("--width", type=int, default=1024)
+    ap.add_argument("--height", type=int, default=512)
+    ap.add_argument("--vfov", type=float, default=60.0, help="the views' vertical field of view, degrees")
+    ap.add_argument("--format", choices=("png", "jpg"), default="jpg", help="the views' image format")
+    args = ap.parse_args(argv)
+    exit_on_error(lambda: stitch_scan(args.views, args.out, args.width, args.height, args.vfov, args.format))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,220 @@
+"""Slicing: skybox faces (or an equirect panorama) -> the 36 discretised views of a viewpoint.
+
+The simulator's camera (FORMATS.md): 12 headings x 3 elevations, 30 degrees apart, heading 0
+along world +y turning right. The 36 views' world ray directions depend only on the view size,
+so they are computed once; a viewpoint only rotates them into its skybox frame (R^T d) before
+the cube (or equirect) lookup. Sampling is bilinear within a face.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from .. import geometry
+from ..errors import PanogenError
+
+# per face: (axis, sign) of its forward, right and down vectors in the skybox frame
+_AXIS = np.abs(geometry.FACE_AXES).argmax(axis=2)  # (6, 3)
+_SIGN = np.take_along_axis(geometry.FACE_AXES, _AXIS[..., None], axis=2)[..., 0]  # (6, 3)
+# the face that owns a direction, from the index of its largest |component| and that sign
+_FACE_OF = {(2, 1): 3, (2, -1): 1, (0, -1): 2, (0, 1): 4, (1, -1): 0, (1, 1): 5}
+_FACE_LUT = np.zeros((3, 2), dtype=np.int64)
+for (ax, sg), f in _FACE_OF.items():
+    _FACE_LUT[ax, (sg + 1) // 2] = f
+
+SOURCES = ("skybox", "skybox_small", "equirect")
+
+
+def read_rgb(path: Path, fix: str) -> np.ndarray:
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"))
+    except FileNotFoundError:
+        raise PanogenError(f"{path}: missing; {fix}") from None
+    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+        raise PanogenError(f"{path}: not a readable image ({exc}); {fix}") from None
+
+
+def load_faces(skybox_dir: str | Path, pano: str, source: str = "skybox") -> np.ndarray:
+    """The six faces (6, S, S, 3) of a panorama, from the `_sami.jpg` files or `_skybox_small.jpg`."""
+    d = Path(skybox_dir)
+    fix = "re-download or regenerate the scan's matterport_skybox_images"
+    if source == "skybox_small":
+        path = d / f"{pano}_skybox_small.jpg"
+        img = read_rgb(path, fix)
+        h, w, _ = img.shape
+        if w != 6 * h:
+            raise PanogenError(f"{path}: {w}x{h} is not six square faces side by side (width = 6 x height); {fix}")
+        return img.reshape(h, 6, h, 3).transpose(1, 0, 2, 3)
+    faces = [read_rgb(d / f"{pano}_skybox{i}_sami.jpg", fix) for i in range(6)]
+    size = faces[0].shape[0]
+    for i, f in enumerate(faces):
+        if f.shape[:2] != (size, size):
+            raise PanogenError(f"{d / f'{pano}_skybox{i}_sami.jpg'}: face is {f.shape[1]}x{f.shape[0]}, "
+                               f"expected {size}x{size} like face 0 (faces are square and equal); {fix}")
+    return np.stack(faces)
+
+
+def load_equirect(path: str | Path) -> np.ndarray:
+    fix = "equirect panoramas must be 2:1 (width = 2 x height)"
+    img = read_rgb(Path(path), "check the equirect folder")
+    h, w, _ = img.shape
+    if w != 2 * h:
+        raise PanogenError(f"{path}: {w}x{h} has the wrong aspect ratio; {fix}")
+    return img
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, wrap_x: bool = False) -> np.ndarray:
+    """Sample img (..., H, W, 3) flattened with leading index baked into x/y callers. x, y: pixel
+    coordinates with pixel centres at integers."""
+    H, W = img.shape[-3:-1]
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = (x - x0)[..., None]
+    fy = (y - y0)[..., None]
+    x0 = x0.astype(np.int64)
+    y0 = y0.astype(np.int64)
+    if wrap_x:
+        xa, xb = x0 % W, (x0 + 1) % W
+    else:
+        xa, xb = np.clip(x0, 0, W - 1), np.clip(x0 + 1, 0, W - 1)
+    ya, yb = np.clip(y0, 0, H - 1), np.clip(y0 + 1, 0, H - 1)
+    top = img[ya, xa] * (1 - fx) + img[ya, xb] * fx
+    bot = img[yb, xa] * (1 - fx) + img[yb, xb] * fx
+    return top * (1 - fy) + bot * fy
+
+
+class Slicer:
+    """The 36 views at a fixed size and field of view."""
+
+    def __init__(self, width: int, height: int, vfov_deg: float):
+        self.width, self.height, self.vfov = width, height, math.radians(vfov_deg)
+        dirs = []
+        for ix in range(geometry.N_VIEWS):
+            h, e = geometry.view_angles(ix)
+            dirs.append(geometry.perspective_rays(float(h), float(e), width, height, self.vfov))
+        self.dirs = np.stack(dirs).astype(np.float32)  # (36, H, W, 3), world frame
+
+    def from_cube(self, faces: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """faces (6, S, S, 3) uint8, rotation R (skybox frame -> world) -> views (36, H, W, 3) uint8."""
+        S = faces.shape[1]
+        flat = faces.reshape(6 * S, S, 3)
+        out = np.empty((geometry.N_VIEWS, self.height, self.width, 3), np.uint8)
+        R = rotation.astype(np.float32)
+        for ix in range(geometry.N_VIEWS):
+            d = self.dirs[ix] @ R  # = R^T d for each ray: world -> skybox frame
+            ax = np.abs(d).argmax(axis=-1)
+            comp = np.take_along_axis(d, ax[..., None], -1)[..., 0]
+            face = _FACE_LUT[ax, (comp > 0).astype(np.int64)]
+            a, s = _AXIS[face], _SIGN[face]
+            fwd = comp * s[..., 0]
+            u = np.take_along_axis(d, a[..., 1:2], -1)[..., 0] * s[..., 1] / fwd
+            v = np.take_along_axis(d, a[..., 2:3], -1)[..., 0] * s[..., 2] / fwd
+            x = (u + 1) * (S / 2) - 0.5
+            y = np.clip((v + 1) * (S / 2) - 0.5, 0, S - 1) + face * S  # stay within the face
+            out[ix] = _clip_bilinear(flat, x, y, face * S, S)
+        return out
+
+    def from_equirect(self, pano: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """An equirect panorama in the skybox frame (geometry.SKYBOX_BASIS) -> 36 views."""
+        H, W = pano.shape[:2]
+        out = np.empty((geometry.N_VIEWS, self.height, self.width, 3), np.uint8)
+        for ix in range(geometry.N_VIEWS):
+            d = self.dirs[ix].astype(np.float64) @ rotation
+            col, row = geometry.equirect_pixel(d, W, H, geometry.SKYBOX_BASIS)
+            out[ix] = np.clip(_bilinear(pano, col - 0.5, row - 0.5, wrap_x=True) + 0.5, 0, 255).astype(np.uint8)
+        return out
+
+
+def _clip_bilinear(flat: np.ndarray, x: np.ndarray, y: np.ndarray, face_row0: np.ndarray, S: int) -> np.ndarray:
+    """Bilinear sample of stacked faces with both taps kept inside the sampled face."""
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = (x - x0)[..., None]
+    fy = (y - y0)[..., None]
+    xa = np.clip(x0, 0, S - 1).astype(np.int64)
+    xb = np.clip(x0 + 1, 0, S - 1).astype(np.int64)
+    ya = y0.astype(np.int64)
+    yb = np.minimum(ya + 1, face_row0 + S - 1)
+    # gather uint8 taps, then blend in float32
+    top = flat[ya, xa] * (1 - fx) + flat[ya, xb] * fx
+    bot = flat[yb, xa] * (1 - fx) + flat[yb, xb] * fx
+    return np.clip(top * (1 - fy) + bot * fy + 0.5, 0, 255).astype(np.uint8)
+
+
+def view_path(folder: str | Path, viewpoint: str, ix: int, fmt: str) -> Path:
+    return Path(folder) / viewpoint / f"{ix}.{fmt}"
+
+
+def read_views(folder: str | Path, viewpoint: str, fmt: str) -> np.ndarray:
+    """The 36 views (36, H, W, 3) of one viewpoint from the views layout."""
+    fix = "re-run the views rule for this scan"
+    return np.stack([read_rgb(view_path(folder, viewpoint, ix, fmt), fix) for ix in range(geometry.N_VIEWS)])
+
+
+def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: str, width: int,
+               height: int, vfov: float, fmt: str = "png", progress: bool = True) -> int:
+    """Write {out_dir}/{viewpoint}/{ix}.{fmt} for every included viewpoint.
+
+    Resumable: viewpoints are staged in a partial folder, each written atomically, and finished
+    ones are skipped on restart; the folder is renamed to out_dir at the end. Returns the number
+    of viewpoints sliced in this call."""
+    from tqdm import tqdm
+
+    from ..io import atomic_dir, commit_dir, partial_dir
+
+    if source not in SOURCES:
+        raise PanogenError(f"views.source: {source!r} is not one of {', '.join(SOURCES)}")
+    slicer = Slicer(width, height, vfov)
+    stage = partial_dir(out_dir)
+    stage.mkdir(parents=True, exist_ok=True)
+    done = 0
+    for vp in tqdm([v for v in viewpoints if v.included], desc=f"views {Path(out_dir).name}", disable=not progress):
+        if (stage / vp.image_id).is_dir():
+            continue
+        if source == "equirect":
+            pano = load_equirect(_equirect_file(images_dir, vp.image_id))
+            views = slicer.from_equirect(pano, vp.rotation)
+        else:
+            views = slicer.from_cube(load_faces(images_dir, vp.image_id, source), vp.rotation)
+        with atomic_dir(stage / vp.image_id) as tmp:
+            for ix, img in enumerate(views):
+                Image.fromarray(img).save(tmp / f"{ix}.{fmt}", **({"quality": 95} if fmt == "jpg" else {}))
+        done += 1
+    commit_dir(stage, out_dir)
+    return done
+
+
+def _equirect_file(folder: str | Path, pano: str) -> Path:
+    for ext in ("jpg", "png"):
+        p = Path(folder) / f"{pano}.{ext}"
+        if p.exists():
+            return p
+    raise PanogenError(f"{Path(folder) / (pano + '.jpg')}: missing equirect panorama (.jpg or .png); "
+                       "put one per viewpoint in the scan's equirect_images folder")
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    from ..errors import exit_on_error
+    from ..mp3d import load_connectivity
+
+    ap = argparse.ArgumentParser(prog="python -m panogenpp.views",
+                                 description="Slice skyboxes (or equirect panoramas) into the 36 R2R views.")
+    ap.add_argument("--connectivity", required=True, help="{scan}_connectivity.json (poses of the viewpoints)")
+    ap.add_argument("--images", required=True, help="folder with {pano}_skybox{0..5}_sami.jpg, "
+                    "{pano}_skybox_small.jpg or {pano}.jpg equirects")
+    ap.add_argument("--out", required=True, help="output folder: {out}/{viewpoint}/{ix}.{format}")
+    ap.add_argument("--source", choices=SOURCES, default="skybox")
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--vfov", type=float, default=60.0, help="vertical field of view, degrees")
+    ap.add_argument("--format", choices=("png", "jpg"), default="jpg")
+    args = ap.parse_args(argv)
+    exit_on_error(lambda: slice_scan(load_connectivity(args.connectivity), args.images, args.out, args.source,
+                                     args.width, args.height, args.vfov, args.format))

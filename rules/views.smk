@@ -1,0 +1,21 @@
+# The 36 discretised views of every viewpoint, sliced from the skyboxes (or equirects).
+
+def view_images(w):
+    sub = "equirect_images" if config["views"]["source"] == "equirect" else "matterport_skybox_images"
+    return f"{DATA}/v1/scans/{w.scan}/{sub}"
+
+
+rule views:
+    input:
+        connectivity=f"{DATA}/connectivity/{{scan}}_connectivity.json",
+        images=view_images,
+    output:
+        directory(f"{WORK}/views/{{scan}}"),
+    params:
+        views=config["views"],
+    log:
+        f"{LOGS}/views/{{scan}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/views/{{scan}}.tsv"
+    script:
+        "../workflow_scripts/views.py"
