@@ -45,6 +45,9 @@ class ViewItem:
 
 
 class Captioner(Protocol):
+    """`caption` returns one caption per item, in order. An optional `prepare(scan)` is called
+    before a scan's first batch (to check its inputs before the progress bar starts)."""
+
     def caption(self, items: list[ViewItem]) -> list[str]: ...
 
 
@@ -145,6 +148,8 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
             done[(r["viewpoint"], r["view"])] = r
     todo = [it for it in items if (it.viewpoint, it.view) not in done]
     counts = {"scan": scan, "views": len(items), "done_before": len(items) - len(todo), "captioned": len(todo)}
+    if todo and hasattr(captioner, "prepare"):
+        captioner.prepare(scan)  # e.g. the world backend loads (and checks) the scan's metadata
     if todo:
         with PartialWriter(part, keep_bytes=keep) as w, \
                 tqdm(total=len(items), initial=counts["done_before"], desc=f"captions {scan}",

@@ -13,6 +13,7 @@ prompt, and the stored caption is `"{prompt} {continuation}"` either way, so eve
 
 from __future__ import annotations
 
+import copy
 
 from ..errors import PanogenError
 
@@ -75,11 +76,15 @@ class Blip2Captioner:
             self.processor = Blip2Processor.from_pretrained(model)
             self.model = Blip2ForConditionalGeneration.from_pretrained(model, dtype=self.dtype)
         except (OSError, ValueError) as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            first = " ".join(str(exc).split()).split(". ")[0][:200] or type(exc).__name__
             raise PanogenError(f"captions.model {model!r}: cannot load BLIP-2 ({first}); give a local "
                                "folder or a model id that is in the Hugging Face cache") from None
         self.model.to(self.device).eval()
         self._torch = torch
+        # Blip2ForConditionalGeneration.generate hands over to the language model, which would use
+        # its own defaults; pass the checkpoint's generation_config.json explicitly, greedy.
+        self._generation_config = copy.deepcopy(self.model.generation_config)
+        self._generation_config.update(max_new_tokens=self.max_new_tokens, do_sample=False, num_beams=1)
 
     def _generate(self, images) -> list[str]:
         torch = self._torch
@@ -87,7 +92,7 @@ class Blip2Captioner:
         inputs = {k: v.to(self.device) for k, v in inputs.items()}
         inputs["pixel_values"] = inputs["pixel_values"].to(self.dtype)
         with torch.inference_mode():
-            out = self.model.generate(**inputs, max_new_tokens=self.max_new_tokens, do_sample=False, num_beams=1)
+            out = self.model.generate(**inputs, generation_config=self._generation_config)
         if self.model.config.use_decoder_only_language_model:
             n = inputs["input_ids"].shape[1]  # decoder-only models return prompt + continuation
             if out.shape[1] >= n and torch.equal(out[:, :n], inputs["input_ids"]):

@@ -32,7 +32,6 @@ TEMPLATES = (  # {p} prompt, {room}; {objs} objects, {mats} materials, {all} bot
     "{p} {room} interior with {objs}",
     "{p} {room} with {all}",
     "{p} {objs} in {room} with {mats}",
-    "{p} {room} with {mats}, {objs}",
 )
 EMPTY_TEMPLATES = (  # nothing but walls, floor and ceiling in view
     "{p} {room}",
@@ -173,6 +172,9 @@ class WorldCaptioner:
                 raise PanogenError(f"{path}: corrupt world metadata; re-run the world rule for scan {scan}") from None
             self._meta[scan] = (path, meta)
         return self._meta[scan]
+
+    def prepare(self, scan: str) -> None:
+        self.metadata(scan)
 
     def caption(self, items) -> list[str]:
         from . import load_image

@@ -17,15 +17,6 @@ from PIL import Image, UnidentifiedImageError
 from .. import geometry
 from ..errors import PanogenError
 
-# per face: (axis, sign) of its forward, right and down vectors in the skybox frame
-_AXIS = np.abs(geometry.FACE_AXES).argmax(axis=2)  # (6, 3)
-_SIGN = np.take_along_axis(geometry.FACE_AXES, _AXIS[..., None], axis=2)[..., 0]  # (6, 3)
-# the face that owns a direction, from the index of its largest |component| and that sign
-_FACE_OF = {(2, 1): 3, (2, -1): 1, (0, -1): 2, (0, 1): 4, (1, -1): 0, (1, 1): 5}
-_FACE_LUT = np.zeros((3, 2), dtype=np.int64)
-for (ax, sg), f in _FACE_OF.items():
-    _FACE_LUT[ax, (sg + 1) // 2] = f
-
 SOURCES = ("skybox", "skybox_small", "equirect")
 
 
@@ -98,26 +89,27 @@ class Slicer:
             h, e = geometry.view_angles(ix)
             dirs.append(geometry.perspective_rays(float(h), float(e), width, height, self.vfov))
         self.dirs = np.stack(dirs).astype(np.float32)  # (36, H, W, 3), world frame
+        # (36, 3, H*W): components contiguous, so projections come out as (18, N) rows
+        self._dirs_t = np.ascontiguousarray(self.dirs.reshape(geometry.N_VIEWS, -1, 3).transpose(0, 2, 1))
 
     def from_cube(self, faces: np.ndarray, rotation: np.ndarray) -> np.ndarray:
         """faces (6, S, S, 3) uint8, rotation R (skybox frame -> world) -> views (36, H, W, 3) uint8."""
         S = faces.shape[1]
-        flat = faces.reshape(6 * S, S, 3)
-        out = np.empty((geometry.N_VIEWS, self.height, self.width, 3), np.uint8)
-        R = rotation.astype(np.float32)
+        packed = _pack(faces.reshape(-1, 3))
+        # world ray -> (forward, right, down) components for all six faces at once: axes . R^T
+        proj = (geometry.FACE_AXES.reshape(18, 3) @ rotation.T).astype(np.float32)  # (18, 3)
+        n = self.height * self.width
+        cols = np.arange(n)
+        views = np.empty((geometry.N_VIEWS, n, 3), np.uint8)
         for ix in range(geometry.N_VIEWS):
-            d = self.dirs[ix] @ R  # = R^T d for each ray: world -> skybox frame
-            ax = np.abs(d).argmax(axis=-1)
-            comp = np.take_along_axis(d, ax[..., None], -1)[..., 0]
-            face = _FACE_LUT[ax, (comp > 0).astype(np.int64)]
-            a, s = _AXIS[face], _SIGN[face]
-            fwd = comp * s[..., 0]
-            u = np.take_along_axis(d, a[..., 1:2], -1)[..., 0] * s[..., 1] / fwd
-            v = np.take_along_axis(d, a[..., 2:3], -1)[..., 0] * s[..., 2] / fwd
-            x = (u + 1) * (S / 2) - 0.5
-            y = np.clip((v + 1) * (S / 2) - 0.5, 0, S - 1) + face * S  # stay within the face
-            out[ix] = _clip_bilinear(flat, x, y, face * S, S)
-        return out
+            p = proj @ self._dirs_t[ix]  # (18, N): rows (forward, right, down) of faces 0..5
+            face = p[0::3].argmax(axis=0)  # the face whose forward axis is most aligned
+            flat = p.reshape(-1)
+            fwd, right, down = (np.take(flat, (3 * face + k) * n + cols) for k in range(3))
+            x = (right / fwd + 1) * (S / 2) - 0.5
+            y = (down / fwd + 1) * (S / 2) - 0.5
+            views[ix] = _unpack(_sample_faces(packed, face, S, x, y))
+        return views.reshape(geometry.N_VIEWS, self.height, self.width, 3)
 
     def from_equirect(self, pano: np.ndarray, rotation: np.ndarray) -> np.ndarray:
         """An equirect panorama in the skybox frame (geometry.SKYBOX_BASIS) -> 36 views."""
@@ -130,20 +122,44 @@ class Slicer:
         return out
 
 
-def _clip_bilinear(flat: np.ndarray, x: np.ndarray, y: np.ndarray, face_row0: np.ndarray, S: int) -> np.ndarray:
-    """Bilinear sample of stacked faces with both taps kept inside the sampled face."""
+# Bilinear sampling in integer arithmetic on pixels packed as R | G << 16 | B << 32 in a uint64:
+# one multiply-add blends all three channels, 8-bit weights keep each 16-bit field from overflowing.
+_FIELDS = np.uint64(0x000000FF00FF00FF)
+_HALF = np.uint64(0x0000008000800080)
+
+
+def _pack(rgb: np.ndarray) -> np.ndarray:
+    out = np.zeros(len(rgb), "<u8")
+    b = out.view(np.uint8).reshape(-1, 8)
+    b[:, 0], b[:, 2], b[:, 4] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    return out
+
+
+def _unpack(p: np.ndarray) -> np.ndarray:
+    return p.astype("<u8").view(np.uint8).reshape(-1, 8)[:, [0, 2, 4]]
+
+
+def _lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per-channel (a * (256 - w) + b * w) / 256, rounded; w in 0..256."""
+    return ((a * (np.uint64(256) - w) + b * w + _HALF) >> np.uint64(8)) & _FIELDS
+
+
+def _sample_faces(packed: np.ndarray, face: np.ndarray, S: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples (taps clamped inside each pixel's face) -> packed pixels."""
     x0 = np.floor(x)
     y0 = np.floor(y)
-    fx = (x - x0)[..., None]
-    fy = (y - y0)[..., None]
-    xa = np.clip(x0, 0, S - 1).astype(np.int64)
-    xb = np.clip(x0 + 1, 0, S - 1).astype(np.int64)
-    ya = y0.astype(np.int64)
-    yb = np.minimum(ya + 1, face_row0 + S - 1)
-    # gather uint8 taps, then blend in float32
-    top = flat[ya, xa] * (1 - fx) + flat[ya, xb] * fx
-    bot = flat[yb, xa] * (1 - fx) + flat[yb, xb] * fx
-    return np.clip(top * (1 - fy) + bot * fy + 0.5, 0, 255).astype(np.uint8)
+    wx = np.rint((x - x0) * 256).astype(np.uint64)
+    wy = np.rint((y - y0) * 256).astype(np.uint64)
+    idx = np.int64 if 6 * S * S >= 2 ** 31 else np.int32
+    xa = np.clip(x0, 0, S - 1).astype(idx)
+    xb = np.minimum(xa + (x0 >= 0), S - 1)
+    ya = np.clip(y0, 0, S - 1).astype(idx)
+    yb = np.minimum(ya + (y0 >= 0), S - 1)
+    base = face.astype(idx) * (S * S)
+    row_a, row_b = base + ya * S, base + yb * S
+    top = _lerp(np.take(packed, row_a + xa), np.take(packed, row_a + xb), wx)
+    bot = _lerp(np.take(packed, row_b + xa), np.take(packed, row_b + xb), wx)
+    return _lerp(top, bot, wy)
 
 
 def view_path(folder: str | Path, viewpoint: str, ix: int, fmt: str) -> Path:
