@@ -1,7 +1,8 @@
 # PanoGen++ workflow. Targets:
-#   world       the procedural Matterport3D-format world of the embedded default
-#   views       the 36 views of every viewpoint of every scan
-#   panoramas   stitched equirect panoramas of the original views
+#   world           the procedural Matterport3D-format world of the embedded default
+#   all_views       the 36 views of every viewpoint of every scan
+#   all_panoramas   stitched equirect panoramas of the original views
+#   all_captions    captions of the views of the captioned splits, and captions.json
 # Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
@@ -26,10 +27,13 @@ wildcard_constraints:
     scan="[A-Za-z0-9]+",
 
 include: "rules/world.smk"
-include: "rules/views.smk"
-include: "rules/panoramas.smk"
 
 SCANS = list(WORLD)
+SPLIT_OF = {scan: e["split"] for scan, e in WORLD.items()}
+
+include: "rules/views.smk"
+include: "rules/panoramas.smk"
+include: "rules/captions.smk"
 
 
 rule all_views:
@@ -40,3 +44,8 @@ rule all_views:
 rule all_panoramas:
     input:
         expand(f"{WORK}/panoramas/original/{{scan}}", scan=SCANS),
+
+
+rule all_captions:
+    input:
+        rules.captions_json.output,

@@ -14,6 +14,7 @@ def _config(tmp_path, test_config, **changes):
     cfg = yaml.safe_load(yaml.safe_dump(test_config))
     cfg["data_dir"] = str(tmp_path / "data")
     cfg["results_dir"] = str(tmp_path / "results")
+    cfg["work_dir"] = str(tmp_path / "work")
     for key, value in changes.items():
         node = cfg
         *parents, last = key.split(".")
@@ -32,9 +33,10 @@ def _snakemake(*args):
     return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def test_world_target_writes_the_world_and_a_second_run_does_nothing(tmp_path, test_config):
+def test_world_views_panoramas_captions_and_a_second_run_does_nothing(tmp_path, test_config):
     cfg = _config(tmp_path, test_config)
-    run = _snakemake("world", "--cores", "2", "--configfile", str(cfg))
+    targets = ("world", "all_views", "all_panoramas", "all_captions")
+    run = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg))
     assert run.returncode == 0, run.stderr[-3000:]
     data = tmp_path / "data"
     scans = (data / "connectivity" / "scans.txt").read_text().split()
@@ -45,7 +47,20 @@ def test_world_target_writes_the_world_and_a_second_run_does_nothing(tmp_path, t
         assert (data / "annotations" / f"R2R_{split}.json").stat().st_size > 100
     assert (tmp_path / "results" / "logs" / "world_annotations.log").exists()
     assert list((tmp_path / "results" / "logs" / "benchmarks" / "world_scan").glob("*.tsv"))
-    again = _snakemake("world", "--cores", "2", "--configfile", str(cfg), "-n")
+    work = tmp_path / "work"
+    train = [s for s in scans if (work / "captions" / f"{s}.jsonl").exists()]
+    assert len(train) == 1  # only the training scan is captioned (captions.splits: [train])
+    for scan in scans:
+        vps = [p.name for p in (work / "views" / scan).iterdir() if p.is_dir()]
+        assert vps and all(len(list((work / "views" / scan / v).glob("*.png"))) == 36 for v in vps)
+        assert sorted(p.stem for p in (work / "panoramas" / "original" / scan).glob("*.png")) == sorted(vps)
+    lines = (work / "captions" / f"{train[0]}.jsonl").read_text().splitlines()
+    n_vps = len([p for p in (work / "views" / train[0]).iterdir() if p.is_dir()])
+    assert len(lines) == 36 * n_vps
+    import json
+    captions = json.loads((work / "captions" / "captions.json").read_text())
+    assert len(captions) == len(lines) and all(v[0].startswith("a photo of") for v in captions.values())
+    again = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg), "-n")
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
 

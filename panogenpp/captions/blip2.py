@@ -79,6 +79,8 @@ class Blip2Captioner:
             first = " ".join(str(exc).split()).split(". ")[0][:200] or type(exc).__name__
             raise PanogenError(f"captions.model {model!r}: cannot load BLIP-2 ({first}); give a local "
                                "folder or a model id that is in the Hugging Face cache") from None
+        if getattr(self.processor, "num_query_tokens", None) is None:  # checkpoints saved before transformers 4.47
+            self.processor.num_query_tokens = self.model.config.num_query_tokens
         self.model.to(self.device).eval()
         self._torch = torch
         # Blip2ForConditionalGeneration.generate hands over to the language model, which would use

@@ -103,7 +103,7 @@ def _wall_phrase(mat: dict) -> str:
 def _floor_phrase(mat: dict) -> str:
     colour = colour_name(mat["rgb"])
     return {"wood": "a wooden floor", "tile": f"a {colour} tiled floor", "stone": "a stone floor",
-            "rug": "a carpeted floor"}.get(mat["kind"], f"a {colour} floor")
+            "rug": "a carpeted floor", "fabric": f"a {colour} carpet"}.get(mat["kind"], f"a {colour} floor")
 
 
 def _object_phrase(cls: str, materials: dict, rng) -> str:
@@ -120,8 +120,9 @@ def world_caption(view: dict, style: dict, rng, prompt: str = "a photo of") -> s
     """One caption for one view's metadata (see `_house_meta` in panogenpp.world.build)."""
     materials = style.get("materials", {})
     room_type = view_room(view)
-    room = article(ROOM_NOUN.get(room_type, room_type))
-    objects = view_objects(view)
+    noun = ROOM_NOUN.get(room_type, room_type)
+    room = article(noun)
+    objects = [c for c in view_objects(view) if OBJECT_NOUN.get(c, c) != noun]  # no "a staircase with a staircase"
     fractions = view.get("objects", {})
     mats = []
     if fractions.get("wall", 0.0) >= MIN_WALL and "wall" in materials:

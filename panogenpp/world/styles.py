@@ -58,6 +58,22 @@ FAMILIES: dict[str, Family] = {
     "industrial": Family(((0.0, 1.0),), (0.0, 0.05), (0.35, 0.55), ("stone", "plain"),
                          ("stone",), (0.05, 0.1), (0.15, 0.3), ((0.0, 1.0),),
                          (0.5, 0.8), (0.95, 0.95, 1.0), (1.1, 1.4), (0.25, 0.35)),
+    # generic families: the stand-in for web-scale pre-training data (panogenpp.diffusion.corpus);
+    # looks that are neither the training nor the held-out families above
+    "vivid": Family(((0.0, 1.0),), (0.55, 0.9), (0.55, 0.9), ("paint", "wallpaper", "tile"),
+                    ("tile", "rug", "plain", "paint"), (0.0, 1.0), (0.3, 0.8), ((0.0, 1.0),),
+                    (0.6, 0.95), (1.0, 1.0, 1.0), (1.0, 1.3), (0.3, 0.4)),
+    "random": Family(((0.0, 1.0),), (0.0, 0.8), (0.2, 0.95),
+                     ("paint", "wallpaper", "wood", "tile", "fabric", "stone", "plain"),
+                     ("paint", "wallpaper", "wood", "tile", "fabric", "stone", "plain", "rug"),
+                     (0.0, 1.0), (0.15, 0.9), ((0.0, 1.0),), (0.0, 0.9), (0.95, 0.95, 0.95),
+                     (0.7, 1.4), (0.2, 0.45)),
+    "dark": Family(((0.0, 1.0),), (0.1, 0.5), (0.15, 0.4), ("paint", "wallpaper", "stone", "wood"),
+                   ("wood", "stone", "tile", "rug"), (0.0, 0.12), (0.1, 0.3), ((0.0, 1.0),),
+                   (0.3, 0.8), (1.0, 0.75, 0.5), (0.6, 0.9), (0.15, 0.25)),
+    "monochrome": Family(((0.0, 1.0),), (0.0, 0.04), (0.3, 0.95), ("paint", "plain", "tile"),
+                         ("tile", "plain", "stone", "paint"), (0.0, 1.0), (0.2, 0.9), ((0.0, 1.0),),
+                         (0.0, 0.05), (1.0, 1.0, 1.0), (0.8, 1.3), (0.25, 0.45)),
 }
 
 # Materials every house defines; furniture templates refer to these names.

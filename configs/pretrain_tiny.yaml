@@ -1,0 +1,97 @@
+# Pre-training of the embedded default's tiny base diffusion models (models/tiny-sd/).
+# python -m panogenpp.diffusion.pretrain --config configs/pretrain_tiny.yaml --out models/tiny-sd
+# Everything that reproduces the committed weights is here. Phase budgets are wall-clock minutes
+# of training (resumed runs continue the remaining budget); max_steps caps them as well.
+seed: 7
+threads: 2
+work_dir: work/pretrain            # checkpoints, latents cache, state.json (resumable)
+checkpoint_minutes: 4
+
+corpus:
+  cache_dir: work/pretrain_corpus
+  width: 128
+  height: 96
+  vfov_deg: 60
+  max_elev_deg: 35
+  supersample: 2
+  workers: 2
+  generic:                         # the "web-scale" stand-in: looks that are not the target domain
+    seed: 2000
+    split: pretrain
+    n_images: 8000
+    views_per_house: 6
+    families: [vivid, random, dark, monochrome, industrial]
+  heldout:                         # TARGET-domain views, only for measuring the VAE; never trained on
+    seed: 1000
+    split: heldout_target
+    n_images: 250
+    views_per_house: 2
+    families: [warm, classic, rustic, modern, pastel]
+
+models:
+  vae:
+    block_out_channels: [32, 64, 64]   # 3 levels -> downsampling factor 4: 128x96 -> 32x24 latents
+    layers_per_block: 1
+    latent_channels: 4
+    norm_num_groups: 16
+    mid_block_add_attention: false
+  unet:
+    block_out_channels: [64, 96, 128]
+    layers_per_block: 1
+    down_block_types: [DownBlock2D, CrossAttnDownBlock2D, CrossAttnDownBlock2D]
+    up_block_types: [CrossAttnUpBlock2D, CrossAttnUpBlock2D, UpBlock2D]
+    attention_head_dim: 4              # diffusers' legacy name: number of heads
+    norm_num_groups: 32
+    sample_size: 32                    # latent width; pipelines are called with width=128, height=96
+  text:
+    hidden_size: 128
+    intermediate_size: 512
+    num_hidden_layers: 3
+    num_attention_heads: 4
+    max_length: 32
+    vocab_size: 1024
+  scheduler:                           # SD's scaled-linear betas, epsilon prediction
+    num_train_timesteps: 1000
+    beta_start: 0.00085
+    beta_end: 0.012
+    beta_schedule: scaled_linear
+    prediction_type: epsilon
+
+phases:
+  vae:
+    minutes: 22
+    max_steps: 100000
+    batch_size: 16
+    crop: [64, 64]                   # fully convolutional: train on random crops, measure on full views
+    lr: 1.0e-3
+    warmup_steps: 50
+    kl_weight: 1.0e-6
+    l2_weight: 1.0                   # loss = L1 + l2_weight * L2 + kl_weight * KL
+  text2img:
+    minutes: 45
+    max_steps: 100000
+    batch_size: 32
+    lr: 6.0e-4
+    text_lr: 3.0e-4
+    warmup_steps: 100
+    caption_dropout: 0.1             # classifier-free guidance
+    ema_decay: 0.999
+  inpaint:
+    minutes: 16
+    max_steps: 100000
+    batch_size: 32
+    lr: 3.0e-4
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.998
+    full_mask_prob: 0.15             # as SD-inpainting, some samples are masked everywhere
+
+samples:
+  steps: 40
+  guidance_scale: 4.0
+  seeds: [0, 1, 2, 3]
+  prompts:
+    - a photo of a kitchen with a stove and a refrigerator
+    - a photo of a bedroom with a bed
+    - a photo of a bathroom with a toilet and a sink
+    - a photo of a living room with a sofa

@@ -1,0 +1,1 @@
+"""Tiny offline stand-ins for the Stable Diffusion base models (see tiny.py, pretrain.py)."""

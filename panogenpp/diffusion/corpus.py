@@ -1,0 +1,122 @@
+"""The generic image-caption corpus the tiny base diffusion models are pre-trained on.
+
+Stand-in for web-scale pre-training (LAION for Stable Diffusion): houses from the same procedural
+generator as the workflow's world, but drawn with *generic* style families ("vivid", "random",
+"dark", "monochrome", "industrial") that are neither the workflow's training families (warm,
+classic, rustic) nor its held-out ones (modern, pastel). The later LoRA domain adaptation then
+has an appearance gap to close. Views are rendered at random headings and elevations (not only
+the 36 discretised ones) and captioned from the renderer's class/room fractions by the world
+captioner (`panogenpp.captions.world.world_caption`).
+
+A separate held-out set of TARGET-domain views (the five workflow families, seeds disjoint from
+the workflow's) measures the VAE's reconstruction; it is never trained on.
+
+Everything is deterministic from (seed, "pretrain_corpus", split, house index).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..captions.world import world_caption
+from ..errors import PanogenError
+from ..seeding import rng as make_rng
+from ..world.layout import generate_house
+from ..world.render import Renderer, class_fractions
+
+GENERIC_FAMILIES = ("vivid", "random", "dark", "monochrome", "industrial")
+TARGET_FAMILIES = ("warm", "classic", "rustic", "modern", "pastel")
+WORLD_CFG = {"viewpoints": [12, 24], "two_floor_prob": 0.3}
+META_FIELDS = ("captions", "families", "scans")
+
+
+def _render_house(args) -> tuple[list[np.ndarray], list[str], str, str]:
+    seed, split, k, family, n_views, width, height, vfov_deg, max_elev_deg, supersample = args
+    house = generate_house(seed, split, k, family, WORLD_CFG)
+    renderer = Renderer(house)
+    style = house.style.to_json()
+    rng = make_rng(seed, "pretrain_corpus", split, k)
+    images, captions = [], []
+    for _ in range(n_views):
+        vp = int(rng.integers(len(house.viewpoints)))
+        heading = float(rng.uniform(0, 2 * math.pi))
+        elevation = math.radians(float(rng.uniform(-max_elev_deg, max_elev_deg)))
+        rgb, cls, room = renderer.perspective(vp, heading, elevation, width, height, math.radians(vfov_deg),
+                                              supersample=supersample)
+        # class ids are rendered at the supersampled size; fractions do not care
+        objects, rooms = class_fractions(cls, room, house)
+        view = {"room": house.rooms[house.viewpoints[vp].room].type,
+                "objects": {c: f for c, f in objects.items() if f >= 0.002}, "rooms": rooms}
+        images.append(rgb)
+        captions.append(world_caption(view, style, rng))
+    return images, captions, family, house.scan
+
+
+def render_corpus(seed: int, split: str, n_images: int, families: tuple[str, ...], views_per_house: int = 8,
+                  width: int = 128, height: int = 96, vfov_deg: float = 60.0, max_elev_deg: float = 35.0,
+                  supersample: int = 2, workers: int = 1, progress: bool = True) -> dict:
+    """Render n_images captioned views; house k uses families[k % len(families)]."""
+    n_houses = -(-n_images // views_per_house)
+    jobs = [(seed, split, k, families[k % len(families)], views_per_house, width, height, vfov_deg,
+             max_elev_deg, supersample) for k in range(n_houses)]
+    out = {"images": [], "captions": [], "families": [], "scans": []}
+    bar = tqdm(total=n_houses, desc=f"corpus {split}", disable=not progress)
+
+    def take(res):
+        imgs, caps, fam, scan = res
+        out["images"] += imgs
+        out["captions"] += caps
+        out["families"] += [fam] * len(imgs)
+        out["scans"] += [scan] * len(imgs)
+        bar.update(1)
+
+    if workers > 1:
+        with get_context("fork").Pool(workers) as pool:
+            for res in pool.imap(_render_house, jobs, chunksize=4):  # ordered: deterministic
+                take(res)
+    else:
+        for job in jobs:
+            take(_render_house(job))
+    bar.close()
+    return {"images": np.stack(out["images"][:n_images]).astype(np.uint8),
+            **{k: np.array(out[k][:n_images]) for k in META_FIELDS}}
+
+
+def save_corpus(path: str | Path, corpus: dict) -> None:
+    """Write atomically (temporary name, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **corpus)
+    os.replace(tmp, path)
+
+
+def load_corpus(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            corpus = {k: z[k] for k in ("images", *META_FIELDS)}
+    except (OSError, ValueError, KeyError) as e:
+        raise PanogenError(f"{path}: corrupt or incomplete corpus cache ({e}); delete it to re-render") from None
+    return corpus
+
+
+def load_or_render(path: str | Path, workers: int = 1, progress: bool = True, **kwargs) -> dict:
+    """The cached corpus at path, rendered (render_corpus(**kwargs)) and cached when absent."""
+    path = Path(path)
+    if path.is_file():
+        corpus = load_corpus(path)
+        if len(corpus["images"]) == kwargs["n_images"]:
+            return corpus
+    corpus = render_corpus(workers=workers, progress=progress, **kwargs)
+    save_corpus(path, corpus)
+    return corpus
+
+
+__all__ = ["GENERIC_FAMILIES", "TARGET_FAMILIES", "render_corpus", "load_or_render", "load_corpus", "save_corpus"]

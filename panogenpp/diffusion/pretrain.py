@@ -1,0 +1,530 @@
+"""Resumable pre-training of the tiny base diffusion models (the embedded default's SD 2.1 stand-in).
+
+    python -m panogenpp.diffusion.pretrain --config configs/pretrain_tiny.yaml --out models/tiny-sd
+
+Phases, in order, each on the generic corpus (panogenpp.diffusion.corpus), never on the target
+domain:
+  1. vae       AutoencoderKL: L1 + L2 + small KL on random crops (fully convolutional).
+  2. text2img  UNet (4 input channels) + CLIPTextModel jointly, frozen VAE, epsilon prediction,
+               caption dropout for classifier-free guidance, EMA weights.
+  3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
+               StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
+               (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
+
+Each phase trains for a wall-clock budget (`minutes`); after 20 steps the budget is turned into a
+fixed step count (`planned_steps`, saved), so the learning-rate schedule depends on the step only
+and `max_steps` reproduces a run exactly. A checkpoint is written every `checkpoint_minutes` to
+`work_dir`; a restarted run resumes from it. After every phase both pipeline folders
+(`{out}/text2img`, `{out}/inpaint`) are rewritten with what exists so far, and `{out}/metrics.json`
+records steps, wall time, losses and the VAE's PSNR on held-out target-domain views.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+import yaml
+
+from ..seeding import derive_seed
+from ..seeding import rng as make_rng
+from . import corpus as C
+from . import tiny
+
+PHASES = ("vae", "text2img", "inpaint")
+
+
+def log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def torch_gen(seed: int, *keys) -> torch.Generator:
+    return torch.Generator().manual_seed(derive_seed(seed, *keys) % (2**63))
+
+
+def to_tensor(images: np.ndarray) -> torch.Tensor:
+    """uint8 (B, H, W, 3) -> float (B, 3, H, W) in [-1, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div(127.5).sub(1.0)
+
+
+def psnr(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Per-image PSNR (dB) of images in [-1, 1], measured on the 8-bit [0, 255] scale."""
+    a = ((a.clamp(-1, 1) + 1) * 127.5).round()
+    b = ((b.clamp(-1, 1) + 1) * 127.5).round()
+    mse = (a - b).pow(2).flatten(1).mean(1).clamp_min(1e-10)
+    return 10 * torch.log10(255.0**2 / mse)
+
+
+def lr_factor(step: int, warmup: int, planned: int) -> float:
+    """Linear warm-up, then cosine decay to 10% over the planned steps."""
+    if step < warmup:
+        return (step + 1) / warmup
+    frac = min(1.0, (step - warmup) / max(1, planned - warmup))
+    return 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * frac))
+
+
+# ----------------------------------------------------------------------------- masks
+
+def random_masks(rng: np.random.Generator, n: int, height: int, width: int, full_prob: float,
+                 grid: int = 4) -> np.ndarray:
+    """(n, 1, H, W) float masks, 1 = to be generated. Rectangles, outpainting borders, halves, full.
+
+    Edges snap to multiples of `grid` (the VAE factor), so the latent mask is exact.
+    """
+    out = np.zeros((n, 1, height, width), np.float32)
+    gh, gw = height // grid, width // grid
+    for i in range(n):
+        u = rng.uniform()
+        if u < full_prob:
+            out[i] = 1
+            continue
+        kind = rng.choice(["rect", "rect", "border", "half"])
+        if kind == "rect":  # an inpainting hole
+            h, w = int(rng.integers(gh // 4, gh * 3 // 4 + 1)), int(rng.integers(gw // 4, gw * 3 // 4 + 1))
+            y, x = int(rng.integers(0, gh - h + 1)), int(rng.integers(0, gw - w + 1))
+            out[i, 0, y * grid:(y + h) * grid, x * grid:(x + w) * grid] = 1
+        elif kind == "border":  # keep a centre crop, generate around it (outpainting)
+            h, w = int(rng.integers(gh // 3, gh * 2 // 3 + 1)), int(rng.integers(gw // 3, gw * 2 // 3 + 1))
+            y, x = (gh - h) // 2, (gw - w) // 2
+            out[i] = 1
+            out[i, 0, y * grid:(y + h) * grid, x * grid:(x + w) * grid] = 0
+        else:  # one half (the recursive outpainting of a shifted view)
+            side = int(rng.integers(4))
+            if side == 0:
+                out[i, 0, :, : width // 2] = 1
+            elif side == 1:
+                out[i, 0, :, width // 2:] = 1
+            elif side == 2:
+                out[i, 0, : height // 2] = 1
+            else:
+                out[i, 0, height // 2:] = 1
+    return out
+
+
+# ----------------------------------------------------------------------------- checkpoints
+
+class Checkpoint:
+    def __init__(self, work: Path, phase: str):
+        self.path = work / f"{phase}.pt"
+
+    def load(self) -> dict | None:
+        if not self.path.is_file():
+            return None
+        return torch.load(self.path, map_location="cpu", weights_only=True)
+
+    def save(self, state: dict) -> None:
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, self.path)
+
+
+class EMA:
+    def __init__(self, modules: dict, decay: float):
+        self.decay = decay
+        self.shadow = {k: copy.deepcopy(m).requires_grad_(False) for k, m in modules.items()}
+
+    @torch.no_grad()
+    def update(self, modules: dict, step: int) -> None:
+        d = min(self.decay, (1 + step) / (10 + step))
+        for k, m in modules.items():
+            ps = [p for p in self.shadow[k].parameters()]
+            torch._foreach_lerp_(ps, [p.detach() for p in m.parameters()], 1 - d)
+
+    def state_dict(self) -> dict:
+        return {k: m.state_dict() for k, m in self.shadow.items()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for k, m in self.shadow.items():
+            m.load_state_dict(state[k])
+
+
+def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, param_groups, step_fn,
+              ema_modules: dict | None = None) -> dict:
+    """Generic resumable loop. step_fn(step) -> (loss tensor, dict of floats). Returns a summary."""
+    ckpt = Checkpoint(work, name)
+    opt = torch.optim.AdamW(param_groups, weight_decay=0.0)
+    base_lrs = [g["lr"] for g in opt.param_groups]
+    ema = EMA(ema_modules, pcfg["ema_decay"]) if ema_modules else None
+    state = ckpt.load()
+    step, elapsed, planned, history = 0, 0.0, None, []
+    if state is not None:
+        for k, m in trainables.items():
+            m.load_state_dict(state["models"][k])
+        if ema and "ema" in state:
+            ema.load_state_dict(state["ema"])
+        if state.get("done"):
+            log(f"{name}: done earlier ({state['step']} steps, {state['elapsed'] / 60:.1f} min)")
+            return {**state["summary"], "resumed": True}
+        opt.load_state_dict(state["opt"])
+        step, elapsed, planned, history = state["step"], state["elapsed"], state["planned"], list(state["history"])
+        log(f"{name}: resuming at step {step} ({elapsed / 60:.1f} min of {pcfg['minutes']})")
+    budget = pcfg["minutes"] * 60.0
+    every = cfg.get("checkpoint_minutes", 4) * 60.0
+
+    def snapshot(done: bool, summary: dict | None = None) -> None:
+        s = {"models": {k: m.state_dict() for k, m in trainables.items()}, "opt": opt.state_dict(),
+             "step": step, "elapsed": elapsed, "planned": planned, "history": history[-2000:], "done": done}
+        if ema:
+            s["ema"] = ema.state_dict()
+        if summary is not None:
+            s["summary"] = summary
+        ckpt.save(s)
+
+    for m in trainables.values():
+        m.train()
+    last_ckpt = time.time()
+    t_log, n_log = time.time(), 0
+    while True:
+        if planned is None and step >= 20:
+            rate = elapsed / step
+            planned = int(min(pcfg["max_steps"], step + max(0.0, budget - elapsed) / rate))
+            log(f"{name}: {rate:.2f} s/step -> planned_steps = {planned}")
+        limit = planned if planned is not None else pcfg["max_steps"]
+        if step >= limit or elapsed > 1.15 * budget:
+            break
+        t0 = time.time()
+        f = lr_factor(step, pcfg["warmup_steps"], planned or pcfg["max_steps"])
+        for g, lr in zip(opt.param_groups, base_lrs):
+            g["lr"] = lr * f
+        loss, parts = step_fn(step)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], 1.0)
+        opt.step()
+        if ema:
+            ema.update(ema_modules, step)
+        step += 1
+        elapsed += time.time() - t0
+        history.append({"step": step, "loss": float(loss), **parts})
+        n_log += 1
+        if step % 25 == 0 or step == 1:
+            recent = history[-25:]
+            keys = [k for k in recent[-1] if k != "step"]
+            avg = ", ".join(f"{k} {np.mean([h[k] for h in recent]):.4f}" for k in keys)
+            log(f"{name} step {step}/{planned or '?'} {avg} | {(time.time() - t_log) / n_log:.2f} s/step, "
+                f"{elapsed / 60:.1f} min")
+            t_log, n_log = time.time(), 0
+        if time.time() - last_ckpt > every:
+            snapshot(False)
+            last_ckpt = time.time()
+            log(f"{name}: checkpoint at step {step}")
+    tail = history[-100:]
+    summary = {"steps": step, "planned_steps": planned, "train_minutes": round(elapsed / 60, 2),
+               "final_losses": {k: round(float(np.mean([h[k] for h in tail])), 5) for k in tail[-1] if k != "step"}
+               if tail else {}}
+    snapshot(True, summary)
+    log(f"{name}: finished {summary}")
+    return summary
+
+
+# ----------------------------------------------------------------------------- phases
+
+@torch.no_grad()
+def encode_all(vae, images: np.ndarray, batch: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
+    """Posterior mean and std of every image (fp16 to keep the cache small)."""
+    means, stds = [], []
+    vae.eval()
+    for i in range(0, len(images), batch):
+        dist = vae.encode(to_tensor(images[i:i + batch])).latent_dist
+        means.append(dist.mean.half())
+        stds.append(dist.std.half())
+    return torch.cat(means), torch.cat(stds)
+
+
+@torch.no_grad()
+def vae_report(vae, heldout: np.ndarray, generic: np.ndarray) -> dict:
+    """PSNR of reconstructions (posterior mode and a sample) on held-out target views, fp32 and fp16 weights."""
+    vae.eval()
+    x = to_tensor(heldout)
+    out = {}
+    for label, model in (("fp32", vae), ("fp16_weights", copy.deepcopy(vae).half().float())):
+        vals, vals_s, recs = [], [], []
+        for i in range(0, len(x), 50):
+            dist = model.encode(x[i:i + 50]).latent_dist
+            rec = model.decode(dist.mode()).sample
+            recs.append(rec)
+            vals.append(psnr(rec, x[i:i + 50]))
+            vals_s.append(psnr(model.decode(dist.sample(torch_gen(0, "psnr", i))).sample, x[i:i + 50]))
+        out[label] = {"psnr_mode_db": round(float(torch.cat(vals).mean()), 2),
+                      "psnr_sample_db": round(float(torch.cat(vals_s).mean()), 2)}
+        if label == "fp32":
+            rec32 = torch.cat(recs)
+        else:
+            out["fp16_vs_fp32_max_abs_diff"] = round(float((torch.cat(recs) - rec32).abs().max()), 5)
+    g = to_tensor(generic[:250])
+    out["generic_psnr_mode_db"] = round(float(psnr(vae.decode(vae.encode(g).latent_dist.mode()).sample, g).mean()), 2)
+    return out
+
+
+def save_folders(out: Path, comps: dict, inpaint_unet) -> None:
+    tiny.save_pipeline(out / "text2img", comps, inpainting=False)
+    tiny.save_pipeline(out / "inpaint", {**comps, "unet": inpaint_unet}, inpainting=True)
+
+
+def folder_sizes(out: Path) -> dict:
+    res = {}
+    for sub in ("text2img", "inpaint"):
+        d = out / sub
+        if d.is_dir():
+            res[sub] = {p.parent.name: round(p.stat().st_size / 2**20, 2) for p in d.rglob("*.safetensors")}
+            res[sub]["total_mb"] = round(sum(p.stat().st_size for p in d.rglob("*") if p.is_file()) / 2**20, 2)
+    return res
+
+
+@torch.no_grad()
+def sample_grids(out: Path, cfg: dict, heldout: dict, which: tuple[str, ...] = ("text2img", "inpaint")) -> None:
+    """samples.png (rows: prompts, columns: seeds) and inpaint_samples.png, from the saved folders."""
+    from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
+    from PIL import Image, ImageDraw
+
+    s = cfg["samples"]
+    W, H = cfg["corpus"]["width"], cfg["corpus"]["height"]
+
+    def label(img: Image.Image, text: str) -> Image.Image:
+        canvas = Image.new("RGB", (img.width, img.height + 14), "white")
+        canvas.paste(img, (0, 14))
+        ImageDraw.Draw(canvas).text((2, 1), text, fill="black")
+        return canvas
+
+    if "text2img" in which:
+        pipe = StableDiffusionPipeline.from_pretrained(out / "text2img", torch_dtype=torch.float32)
+        pipe.set_progress_bar_config(disable=True)
+        rows = []
+        for prompt in s["prompts"]:
+            imgs = [pipe(prompt, height=H, width=W, num_inference_steps=s["steps"], guidance_scale=s["guidance_scale"],
+                         generator=torch.Generator().manual_seed(sd)).images[0] for sd in s["seeds"]]
+            row = Image.new("RGB", (W * len(imgs), H))
+            for j, im in enumerate(imgs):
+                row.paste(im, (j * W, 0))
+            rows.append(label(row, prompt))
+        grid = Image.new("RGB", (rows[0].width, sum(r.height for r in rows)), "white")
+        y = 0
+        for r in rows:
+            grid.paste(r, (0, y))
+            y += r.height
+        grid.save(out / "samples.png")
+        log(f"wrote {out / 'samples.png'}")
+    if "inpaint" in which:
+        pipe = StableDiffusionInpaintPipeline.from_pretrained(out / "inpaint", torch_dtype=torch.float32)
+        pipe.set_progress_bar_config(disable=True)
+        rng = make_rng(cfg["seed"], "inpaint_samples")
+        picks = rng.choice(len(heldout["images"]), size=4, replace=False)
+        masks = [np.zeros((H, W), np.float32) for _ in range(4)]
+        masks[0][H // 4: 3 * H // 4, W // 4: 3 * W // 4] = 1  # centre hole
+        masks[1][:, W // 2:] = 1  # right half (outpainting)
+        masks[2][:] = 1
+        masks[2][H // 4: 3 * H // 4, W // 4: 3 * W // 4] = 0  # keep the centre
+        masks[3][: H // 2] = 1  # top half
+        rows = []
+        for i, m in zip(picks, masks):
+            img = Image.fromarray(heldout["images"][i])
+            prompt = str(heldout["captions"][i])
+            mimg = Image.fromarray((m * 255).astype(np.uint8))
+            res = pipe(prompt, image=img, mask_image=mimg, height=H, width=W, num_inference_steps=s["steps"],
+                       guidance_scale=s["guidance_scale"], generator=torch.Generator().manual_seed(0)).images[0]
+            masked = (heldout["images"][i] * (1 - m[..., None]) + 127 * m[..., None]).astype(np.uint8)
+            row = Image.new("RGB", (W * 3, H))
+            for j, im in enumerate((img, Image.fromarray(masked), res)):
+                row.paste(im, (j * W, 0))
+            rows.append(label(row, prompt[:64]))
+        grid = Image.new("RGB", (rows[0].width, sum(r.height for r in rows)), "white")
+        y = 0
+        for r in rows:
+            grid.paste(r, (0, y))
+            y += r.height
+        grid.save(out / "inpaint_samples.png")
+        log(f"wrote {out / 'inpaint_samples.png'}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="configs/pretrain_tiny.yaml")
+    ap.add_argument("--out", default="models/tiny-sd")
+    ap.add_argument("--smoke", action="store_true", help="a few steps per phase in a scratch work dir")
+    ap.add_argument("--no-samples", action="store_true")
+    args = ap.parse_args(argv)
+    cfg = yaml.safe_load(Path(args.config).read_text())
+    if args.smoke:
+        cfg["work_dir"] = str(Path(cfg["work_dir"]) / "smoke")
+        for p in PHASES:
+            cfg["phases"][p].update(max_steps=3, minutes=0.5, warmup_steps=2)
+        cfg["samples"].update(steps=2, seeds=[0])
+    torch.set_num_threads(int(cfg.get("threads", 2)))
+    torch.manual_seed(cfg["seed"])
+    work, out = Path(cfg["work_dir"]), Path(args.out)
+    work.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    cc = cfg["corpus"]
+    common = {k: cc[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")}
+    cache = Path(cc["cache_dir"])
+
+    def corpus_for(part: str) -> dict:
+        p = cc[part]
+        return C.load_or_render(cache / f"{part}.npz", workers=cc["workers"], seed=p["seed"], split=p["split"],
+                                n_images=p["n_images"], families=tuple(p["families"]),
+                                views_per_house=p["views_per_house"], **common)
+
+    heldout = corpus_for("heldout")
+    generic = corpus_for("generic")
+    images, captions = generic["images"], [str(c) for c in generic["captions"]]
+    if args.smoke:
+        images, captions = images[:64], captions[:64]
+    log(f"corpus: {len(images)} generic images, {len(heldout['images'])} held-out target views")
+    overlap = set(map(str, generic["scans"])) & set(map(str, heldout["scans"]))
+    assert not overlap, f"held-out scans leak into the corpus: {sorted(overlap)[:3]}"
+
+    mc = tiny.merged(cfg["models"])
+    tok_dir = work / "tokenizer"
+    from transformers import CLIPTokenizer
+    if not (tok_dir / "tokenizer.json").is_file():
+        tiny.train_tokenizer(captions, mc["text"]["vocab_size"], mc["text"]["max_length"]).save_pretrained(tok_dir)
+    tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["text"]["max_length"])
+    ids_all = tokenizer(captions, padding="max_length", max_length=tokenizer.model_max_length, truncation=True,
+                        return_tensors="pt").input_ids
+    uncond = tokenizer([""], padding="max_length", max_length=tokenizer.model_max_length,
+                       return_tensors="pt").input_ids
+    torch.manual_seed(derive_seed(cfg["seed"], "init") % (2**63))
+    comps = tiny.build_tiny_components(cfg["models"], tokenizer=tokenizer)
+    vae, unet, te = comps["vae"], comps["unet"], comps["text_encoder"]
+    train_sched = tiny.build_scheduler(mc["scheduler"], "ddpm")
+    metrics_path = out / "metrics.json"
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() and not args.smoke else {}
+    metrics["params"] = {k: tiny.n_params(comps[k]) for k in ("vae", "unet", "text_encoder")}
+    metrics["corpus"] = {"generic_images": int(len(images)), "heldout_target_views": int(len(heldout["images"])),
+                         "generic_families": cc["generic"]["families"], "heldout_families": cc["heldout"]["families"],
+                         "vocab_size": len(tokenizer)}
+    seed, N = cfg["seed"], len(images)
+    Hh, Ww = cc["height"], cc["width"]
+
+    def write_metrics():
+        metrics["sizes_mb"] = folder_sizes(out)
+        metrics_path.write_text(json.dumps(metrics, indent=2))
+
+    # ---- phase 1: VAE
+    pc = cfg["phases"]["vae"]
+    ch, cw = pc["crop"]
+
+    def vae_step(step):
+        r = make_rng(seed, "vae", step)
+        idx = r.integers(N, size=pc["batch_size"])
+        ys, xs = r.integers(0, Hh - ch + 1, size=len(idx)), r.integers(0, Ww - cw + 1, size=len(idx))
+        flip = r.uniform(size=len(idx)) < 0.5
+        batch = np.stack([(images[i, y:y + ch, x:x + cw, ::-1] if f else images[i, y:y + ch, x:x + cw])
+                          for i, y, x, f in zip(idx, ys, xs, flip)])
+        x = to_tensor(batch)
+        dist = vae.encode(x).latent_dist
+        rec = vae.decode(dist.sample(torch_gen(seed, "vae_noise", step))).sample
+        l1, l2, kl = (rec - x).abs().mean(), (rec - x).pow(2).mean(), dist.kl().mean()
+        return l1 + pc["l2_weight"] * l2 + pc["kl_weight"] * kl, {"l1": float(l1), "l2": float(l2), "kl": float(kl)}
+
+    unet.requires_grad_(False)
+    te.requires_grad_(False)
+    s = run_phase("vae", pc, cfg, work, {"vae": vae}, [{"params": list(vae.parameters()), "lr": pc["lr"]}], vae_step)
+    vae.eval().requires_grad_(False)
+    lat_path = work / "latents.pt"
+    if lat_path.is_file() and not args.smoke:
+        lat = torch.load(lat_path, weights_only=True)
+        mean, std = lat["mean"], lat["std"]
+    else:
+        t0 = time.time()
+        mean, std = encode_all(vae, images)
+        torch.save({"mean": mean, "std": std}, lat_path)
+        log(f"encoded {N} latents in {time.time() - t0:.0f} s")
+    sub = (mean[:1000].float() + std[:1000].float() * torch.randn(mean[:1000].shape, generator=torch_gen(seed, "sf")))
+    sf = float(1.0 / sub.std())
+    vae.register_to_config(scaling_factor=sf)
+    metrics["vae"] = {**s, "scaling_factor": round(sf, 5), **vae_report(vae, heldout["images"], images)}
+    log(f"vae: {metrics['vae']}")
+    unet.eval()
+    save_folders(out, comps, tiny.inpaint_unet_from(unet))
+    write_metrics()
+
+    # ---- phase 2: text-to-image UNet + text encoder
+    pc = cfg["phases"]["text2img"]
+
+    def latents_for(idx, gen):
+        m, sd = mean[idx].float(), std[idx].float()
+        return (m + sd * torch.randn(m.shape, generator=gen)) * sf
+
+    def cond_ids(idx, r, p_drop):
+        ids = ids_all[idx].clone()
+        drop = torch.from_numpy(r.uniform(size=len(idx)) < p_drop)
+        ids[drop] = uncond[0]
+        return ids
+
+    def t2i_step(step):
+        r = make_rng(seed, "text2img", step)
+        g = torch_gen(seed, "text2img_noise", step)
+        idx = torch.from_numpy(r.integers(N, size=pc["batch_size"]))
+        z = latents_for(idx, g)
+        noise = torch.randn(z.shape, generator=g)
+        t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g)
+        h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
+        pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
+        return F.mse_loss(pred, noise), {}
+
+    unet.requires_grad_(True)
+    te.requires_grad_(True)
+    s = run_phase("text2img", pc, cfg, work, {"unet": unet, "text_encoder": te},
+                  [{"params": list(unet.parameters()), "lr": pc["lr"]},
+                   {"params": list(te.parameters()), "lr": pc["text_lr"]}],
+                  t2i_step, ema_modules={"unet": unet, "text_encoder": te})
+    ema = Checkpoint(work, "text2img").load()["ema"]
+    unet.load_state_dict(ema["unet"])
+    te.load_state_dict(ema["text_encoder"])
+    unet.eval().requires_grad_(False)
+    te.eval().requires_grad_(False)
+    metrics["text2img"] = s
+    save_folders(out, comps, tiny.inpaint_unet_from(unet))
+    write_metrics()
+    if not args.no_samples:
+        sample_grids(out, cfg, heldout, ("text2img",))
+
+    # ---- phase 3: inpainting UNet
+    pc = cfg["phases"]["inpaint"]
+    iunet = tiny.inpaint_unet_from(unet).train().requires_grad_(True)
+
+    def inp_step(step):
+        r = make_rng(seed, "inpaint", step)
+        g = torch_gen(seed, "inpaint_noise", step)
+        idx_np = r.integers(N, size=pc["batch_size"])
+        idx = torch.from_numpy(idx_np)
+        z = latents_for(idx, g)
+        m = torch.from_numpy(random_masks(r, len(idx), Hh, Ww, pc["full_mask_prob"], vae_factor))
+        x = to_tensor(images[idx_np])
+        with torch.no_grad():
+            # as StableDiffusionInpaintPipeline: masked image = image * (mask < 0.5), sampled latents
+            mz = vae.encode(x * (m < 0.5)).latent_dist.sample(g) * sf
+            h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
+        ml = F.interpolate(m, size=z.shape[-2:])
+        noise = torch.randn(z.shape, generator=g)
+        t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g)
+        inp = torch.cat([train_sched.add_noise(z, noise, t), ml, mz], dim=1)
+        pred = iunet(inp, t, h).sample
+        return F.mse_loss(pred, noise), {}
+
+    vae_factor = 2 ** (len(vae.config.block_out_channels) - 1)
+    s = run_phase("inpaint", pc, cfg, work, {"unet": iunet}, [{"params": list(iunet.parameters()), "lr": pc["lr"]}],
+                  inp_step, ema_modules={"unet": iunet})
+    iunet.load_state_dict(Checkpoint(work, "inpaint").load()["ema"]["unet"])
+    iunet.eval().requires_grad_(False)
+    metrics["inpaint"] = s
+    save_folders(out, comps, iunet)
+    write_metrics()
+    if not args.no_samples:
+        sample_grids(out, cfg, heldout, ("inpaint",))
+    log(f"all phases done: {json.dumps(metrics)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
