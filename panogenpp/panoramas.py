@@ -15,6 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import geometry
+from .views import bilinear
 
 
 @lru_cache(maxsize=8)
@@ -41,17 +42,6 @@ def _plan(pano_w: int, pano_h: int, view_w: int, view_h: int, vfov: float):
     return plan
 
 
-def _sample(img: np.ndarray, col: np.ndarray, row: np.ndarray) -> np.ndarray:
-    H, W = img.shape[:2]
-    c0, r0 = np.floor(col), np.floor(row)
-    fc, fr = (col - c0)[:, None], (row - r0)[:, None]
-    ca, cb = np.clip(c0, 0, W - 1).astype(int), np.clip(c0 + 1, 0, W - 1).astype(int)
-    ra, rb = np.clip(r0, 0, H - 1).astype(int), np.clip(r0 + 1, 0, H - 1).astype(int)
-    top = img[ra, ca] * (1 - fc) + img[ra, cb] * fc
-    bot = img[rb, ca] * (1 - fc) + img[rb, cb] * fc
-    return top * (1 - fr) + bot * fr
-
-
 def stitch(views: np.ndarray, width: int, height: int, vfov_deg: float) -> np.ndarray:
     """views (36, h, w, 3) uint8 -> RGBA panorama (height, width, 4) uint8; alpha 0 = not covered."""
     n, vh, vw, _ = views.shape
@@ -60,7 +50,7 @@ def stitch(views: np.ndarray, width: int, height: int, vfov_deg: float) -> np.nd
     acc = np.zeros((width * height, 3))
     wsum = np.zeros(width * height)
     for ix, (idx, col, row, weight) in enumerate(_plan(width, height, vw, vh, math.radians(vfov_deg))):
-        acc[idx] += _sample(views[ix].astype(np.float64), col, row) * weight[:, None]
+        acc[idx] += bilinear(views[ix].astype(np.float64), col, row) * weight[:, None]
         wsum[idx] += weight
     covered = wsum > 1e-9
     rgb = np.zeros_like(acc)

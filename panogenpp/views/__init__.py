@@ -59,9 +59,9 @@ def load_equirect(path: str | Path) -> np.ndarray:
     return img
 
 
-def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, wrap_x: bool = False) -> np.ndarray:
-    """Sample img (..., H, W, 3) flattened with leading index baked into x/y callers. x, y: pixel
-    coordinates with pixel centres at integers."""
+def bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, wrap_x: bool = False) -> np.ndarray:
+    """Bilinear samples (float) of img (H, W, C) at pixel coordinates x, y (pixel centres at
+    integers); edges clamp, or wrap horizontally (equirects)."""
     H, W = img.shape[-3:-1]
     x0 = np.floor(x)
     y0 = np.floor(y)
@@ -118,7 +118,7 @@ class Slicer:
         for ix in range(geometry.N_VIEWS):
             d = self.dirs[ix].astype(np.float64) @ rotation
             col, row = geometry.equirect_pixel(d, W, H, geometry.SKYBOX_BASIS)
-            out[ix] = np.clip(_bilinear(pano, col - 0.5, row - 0.5, wrap_x=True) + 0.5, 0, 255).astype(np.uint8)
+            out[ix] = np.clip(bilinear(pano, col - 0.5, row - 0.5, wrap_x=True) + 0.5, 0, 255).astype(np.uint8)
         return out
 
 
