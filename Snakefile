@@ -3,6 +3,7 @@
 #   all_views       the 36 views of every viewpoint of every scan
 #   all_panoramas   stitched equirect panoramas of the original views
 #   all_captions    captions of the views of the captioned splits, and captions.json
+#   all_adapters    LoRA adapters of the text-to-image and inpainting models
 # Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
@@ -34,6 +35,7 @@ SPLIT_OF = {scan: e["split"] for scan, e in WORLD.items()}
 include: "rules/views.smk"
 include: "rules/panoramas.smk"
 include: "rules/captions.smk"
+include: "rules/adapt.smk"
 
 
 rule all_views:
@@ -49,3 +51,8 @@ rule all_panoramas:
 rule all_captions:
     input:
         rules.captions_json.output,
+
+
+rule all_adapters:
+    input:
+        expand(f"{WORK}/adapters/{{kind}}/pytorch_lora_weights.safetensors", kind=["text2img", "inpaint"]),

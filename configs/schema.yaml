@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: panogenpp workflow configuration
 type: object
 additionalProperties: false
-required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions]
+required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions, diffusion, adapt]
 properties:
   seed:
     type: integer
@@ -53,6 +53,45 @@ properties:
         minItems: 1
         items: {enum: [train, val_unseen, test]}
         description: splits whose scans are captioned
+  diffusion:
+    type: object
+    additionalProperties: false
+    required: [text2img, inpaint, device, dtype, attention]
+    description: the base text-to-image and inpainting models
+    properties:
+      text2img: {type: string, description: "diffusers folder or model id (real: stabilityai/stable-diffusion-2-1-base)"}
+      inpaint: {type: string, description: "diffusers folder or model id (real: stabilityai/stable-diffusion-2-inpainting)"}
+      device: {type: string, description: "cpu, cuda, cuda:0, ..."}
+      dtype: {enum: [float32, bfloat16, float16]}
+      attention: {enum: [sdpa, slicing, xformers]}
+  adapt:
+    type: object
+    additionalProperties: false
+    required: [rank, alpha, dropout, text_encoder, lr, weight_decay, batch_size, grad_accum, steps, resolution,
+               mixed_precision, gradient_checkpointing, min_snr_gamma, mask_strategy, checkpoint_every, max_panoramas]
+    description: LoRA domain adaptation (Algorithm 1)
+    properties:
+      rank: {type: integer, minimum: 1}
+      alpha: {type: number, exclusiveMinimum: 0}
+      dropout: {type: number, minimum: 0, maximum: 1}
+      text_encoder: {type: boolean}
+      lr: {type: number, exclusiveMinimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      batch_size: {type: integer, minimum: 1}
+      grad_accum: {type: integer, minimum: 1}
+      steps: {type: integer, minimum: 1}
+      resolution:
+        type: array
+        items: {type: integer, minimum: 8}
+        minItems: 2
+        maxItems: 2
+        description: "[width, height], divisible by the VAE's downsampling factor"
+      mixed_precision: {enum: ["no", bf16]}
+      gradient_checkpointing: {type: boolean}
+      min_snr_gamma: {type: [number, "null"], exclusiveMinimum: 0}
+      mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
+      checkpoint_every: {type: integer, minimum: 1}
+      max_panoramas: {type: [integer, "null"], minimum: 1}
   world:
     type: object
     description: the procedural Matterport3D-format world of the embedded default

@@ -26,3 +26,28 @@ captions:
   device: cpu
   max_new_tokens: 20
   splits: [train]
+
+diffusion:                # base models: a diffusers folder or model id each
+  text2img: models/tiny-sd/text2img     # real: stabilityai/stable-diffusion-2-1-base
+  inpaint: models/tiny-sd/inpaint       # real: stabilityai/stable-diffusion-2-inpainting
+  device: cpu
+  dtype: float32          # float32 | bfloat16 | float16
+  attention: sdpa         # sdpa | slicing | xformers
+
+adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64, lr 1e-7, batch 8, 40000 steps
+  rank: 8
+  alpha: 8
+  dropout: 0.0
+  text_encoder: true      # also adapt the CLIP text encoder's attention
+  lr: 1.0e-4              # constant
+  weight_decay: 0.0
+  batch_size: 2
+  grad_accum: 1
+  steps: 6
+  resolution: [64, 48]   # width, height the views are trained at
+  mixed_precision: "no"   # no | bf16
+  gradient_checkpointing: false
+  min_snr_gamma: null     # e.g. 5.0 for min-SNR weighting
+  mask_strategy: PRM      # masks of the inpainting adapter: PRM | SRM | ERM | HIM
+  checkpoint_every: 3
+  max_panoramas: null     # null: every training panorama (Table 5 sweeps this)

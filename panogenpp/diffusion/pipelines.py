@@ -1,0 +1,43 @@
+"""The base models: text-to-image and inpainting pipelines from a model id or a local folder.
+
+Real defaults: stabilityai/stable-diffusion-2-1-base and stabilityai/stable-diffusion-2-inpainting.
+The embedded default: models/tiny-sd/text2img and models/tiny-sd/inpaint, the same classes saved
+with save_pretrained, loaded by the same code.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..errors import PanogenError
+
+DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
+
+
+def torch_dtype(name: str) -> torch.dtype:
+    try:
+        return DTYPES[name]
+    except KeyError:
+        raise PanogenError(f"dtype {name!r}: expected one of {', '.join(DTYPES)}") from None
+
+
+def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str = "float32",
+                  attention: str = "sdpa"):
+    """StableDiffusion(Inpaint)Pipeline on `device` in `dtype`; attention: sdpa | slicing | xformers."""
+    from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
+
+    cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
+    try:
+        pipe = cls.from_pretrained(model, torch_dtype=torch_dtype(dtype), safety_checker=None,
+                                   requires_safety_checker=False)
+    except (OSError, ValueError) as exc:
+        raise PanogenError(f"model {model!r}: cannot load a {cls.__name__} ({str(exc).splitlines()[0]}); "
+                           "give a local diffusers folder or a model id available offline") from None
+    pipe.set_progress_bar_config(disable=True)
+    if attention == "slicing":
+        pipe.enable_attention_slicing()
+    elif attention == "xformers":
+        pipe.enable_xformers_memory_efficient_attention()
+    elif attention != "sdpa":
+        raise PanogenError(f"attention {attention!r}: expected sdpa, slicing or xformers")
+    return pipe.to(device)
