@@ -4,6 +4,7 @@
 #   all_panoramas   stitched equirect panoramas of the original views
 #   all_captions    captions of the views of the captioned splits, and captions.json
 #   all_adapters    LoRA adapters of the text-to-image and inpainting models
+#   all_generated   every generated environment set, stitched, and the comparison figure
 # Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
@@ -36,6 +37,7 @@ include: "rules/views.smk"
 include: "rules/panoramas.smk"
 include: "rules/captions.smk"
 include: "rules/adapt.smk"
+include: "rules/generate.smk"
 
 
 rule all_views:
@@ -56,3 +58,9 @@ rule all_captions:
 rule all_adapters:
     input:
         expand(f"{WORK}/adapters/{{kind}}/pytorch_lora_weights.safetensors", kind=["text2img", "inpaint"]),
+
+
+rule all_generated:
+    input:
+        expand(f"{WORK}/panoramas/{{set}}/{{scan}}", set=list(GEN_SETS), scan=GEN_SCANS),
+        rules.generation_figure.output,

@@ -59,3 +59,19 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   mask_strategy: PRM      # masks of the inpainting adapter: PRM | SRM | ERM | HIM
   checkpoint_every: 50
   max_panoramas: null     # null: every training panorama (Table 5 sweeps this)
+
+generate:                 # new environments (Section 3.3); each set is a rule output per scan
+  splits: [train]         # scans of these splits get generated panoramas
+  max_per_scan: 3         # viewpoints per scan (a seeded sample); null: all
+  steps: 10               # denoising steps
+  guidance_scale: 4.0
+  batch_size: 16          # views per pipeline call
+  group_size: 4           # panoramas generated together (their views batched)
+  keep: 0.5               # outpainting: share of each canvas kept from its source view
+  loop_closure: true      # outpainting: the last horizon view sees both neighbours
+  paste_back: true        # inpainting: kept pixels pasted back exactly
+  mask_strategy: PRM      # inpainting masks: PRM | SRM | ERM | HIM (Table 4)
+  sets:                   # name: setting, with or without the LoRA adapters
+    panogen: {setting: outpaint, adapters: false}      # the PanoGen baseline
+    inpaint: {setting: inpaint, adapters: true}        # PanoGen++, inpainting setting
+    outpaint: {setting: outpaint, adapters: true}      # PanoGen++, outpainting setting

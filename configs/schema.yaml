@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: panogenpp workflow configuration
 type: object
 additionalProperties: false
-required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions, diffusion, adapt]
+required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions, diffusion, adapt, generate]
 properties:
   seed:
     type: integer
@@ -92,6 +92,39 @@ properties:
       mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
       checkpoint_every: {type: integer, minimum: 1}
       max_panoramas: {type: [integer, "null"], minimum: 1}
+  generate:
+    type: object
+    additionalProperties: false
+    required: [splits, max_per_scan, steps, guidance_scale, batch_size, group_size, keep, loop_closure, paste_back,
+               mask_strategy, sets]
+    description: environment generation (inpainting and outpainting settings)
+    properties:
+      splits:
+        type: array
+        minItems: 1
+        items: {enum: [train, val_unseen, test]}
+      max_per_scan: {type: [integer, "null"], minimum: 1}
+      steps: {type: integer, minimum: 1}
+      guidance_scale: {type: number, minimum: 0}
+      batch_size: {type: integer, minimum: 1}
+      group_size: {type: integer, minimum: 1}
+      keep: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      loop_closure: {type: boolean}
+      paste_back: {type: boolean}
+      mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
+      sets:
+        type: object
+        minProperties: 1
+        propertyNames: {pattern: "^[A-Za-z0-9]+$", not: {const: original}}
+        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, mask_strategy?}"
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [setting, adapters]
+          properties:
+            setting: {enum: [inpaint, outpaint]}
+            adapters: {type: boolean}
+            mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
   world:
     type: object
     description: the procedural Matterport3D-format world of the embedded default

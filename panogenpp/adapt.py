@@ -55,8 +55,8 @@ def load_models(base: str, dtype: str = "float32", device: str = "cpu") -> Model
         m = Models(
             CLIPTokenizer.from_pretrained(base, subfolder="tokenizer"),
             CLIPTextModel.from_pretrained(base, subfolder="text_encoder", dtype=dt),
-            AutoencoderKL.from_pretrained(base, subfolder="vae", torch_dtype=dt),
-            UNet2DConditionModel.from_pretrained(base, subfolder="unet", torch_dtype=dt),
+            AutoencoderKL.from_pretrained(base, subfolder="vae", dtype=dt),
+            UNet2DConditionModel.from_pretrained(base, subfolder="unet", dtype=dt),
             DDPMScheduler.from_pretrained(base, subfolder="scheduler"),
         )
     except (OSError, ValueError) as exc:

@@ -127,3 +127,22 @@ def equirect_pixel(dirs: np.ndarray, width: int, height: int, basis: np.ndarray 
     lon = np.arctan2(dirs @ r, dirs @ f)
     lat = np.arctan2(dirs @ u, np.hypot(dirs @ r, dirs @ f))
     return (lon + np.pi) / (2 * np.pi) * width, (np.pi / 2 - lat) / np.pi * height
+
+
+def project_to_view(dirs: np.ndarray, heading: float, elevation: float, width: int, height: int,
+                    vfov: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World directions (N, 3) -> normalised image coordinates (xn, yn) of a simulator camera
+    (both in [-1, 1] inside the image; xn right, yn up) and whether each lands in the image."""
+    f, r, u = camera_basis(heading, elevation)
+    t = math.tan(vfov / 2)
+    z = dirs @ f
+    front = z > 1e-6
+    zs = np.where(front, z, 1.0)
+    xn = np.where(front, (dirs @ r) / zs / (width / height * t), 9.0)
+    yn = np.where(front, (dirs @ u) / zs / t, 9.0)
+    return xn, yn, (np.abs(xn) <= 1) & (np.abs(yn) <= 1)
+
+
+def normalised_to_pixel(xn: np.ndarray, yn: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """(xn, yn) of project_to_view -> (col, row) pixel coordinates, pixel centres at integers."""
+    return (xn + 1) / 2 * width - 0.5, (1 - yn) / 2 * height - 0.5

@@ -23,20 +23,12 @@ def _plan(pano_w: int, pano_h: int, view_w: int, view_h: int, vfov: float):
     """Per view: the panorama pixels it covers, where they land in the view, and their weights.
     Depends only on the sizes (views are world-aligned), so it is computed once."""
     d = geometry.equirect_rays(pano_w, pano_h).reshape(-1, 3)
-    t = math.tan(vfov / 2)
-    aspect = view_w / view_h
     plan = []
     for ix in range(geometry.N_VIEWS):
         h, e = geometry.view_angles(ix)
-        f, r, u = geometry.camera_basis(float(h), float(e))
-        z = d @ f
-        front = z > 1e-6
-        xn = np.where(front, (d @ r) / np.where(front, z, 1) / (aspect * t), 9)  # in [-1, 1] inside
-        yn = np.where(front, (d @ u) / np.where(front, z, 1) / t, 9)
-        inside = (np.abs(xn) <= 1) & (np.abs(yn) <= 1)
+        xn, yn, inside = geometry.project_to_view(d, float(h), float(e), view_w, view_h, vfov)
         idx = np.nonzero(inside)[0]
-        col = (xn[idx] + 1) / 2 * view_w - 0.5
-        row = (1 - yn[idx]) / 2 * view_h - 0.5
+        col, row = geometry.normalised_to_pixel(xn[idx], yn[idx], view_w, view_h)
         weight = (1 - np.abs(xn[idx])) * (1 - np.abs(yn[idx]))
         plan.append((idx, col, row, weight))
     return plan

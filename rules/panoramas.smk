@@ -1,16 +1,21 @@
-# Stitched equirect panoramas of a set of views (original now; generated sets reuse the rule).
+# Stitched equirect panoramas of a set of views: "original" or a generated set.
+
+def panorama_views(w):
+    return f"{WORK}/views/{w.scan}" if w.set == "original" else f"{WORK}/generated/{w.set}/{w.scan}"
+
 
 rule panoramas:
     input:
-        f"{WORK}/views/{{scan}}",
+        panorama_views,
     output:
-        directory(f"{WORK}/panoramas/original/{{scan}}"),
+        directory(f"{WORK}/panoramas/{{set}}/{{scan}}"),
     params:
         panoramas=config["panoramas"],
         views=config["views"],
+        format=lambda w: config["views"]["format"] if w.set == "original" else "png",
     log:
-        f"{LOGS}/panoramas/original/{{scan}}.log",
+        f"{LOGS}/panoramas/{{set}}/{{scan}}.log",
     benchmark:
-        f"{LOGS}/benchmarks/panoramas/original/{{scan}}.tsv"
+        f"{LOGS}/benchmarks/panoramas/{{set}}/{{scan}}.tsv"
     script:
         "../workflow_scripts/panoramas.py"

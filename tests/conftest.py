@@ -23,3 +23,30 @@ def world_dir(tmp_path_factory, test_config):
         write_scan(cfg["seed"], cfg["world"], entry, out, progress=False)
     write_annotations(cfg["seed"], cfg["world"], out)
     return out
+
+
+# Super-tiny random models of the real classes (diffusers UNet/VAE, CLIP text encoder and
+# tokenizer), saved as Stable Diffusion folders: fast stand-ins for the committed base models.
+SMALL_DIFFUSION = {
+    "vae": {"block_out_channels": [8, 16, 16], "norm_num_groups": 8},
+    "unet": {"block_out_channels": [16, 32, 32], "norm_num_groups": 8, "attention_head_dim": 2},
+    "text": {"hidden_size": 32, "intermediate_size": 64, "num_hidden_layers": 1, "num_attention_heads": 2,
+             "vocab_size": 300},
+}
+
+
+@pytest.fixture(scope="session")
+def tiny_bases(tmp_path_factory):
+    import torch
+
+    from panogenpp.diffusion.tiny import build_tiny_components, inpaint_unet_from, save_pipeline
+
+    out = tmp_path_factory.mktemp("bases")
+    torch.manual_seed(0)
+    words = ["a photo of a kitchen with a stove", "a photo of a bedroom with a bed",
+             "a photo of a bathroom with a toilet", "a photo of a living room with a sofa"]
+    comps = build_tiny_components(SMALL_DIFFUSION, captions=words * 5)
+    save_pipeline(out / "text2img", comps, inpainting=False, dtype=torch.float32)
+    save_pipeline(out / "inpaint", {**comps, "unet": inpaint_unet_from(comps["unet"])}, inpainting=True,
+                  dtype=torch.float32)
+    return out

@@ -15,27 +15,15 @@ import yaml
 from PIL import Image
 
 from panogenpp import adapt as A
-from panogenpp.diffusion.tiny import build_tiny_components, save_pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = {"vae": {"block_out_channels": [8, 16, 16], "norm_num_groups": 8},
-         "unet": {"block_out_channels": [16, 32, 32], "norm_num_groups": 8, "attention_head_dim": 2},
-         "text": {"hidden_size": 32, "intermediate_size": 64, "num_hidden_layers": 1, "num_attention_heads": 2,
-                  "vocab_size": 300}}
 CAPTIONS = ["a photo of a kitchen with a stove", "a photo of a bedroom with a bed",
             "a photo of a bathroom with a toilet", "a photo of a living room with a sofa"]
 
 
 @pytest.fixture(scope="module")
-def bases(tmp_path_factory):
-    out = tmp_path_factory.mktemp("bases")
-    torch.manual_seed(0)
-    comps = build_tiny_components(SMALL, captions=CAPTIONS * 5)
-    save_pipeline(out / "text2img", comps, inpainting=False, dtype=torch.float32)
-    from panogenpp.diffusion.tiny import inpaint_unet_from
-    save_pipeline(out / "inpaint", {**comps, "unet": inpaint_unet_from(comps["unet"])}, inpainting=True,
-                  dtype=torch.float32)
-    return out
+def bases(tiny_bases):
+    return tiny_bases
 
 
 @pytest.fixture(scope="module")

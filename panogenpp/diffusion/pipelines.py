@@ -28,7 +28,7 @@ def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str 
 
     cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
     try:
-        pipe = cls.from_pretrained(model, torch_dtype=torch_dtype(dtype), safety_checker=None,
+        pipe = cls.from_pretrained(model, dtype=torch_dtype(dtype), safety_checker=None,
                                    requires_safety_checker=False)
     except (OSError, ValueError) as exc:
         raise PanogenError(f"model {model!r}: cannot load a {cls.__name__} ({str(exc).splitlines()[0]}); "

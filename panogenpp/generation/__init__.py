@@ -1,0 +1,228 @@
+"""Environment generation (Section 3.3): new panoramas by masked inpainting or recursive outpainting.
+
+Inpainting setting: every one of the 36 views gets a mask from the configured strategy (PRM keeps a
+centre crop, Table 4) and its caption as prompt, through the (adapted) inpainting pipeline.
+
+Outpainting setting: view 12 (horizon, heading 0) from the (adapted) text-to-image model with its
+caption; then the window moves right along the horizon (view i -> i+1), and from each horizon
+view up (i+12) and down (i-12). Each canvas is the source view reprojected into the target
+camera (a pure rotation), of which the half next to the source is kept and the rest masked; the
+target view's caption is the prompt. With `loop_closure`, the last horizon view (23) is
+conditioned on both neighbours (22 and 12), which no predecessor does.
+
+PanoGen baseline: the outpainting setting with the base models and no adapters.
+
+Throughput and resume: a job loads its models once and generates a shard (a scan) in fixed groups
+of panoramas, batching views across the group; every random draw is seeded from (seed, set, scan,
+viewpoint, view), and groups have a fixed composition, so a killed job that is restarted skips
+finished panoramas and writes byte-identical files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+
+from .. import geometry
+from ..diffusion.pipelines import load_pipeline
+from ..io import atomic_dir, commit_dir, partial_dir
+from ..masks import make_mask
+from ..seeding import derive_seed, rng
+from ..views import bilinear, read_views
+
+SETTINGS = ("inpaint", "outpaint")
+FIRST_VIEW = 12
+
+
+@dataclass
+class Panorama:
+    scan: str
+    viewpoint: str
+    captions: list[str]  # 36, by view index
+    views: np.ndarray | None = None  # (36, H, W, 3) originals; needed by the inpainting setting
+
+
+# ----------------------------------------------------------------------------- canvases
+
+def reproject(src: np.ndarray, src_ix: int, dst_ix: int, vfov: float) -> tuple[np.ndarray, np.ndarray]:
+    """A source view seen from the target view's camera (pure rotation): (image, valid mask)."""
+    H, W = src.shape[:2]
+    hd, ed = geometry.view_angles(dst_ix)
+    hs, es = geometry.view_angles(src_ix)
+    dirs = geometry.perspective_rays(float(hd), float(ed), W, H, vfov).reshape(-1, 3)
+    xn, yn, valid = geometry.project_to_view(dirs, float(hs), float(es), W, H, vfov)
+    col, row = geometry.normalised_to_pixel(xn, yn, W, H)
+    img = bilinear(src.astype(np.float64), np.where(valid, col, 0), np.where(valid, row, 0))
+    img[~valid] = 0
+    return img.reshape(H, W, 3), valid.reshape(H, W)
+
+
+def outpaint_canvas(sources: list[tuple[np.ndarray, int, str]], dst_ix: int, vfov: float,
+                    keep: float) -> tuple[np.ndarray, np.ndarray]:
+    """Canvas and mask (1 = generate) for a target view from its source view(s).
+
+    sources: (image, view index, side of the target it borders: left/right/top/bottom). The kept
+    part of each source is its reprojection within the `keep` fraction of the canvas on that side
+    (split between two sources when the loop is closed)."""
+    H, W = sources[0][0].shape[:2]
+    canvas = np.zeros((H, W, 3))
+    kept = np.zeros((H, W), bool)
+    share = keep / len(sources)
+    cols, rows = np.arange(W)[None, :] + 0.5, np.arange(H)[:, None] + 0.5
+    for img, ix, side in sources:
+        warped, valid = reproject(img, ix, dst_ix, vfov)
+        band = {"left": cols < share * W, "right": cols > (1 - share) * W,
+                "top": rows < share * H, "bottom": rows > (1 - share) * H}[side]
+        take = valid & np.broadcast_to(band, (H, W)) & ~kept
+        canvas[take] = warped[take]
+        kept |= take
+    return np.clip(canvas + 0.5, 0, 255).astype(np.uint8), (~kept).astype(np.float32)
+
+
+def outpaint_order(loop_closure: bool) -> list[tuple[int, list[tuple[int, str]]]]:
+    """(target view, [(source view, side)]) in generation order, after view 12."""
+    steps = []
+    for k in range(1, 12):
+        dst = FIRST_VIEW + k
+        src = [(dst - 1, "left")]
+        if loop_closure and k == 11:
+            src.append((FIRST_VIEW, "right"))
+        steps.append((dst, src))
+    for h in range(12, 24):
+        steps.append((h + 12, [(h, "bottom")]))  # up: the horizon view lies below it
+        steps.append((h - 12, [(h, "top")]))  # down: the horizon view lies above it
+    return steps
+
+
+# ----------------------------------------------------------------------------- generator
+
+class EnvironmentGenerator:
+    """One environment set (e.g. PanoGen++ inpainting): models loaded once, then panoramas in groups."""
+
+    def __init__(self, name: str, setting: str, diffusion: dict, adapters: dict | None, gcfg: dict,
+                 views_cfg: dict, seed: int):
+        self.name, self.setting, self.seed = name, setting, seed
+        self.cfg, self.vfov = gcfg, math.radians(views_cfg["vfov"])
+        self.width, self.height = views_cfg["width"], views_cfg["height"]
+        kw = dict(device=diffusion["device"], dtype=diffusion["dtype"], attention=diffusion["attention"])
+        self.inpaint = load_pipeline(diffusion["inpaint"], True, **kw)
+        self.models = {"inpaint": diffusion["inpaint"]}
+        self.adapters = adapters or {}
+        if "inpaint" in self.adapters:
+            self.inpaint.load_lora_weights(self.adapters["inpaint"])
+        self.text2img = None
+        if setting == "outpaint":
+            self.text2img = load_pipeline(diffusion["text2img"], False, **kw)
+            self.models["text2img"] = diffusion["text2img"]
+            if "text2img" in self.adapters:
+                self.text2img.load_lora_weights(self.adapters["text2img"])
+
+    def _gen(self, key: tuple) -> torch.Generator:
+        return torch.Generator().manual_seed(derive_seed(self.seed, self.name, *key))
+
+    def _run(self, pipe, prompts, keys, **images) -> list[np.ndarray]:
+        out = []
+        bs = self.cfg["batch_size"]
+        for s in range(0, len(prompts), bs):
+            batch = {k: v[s:s + bs] for k, v in images.items()}
+            res = pipe(prompt=prompts[s:s + bs], height=self.height, width=self.width,
+                       num_inference_steps=self.cfg["steps"], guidance_scale=self.cfg["guidance_scale"],
+                       generator=[self._gen(k) for k in keys[s:s + bs]], output_type="np", **batch).images
+            out += [np.clip(np.rint(r * 255), 0, 255).astype(np.uint8) for r in res]
+        return out
+
+    def _inpaint_batch(self, items) -> list[np.ndarray]:
+        """items: (key, prompt, image uint8, mask float 1=generate)."""
+        out = self._run(self.inpaint, [i[1] for i in items], [i[0] for i in items],
+                        image=[Image.fromarray(i[2]) for i in items],
+                        mask_image=[Image.fromarray((i[3] * 255).astype(np.uint8), "L") for i in items])
+        if self.cfg["paste_back"]:  # the kept pixels exactly as they were
+            out = [np.where(i[3][..., None] > 0.5, o, i[2]) for o, i in zip(out, items)]
+        return out
+
+    def generate(self, group: list[Panorama]) -> list[np.ndarray]:
+        """The 36 generated views (36, H, W, 3) of each panorama of a group."""
+        if self.setting == "inpaint":
+            items, shape = [], (self.height, self.width)
+            for p in group:
+                for ix in range(geometry.N_VIEWS):
+                    key = (p.scan, p.viewpoint, ix)
+                    m = make_mask(self.cfg["mask_strategy"], *shape, rng(self.seed, self.name, "mask", *key))
+                    items.append((key, p.captions[ix], p.views[ix], m))
+            flat = self._inpaint_batch(items)
+            return [np.stack(flat[i * 36:(i + 1) * 36]) for i in range(len(group))]
+        views = [[None] * geometry.N_VIEWS for _ in group]
+        first = self._run(self.text2img, [p.captions[FIRST_VIEW] for p in group],
+                          [(p.scan, p.viewpoint, FIRST_VIEW) for p in group])
+        for v, img in zip(views, first):
+            v[FIRST_VIEW] = img
+        steps = outpaint_order(self.cfg["loop_closure"])
+        horizon, vertical = steps[:11], steps[11:]
+        for dst, srcs in horizon:  # sequential along the horizon, batched across the group
+            self._outpaint_step(group, views, [(dst, srcs)])
+        self._outpaint_step(group, views, vertical)  # all up/down views at once
+        return [np.stack(v) for v in views]
+
+    def _outpaint_step(self, group, views, targets) -> None:
+        items, where = [], []
+        for gi, p in enumerate(group):
+            for dst, srcs in targets:
+                canvas, mask = outpaint_canvas([(views[gi][s], s, side) for s, side in srcs], dst, self.vfov,
+                                               self.cfg["keep"])
+                items.append(((p.scan, p.viewpoint, dst), p.captions[dst], canvas, mask))
+                where.append((gi, dst))
+        for (gi, dst), img in zip(where, self._inpaint_batch(items)):
+            views[gi][dst] = img
+
+    def describe(self) -> dict:
+        return {"set": self.name, "setting": self.setting, "models": self.models,
+                "adapters": self.adapters, "seed": self.seed,
+                **{k: self.cfg[k] for k in ("steps", "guidance_scale", "keep", "loop_closure", "mask_strategy",
+                                            "paste_back", "batch_size", "group_size")}}
+
+
+def select_viewpoints(viewpoints: list[str], limit: int | None, seed: int, scan: str) -> list[str]:
+    """The viewpoints of a scan to generate: all, or a seeded sample of `limit`, in sorted order."""
+    vps = sorted(viewpoints)
+    if limit is not None and limit < len(vps):
+        keep = rng(seed, "generate", "viewpoints", scan).permutation(len(vps))[:limit]
+        vps = [vps[i] for i in sorted(keep)]
+    return vps
+
+
+def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], captions: dict,
+                  views_dir: str | Path | None, views_fmt: str, out_dir: str | Path, progress: bool = True) -> int:
+    """Write {out_dir}/{viewpoint}/{ix}.png and generation.json for each viewpoint; resumable.
+
+    captions: {(viewpoint, view): caption}. Returns the number of panoramas generated now."""
+    from tqdm import tqdm
+
+    stage = partial_dir(out_dir)
+    stage.mkdir(parents=True, exist_ok=True)
+    size = gen.cfg["group_size"]
+    groups = [viewpoints[i:i + size] for i in range(0, len(viewpoints), size)]
+    done = 0
+    for group in tqdm(groups, desc=f"{gen.name} {scan}", disable=not progress):
+        todo = [vp for vp in group if not (stage / vp / "generation.json").exists()]
+        if not todo:
+            continue
+        panos = [Panorama(scan, vp, [captions[(vp, ix)] for ix in range(geometry.N_VIEWS)],
+                          read_views(Path(views_dir) / scan, vp, views_fmt) if gen.setting == "inpaint" else None)
+                 for vp in group]  # the whole group, so its batches are the same as in an uninterrupted run
+        for p, views in zip(panos, gen.generate(panos)):
+            if p.viewpoint not in todo:
+                continue
+            with atomic_dir(stage / p.viewpoint) as tmp:
+                for ix, img in enumerate(views):
+                    Image.fromarray(img).save(tmp / f"{ix}.png")
+                (tmp / "generation.json").write_text(json.dumps({**gen.describe(), "scan": scan,
+                                                                 "viewpoint": p.viewpoint}, indent=1) + "\n")
+            done += 1
+    commit_dir(stage, out_dir)
+    return done

@@ -1,0 +1,49 @@
+"""Side-by-side figure: original, PanoGen, PanoGen++ inpainting and outpainting panoramas."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from ..errors import PanogenError
+from ..io import atomic_path
+
+LABELS = {"original": "original", "panogen": "PanoGen", "inpaint": "PanoGen++ inpainting",
+          "outpaint": "PanoGen++ outpainting"}
+
+
+def comparison_figure(panoramas_dir: str | Path, sets: list[str], scans: list[str], rows: int, out: str | Path) -> None:
+    """A grid: one row per panorama (the first `rows` generated in every set), one column per set."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    root = Path(panoramas_dir)
+    picks = []
+    for scan in scans:
+        common = set.intersection(*[{p.stem for p in (root / s / scan).glob("*.png")} for s in sets])
+        picks += [(scan, vp) for vp in sorted(common)]
+    picks = picks[:rows]
+    if not picks:
+        raise PanogenError(f"{root}: no panorama present in every set ({', '.join(sets)}); run the generate rules")
+    fig, axes = plt.subplots(len(picks), len(sets), figsize=(3.2 * len(sets), 1.8 * len(picks)), squeeze=False)
+    for r, (scan, vp) in enumerate(picks):
+        for c, s in enumerate(sets):
+            rgba = np.asarray(Image.open(root / s / scan / f"{vp}.png").convert("RGBA")).astype(float) / 255
+            # uncovered bands (alpha 0) shown in grey
+            rgb = rgba[..., :3] * rgba[..., 3:] + 0.5 * (1 - rgba[..., 3:])
+            ax = axes[r][c]
+            ax.imshow(rgb)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(LABELS.get(s, s), fontsize=9)
+            if c == 0:
+                ax.set_ylabel(f"{scan}\n{vp[:8]}", fontsize=7)
+    fig.tight_layout()
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,58 @@
+# Generated environments: one folder per (set, scan) of 36 views per panorama, and a figure.
+
+GEN_SETS = config["generate"]["sets"]
+GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]
+
+
+def generate_inputs(w):
+    s = GEN_SETS[w.set]
+    inputs = {"captions": f"{WORK}/captions/{w.scan}.jsonl", "connectivity": f"{DATA}/connectivity/{w.scan}_connectivity.json"}
+    if s["setting"] == "inpaint":
+        inputs["views"] = f"{WORK}/views/{w.scan}"
+    if s["adapters"]:
+        kinds = ["inpaint"] + (["text2img"] if s["setting"] == "outpaint" else [])
+        inputs["adapters"] = [f"{WORK}/adapters/{k}/pytorch_lora_weights.safetensors" for k in kinds]
+    return inputs
+
+
+rule generate:
+    input:
+        unpack(generate_inputs),
+    output:
+        directory(f"{WORK}/generated/{{set}}/{{scan}}"),
+    wildcard_constraints:
+        set="|".join(GEN_SETS),
+    params:
+        spec=lambda w: GEN_SETS[w.set],
+        generate=config["generate"],
+        diffusion=config["diffusion"],
+        views=config["views"],
+        seed=config["seed"],
+        views_dir=f"{WORK}/views",
+    threads: 2
+    resources:
+        gpu=1 if config["diffusion"]["device"].startswith("cuda") else 0,
+    log:
+        f"{LOGS}/generate/{{set}}/{{scan}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/generate/{{set}}/{{scan}}.tsv"
+    script:
+        "../workflow_scripts/generate.py"
+
+
+rule generation_figure:
+    input:
+        expand(f"{WORK}/panoramas/{{set}}/{{scan}}", set=["original", *GEN_SETS], scan=GEN_SCANS),
+    output:
+        f"{RESULTS}/figures/generation_comparison.png",
+    params:
+        sets=["original", *GEN_SETS],
+        scans=GEN_SCANS,
+        panoramas_dir=f"{WORK}/panoramas",
+        rows=3,
+    log:
+        f"{LOGS}/generation_figure.log",
+    benchmark:
+        f"{LOGS}/benchmarks/generation_figure.tsv"
+    script:
+        "../workflow_scripts/generation_figure.py"

@@ -1,0 +1,154 @@
+"""Environment generation: masks, canvases, both settings, determinism and resume."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from panogenpp import geometry as G
+from panogenpp.generation import (FIRST_VIEW, EnvironmentGenerator, Panorama, generate_scan, outpaint_canvas,
+                                  outpaint_order, reproject, select_viewpoints)
+from panogenpp.masks import COVERAGE, centre_crop, make_mask
+
+W, H = 64, 48
+VFOV = math.radians(60)
+
+
+def test_prm_keeps_a_128_crop_of_512_scaled_with_the_view():
+    m = make_mask("PRM", 512, 512, np.random.default_rng(0))
+    assert (m == 0).sum() == 128 * 128 and m[192:320, 192:320].max() == 0 and m[0, 0] == 1
+    top, left, ch, cw = centre_crop(96, 128)
+    assert (ch, cw) == (24, 32) and (top, left) == (36, 48)
+
+
+@pytest.mark.parametrize("strategy", ["SRM", "ERM"])
+def test_random_rectangle_masks_cover_their_range(strategy):
+    lo, hi = COVERAGE[strategy]
+    fracs = [make_mask(strategy, 96, 128, np.random.default_rng(s)).mean() for s in range(60)]
+    assert min(fracs) >= lo and max(fracs) <= hi
+    assert np.ptp(fracs) > 0.1  # really random
+
+
+def test_him_masks_one_half():
+    for s in range(8):
+        m = make_mask("HIM", 96, 128, np.random.default_rng(s))
+        assert m.mean() == 0.5
+        assert any(np.array_equal(m, ref) for ref in (np.kron([[1, 0]], np.ones((96, 64))),
+                                                       np.kron([[0, 1]], np.ones((96, 64))),
+                                                       np.kron([[1], [0]], np.ones((48, 128))),
+                                                       np.kron([[0], [1]], np.ones((48, 128)))))
+
+
+def test_reprojecting_a_view_onto_itself_is_the_identity():
+    img = np.random.default_rng(0).integers(0, 255, (H, W, 3)).astype(np.uint8)
+    out, valid = reproject(img, 14, 14, VFOV)
+    assert valid.all() and np.abs(out - img).max() < 1e-6
+
+
+def test_canvases_keep_half_of_the_source_on_the_right_side():
+    img = np.full((H, W, 3), 200, np.uint8)
+    canvas, mask = outpaint_canvas([(img, 12, "left")], 13, VFOV, 0.5)
+    assert 0.45 < 1 - mask.mean() <= 0.5 and mask[:, -1].min() == 1 and mask[H // 2, 0] == 0
+    assert np.all(canvas[mask == 0] == 200) and np.all(canvas[mask == 1] == 0)
+    up, mask_up = outpaint_canvas([(img, 12, "bottom")], 24, VFOV, 0.5)
+    assert 0.45 < 1 - mask_up.mean() <= 0.5 and mask_up[0].min() == 1 and mask_up[-1, W // 2] == 0
+    # loop closure: view 23 keeps a quarter from view 22 (left) and a quarter from view 12 (right)
+    a, b = np.full((H, W, 3), 50, np.uint8), np.full((H, W, 3), 150, np.uint8)
+    c, m = outpaint_canvas([(a, 22, "left"), (b, 12, "right")], 23, VFOV, 0.5)
+    assert np.all(c[:, :W // 5][m[:, :W // 5] == 0] == 50) and np.all(c[:, -W // 5:][m[:, -W // 5:] == 0] == 150)
+    assert m[:, W // 2].min() == 1 and 0.45 < 1 - m.mean() <= 0.5
+
+
+def test_outpaint_order_makes_every_view_once_after_its_source():
+    for closure in (False, True):
+        order = outpaint_order(closure)
+        made = [FIRST_VIEW]
+        for dst, srcs in order:
+            assert all(s in made for s, _ in srcs)
+            made.append(dst)
+        assert sorted(made) == list(range(36))
+        assert [d for d, _ in order[:11]] == list(range(13, 24))
+        assert (len(order[10][1]) == 2) == closure
+
+
+@pytest.fixture(scope="module")
+def gens(tiny_bases):
+    diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
+                     dtype="float32", attention="sdpa")
+    cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, loop_closure=True,
+               mask_strategy="PRM", paste_back=True)
+    views = dict(width=W, height=H, vfov=60)
+    return {s: EnvironmentGenerator(s, s, diffusion, None, cfg, views, 0) for s in ("inpaint", "outpaint")}
+
+
+@pytest.fixture(scope="module")
+def panos():
+    g = np.random.default_rng(1)
+    caps = [f"a photo of a {'kitchen' if i % 2 else 'bedroom'}" for i in range(36)]
+    return [Panorama("scanA", f"vp{k}", caps, g.integers(0, 255, (36, H, W, 3)).astype(np.uint8)) for k in range(3)]
+
+
+def test_inpainting_setting_keeps_the_centre_crop_and_is_deterministic(gens, panos):
+    out = gens["inpaint"].generate(panos[:2])
+    top, left, ch, cw = centre_crop(H, W)
+    for o, p in zip(out, panos):
+        assert o.shape == (36, H, W, 3)
+        assert np.array_equal(o[:, top:top + ch, left:left + cw], p.views[:, top:top + ch, left:left + cw])
+        assert not np.array_equal(o[:, 0], p.views[:, 0])  # the periphery is new
+    again = gens["inpaint"].generate(panos[:2])
+    assert all(np.array_equal(a, b) for a, b in zip(out, again))
+
+
+def test_outpainting_setting_grows_a_consistent_panorama(gens, panos):
+    out = gens["outpaint"].generate(panos[:2])[0]
+    assert out.shape == (36, H, W, 3)
+    # every canvas's kept pixels are the source view's reprojection, pasted back exactly
+    for dst, srcs in outpaint_order(True):
+        canvas, mask = outpaint_canvas([(out[s], s, side) for s, side in srcs], dst, VFOV, 0.5)
+        assert np.array_equal(out[dst][mask == 0], canvas[mask == 0]), dst
+
+
+def test_generate_scan_resumes_to_identical_bytes(gens, panos, tmp_path):
+    views_dir = tmp_path / "views"
+    from PIL import Image
+    for p in panos:
+        (views_dir / "scanA" / p.viewpoint).mkdir(parents=True)
+        for ix in range(36):
+            Image.fromarray(p.views[ix]).save(views_dir / "scanA" / p.viewpoint / f"{ix}.png")
+    caps = {(p.viewpoint, ix): p.captions[ix] for p in panos for ix in range(36)}
+    vps = [p.viewpoint for p in panos]
+    gen = gens["inpaint"]
+    full = tmp_path / "full"
+    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", full, progress=False) == 3
+    # a run killed after its first group ...
+    real = gen.generate
+    calls = []
+
+    def dying(group):
+        calls.append(len(group))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(group)
+
+    gen.generate = dying
+    part = tmp_path / "part"
+    with pytest.raises(KeyboardInterrupt):
+        generate_scan(gen, "scanA", vps, caps, views_dir, "png", part, progress=False)
+    gen.generate = real
+    stage = part.parent / ".part.partial"
+    first = {f: os.stat(f).st_mtime_ns for f in stage.rglob("*.png")}
+    assert len(first) == 2 * 36
+    # ... and restarted skips the finished group and ends byte-identical
+    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", part, progress=False) == 1
+    for f, t in first.items():
+        assert os.stat(part / f.relative_to(stage)).st_mtime_ns == t
+    for f in full.rglob("*"):
+        if f.is_file():
+            assert (part / f.relative_to(full)).read_bytes() == f.read_bytes(), f
+
+
+def test_select_viewpoints_is_seeded():
+    vps = [f"v{i}" for i in range(10)]
+    a = select_viewpoints(vps, 3, 0, "s")
+    assert len(a) == 3 and a == sorted(a) and a == select_viewpoints(vps, 3, 0, "s")
+    assert select_viewpoints(vps, None, 0, "s") == sorted(vps)
