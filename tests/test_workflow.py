@@ -33,9 +33,11 @@ def _snakemake(*args):
     return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def test_world_views_panoramas_captions_and_a_second_run_does_nothing(tmp_path, test_config):
-    cfg = _config(tmp_path, test_config)
-    targets = ("world", "all_views", "all_panoramas", "all_captions")
+def test_the_pipeline_so_far_and_a_second_run_does_nothing(tmp_path, test_config, tiny_bases):
+    # random super-tiny base models stand in for models/tiny-sd here, to keep the test fast
+    cfg = _config(tmp_path, test_config, **{"diffusion.text2img": str(tiny_bases / "text2img"),
+                                            "diffusion.inpaint": str(tiny_bases / "inpaint")})
+    targets = ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated")
     run = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg))
     assert run.returncode == 0, run.stderr[-3000:]
     data = tmp_path / "data"
@@ -60,6 +62,16 @@ def test_world_views_panoramas_captions_and_a_second_run_does_nothing(tmp_path, 
     import json
     captions = json.loads((work / "captions" / "captions.json").read_text())
     assert len(captions) == len(lines) and all(v[0].startswith("a photo of") for v in captions.values())
+    for kind in ("text2img", "inpaint"):
+        assert (work / "adapters" / kind / "pytorch_lora_weights.safetensors").stat().st_size > 0
+    for s in test_config["generate"]["sets"]:
+        gen = [p for p in (work / "generated" / s / train[0]).iterdir() if p.is_dir()]
+        assert len(gen) == test_config["generate"]["max_per_scan"]
+        for vp in gen:
+            assert len(list(vp.glob("*.png"))) == 36
+            assert json.loads((vp / "generation.json").read_text())["set"] == s
+        assert len(list((work / "panoramas" / s / train[0]).glob("*.png"))) == len(gen)
+    assert (tmp_path / "results" / "figures" / "generation_comparison.png").stat().st_size > 10000
     again = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg), "-n")
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
