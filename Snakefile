@@ -28,10 +28,16 @@ LOGS = f"{RESULTS}/logs"
 wildcard_constraints:
     scan="[A-Za-z0-9]+",
 
-include: "rules/world.smk"
-
-SCANS = list(WORLD)
-SPLIT_OF = {scan: e["split"] for scan, e in WORLD.items()}
+if "world" in config:  # the embedded default: scans and splits come from the world's plan
+    include: "rules/world.smk"
+    SPLIT_OF = {scan: e["split"] for scan, e in WORLD.items()}
+else:  # real data: scans.txt and the R2R annotation files under data_dir
+    from panogenpp.mp3d import split_scans
+    try:
+        SPLIT_OF = split_scans(DATA)
+    except PanogenError as exc:
+        raise WorkflowError(str(exc)) from None
+SCANS = list(SPLIT_OF)
 
 include: "rules/views.smk"
 include: "rules/panoramas.smk"

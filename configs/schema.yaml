@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: panogenpp workflow configuration
 type: object
 additionalProperties: false
-required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions, diffusion, adapt, generate]
+required: [seed, data_dir, results_dir, work_dir, views, panoramas, captions, diffusion, adapt, generate]
 properties:
   seed:
     type: integer
@@ -127,7 +127,7 @@ properties:
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
   world:
     type: object
-    description: the procedural Matterport3D-format world of the embedded default
+    description: the procedural Matterport3D-format world of the embedded default (absent for real data)
     additionalProperties: false
     required: [houses, viewpoints, two_floor_prob, families, skybox, episodes, r4r]
     properties:

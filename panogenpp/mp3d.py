@@ -430,3 +430,28 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def split_scans(data_dir: str | Path) -> dict[str, str]:
+    """Scan -> split for a Matterport3D-layout folder: from annotations/splits.json when present,
+    else from the scans that R2R_{train,val_unseen,test}.json use (val_seen shares train's)."""
+    data_dir = Path(data_dir)
+    ann = data_dir / "annotations"
+    scans = load_scans(data_dir / "connectivity" / "scans.txt")
+    out: dict[str, str] = {}
+    splits_file = ann / "splits.json"
+    if splits_file.exists():
+        split_lists = _read_json(splits_file, "regenerate it or delete it to derive splits from the R2R files")
+        for split in ("train", "val_unseen", "test"):
+            for scan in split_lists.get(split, []):
+                out[check_id(scan, "scan id", f"{splits_file}: {split}")] = split
+    else:
+        for split in ("train", "val_unseen", "test"):
+            f = ann / f"R2R_{split}.json"
+            if f.exists():
+                for item in load_r2r(f, scans):
+                    out[item["scan"]] = split
+    if not out:
+        raise PanogenError(f"{ann}: no splits.json and no R2R_train/val_unseen/test.json to tell the splits; "
+                           "put the R2R annotation files there")
+    return {s: out[s] for s in scans if s in out}

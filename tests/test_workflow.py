@@ -1,4 +1,5 @@
 """End-to-end: the Snakemake world target on the tiny config, and bad configs."""
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -103,3 +104,41 @@ def test_unknown_scan_on_the_command_line(tmp_path, test_config):
                          capture_output=True, text=True, cwd=ROOT)
     assert cli.returncode == 1 and "Traceback" not in cli.stderr
     assert "nosuchscan" in cli.stderr and len(cli.stderr.strip().splitlines()) == 1
+
+
+def test_real_data_layout_without_world_section(tmp_path, test_config, world_dir):
+    """A config without `world` reads scans.txt and the R2R files, as for Matterport3D."""
+    import shutil
+
+    from panogenpp.mp3d import split_scans
+
+    data = tmp_path / "mp3d"
+    shutil.copytree(world_dir, data)
+    splits = json.loads((data / "annotations" / "splits.json").read_text())
+    expect = {s: split for split in ("train", "val_unseen", "test") for s in splits[split]}
+    assert split_scans(data) == {s: expect[s] for s in (data / "connectivity" / "scans.txt").read_text().split()}
+    (data / "annotations" / "splits.json").unlink()  # as in a real download: splits from R2R files
+    assert split_scans(data) == {s: expect[s] for s in (data / "connectivity" / "scans.txt").read_text().split()}
+    cfg = _config(tmp_path, test_config, world=None)
+    text = yaml.safe_load(cfg.read_text())
+    text["data_dir"] = str(data)
+    cfg.write_text(yaml.safe_dump(text))
+    run = _snakemake("all_panoramas", "all_captions", "-n", "--configfile", str(cfg))
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    out = run.stdout + run.stderr
+    assert "world_scan" not in out
+    for scan in expect:
+        assert f"views/{scan}" in out
+
+
+def test_real_data_without_annotations_is_one_clear_error(tmp_path, test_config, world_dir):
+    import shutil
+
+    data = tmp_path / "mp3d"
+    shutil.copytree(world_dir / "connectivity", data / "connectivity")
+    cfg = _config(tmp_path, test_config, world=None)
+    text = yaml.safe_load(cfg.read_text())
+    text["data_dir"] = str(data)
+    cfg.write_text(yaml.safe_dump(text))
+    run = _snakemake("all_views", "-n", "--configfile", str(cfg))
+    assert run.returncode != 0 and "annotations" in run.stdout + run.stderr and "R2R" in run.stdout + run.stderr
