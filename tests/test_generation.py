@@ -24,13 +24,13 @@ def test_prm_keeps_a_128_crop_of_512_scaled_with_the_view():
 @pytest.mark.parametrize("strategy", ["SRM", "ERM"])
 def test_random_rectangle_masks_cover_their_range(strategy):
     lo, hi = COVERAGE[strategy]
-    fracs = [make_mask(strategy, 96, 128, np.random.default_rng(s)).mean() for s in range(60)]
+    fracs = [make_mask(strategy, 96, 128, np.random.default_rng(s)).mean() for s in range(1000)]
     assert min(fracs) >= lo and max(fracs) <= hi
     assert np.ptp(fracs) > 0.1  # really random
 
 
 def test_him_masks_one_half():
-    for s in range(8):
+    for s in range(1000):
         m = make_mask("HIM", 96, 128, np.random.default_rng(s))
         assert m.mean() == 0.5
         assert any(np.array_equal(m, ref) for ref in (np.kron([[1, 0]], np.ones((96, 64))),
@@ -152,3 +152,39 @@ def test_select_viewpoints_is_seeded():
     a = select_viewpoints(vps, 3, 0, "s")
     assert len(a) == 3 and a == sorted(a) and a == select_viewpoints(vps, 3, 0, "s")
     assert select_viewpoints(vps, None, 0, "s") == sorted(vps)
+
+
+def test_missing_caption_or_view_is_one_clear_error_before_generating(panos, tmp_path):
+    from panogenpp.errors import PanogenError
+    from panogenpp.generation import check_inputs
+
+    caps = {(p.viewpoint, ix): "a photo" for p in panos for ix in range(36)}
+    del caps[("vp1", 7)]
+    with pytest.raises(PanogenError, match="vp1 view 7"):
+        check_inputs("scanA", ["vp0", "vp1"], caps, tmp_path, "png", need_views=False)
+    caps[("vp1", 7)] = "a photo"
+    with pytest.raises(PanogenError, match=r"vp0/0\.png"):
+        check_inputs("scanA", ["vp0"], caps, tmp_path, "png", need_views=True)
+
+
+def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
+    import torch
+    from safetensors.torch import save_file
+
+    from panogenpp.errors import PanogenError
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    # LoRA matrices whose shapes do not match the UNet's attention layers
+    save_file({"unet.down_blocks.1.attentions.0.transformer_blocks.0.attn1.to_q.lora_A.weight": torch.zeros(4, 999),
+               "unet.down_blocks.1.attentions.0.transformer_blocks.0.attn1.to_q.lora_B.weight": torch.zeros(999, 4)},
+              bad / "pytorch_lora_weights.safetensors")
+    diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
+                     dtype="float32", attention="sdpa")
+    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, loop_closure=False,
+               mask_strategy="PRM", paste_back=True)
+    with pytest.raises(PanogenError, match="does not fit"):
+        EnvironmentGenerator("x", "inpaint", diffusion, {"inpaint": str(bad)}, cfg, dict(width=W, height=H, vfov=60), 0)
+    with pytest.raises(PanogenError, match="adapter missing"):
+        EnvironmentGenerator("x", "inpaint", diffusion, {"inpaint": str(tmp_path / "none")}, cfg,
+                             dict(width=W, height=H, vfov=60), 0)

@@ -31,6 +31,7 @@ from PIL import Image
 
 from .. import geometry
 from ..diffusion.pipelines import load_pipeline
+from ..errors import PanogenError
 from ..io import atomic_dir, commit_dir, partial_dir
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
@@ -115,13 +116,13 @@ class EnvironmentGenerator:
         self.models = {"inpaint": diffusion["inpaint"]}
         self.adapters = adapters or {}
         if "inpaint" in self.adapters:
-            self.inpaint.load_lora_weights(self.adapters["inpaint"])
+            _load_adapter(self.inpaint, self.adapters["inpaint"], diffusion["inpaint"])
         self.text2img = None
         if setting == "outpaint":
             self.text2img = load_pipeline(diffusion["text2img"], False, **kw)
             self.models["text2img"] = diffusion["text2img"]
             if "text2img" in self.adapters:
-                self.text2img.load_lora_weights(self.adapters["text2img"])
+                _load_adapter(self.text2img, self.adapters["text2img"], diffusion["text2img"])
 
     def _gen(self, key: tuple) -> torch.Generator:
         return torch.Generator().manual_seed(derive_seed(self.seed, self.name, *key))
@@ -187,6 +188,32 @@ class EnvironmentGenerator:
                                             "paste_back", "batch_size", "group_size")}}
 
 
+def _load_adapter(pipe, folder: str, model: str) -> None:
+    """load_lora_weights, with a mismatch between adapter and model as one clear error."""
+    path = Path(folder) / "pytorch_lora_weights.safetensors"
+    if not path.exists():
+        raise PanogenError(f"{path}: adapter missing; run the adapt rule")
+    try:
+        pipe.load_lora_weights(folder)
+    except (RuntimeError, ValueError, KeyError, OSError) as exc:
+        raise PanogenError(f"{path}: does not fit the model {model} ({' '.join(str(exc).split())[:200]}); "
+                           "retrain the adapter on this base model") from None
+
+
+def check_inputs(scan: str, viewpoints: list[str], captions: dict, views_dir, views_fmt: str, need_views: bool,
+                 captions_file="captions") -> None:
+    """Every caption and (for inpainting) every view image is there, before any generation."""
+    for vp in viewpoints:
+        for ix in range(geometry.N_VIEWS):
+            if (vp, ix) not in captions:
+                raise PanogenError(f"{captions_file}: no caption for {scan} viewpoint {vp} view {ix}; "
+                                   "re-run the captions rule for this scan")
+            if need_views:
+                f = Path(views_dir) / scan / vp / f"{ix}.{views_fmt}"
+                if not f.exists():
+                    raise PanogenError(f"{f}: view image missing; re-run the views rule for this scan")
+
+
 def select_viewpoints(viewpoints: list[str], limit: int | None, seed: int, scan: str) -> list[str]:
     """The viewpoints of a scan to generate: all, or a seeded sample of `limit`, in sorted order."""
     vps = sorted(viewpoints)
@@ -203,6 +230,7 @@ def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], c
     captions: {(viewpoint, view): caption}. Returns the number of panoramas generated now."""
     from tqdm import tqdm
 
+    check_inputs(scan, viewpoints, captions, views_dir, views_fmt, gen.setting == "inpaint")
     stage = partial_dir(out_dir)
     stage.mkdir(parents=True, exist_ok=True)
     size = gen.cfg["group_size"]
