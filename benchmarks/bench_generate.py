@@ -1,0 +1,52 @@
+"""Generation throughput on the embedded default's tiny models: views batched across a group of
+panoramas (what the workflow does) against one pipeline call per view, same images and seeds.
+
+Run: python benchmarks/bench_generate.py [--panoramas 2]
+"""
+import argparse
+import math
+import time
+
+import numpy as np
+import torch
+import yaml
+
+from panogenpp.generation import EnvironmentGenerator, Panorama
+from panogenpp.world.layout import generate_house
+from panogenpp.world.render import Renderer
+from panogenpp import geometry as G
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--panoramas", type=int, default=2)
+    args = ap.parse_args()
+    from pathlib import Path
+
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config.yaml").read_text())
+    w, h = cfg["views"]["width"], cfg["views"]["height"]
+    house = generate_house(5, "train", 0, "warm", cfg["world"])
+    r = Renderer(house)
+    panos = []
+    for k in range(args.panoramas):
+        views = np.stack([r.perspective(k, *map(float, G.view_angles(ix)), w, h, math.radians(60))[0] for ix in range(36)])
+        panos.append(Panorama(house.scan, house.viewpoints[k].image_id, ["a photo of a living room with a sofa"] * 36, views))
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {args.panoramas} panoramas x 36 views "
+          f"at {w}x{h}, {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
+    for setting in ("inpaint", "outpaint"):
+        rates = {}
+        for label, batch, group in (("one call per view", 1, 1), ("batched", cfg["generate"]["batch_size"], args.panoramas)):
+            g = {**cfg["generate"], "batch_size": batch, "group_size": group}
+            gen = EnvironmentGenerator(setting, setting, cfg["diffusion"], None, g, cfg["views"], 0)
+            gen.generate(panos[:1])  # warm-up
+            t = time.perf_counter()
+            for s in range(0, len(panos), group):
+                gen.generate(panos[s:s + group])
+            dt = time.perf_counter() - t
+            rates[label] = 36 * len(panos) / dt
+            print(f"{setting} {label} (batch {batch}, group {group}): {rates[label]:.2f} images/s")
+        print(f"{setting}: batched / per view = {rates['batched'] / rates['one call per view']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
