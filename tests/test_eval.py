@@ -1,0 +1,322 @@
+"""Tests for panogenpp.eval: hand-computed metrics on a hand-made graph, the submission format,
+the sanity agents and the evaluator CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from panogenpp import eval as ev
+from panogenpp.errors import PanogenError
+from panogenpp.mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
+
+SCAN = "scanE"
+# A line a-b-c-d plus a branch e off b, every edge length exact in floating point:
+#   |ab| = 3 (x), |bc| = 4 (y), |cd| = 3 (y), |be| = sqrt(2^2 + 2^2 + 1^2) = 3 (3-D).
+# x is excluded: kept, it would shortcut a-d.
+POSITIONS = {
+    "a": (0.0, 0.0, 0.0),
+    "b": (3.0, 0.0, 0.0),
+    "c": (3.0, 4.0, 0.0),
+    "d": (3.0, 7.0, 0.0),
+    "e": (5.0, -2.0, 1.0),
+    "x": (1.0, 5.0, 0.0),
+}
+EDGES = {("a", "b"), ("b", "c"), ("c", "d"), ("b", "e"), ("x", "a"), ("x", "d")}
+IDS = list(POSITIONS)
+# Shortest distances used below: d(a,c)=7, d(a,d)=10, d(a,e)=6, d(b,d)=7, d(e,c)=7, d(e,d)=10.
+
+
+def viewpoints():
+    out = []
+    for vid in IDS:
+        x, y, z = POSITIONS[vid]
+        flags = tuple((vid, o) in EDGES or (o, vid) in EDGES for o in IDS)
+        out.append(Viewpoint(image_id=vid, pose=(1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, z, 0, 0, 0, 1),
+                             included=vid != "x", visible=flags, unobstructed=flags, height=1.5))
+    return out
+
+
+@pytest.fixture(scope="module")
+def conn(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("connectivity")
+    write_connectivity(folder / f"{SCAN}_connectivity.json", viewpoints())
+    write_scans(folder / "scans.txt", [SCAN])
+    return folder
+
+
+@pytest.fixture(scope="module")
+def g(conn):
+    return ScanGraph(load_connectivity(conn / f"{SCAN}_connectivity.json"), scan=SCAN)
+
+
+def ep(path, **extra):
+    return {"scan": SCAN, "path": list(path), "instr_id": "1_0", "heading": 0.0, **extra}
+
+
+LINE = ep("abcd")  # s = a, g = d, d(s, g) = 10
+
+
+def test_graph_is_as_drawn(g):
+    assert g.distance("a", "d") == 10.0 and g.distance("b", "e") == 3.0 and g.distance("a", "e") == 6.0
+    assert "x" not in g.viewpoints
+
+
+def test_trajectory_length_counts_revisits_and_exact_three_metres(g):
+    # P = a b e b c: TL = 3 + 3 + 3 + 4 = 13; NE = d(c, d) = 3.0 exactly.
+    m = ev.score_episode(g, list("abebc"), LINE)
+    assert m["TL"] == 13.0 and m["NE"] == 3.0
+    assert m["SR"] == 0.0  # 3.0 < 3.0 is false
+    assert m["OSR"] == 0.0  # nearest visited node is c, also exactly 3.0
+    assert m["SPL"] == 0.0 and m["SPL_ref"] == 0.0
+    assert m["SDTW"] > 0.0 and m["SDTW"] == m["nDTW"]  # 3.0 <= 3.0
+    assert m["steps"] == 4
+
+
+def test_hand_computed_dtw(g):
+    # P = a b c, R = a b c d. Cost rows (d to a, b, c, d): a [0 3 7 10], b [3 0 4 7], c [7 4 0 3].
+    # D row a: 0 3 10 20; row b: 3 0 4 11; row c: 10 4 0 3  -> DTW = 3.
+    m = ev.score_episode(g, list("abc"), LINE)
+    assert m["DTW"] == 3.0
+    assert m["nDTW"] == pytest.approx(math.exp(-3.0 / (3.0 * 4)))
+    assert m["SDTW"] == pytest.approx(math.exp(-0.25))  # NE = 3.0 <= 3.0
+    assert m["SR"] == 0.0
+    # GP = d(a, d) - d(c, d) = 10 - 3 = 7
+    assert m["GP"] == 7.0
+
+
+def test_identical_paths(g):
+    m = ev.score_episode(g, list("abcd"), LINE)
+    assert m["nDTW"] == 1.0 and m["SDTW"] == 1.0 and m["CLS"] == 1.0
+    assert m["SR"] == 1.0 and m["SPL"] == 1.0 and m["SPL_ref"] == 1.0 and m["NE"] == 0.0
+    assert m["TL"] == 10.0 and m["GP"] == 10.0
+
+
+def test_oracle_success_without_success(g):
+    # P = a b c d c b: reaches d (OE = 0) but ends at b: NE = d(b, d) = 7.
+    m = ev.score_episode(g, list("abcdcb"), LINE)
+    assert m["OSR"] == 1.0 and m["OE"] == 0.0 and m["SR"] == 0.0 and m["NE"] == 7.0
+    assert m["TL"] == 3 + 4 + 3 + 3 + 4
+    assert m["SDTW"] == 0.0
+
+
+def test_spl_official_and_reference_differ(g):
+    # R4R-like reference a b e b c: L(R) = 3 + 3 + 3 + 4 = 13, but d(s, g) = d(a, c) = 7.
+    # P = a b e b c d c: TL = 13 + 3 + 3 = 19, ends at the goal c.
+    m = ev.score_episode(g, list("abebcdc"), ep("abebc"))
+    assert m["SR"] == 1.0 and m["TL"] == 19.0
+    assert m["SPL"] == pytest.approx(7 / 19)  # official: 7 / max(19, 7)
+    assert m["SPL_ref"] == pytest.approx(13 / 19)  # DUET: 13 / max(19, 13)
+    # The oracle (a b c, TL 7) is perfect on both: 7/7 and 13/max(7, 13).
+    o = ev.score_episode(g, list("abc"), ep("abebc"))
+    assert o["SPL"] == 1.0 and o["SPL_ref"] == 1.0
+
+
+def test_cls_hand_computed(g):
+    # P = a b c, R = a b c d: PC = (1 + 1 + 1 + e^-1) / 4; L(R) = 10, L(P) = 7.
+    pc = (3 + math.exp(-1)) / 4
+    expected = pc * 10
+    ls = expected / (expected + abs(expected - 7))
+    assert ev.cls(g, list("abc"), list("abcd")) == pytest.approx(pc * ls)
+
+
+def test_cls_single_node_paths(g):
+    # P = a only (L = 0), R = a b c d: PC = (1 + e^-1 + e^-7/3 + e^-10/3) / 4,
+    # LS = 10 PC / (10 PC + 10 PC) = 1/2.
+    pc = (1 + math.exp(-1) + math.exp(-7 / 3) + math.exp(-10 / 3)) / 4
+    assert ev.cls(g, ["a"], list("abcd")) == pytest.approx(pc / 2)
+    # Both single nodes: PC L(R) = 0 = L(P) would be 0/0; LS = 1 so CLS = PC.
+    assert ev.cls(g, ["a"], ["a"]) == 1.0
+    assert ev.cls(g, ["b"], ["a"]) == pytest.approx(math.exp(-1))
+    # Single-node reference, a moving agent: LS = 0 / (0 + 3) = 0.
+    assert ev.cls(g, ["a", "b"], ["a"]) == 0.0
+    # A one-point trajectory on a one-node episode scores as a stop at the goal.
+    m = ev.score_episode(g, [["a", 0.0, 0.0]], ep("a"))
+    assert m["SR"] == 1.0 and m["SPL"] == 1.0 and m["TL"] == 0.0 and m["nDTW"] == 1.0 and m["CLS"] == 1.0
+
+
+def test_goal_progress_with_several_end_panos(g):
+    # Ends {c, e}: start distance min(d(a,c)=7, d(a,e)=6) = 6, final (d) min(d(d,c)=3, d(d,e)=10) = 3.
+    m = ev.score_episode(g, list("abcd"), ep("abc", end_panos=["c", "e"]))
+    assert m["GP"] == 6.0 - 3.0
+    # Without end_panos: d(a, c) - d(d, c) = 7 - 3 = 4.
+    assert ev.score_episode(g, list("abcd"), ep("abc"))["GP"] == 4.0
+
+
+def test_path_expansion(g):
+    assert ev.expand_path(g, ["a", "d"]) == list("abcd")
+    assert ev.expand_path(g, ["a", "e", "d"]) == list("abebcd")
+    assert ev.expand_path(g, [["a", 0, 0], ["a", 1.0, 0], ["b", 0, 0], ["b", 2.0, 0]]) == ["a", "b"]
+    # A jump a -> d counts its intermediate nodes: identical to walking a b c d.
+    assert ev.score_episode(g, ["a", "d"], LINE) == ev.score_episode(g, list("abcd"), LINE)
+    # a -> e -> d: TL = 6 + 10 = 16; visiting b, c on the way.
+    m = ev.score_episode(g, ["a", "e", "d"], LINE)
+    assert m["TL"] == 16.0 and m["steps"] == 5
+    # Without expansion DTW would align e with the reference; with it b is visited twice:
+    # P = a b e b c d vs R = a b c d: only e costs (min d(e, .) = 3) -> DTW = 3.
+    assert m["DTW"] == 3.0
+
+
+def test_trajectory_must_start_at_the_start(g):
+    with pytest.raises(PanogenError, match="not at the episode's start"):
+        ev.score_episode(g, list("bcd"), LINE)
+
+
+def test_aggregate_and_score_predictions(g):
+    episodes = [ep("abcd", instr_id="1_0"), ep("abc", instr_id="2_0")]
+    preds = [{"instr_id": "1_0", "trajectory": ev.oracle(g, episodes[0])},
+             {"instr_id": "2_0", "trajectory": [["a", 0, 0], ["b", 0, 0]]}]
+    rows = ev.score_predictions(preds, episodes, {SCAN: g})
+    assert [r["instr_id"] for r in rows] == ["1_0", "2_0"]
+    s = ev.aggregate(rows)
+    # Episode 2: P = a b, goal c: NE = 4, TL = 3, SR 0, GP = 7 - 4 = 3.
+    assert s["n"] == 2 and s["SR"] == 50.0 and s["SPL"] == 50.0 and s["spl"] == "official"
+    assert s["TL"] == (10 + 3) / 2 and s["NE"] == (0 + 4) / 2 and s["GP"] == (10 + 3) / 2
+    assert s["nDTW"] == pytest.approx(100 * (1 + rows[1]["nDTW"]) / 2)
+    assert ev.aggregate(rows, "reference")["spl"] == "reference"
+    with pytest.raises(PanogenError, match="no prediction"):
+        ev.score_predictions(preds[:1], episodes, {SCAN: g})
+    assert len(ev.score_predictions(preds[:1], episodes, {SCAN: g}, allow_missing=True)) == 1
+    with pytest.raises(PanogenError, match="not in the annotations"):
+        ev.score_predictions(preds + [{"instr_id": "9_0", "trajectory": [["a", 0, 0]]}], episodes, {SCAN: g})
+
+
+def test_agents(g):
+    o = ev.oracle(g, ep("abcd", heading=1.0))
+    # First point keeps the start heading; a->b heads +x (pi/2), b->c and c->d head +y (0).
+    assert o == [["a", 1.0, 0.0], ["b", math.pi / 2, 0.0], ["c", 0.0, 0.0], ["d", 0.0, 0.0]]
+    back = ev.trajectory_from_path(g, list("cba"))
+    assert back[1][1] == pytest.approx(math.pi) and back[2][1] == pytest.approx(3 * math.pi / 2)
+    walk = ev.random_walk(g, "a", 5, np.random.default_rng(0))
+    nodes = [p[0] for p in walk]
+    assert len(walk) == 6 and nodes[0] == "a" and nodes[1] == "b"  # a has one neighbour
+    assert all(g.graph.has_edge(u, v) for u, v in zip(nodes, nodes[1:]))
+    assert walk == ev.random_walk(g, "a", 5, np.random.default_rng(0))
+    preds = ev.agent_predictions([ep("abcd")], {SCAN: g}, "random", seed=3)
+    assert len(preds[0]["trajectory"]) == 4  # default: the reference's 3 edges
+
+
+# --------------------------------------------------------------------------- files and the CLI
+
+
+def r2r_item(path_id, path, **extra):
+    return {"distance": 1.0, "scan": SCAN, "path_id": path_id, "path": list(path), "heading": 0.5,
+            "instructions": ["go", "walk"], **extra}
+
+
+@pytest.fixture
+def files(tmp_path, conn):
+    ann = tmp_path / "R2R_val_tiny.json"
+    write_r2r(ann, [r2r_item(1, "abcd"), r2r_item(2, "ebc"), r2r_item(3, "dcba")])
+    return ann
+
+
+def cli(capsys, *args):
+    try:
+        ev.main([str(a) for a in args])
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_submission_round_trip(tmp_path, files, conn):
+    episodes = ev.load_episodes(files, conn)
+    preds = ev.agent_predictions(episodes, conn, "oracle")
+    ev.write_submission(tmp_path / "p.json", preds)
+    assert ev.load_predictions(tmp_path / "p.json", episodes, conn) == preds
+    assert json.loads((tmp_path / "p.json").read_text())[0] == {
+        "instr_id": "1_0", "trajectory": [["a", 0.5, 0.0], ["b", math.pi / 2, 0.0], ["c", 0.0, 0.0], ["d", 0.0, 0.0]]}
+
+
+def test_cli_oracle_and_random(tmp_path, files, conn, capsys):
+    episodes = ev.load_episodes(files, conn)
+    ev.write_submission(tmp_path / "oracle.json", ev.agent_predictions(episodes, conn, "oracle"))
+    ev.write_submission(tmp_path / "random.json", ev.agent_predictions(episodes, conn, "random", seed=0))
+    code, out, err = cli(capsys, "--predictions", tmp_path / "oracle.json", "--annotations", files,
+                         "--connectivity", conn, "--out", tmp_path / "m.csv", "--per-episode", tmp_path / "e.csv")
+    assert code == 0 and err == ""
+    header, line = out.strip().splitlines()
+    assert "SPL[official]" in header and line.split()[:2] == ["R2R_val_tiny", "6"]
+    table = pd.read_csv(tmp_path / "m.csv")
+    assert table.loc[0, "SR"] == 100.0 and table.loc[0, "SPL"] == 100.0 and table.loc[0, "spl"] == "official"
+    assert table.loc[0, "nDTW"] == 100.0 and table.loc[0, "CLS"] == 100.0
+    per = pd.read_csv(tmp_path / "e.csv")
+    assert len(per) == 6 and set(per["SR"]) == {1.0}
+    code, out, _ = cli(capsys, "--predictions", tmp_path / "random.json", "--annotations", files,
+                       "--connectivity", conn, "--out", tmp_path / "r.csv", "--spl", "reference")
+    assert code == 0 and "SPL[reference]" in out
+    rand = pd.read_csv(tmp_path / "r.csv").loc[0]
+    assert rand["SR"] < 100.0 and rand["SPL"] < 100.0 and rand["nDTW"] < 100.0
+
+
+def test_cli_subprocess_bad_input_is_one_line(tmp_path, files, conn):
+    (tmp_path / "p.json").write_text(json.dumps([{"trajectory": [["a", 0, 0]]}]))
+    run = subprocess.run([sys.executable, "-m", "panogenpp.eval", "--predictions", str(tmp_path / "p.json"),
+                          "--annotations", str(files), "--connectivity", str(conn)],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1 and "Traceback" not in run.stderr
+    assert run.stderr.count("\n") == 1 and "p.json: item 0: missing field 'instr_id'" in run.stderr
+
+
+GOOD = [["a", 0.5, 0.0], ["b", 0.0, 0.0]]
+
+
+@pytest.mark.parametrize("preds, expected", [
+    ([{"trajectory": GOOD}], "item 0: missing field 'instr_id'"),
+    ([{"instr_id": "77_0", "trajectory": GOOD}], "item 0 (instr_id '77_0'): field 'instr_id' is not an episode"),
+    ([{"instr_id": "1_0", "trajectory": "ab"}], "item 0 (instr_id '1_0'): field 'trajectory' must be a list"),
+    ([{"instr_id": "1_0", "trajectory": [["a", "0", 0]]}], "field 'trajectory'[0] must be [viewpoint id"),
+    ([{"instr_id": "1_0", "trajectory": [["a", 0]]}], "field 'trajectory'[0] must be [viewpoint id"),
+    ([{"instr_id": "1_0", "trajectory": [["a", 0, 0], [3, 0, 0]]}], "field 'trajectory'[1] must be"),
+    ([{"instr_id": "1_0", "trajectory": [["a", 0, 0], ["x", 0, 0]]}], "'trajectory'[1] viewpoint 'x' is not a navigable"),
+    ([{"instr_id": "1_0", "trajectory": []}], "item 0 (instr_id '1_0'): field 'trajectory' is empty"),
+    ([{"instr_id": "1_0", "trajectory": GOOD}, {"instr_id": "1_0", "trajectory": GOOD}],
+     "item 1 (instr_id '1_0'): field 'instr_id' duplicates item 0"),
+    ([{"instr_id": "1_0", "trajectory": [["b", 0, 0]]}], "field 'trajectory'[0] is at 'b', not at the episode's start 'a'"),
+    ({"1_0": GOOD}, "top level must be a JSON list"),
+    ([{"instr_id": 10, "trajectory": GOOD}], "field 'instr_id' must be a string"),
+])
+def test_bad_predictions_are_one_line_errors(tmp_path, files, conn, capsys, preds, expected):
+    path = tmp_path / "preds.json"
+    path.write_text(json.dumps(preds))
+    code, out, err = cli(capsys, "--predictions", path, "--annotations", files, "--connectivity", conn,
+                         "--allow-missing")
+    assert code == 1 and out == ""
+    assert err.count("\n") == 1 and err.startswith("panogenpp: error: ") and str(path) in err
+    assert expected in err
+
+
+def test_missing_episodes_and_bad_annotations(tmp_path, files, conn, capsys):
+    path = tmp_path / "preds.json"
+    ev.write_submission(path, [{"instr_id": "1_0", "trajectory": GOOD}])
+    code, _, err = cli(capsys, "--predictions", path, "--annotations", files, "--connectivity", conn)
+    assert code == 1 and f"{files}: 5 of 6 episodes have no prediction" in err and err.count("\n") == 1
+    code, out, _ = cli(capsys, "--predictions", path, "--annotations", files, "--connectivity", conn,
+                       "--allow-missing")
+    assert code == 0 and out.splitlines()[1].split()[1] == "1"
+    bad = tmp_path / "R2R_bad.json"
+    write_r2r(bad, [r2r_item(1, "abx")])
+    code, _, err = cli(capsys, "--predictions", path, "--annotations", bad, "--connectivity", conn)
+    assert code == 1 and f"{bad}: item 0: field 'path'[2] 'x' is not an included viewpoint" in err
+    write_r2r(bad, [r2r_item(1, "ab"), r2r_item(1, "ba")])
+    code, _, err = cli(capsys, "--predictions", path, "--annotations", bad, "--connectivity", conn)
+    assert code == 1 and f"{bad}: item 1: field 'path_id' 1 repeats item 0" in err
+    (tmp_path / "broken.json").write_text("[{")
+    code, _, err = cli(capsys, "--predictions", tmp_path / "broken.json", "--annotations", files,
+                       "--connectivity", conn)
+    assert code == 1 and "broken.json: not valid JSON" in err and err.count("\n") == 1
+
+
+def test_write_submission_validates(tmp_path):
+    with pytest.raises(PanogenError, match=r"item 0 \(instr_id '1_0'\): field 'trajectory' is empty"):
+        ev.write_submission(tmp_path / "s.json", [{"instr_id": "1_0", "trajectory": []}])
+    ev.write_submission(tmp_path / "s.json", {"1_0": [("a", np.float64(0.5), 0)]})
+    assert json.loads((tmp_path / "s.json").read_text()) == [{"instr_id": "1_0", "trajectory": [["a", 0.5, 0.0]]}]
