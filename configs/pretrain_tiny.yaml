@@ -3,7 +3,7 @@
 # Everything that reproduces the committed weights is here. Phase budgets are wall-clock minutes
 # of training (resumed runs continue the remaining budget); max_steps caps them as well.
 seed: 7
-threads: 2
+threads: 2                         # with OMP_WAIT_POLICY=PASSIVE (set by pretrain.py)
 work_dir: work/pretrain            # checkpoints, latents cache, state.json (resumable)
 checkpoint_minutes: 4
 
@@ -36,7 +36,7 @@ models:
     norm_num_groups: 16
     mid_block_add_attention: false
   unet:
-    block_out_channels: [64, 96, 128]
+    block_out_channels: [32, 64, 128]  # measured 2.0 s/step at batch 32 on 2 shared cores ([64, 96, 128]: 5.9)
     layers_per_block: 1
     down_block_types: [DownBlock2D, CrossAttnDownBlock2D, CrossAttnDownBlock2D]
     up_block_types: [CrossAttnUpBlock2D, CrossAttnUpBlock2D, UpBlock2D]
@@ -59,7 +59,7 @@ models:
 
 phases:
   vae:
-    minutes: 22
+    minutes: 39
     max_steps: 100000
     batch_size: 16
     crop: [64, 64]                   # fully convolutional: train on random crops, measure on full views
@@ -67,23 +67,24 @@ phases:
     warmup_steps: 50
     kl_weight: 1.0e-6
     l2_weight: 1.0                   # loss = L1 + l2_weight * L2 + kl_weight * KL
+    color_gain: 0.25                 # per-channel gains 1 +- 0.25 (added at step 2036 of the committed run)
   text2img:
-    minutes: 45
+    minutes: 19
     max_steps: 100000
     batch_size: 32
-    lr: 6.0e-4
-    text_lr: 3.0e-4
+    lr: 1.0e-3
+    text_lr: 5.0e-4
     warmup_steps: 100
     caption_dropout: 0.1             # classifier-free guidance
-    ema_decay: 0.999
+    ema_decay: 0.995
   inpaint:
-    minutes: 16
+    minutes: 12                      # 6 at lr 3e-4 did not learn to use the mask channels; extended
     max_steps: 100000
-    batch_size: 32
-    lr: 3.0e-4
+    batch_size: 16                   # each step also VAE-encodes the masked images
+    lr: 8.0e-4
     warmup_steps: 50
     caption_dropout: 0.1
-    ema_decay: 0.998
+    ema_decay: 0.99
     full_mask_prob: 0.15             # as SD-inpainting, some samples are masked everywhere
 
 samples:

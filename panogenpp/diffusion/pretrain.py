@@ -21,11 +21,17 @@ records steps, wall time, losses and the VAE's PSNR on held-out target-domain vi
 
 from __future__ import annotations
 
+import os
+
+# Cores here are shared: with the default spinning OpenMP threads, 2 threads run up to 10x slower
+# than 1 as soon as another process wants a core (measured: 5.9 vs 0.9 s per VAE step). Must be
+# set before torch starts its OpenMP runtime.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import argparse
 import copy
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -161,18 +167,26 @@ def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, pa
             m.load_state_dict(state["models"][k])
         if ema and "ema" in state:
             ema.load_state_dict(state["ema"])
-        if state.get("done"):
+        # a finished phase trains on only when its budget was raised since (not when it just ran fast)
+        extend = (pcfg["minutes"] > state.get("minutes", pcfg["minutes"]) and state["step"] < pcfg["max_steps"]
+                  and state["elapsed"] < 0.98 * pcfg["minutes"] * 60)
+        if state.get("done") and not extend:
             log(f"{name}: done earlier ({state['step']} steps, {state['elapsed'] / 60:.1f} min)")
             return {**state["summary"], "resumed": True}
+        if state.get("done"):  # the budget was raised since: train on
+            log(f"{name}: extending a finished phase to the larger budget of {pcfg['minutes']} min")
         opt.load_state_dict(state["opt"])
         step, elapsed, planned, history = state["step"], state["elapsed"], state["planned"], list(state["history"])
         log(f"{name}: resuming at step {step} ({elapsed / 60:.1f} min of {pcfg['minutes']})")
+    # the step plan is (re)made from the speed of the first 20 steps of this process
+    plan_from, plan_elapsed = step, elapsed
     budget = pcfg["minutes"] * 60.0
     every = cfg.get("checkpoint_minutes", 4) * 60.0
 
     def snapshot(done: bool, summary: dict | None = None) -> None:
         s = {"models": {k: m.state_dict() for k, m in trainables.items()}, "opt": opt.state_dict(),
-             "step": step, "elapsed": elapsed, "planned": planned, "history": history[-2000:], "done": done}
+             "step": step, "elapsed": elapsed, "planned": planned, "history": history[-2000:], "done": done,
+             "minutes": pcfg["minutes"]}
         if ema:
             s["ema"] = ema.state_dict()
         if summary is not None:
@@ -184,11 +198,12 @@ def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, pa
     last_ckpt = time.time()
     t_log, n_log = time.time(), 0
     while True:
-        if planned is None and step >= 20:
-            rate = elapsed / step
+        if plan_from is not None and step >= plan_from + 20:
+            rate = (elapsed - plan_elapsed) / (step - plan_from)
             planned = int(min(pcfg["max_steps"], step + max(0.0, budget - elapsed) / rate))
+            plan_from = None
             log(f"{name}: {rate:.2f} s/step -> planned_steps = {planned}")
-        limit = planned if planned is not None else pcfg["max_steps"]
+        limit = planned if plan_from is None else pcfg["max_steps"]  # the plan is being (re)made
         if step >= limit or elapsed > 1.15 * budget:
             break
         t0 = time.time()
@@ -204,7 +219,7 @@ def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, pa
             ema.update(ema_modules, step)
         step += 1
         elapsed += time.time() - t0
-        history.append({"step": step, "loss": float(loss), **parts})
+        history.append({"step": step, "loss": loss.item(), **parts})
         n_log += 1
         if step % 25 == 0 or step == 1:
             recent = history[-25:]
@@ -418,26 +433,29 @@ def main(argv=None) -> int:
         idx = r.integers(N, size=pc["batch_size"])
         ys, xs = r.integers(0, Hh - ch + 1, size=len(idx)), r.integers(0, Ww - cw + 1, size=len(idx))
         flip = r.uniform(size=len(idx)) < 0.5
-        batch = np.stack([(images[i, y:y + ch, x:x + cw, ::-1] if f else images[i, y:y + ch, x:x + cw])
+        batch = np.stack([(images[i, y:y + ch, x:x + cw][:, ::-1] if f else images[i, y:y + ch, x:x + cw])  # h-flip
                           for i, y, x, f in zip(idx, ys, xs, flip)])
+        if pc.get("color_gain", 0) > 0:  # per-channel gains (tinted light): the VAE must keep any colour cast
+            g = 1 + r.uniform(-pc["color_gain"], pc["color_gain"], size=(len(idx), 1, 1, 3))
+            batch = np.clip(batch * g + 0.5, 0, 255).astype(np.uint8)
         x = to_tensor(batch)
         dist = vae.encode(x).latent_dist
         rec = vae.decode(dist.sample(torch_gen(seed, "vae_noise", step))).sample
         l1, l2, kl = (rec - x).abs().mean(), (rec - x).pow(2).mean(), dist.kl().mean()
-        return l1 + pc["l2_weight"] * l2 + pc["kl_weight"] * kl, {"l1": float(l1), "l2": float(l2), "kl": float(kl)}
+        return l1 + pc["l2_weight"] * l2 + pc["kl_weight"] * kl, {"l1": l1.item(), "l2": l2.item(), "kl": kl.item()}
 
     unet.requires_grad_(False)
     te.requires_grad_(False)
     s = run_phase("vae", pc, cfg, work, {"vae": vae}, [{"params": list(vae.parameters()), "lr": pc["lr"]}], vae_step)
     vae.eval().requires_grad_(False)
     lat_path = work / "latents.pt"
-    if lat_path.is_file() and not args.smoke:
-        lat = torch.load(lat_path, weights_only=True)
+    lat = torch.load(lat_path, weights_only=True) if lat_path.is_file() and not args.smoke else {}
+    if lat.get("vae_step") == s["steps"] and len(lat["mean"]) == N:  # cache of this very VAE
         mean, std = lat["mean"], lat["std"]
     else:
         t0 = time.time()
         mean, std = encode_all(vae, images)
-        torch.save({"mean": mean, "std": std}, lat_path)
+        torch.save({"mean": mean, "std": std, "vae_step": s["steps"]}, lat_path)
         log(f"encoded {N} latents in {time.time() - t0:.0f} s")
     sub = (mean[:1000].float() + std[:1000].float() * torch.randn(mean[:1000].shape, generator=torch_gen(seed, "sf")))
     sf = float(1.0 / sub.std())

@@ -24,9 +24,9 @@ import torch
 BOS, EOS = "<|startoftext|>", "<|endoftext|>"
 
 DEFAULTS = {
-    "vae": {"block_out_channels": [32, 64, 128], "layers_per_block": 1, "latent_channels": 4,
+    "vae": {"block_out_channels": [32, 64, 64], "layers_per_block": 1, "latent_channels": 4,
             "norm_num_groups": 16, "mid_block_add_attention": False},
-    "unet": {"block_out_channels": [64, 128, 192], "layers_per_block": 1,
+    "unet": {"block_out_channels": [32, 64, 128], "layers_per_block": 1,
              "down_block_types": ["DownBlock2D", "CrossAttnDownBlock2D", "CrossAttnDownBlock2D"],
              "up_block_types": ["CrossAttnUpBlock2D", "CrossAttnUpBlock2D", "UpBlock2D"],
              "attention_head_dim": 4, "norm_num_groups": 32, "sample_size": 32},
@@ -185,5 +185,5 @@ def save_pipeline(out_dir: str | Path, components: dict, inpainting: bool, dtype
     return out_dir
 
 
-__all__ = ["DEFAULTS", "train_tokenizer", "build_vae", "build_text_encoder", "build_unet", "inpaint_unet_from",
+__all__ = ["DEFAULTS", "merged", "train_tokenizer", "build_vae", "build_text_encoder", "build_unet", "inpaint_unet_from",
            "build_scheduler", "build_tiny_components", "save_pipeline", "n_params"]
