@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import ScanGraph, expand_episodes, load_graph, load_r2r, load_scans
+from panogenpp.mp3d import ScanGraph, _describe, _is_number, expand_episodes, load_graph, load_r2r, load_scans
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -84,22 +84,6 @@ def _episode_index(episodes: Mapping[str, dict] | Iterable[dict]) -> dict[str, d
                                "give each episode once")
         index[ep["instr_id"]] = ep
     return index
-
-
-def _is_number(value: object) -> bool:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return False
-    return math.isfinite(value)
-
-
-def _describe(value: object) -> str:
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, str):
-        return f"string {value[:40]!r}"
-    if value is None or isinstance(value, (bool, int, float)):
-        return repr(value)
-    return type(value).__name__
 
 
 # --------------------------------------------------------------------------- per-episode metrics
