@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import ScanGraph, _describe, _is_number, expand_episodes, load_graph, load_r2r, load_scans
+from panogenpp.mp3d import ScanGraph, describe_value, is_number, expand_episodes, load_graph, load_r2r, load_scans
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -264,17 +264,17 @@ def format_table(summaries: Sequence[dict], label: str = "split") -> str:
 def _check_trajectory(trajectory: object, where: str) -> list[list]:
     if not isinstance(trajectory, list):
         raise PanogenError(f"{where}: field 'trajectory' must be a list of [viewpoint, heading, "
-                           f"elevation] (got {_describe(trajectory)}); {PRED_FIX}")
+                           f"elevation] (got {describe_value(trajectory)}); {PRED_FIX}")
     if not trajectory:
         raise PanogenError(f"{where}: field 'trajectory' is empty; it must hold at least the start "
                            f"viewpoint; {PRED_FIX}")
     points = []
     for k, point in enumerate(trajectory):
         ok = (isinstance(point, (list, tuple)) and len(point) == 3 and isinstance(point[0], str)
-              and _is_number(point[1]) and _is_number(point[2]))
+              and is_number(point[1]) and is_number(point[2]))
         if not ok:
             raise PanogenError(f"{where}: field 'trajectory'[{k}] must be [viewpoint id (string), "
-                               f"heading (number), elevation (number)] (got {_describe(point)}); {PRED_FIX}")
+                               f"heading (number), elevation (number)] (got {describe_value(point)}); {PRED_FIX}")
         points.append([point[0], float(point[1]), float(point[2])])
     return points
 
@@ -287,13 +287,13 @@ def _check_predictions(data: object, source: str) -> list[dict]:
     for i, item in enumerate(data):
         where = f"{source}: item {i}"
         if not isinstance(item, dict):
-            raise PanogenError(f"{where}: must be a JSON object (got {_describe(item)}); {PRED_FIX}")
+            raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {PRED_FIX}")
         if "instr_id" not in item:
             raise PanogenError(f"{where}: missing field 'instr_id'; {PRED_FIX}")
         instr_id = item["instr_id"]
         if not isinstance(instr_id, str) or not instr_id:
             raise PanogenError(f"{where}: field 'instr_id' must be a string such as '123_0' "
-                               f"(got {_describe(instr_id)}); {PRED_FIX}")
+                               f"(got {describe_value(instr_id)}); {PRED_FIX}")
         where = f"{source}: item {i} (instr_id {instr_id!r})"
         if instr_id in seen:
             raise PanogenError(f"{where}: field 'instr_id' duplicates item {seen[instr_id]}; "
@@ -459,7 +459,7 @@ def load_episodes(path: str | Path, connectivity_dir: str | Path) -> list[dict]:
             ends = item["end_panos"]
             if not isinstance(ends, list) or not ends or not all(isinstance(e, str) for e in ends):
                 raise PanogenError(f"{path}: item {i}: field 'end_panos' must be a non-empty list of "
-                                   f"viewpoint ids (got {_describe(ends)}); fix the annotation file")
+                                   f"viewpoint ids (got {describe_value(ends)}); fix the annotation file")
             fields.append(("end_panos", ends))
         for name, nodes in fields:
             for k, vp in enumerate(nodes):

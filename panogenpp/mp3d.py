@@ -29,7 +29,7 @@ R2R_FIX = "fix the annotation file"
 # --------------------------------------------------------------------------- validation helpers
 
 
-def _describe(value: object) -> str:
+def describe_value(value: object) -> str:
     """A short, single-line description of a bad value (never a full repr of a big list)."""
     if isinstance(value, list):
         return f"a list of {len(value)}"
@@ -40,7 +40,7 @@ def _describe(value: object) -> str:
     return type(value).__name__
 
 
-def _is_number(value: object) -> bool:
+def is_number(value: object) -> bool:
     # bool is a subclass of int, but `true` as a coordinate is a corrupt file, not 1.0.
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False
@@ -79,7 +79,7 @@ def _field(entry: dict, name: str, where: str, fix: str):
 
 
 def _bad(where: str, name: str, expected: str, value: object, fix: str) -> PanogenError:
-    return PanogenError(f"{where}: field '{name}' must be {expected} (got {_describe(value)}); {fix}")
+    return PanogenError(f"{where}: field '{name}' must be {expected} (got {describe_value(value)}); {fix}")
 
 
 # --------------------------------------------------------------------------- connectivity
@@ -121,7 +121,7 @@ def _bool_list(entry: dict, name: str, count: int, where: str) -> tuple[bool, ..
 def _parse_viewpoint(entry: object, where: str, count: int) -> Viewpoint:
     if not isinstance(entry, dict):
         raise PanogenError(
-            f"{where}: must be a JSON object (got {_describe(entry)}); {CONNECTIVITY_FIX}"
+            f"{where}: must be a JSON object (got {describe_value(entry)}); {CONNECTIVITY_FIX}"
         )
     image_id = check_id(
         _field(entry, "image_id", where, CONNECTIVITY_FIX), "viewpoint id", f"{where}: field 'image_id'"
@@ -130,13 +130,13 @@ def _parse_viewpoint(entry: object, where: str, count: int) -> Viewpoint:
     if not isinstance(pose, list) or len(pose) != 16:
         raise _bad(where, "pose", "a list of 16 numbers", pose, CONNECTIVITY_FIX)
     for k, x in enumerate(pose):
-        if not _is_number(x):
+        if not is_number(x):
             raise _bad(where, f"pose[{k}]", "a finite number", x, CONNECTIVITY_FIX)
     included = _field(entry, "included", where, CONNECTIVITY_FIX)
     if not isinstance(included, bool):
         raise _bad(where, "included", "true or false", included, CONNECTIVITY_FIX)
     height = _field(entry, "height", where, CONNECTIVITY_FIX)
-    if not _is_number(height):
+    if not is_number(height):
         raise _bad(where, "height", "a number", height, CONNECTIVITY_FIX)
     return Viewpoint(
         image_id=image_id,
@@ -336,10 +336,10 @@ def load_graph(connectivity_dir: str | Path, scan: str) -> ScanGraph:
 
 def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> dict:
     if not isinstance(item, dict):
-        raise PanogenError(f"{where}: must be a JSON object (got {_describe(item)}); {R2R_FIX}")
+        raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {R2R_FIX}")
     for name in ("distance", "heading"):
         value = _field(item, name, where, R2R_FIX)
-        if not _is_number(value):
+        if not is_number(value):
             raise _bad(where, name, "a number", value, R2R_FIX)
     scan = check_id(_field(item, "scan", where, R2R_FIX), "scan id", f"{where}: field 'scan'")
     if scans is not None and scan not in scans:

@@ -296,6 +296,18 @@ def folder_sizes(out: Path) -> dict:
 
 
 @torch.no_grad()
+def _stack_rows(rows):
+    """Image rows of equal width stacked top to bottom."""
+    from PIL import Image
+
+    grid = Image.new("RGB", (rows[0].width, sum(r.height for r in rows)), "white")
+    y = 0
+    for r in rows:
+        grid.paste(r, (0, y))
+        y += r.height
+    return grid
+
+
 def sample_grids(out: Path, cfg: dict, heldout: dict, which: tuple[str, ...] = ("text2img", "inpaint")) -> None:
     """samples.png (rows: prompts, columns: seeds) and inpaint_samples.png, from the saved folders."""
     from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
@@ -321,12 +333,7 @@ def sample_grids(out: Path, cfg: dict, heldout: dict, which: tuple[str, ...] = (
             for j, im in enumerate(imgs):
                 row.paste(im, (j * W, 0))
             rows.append(label(row, prompt))
-        grid = Image.new("RGB", (rows[0].width, sum(r.height for r in rows)), "white")
-        y = 0
-        for r in rows:
-            grid.paste(r, (0, y))
-            y += r.height
-        grid.save(out / "samples.png")
+        _stack_rows(rows).save(out / "samples.png")
         log(f"wrote {out / 'samples.png'}")
     if "inpaint" in which:
         pipe = StableDiffusionInpaintPipeline.from_pretrained(out / "inpaint", torch_dtype=torch.float32)
@@ -351,12 +358,7 @@ def sample_grids(out: Path, cfg: dict, heldout: dict, which: tuple[str, ...] = (
             for j, im in enumerate((img, Image.fromarray(masked), res)):
                 row.paste(im, (j * W, 0))
             rows.append(label(row, prompt[:64]))
-        grid = Image.new("RGB", (rows[0].width, sum(r.height for r in rows)), "white")
-        y = 0
-        for r in rows:
-            grid.paste(r, (0, y))
-            y += r.height
-        grid.save(out / "inpaint_samples.png")
+        _stack_rows(rows).save(out / "inpaint_samples.png")
         log(f"wrote {out / 'inpaint_samples.png'}")
 
 
