@@ -1,7 +1,10 @@
 """Generation throughput on the embedded default's tiny models: views batched across a group of
 panoramas (what the workflow does) against one pipeline call per view, same images and seeds.
 
-Run: python benchmarks/bench_generate.py [--panoramas 2]
+Run: python benchmarks/bench_generate.py [--panoramas 4] [--threads 1] [--steps 10]
+
+Outpainting's horizon is sequential, so its batched calls hold one view per panorama of the group:
+its batch is the group size (all panoramas here).
 """
 import argparse
 import math
@@ -19,11 +22,16 @@ from panogenpp import geometry as G
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--panoramas", type=int, default=2)
+    ap.add_argument("--panoramas", type=int, default=4)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--steps", type=int, default=None, help="denoising steps (default: config.yaml's)")
     args = ap.parse_args()
+    torch.set_num_threads(args.threads)
     from pathlib import Path
 
     cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config.yaml").read_text())
+    if args.steps:
+        cfg["generate"]["steps"] = args.steps
     w, h = cfg["views"]["width"], cfg["views"]["height"]
     house = generate_house(5, "train", 0, "warm", cfg["world"])
     r = Renderer(house)

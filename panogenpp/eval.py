@@ -512,6 +512,35 @@ def evaluate_files(predictions_path: str | Path, annotation_paths: Sequence[str 
     return summaries, rows
 
 
+def evaluate_agent(predict_split, annotations: Mapping[str, str | Path], connectivity_dir: str | Path,
+                   scores_csv: str | Path, episodes_csv: str | Path, submission_json: str | Path,
+                   submission_split: str = "test", spl: str = "official") -> list[dict]:
+    """Predict and score one agent on several splits. `predict_split(path, episodes)` returns the
+    predictions of one annotation file. Every split but `submission_split` is scored (scores_csv:
+    one row per split; episodes_csv: one row per episode); the submission split, whose goals are
+    hidden on the real leaderboard, is written as the leaderboard submission instead."""
+    import pandas as pd
+
+    summaries, rows = [], []
+    submission: list[dict] = []
+    for split, path in annotations.items():
+        episodes = load_episodes(path, connectivity_dir)
+        predictions = predict_split(path, episodes)
+        if split == submission_split:
+            submission = predictions
+            continue
+        scored = score_predictions(predictions, episodes, connectivity_dir)
+        summaries.append({"split": split, **aggregate(scored, spl)})
+        rows += [{"split": split, **row} for row in scored]
+    if not summaries:
+        raise PanogenError(f"no split to score besides {submission_split!r}; give a validation split")
+    write_submission(submission_json, submission)
+    _write_csv(episodes_csv, pd.DataFrame(rows))
+    _write_csv(scores_csv, pd.DataFrame(summaries))
+    print(format_table(summaries))
+    return summaries
+
+
 def _write_csv(path: str | Path, frame) -> None:
     with atomic_path(path) as tmp:
         frame.to_csv(tmp, index=False)

@@ -320,3 +320,31 @@ def test_write_submission_validates(tmp_path):
         ev.write_submission(tmp_path / "s.json", [{"instr_id": "1_0", "trajectory": []}])
     ev.write_submission(tmp_path / "s.json", {"1_0": [("a", np.float64(0.5), 0)]})
     assert json.loads((tmp_path / "s.json").read_text()) == [{"instr_id": "1_0", "trajectory": [["a", 0.5, 0.0]]}]
+
+
+def test_evaluate_agent_scores_val_splits_and_writes_the_test_submission(world_dir, tmp_path):
+    import json
+
+    import pandas as pd
+
+    from panogenpp.eval import agent_predictions, evaluate_agent
+
+    conn = world_dir / "connectivity"
+    ann = {s: world_dir / "annotations" / f"R2R_{s}.json" for s in ("val_seen", "val_unseen", "test")}
+    calls = []
+
+    def oracle(path, episodes):
+        calls.append(path)
+        return agent_predictions(episodes, conn, "oracle")
+
+    out = {k: tmp_path / f"{k}.x" for k in ("scores", "episodes", "submission")}
+    summaries = evaluate_agent(oracle, ann, conn, out["scores"], out["episodes"], out["submission"])
+    assert calls == list(ann.values())
+    scores = pd.read_csv(out["scores"])
+    assert list(scores["split"]) == ["val_seen", "val_unseen"]
+    assert (scores["SR"] == 100.0).all() and (scores["NE"] == 0.0).all()
+    assert [s["split"] for s in summaries] == ["val_seen", "val_unseen"]
+    sub = json.loads(out["submission"].read_text())
+    n_test = sum(len(i["instructions"]) for i in json.loads(ann["test"].read_text()))
+    assert len(sub) == n_test and all(item["instr_id"].count("_") == 1 for item in sub)
+    assert len(pd.read_csv(out["episodes"])) == scores["n"].sum()

@@ -168,7 +168,9 @@ def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, pa
         if ema and "ema" in state:
             ema.load_state_dict(state["ema"])
         # a finished phase trains on only when its budget was raised since (not when it just ran fast)
-        extend = (pcfg["minutes"] > state.get("minutes", pcfg["minutes"]) and state["step"] < pcfg["max_steps"]
+        # (checkpoints of older runs lack "minutes": their budget is taken as the time they ran)
+        ran_for = state.get("minutes", state["elapsed"] / 60)
+        extend = (pcfg["minutes"] > ran_for and state["step"] < pcfg["max_steps"]
                   and state["elapsed"] < 0.98 * pcfg["minutes"] * 60)
         if state.get("done") and not extend:
             log(f"{name}: done earlier ({state['step']} steps, {state['elapsed'] / 60:.1f} min)")

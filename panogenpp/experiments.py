@@ -1,0 +1,96 @@
+"""The experiments behind the result tables, as names the rules can wire.
+
+Table 1 (R2R) and Table 2 (R4R) compare a DUET agent trained without augmentation against agents
+trained with each configured generated set (`generate.sets`). The ablations vary one thing each:
+the replacement ratio p (Table 3), the inpainting mask strategy (Table 4), the number of panoramas
+the adapters are trained on (Table 5) and the LoRA rank (Figure 6). Each varied generation becomes a
+generated set of its own and each varied training an experiment of its own, so every one of them is
+an ordinary chain of files (adapters -> generated views -> features -> agent -> scores) that
+Snakemake builds, reruns and resumes like the main rows.
+
+Names (they become paths and wildcards, so they are [A-Za-z0-9-] only):
+  generated set      the config's sets, plus "{base}-{MASK}" (mask ablation, e.g. inpaint-SRM),
+                     "{base}-r{rank}" and "{base}-n{panoramas}" (adapter ablations, e.g. outpaint-r4)
+  adapter variant    "r{rank}" / "n{panoramas}": adapters trained with that one setting changed
+  experiment         "none" (no generated set) or "{set}-p{percent}", e.g. outpaint-p50
+"""
+
+from __future__ import annotations
+
+from .errors import PanogenError
+
+MASKS = ("PRM", "SRM", "ERM", "HIM")
+TABLES = ("r2r", "replace", "mask", "panoramas", "rank")
+
+
+def percent(p: float) -> int:
+    value = round(100 * float(p))
+    if not 0 <= value <= 100 or abs(value - 100 * float(p)) > 1e-6:
+        raise PanogenError(f"config: experiments: replacement ratio {p!r} must be a whole percent in [0, 1]")
+    return value
+
+
+def adapter_variants(cfg: dict) -> dict[str, dict]:
+    """Adapter variant name -> the adapt settings it overrides."""
+    ab = cfg["experiments"]["ablations"]
+    out = {f"r{r}": {"rank": r, "alpha": r} for r in ab["rank"]}
+    out.update({f"n{n}": {"max_panoramas": n} for n in ab["max_panoramas"]})
+    return out
+
+
+def generated_sets(cfg: dict) -> dict[str, dict]:
+    """Every generated set a target can ask for: the configured ones first (in config order), then
+    the ablation sets. Each spec has setting, adapters, label, and optionally mask_strategy and
+    adapter (a variant name)."""
+    main = cfg["generate"]["sets"]
+    sets = {name: {"label": name, **spec} for name, spec in main.items()}
+    ab = cfg["experiments"]["ablations"]
+    base = ab["set"]
+    if base not in main or not main[base]["adapters"]:
+        raise PanogenError(f"config: experiments.ablations.set {base!r} must name an adapted set of "
+                           f"generate.sets ({', '.join(n for n, s in main.items() if s['adapters'])})")
+    mask_base = ab["mask_set"]
+    if mask_base not in main or main[mask_base]["setting"] != "inpaint":
+        raise PanogenError(f"config: experiments.ablations.mask_set {mask_base!r} must name an inpainting set "
+                           "of generate.sets")
+    default_mask = main[mask_base].get("mask_strategy", cfg["generate"]["mask_strategy"])
+    for m in ab["mask_strategy"]:
+        if m != default_mask:
+            sets[f"{mask_base}-{m}"] = {**sets[mask_base], "mask_strategy": m, "label": f"{mask_base} {m}"}
+    for variant in adapter_variants(cfg):
+        sets[f"{base}-{variant}"] = {**sets[base], "adapter": variant, "label": f"{base} {variant}"}
+    return sets
+
+
+def experiment_id(gen_set: str | None, p: float) -> str:
+    return "none" if gen_set is None else f"{gen_set}-p{percent(p)}"
+
+
+def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
+    """(row label, experiment id) of one table, in row order."""
+    ex, sets = cfg["experiments"], generated_sets(cfg)
+    ab, p = ex["ablations"], ex["replace_prob"]
+    if table == "r2r":
+        return [("DUET", "none")] + [(sets[s]["label"], experiment_id(s, p)) for s in cfg["generate"]["sets"]]
+    if table == "replace":
+        return [(f"p = {q:g}", experiment_id(ab["set"], q)) for q in ab["replace_prob"]]
+    if table == "mask":
+        default = cfg["generate"]["sets"][ab["mask_set"]].get("mask_strategy", cfg["generate"]["mask_strategy"])
+        return [(m, experiment_id(ab["mask_set"] if m == default else f"{ab['mask_set']}-{m}", p))
+                for m in ab["mask_strategy"]]
+    if table == "panoramas":
+        return [(f"{n} panoramas", experiment_id(f"{ab['set']}-n{n}", p)) for n in ab["max_panoramas"]]
+    if table == "rank":
+        return [(f"rank {r}", experiment_id(f"{ab['set']}-r{r}", p)) for r in ab["rank"]]
+    raise PanogenError(f"table {table!r} is unknown; use one of {', '.join(TABLES)}")
+
+
+def experiments(cfg: dict) -> dict[str, dict]:
+    """Experiment id -> {"set": generated set or None, "replace_prob": p} for every table's rows."""
+    out = {}
+    for table in TABLES:
+        for _, exp in table_rows(cfg, table):
+            gen_set, _, p = exp.rpartition("-p")
+            out[exp] = {"set": None, "replace_prob": 0.0} if exp == "none" else \
+                {"set": gen_set, "replace_prob": int(p) / 100}
+    return out

@@ -1,0 +1,82 @@
+"""The experiment names behind the result tables, and the tables built from score files."""
+import copy
+
+import pandas as pd
+import pytest
+
+from panogenpp.errors import PanogenError
+from panogenpp.experiments import adapter_variants, experiment_id, experiments, generated_sets, table_rows
+from panogenpp.tables import build_table, mean_std
+
+
+@pytest.fixture
+def cfg(test_config):
+    c = copy.deepcopy(test_config)
+    c["experiments"]["ablations"].update(max_panoramas=[2, 5], rank=[4, 16], replace_prob=[0.0, 0.3],
+                                         mask_strategy=["PRM", "HIM"])
+    c["experiments"]["replace_prob"] = 0.5
+    return c
+
+
+def test_main_rows_are_duet_then_each_configured_set(cfg):
+    assert table_rows(cfg, "r2r") == [("DUET", "none"), ("PanoGen", "panogen-p50"),
+                                      ("PanoGen++ inpainting", "inpaint-p50"),
+                                      ("PanoGen++ outpainting", "outpaint-p50")]
+
+
+def test_ablation_sets_vary_one_thing(cfg):
+    sets = generated_sets(cfg)
+    assert list(sets)[:3] == ["panogen", "inpaint", "outpaint"]
+    # PRM is the inpainting set's own strategy: only HIM needs a set of its own
+    assert sets["inpaint-HIM"] == {**sets["inpaint"], "mask_strategy": "HIM", "label": "inpaint HIM"}
+    assert "inpaint-PRM" not in sets
+    assert sets["outpaint-r16"]["adapter"] == "r16" and sets["outpaint-n5"]["adapter"] == "n5"
+    assert adapter_variants(cfg) == {"r4": {"rank": 4, "alpha": 4}, "r16": {"rank": 16, "alpha": 16},
+                                     "n2": {"max_panoramas": 2}, "n5": {"max_panoramas": 5}}
+    assert table_rows(cfg, "mask") == [("PRM", "inpaint-p50"), ("HIM", "inpaint-HIM-p50")]
+    assert table_rows(cfg, "replace") == [("p = 0", "outpaint-p0"), ("p = 0.3", "outpaint-p30")]
+    assert table_rows(cfg, "rank") == [("rank 4", "outpaint-r4-p50"), ("rank 16", "outpaint-r16-p50")]
+
+
+def test_experiments_parse_back_to_set_and_ratio(cfg):
+    ex = experiments(cfg)
+    assert ex["none"] == {"set": None, "replace_prob": 0.0}
+    assert ex["inpaint-HIM-p50"] == {"set": "inpaint-HIM", "replace_prob": 0.5}
+    assert ex["outpaint-p30"] == {"set": "outpaint", "replace_prob": 0.3}
+    assert experiment_id(None, 0.7) == "none"
+
+
+def test_bad_ablation_settings_name_the_key(cfg):
+    bad = copy.deepcopy(cfg)
+    bad["experiments"]["ablations"]["set"] = "panogen"  # not adapted
+    with pytest.raises(PanogenError, match="experiments.ablations.set"):
+        generated_sets(bad)
+    with pytest.raises(PanogenError, match="whole percent"):
+        experiment_id("outpaint", 0.125)
+
+
+def test_table_means_and_sample_std_over_seeds(tmp_path):
+    def write(exp, seed, sr):
+        d = tmp_path / exp / f"seed{seed}"
+        d.mkdir(parents=True)
+        pd.DataFrame([{"split": s, "TL": 10.0 + seed, "NE": 2.0, "SR": sr + k, "SPL": sr / 2}
+                      for k, s in enumerate(["val_seen", "val_unseen"])]).to_csv(d / "scores.csv", index=False)
+    for seed, sr in [(0, 40.0), (1, 50.0)]:
+        write("none", seed, sr)
+    table, long = build_table([("DUET", "none")], lambda e, s: tmp_path / e / f"seed{s}" / "scores.csv", [0, 1])
+    row = table.iloc[0]
+    # SR 40 and 50: mean 45, sample std sqrt(((-5)^2 + 5^2) / 1) = 7.07
+    assert row["val_seen SR"] == "45.00 ± 7.07"
+    assert row["val_unseen SR"] == "46.00 ± 7.07"
+    assert row["val_seen TL"] == "10.50 ± 0.71"
+    assert row["val_seen SPL[official]"] == "22.50 ± 3.54"
+    assert len(long) == 4 and set(long["seed"]) == {0, 1}
+    assert mean_std([3.14159]) == "3.14"
+
+
+def test_table_names_the_file_of_a_missing_split(tmp_path):
+    d = tmp_path / "none" / "seed0"
+    d.mkdir(parents=True)
+    pd.DataFrame([{"split": "val_seen", "TL": 1, "NE": 1, "SR": 1, "SPL": 1}]).to_csv(d / "scores.csv", index=False)
+    with pytest.raises(PanogenError, match=r"scores.csv: no row for split val_unseen"):
+        build_table([("DUET", "none")], lambda e, s: tmp_path / e / f"seed{s}" / "scores.csv", [0])
