@@ -5,6 +5,11 @@
 #   all_captions    captions of the views of the captioned splits, and captions.json
 #   all_adapters    LoRA adapters of the text-to-image and inpainting models
 #   all_generated   every generated environment set, stitched, and the comparison figure
+#   results/r2r_table.csv   Table 1: DUET without augmentation vs each generated set (R2R val seen/unseen)
+#   results/r4r_table.csv   the same on R4R
+#   results/ablation_{replace,mask,panoramas,rank}.csv   Tables 3-5 and Figure 6
+#   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
+#   fid_table       Table 6: FID, KID, CLIP-score and seam score of the generated sets ({results}/fid_table.csv)
 # Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
@@ -12,13 +17,19 @@ from snakemake.utils import validate
 from panogenpp.config import check_config
 from panogenpp.errors import PanogenError
 
-configfile: "config.yaml"
+# A --configfile is a complete config, not a patch on config.yaml. Not loading config.yaml then
+# (rather than profiles/default's replace-workflow-config alone) also holds in the jobs a cluster
+# executor spawns: they get --configfiles but not replace-workflow-config (issue 8).
+if not workflow.overwrite_configfiles:
+    configfile: "config.yaml"
 
 try:  # one clear line naming the key; then snakemake's own validation (which sets defaults)
     check_config(config, " + ".join(map(str, reversed(workflow.configfiles))) or "config")
 except PanogenError as exc:
     raise WorkflowError(str(exc)) from None
 validate(config, "configs/schema.yaml")
+
+report: "report/workflow.rst"  # `snakemake --report results/report.html`; report/ holds the captions
 
 DATA = config["data_dir"]
 RESULTS = config["results_dir"]
@@ -44,6 +55,9 @@ include: "rules/panoramas.smk"
 include: "rules/captions.smk"
 include: "rules/adapt.smk"
 include: "rules/generate.smk"
+include: "rules/features.smk"  # after generate.smk: it uses GEN_SETS and GEN_SCANS
+include: "rules/quality.smk"
+include: "rules/agent.smk"
 
 
 rule all_views:
@@ -68,5 +82,10 @@ rule all_adapters:
 
 rule all_generated:
     input:
-        expand(f"{WORK}/panoramas/{{set}}/{{scan}}", set=list(GEN_SETS), scan=GEN_SCANS),
+        expand(f"{WORK}/panoramas/{{set}}/{{scan}}", set=MAIN_SETS, scan=GEN_SCANS),
         rules.generation_figure.output,
+
+
+rule all_features:
+    input:
+        expand(f"{WORK}/features/{{set}}.hdf5", set=["original", *MAIN_SETS]),

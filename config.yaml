@@ -41,6 +41,7 @@ diffusion:                # base models: a diffusers folder or model id each
   device: cpu
   dtype: float32          # float32 | bfloat16 | float16
   attention: sdpa         # sdpa | slicing | xformers
+  threads: 1  # per adapt/generate job: on 2 cores two 1-thread jobs beat one 2-thread job
 
 adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64, lr 1e-7, batch 8, 40000 steps
   rank: 8
@@ -72,6 +73,49 @@ generate:                 # new environments (Section 3.3); each set is a rule o
   paste_back: true        # inpainting: kept pixels pasted back exactly
   mask_strategy: PRM      # inpainting masks: PRM | SRM | ERM | HIM (Table 4)
   sets:                   # name: setting, with or without the LoRA adapters
-    panogen: {setting: outpaint, adapters: false}      # the PanoGen baseline
-    inpaint: {setting: inpaint, adapters: true}        # PanoGen++, inpainting setting
-    outpaint: {setting: outpaint, adapters: true}      # PanoGen++, outpainting setting
+    panogen: {setting: outpaint, adapters: false, label: "PanoGen"}      # the PanoGen baseline
+    inpaint: {setting: inpaint, adapters: true, label: "PanoGen++ inpainting"}        # PanoGen++, inpainting setting
+    outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}      # PanoGen++, outpainting setting
+
+# ---- features and quality (issue 6): rules/features.smk, rules/quality.smk
+features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout
+  encoder: models/tiny-clip   # a transformers CLIPModel folder or id (real: openai/clip-vit-base-patch16)
+  pre_projection: false   # true: the vision tower's pooled features (768-d on ViT-B/16), not the projection
+  logits: zero_shot       # columns appended after the features: zero_shot (world rooms + objects) | imagenet | none
+  logits_model: null      # logits imagenet: an ImageNet classifier folder or id (DUET: ViT-B/16)
+  prompt: "a photo of"    # zero-shot class prompts: "a photo of a kitchen"
+  batch_size: 64
+  device: cpu
+  dtype: float32          # float32 | bfloat16 | float16
+
+quality:                  # Table 6: {results}/fid_table.csv, generated sets against the original views
+  n_views: null           # views sampled per set (the paper: 10,000); null: all available
+  extractor: auto         # auto (inception when inception_weights exists, else encoder) | inception | encoder
+  inception_weights: null # pytorch-fid's pt_inception-2015-12-05-6726825d.pth (offline; needs pytorch-fid)
+  kid_subsets: 100        # KID: mean of the unbiased MMD^2 over random subsets
+  kid_subset_size: 1000   # (capped at the smaller set's size)
+
+experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
+  seeds: [0, 1]           # agent seeds; the tables show mean ± std over them
+  replace_prob: 0.5       # p: each visited viewpoint's features replaced by the generated set's (paper's best)
+  pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
+  ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
+    set: outpaint         # the adapted set the replace-ratio, panorama-count and rank ablations vary
+    mask_set: inpaint     # the inpainting set the mask ablation varies
+    replace_prob: [0.0, 0.1, 0.3, 0.5, 0.7]    # Table 3
+    mask_strategy: [PRM, SRM, ERM, HIM]        # Table 4
+    max_panoramas: [8, 32]   # Table 5 (paper: 1000, 2500, 4500, 6500, 7705)
+    rank: [4, 16]           # Figure 6 (paper's best: 64)
+
+agent:                    # the DUET agent (panogenpp/agent); real sizes and schedules in configs/real.yaml
+  threads: 1
+  device: cpu
+  tokenizer: {name: null, vocab_size: 1000, max_length: 80}   # name null: a WordPiece trained on R2R_train
+  model: {hidden: 64, heads: 4, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 80,
+          max_steps: 15, bert_init: null}
+  pretrain: {iterations: 600, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
+             tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR
+             generated_prob: 0.5, replace_candidates: true, checkpoint_every: 200, stop_after: null}
+  finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2,
+             max_steps: 10, eval_every: 5, eval_batch_size: 64, keep_per_episode: false,
+             replace_candidates: true, stop_after: null}

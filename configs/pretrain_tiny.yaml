@@ -69,7 +69,7 @@ phases:
     l2_weight: 1.0                   # loss = L1 + l2_weight * L2 + kl_weight * KL
     color_gain: 0.25                 # per-channel gains 1 +- 0.25 (added at step 2036 of the committed run)
   text2img:
-    minutes: 100                     # 19 in the first run (blobs); extended in session 2
+    minutes: 85                      # 19 in the first run (blobs); extended in session 2
     max_steps: 100000
     batch_size: 32
     lr: 1.0e-3
@@ -78,7 +78,7 @@ phases:
     caption_dropout: 0.1             # classifier-free guidance
     ema_decay: 0.995
   inpaint:
-    minutes: 25                      # restarted from the 100-min text2img UNet (12 min before: ignored the context)
+    minutes: 20                      # restarted from the 85-min text2img UNet (12 min before: ignored the context)
     max_steps: 100000
     batch_size: 16                   # each step also VAE-encodes the masked images
     lr: 8.0e-4

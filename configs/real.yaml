@@ -36,6 +36,7 @@ diffusion:
   device: cuda
   dtype: bfloat16
   attention: sdpa
+  threads: 4  # data loading beside the GPU
 
 adapt:                    # the paper: rank 64, constant lr 1e-7, batch 8, 40,000 iterations
   rank: 64
@@ -67,6 +68,49 @@ generate:
   paste_back: true
   mask_strategy: PRM      # centre crop 128x128 on a 512x512 view
   sets:
-    panogen: {setting: outpaint, adapters: false}
-    inpaint: {setting: inpaint, adapters: true}
-    outpaint: {setting: outpaint, adapters: true}
+    panogen: {setting: outpaint, adapters: false, label: "PanoGen"}
+    inpaint: {setting: inpaint, adapters: true, label: "PanoGen++ inpainting"}
+    outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}
+
+# ---- features and quality (issue 6): rules/features.smk, rules/quality.smk
+features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout
+  encoder: openai/clip-vit-base-patch16   # 512-d projected embeddings (PanoGen's file: 512 + 1000)
+  pre_projection: false   # true: the vision tower's pooled features (768-d on ViT-B/16), not the projection
+  logits: imagenet        # DUET's masked region modelling targets: 1,000 ImageNet logits
+  logits_model: google/vit-base-patch16-224   # or a local folder of an ImageNet ViT-B/16 classifier
+  prompt: "a photo of"    # zero-shot class prompts: "a photo of a kitchen"
+  batch_size: 128
+  device: cuda
+  dtype: float32          # float32 | bfloat16 | float16
+
+quality:                  # Table 6: {results}/fid_table.csv, generated sets against the original views
+  n_views: 10000          # views sampled per set, as the paper
+  extractor: auto         # auto (inception when inception_weights exists, else encoder) | inception | encoder
+  inception_weights: null # pytorch-fid's pt_inception-2015-12-05-6726825d.pth to use Inception-v3 (needs pytorch-fid)
+  kid_subsets: 100        # KID: mean of the unbiased MMD^2 over random subsets
+  kid_subset_size: 1000   # (capped at the smaller set's size)
+
+experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
+  seeds: [0, 1, 2]           # agent seeds; the tables show mean ± std over them
+  replace_prob: 0.5       # p: each visited viewpoint's features replaced by the generated set's (paper's best)
+  pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
+  ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
+    set: outpaint         # the adapted set the replace-ratio, panorama-count and rank ablations vary
+    mask_set: inpaint     # the inpainting set the mask ablation varies
+    replace_prob: [0.0, 0.1, 0.3, 0.5, 0.7]    # Table 3
+    mask_strategy: [PRM, SRM, ERM, HIM]        # Table 4
+    max_panoramas: [1000, 2500, 4500, 6500]   # Table 5 (paper: 1000, 2500, 4500, 6500, 7705)
+    rank: [8, 16, 32, 128]           # Figure 6 (paper's best: 64)
+
+agent:                    # the DUET agent (panogenpp/agent): DUET's sizes, the paper's schedules
+  threads: 4
+  device: cuda
+  tokenizer: {name: bert-base-uncased, vocab_size: 30522, max_length: 200}
+  model: {hidden: 768, heads: 12, text_layers: 9, pano_layers: 2, cross_layers: 4, dropout: 0.1, max_text: 200,
+          max_steps: 15, bert_init: bert-base-uncased}
+  pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0,
+             tasks: {mlm: 1, mrm: 1, sap: 1}, generated_prob: 0.5, replace_candidates: true,
+             checkpoint_every: 2500, stop_after: null}
+  finetune: {iterations: 40000, batch_size: 8, lr: 1.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2,
+             max_steps: 15, eval_every: 1000, eval_batch_size: 64, keep_per_episode: false,
+             replace_candidates: true, stop_after: null}

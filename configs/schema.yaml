@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: panogenpp workflow configuration
 type: object
 additionalProperties: false
-required: [seed, data_dir, results_dir, work_dir, views, panoramas, captions, diffusion, adapt, generate]
+required: [seed, data_dir, results_dir, work_dir, views, panoramas, captions, diffusion, adapt, generate, features, quality, agent, experiments]
 properties:
   seed:
     type: integer
@@ -56,9 +56,10 @@ properties:
   diffusion:
     type: object
     additionalProperties: false
-    required: [text2img, inpaint, device, dtype, attention]
+    required: [text2img, inpaint, device, dtype, attention, threads]
     description: the base text-to-image and inpainting models
     properties:
+      threads: {type: integer, minimum: 1, description: "CPU threads of each adapt / generate job"}
       text2img: {type: string, description: "diffusers folder or model id (real: stabilityai/stable-diffusion-2-1-base)"}
       inpaint: {type: string, description: "diffusers folder or model id (real: stabilityai/stable-diffusion-2-inpainting)"}
       device: {type: string, description: "cpu, cuda, cuda:0, ..."}
@@ -125,6 +126,7 @@ properties:
             setting: {enum: [inpaint, outpaint]}
             adapters: {type: boolean}
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
+            label: {type: string, description: "its row name in the tables, e.g. PanoGen++ inpainting"}
   world:
     type: object
     description: the procedural Matterport3D-format world of the embedded default (absent for real data)
@@ -189,3 +191,118 @@ properties:
         properties:
           threshold: {type: number, exclusiveMinimum: 0, description: "metres between the joined paths' end and start"}
           max_paths: {type: integer, minimum: 1, description: joined paths kept per split (a seeded sample)}
+  features:
+    type: object
+    additionalProperties: false
+    required: [encoder, pre_projection, logits, logits_model, prompt, batch_size, device, dtype]
+    description: view features for the agent (rules/features.smk)
+    properties:
+      encoder: {type: string, description: "transformers CLIPModel folder or id (real: openai/clip-vit-base-patch16)"}
+      pre_projection: {type: boolean, description: "true: pooled vision features instead of the projected embedding"}
+      logits: {enum: [zero_shot, imagenet, none], description: "zero_shot, imagenet or none"}
+      logits_model: {type: [string, "null"], description: "ImageNet classifier folder or id (needed by logits: imagenet)"}
+      prompt: {type: string}
+      batch_size: {type: integer, minimum: 1}
+      device: {type: string, description: "cpu, cuda, cuda:0, ..."}
+      dtype: {enum: [float32, bfloat16, float16]}
+  quality:
+    type: object
+    additionalProperties: false
+    required: [n_views, extractor, inception_weights, kid_subsets, kid_subset_size]
+    description: quality of the generated environments (rules/quality.smk, Table 6)
+    properties:
+      n_views: {type: [integer, "null"], minimum: 2, description: "views sampled per set (paper: 10000); null: all"}
+      extractor: {enum: [auto, inception, encoder], description: "auto, inception or encoder"}
+      inception_weights: {type: [string, "null"], description: "path of pytorch-fid's pt_inception-2015-12-05-6726825d.pth"}
+      kid_subsets: {type: integer, minimum: 1}
+      kid_subset_size: {type: integer, minimum: 2}
+  experiments:
+    type: object
+    additionalProperties: false
+    required: [seeds, replace_prob, pretrain_with_generated, ablations]
+    description: the result tables (panogenpp/experiments.py, rules/agent.smk)
+    properties:
+      seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0}, description: "agent seeds; tables show mean ± std over them"}
+      replace_prob: {type: number, minimum: 0, maximum: 1, description: "p of the main rows: a viewpoint's features replaced by the generated set's"}
+      pretrain_with_generated: {type: boolean, description: "pre-train on the generated set too (Algorithm 2), not only fine-tune"}
+      ablations:
+        type: object
+        additionalProperties: false
+        required: [set, mask_set, replace_prob, mask_strategy, max_panoramas, rank]
+        properties:
+          set: {type: string, description: "the adapted set that the replace-ratio, panorama and rank ablations vary"}
+          mask_set: {type: string, description: "the inpainting set that the mask ablation varies"}
+          replace_prob: {type: array, minItems: 1, items: {type: number, minimum: 0, maximum: 1}, description: "Table 3"}
+          mask_strategy: {type: array, minItems: 1, uniqueItems: true, items: {enum: [PRM, SRM, ERM, HIM]}, description: "Table 4"}
+          max_panoramas: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 1}, description: "Table 5: panoramas the adapters train on"}
+          rank: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 1}, description: "Figure 6: LoRA rank"}
+  agent:
+    type: object
+    additionalProperties: false
+    required: [threads, device, tokenizer, model, pretrain, finetune]
+    description: the DUET agent (panogenpp/agent, rules/agent.smk)
+    properties:
+      threads: {type: integer, minimum: 1}
+      device: {type: string, description: "cpu, cuda, cuda:0, ..."}
+      tokenizer:
+        type: object
+        additionalProperties: false
+        required: [name, vocab_size, max_length]
+        properties:
+          name: {type: [string, "null"], description: "tokenizer id or folder (real: bert-base-uncased); null: WordPiece trained on R2R_train"}
+          vocab_size: {type: integer, minimum: 10}
+          max_length: {type: integer, minimum: 8}
+      model:
+        type: object
+        additionalProperties: false
+        required: [hidden, heads, text_layers, pano_layers, cross_layers, dropout, max_text, max_steps, bert_init]
+        properties:
+          hidden: {type: integer, minimum: 8}
+          heads: {type: integer, minimum: 1}
+          text_layers: {type: integer, minimum: 1}
+          pano_layers: {type: integer, minimum: 1}
+          cross_layers: {type: integer, minimum: 1}
+          dropout: {type: number, minimum: 0, maximum: 1}
+          max_text: {type: integer, minimum: 8}
+          max_steps: {type: integer, minimum: 1, description: "moves per episode at inference"}
+          bert_init: {type: [string, "null"], description: "BERT folder or id for the text encoder (hidden must match)"}
+      pretrain:
+        type: object
+        additionalProperties: false
+        required: [iterations, batch_size, lr, weight_decay, grad_clip, tasks, generated_prob, replace_candidates, checkpoint_every, stop_after]
+        properties:
+          iterations: {type: integer, minimum: 1}
+          batch_size: {type: integer, minimum: 1}
+          lr: {type: number, exclusiveMinimum: 0}
+          weight_decay: {type: number, minimum: 0}
+          grad_clip: {type: number, exclusiveMinimum: 0}
+          tasks:
+            type: object
+            additionalProperties: false
+            required: [mlm, mrm, sap]
+            description: sampling weights of the pre-training tasks
+            properties:
+              mlm: {type: number, minimum: 0}
+              mrm: {type: number, minimum: 0}
+              sap: {type: number, minimum: 0}
+          generated_prob: {type: number, minimum: 0, maximum: 1, description: "a batch's features from the generated set"}
+          replace_candidates: {type: boolean}
+          checkpoint_every: {type: integer, minimum: 1}
+          stop_after: {type: [integer, "null"], minimum: 1, description: "end at a checkpoint after N iterations (a rerun resumes)"}
+      finetune:
+        type: object
+        additionalProperties: false
+        required: [iterations, batch_size, lr, weight_decay, grad_clip, lambda_tf, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
+        properties:
+          iterations: {type: integer, minimum: 1}
+          batch_size: {type: integer, minimum: 1}
+          lr: {type: number, exclusiveMinimum: 0}
+          weight_decay: {type: number, minimum: 0}
+          grad_clip: {type: number, exclusiveMinimum: 0}
+          lambda_tf: {type: number, minimum: 0, description: "weight of teacher forcing beside the pseudo interactive demonstrator"}
+          max_steps: {type: integer, minimum: 1}
+          eval_every: {type: integer, minimum: 1}
+          eval_batch_size: {type: integer, minimum: 1}
+          keep_per_episode: {type: boolean, description: "one replacement draw per episode instead of per step"}
+          replace_candidates: {type: boolean, description: "candidate views follow the replacement too"}
+          stop_after: {type: [integer, "null"], minimum: 1}

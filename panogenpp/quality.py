@@ -1,16 +1,45 @@
-"""Distances between image sets: the Fréchet distance of feature means and covariances (FID's
-formula), on whatever features the caller extracts."""
+"""Quality of generated environments (Table 6): FID, KID, CLIP-score and a seam score.
+
+- FID: the Fréchet distance of the feature means and covariances of generated and real views.
+- KID (Bińkowski et al., 2018): the unbiased MMD^2 with the cubic polynomial kernel
+  k(x, y) = (x.y / d + 1)^3, averaged over random subsets (mean and std reported).
+- CLIP-score: 100 * max(cos(image embedding, caption embedding), 0) per generated view, averaged
+  (the x100 convention of torchmetrics' CLIPScore), with the workflow's own CLIP encoder.
+- Seam score: see `seam_score`.
+
+Features for FID/KID come from a named extractor: Inception-v3 pool3 (2048-d, pytorch-fid's
+network and weights file, loaded offline from `quality.inception_weights`) when configured, else
+the workflow's image encoder (its projected CLIP embeddings). Every table names the extractor,
+as numbers from different extractors are not comparable.
+"""
 
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import numpy as np
 from scipy import linalg
 
+from .errors import PanogenError
+from .seeding import rng as make_rng
+
+INCEPTION_FILE = "pt_inception-2015-12-05-6726825d.pth"  # the name pytorch-fid downloads to
+
+
+def _features_pair(a, b, what: str) -> tuple[np.ndarray, np.ndarray]:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or min(len(a), len(b)) < 2:
+        raise PanogenError(f"{what}: features must be two (N, D) arrays with the same D and N >= 2, "
+                           f"got {a.shape} and {b.shape}; extract both sets with the same extractor")
+    return a, b
+
 
 def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     """||mu_a - mu_b||^2 + Tr(S_a + S_b - 2 (S_a S_b)^(1/2)) of two feature sets (N, D)."""
+    a, b = _features_pair(a, b, "FID")
     mu_a, mu_b = a.mean(axis=0), b.mean(axis=0)
-    sa, sb = np.cov(a, rowvar=False), np.cov(b, rowvar=False)
+    sa, sb = np.atleast_2d(np.cov(a, rowvar=False)), np.atleast_2d(np.cov(b, rowvar=False))
     covmean = linalg.sqrtm(sa @ sb)
     if not np.isfinite(covmean).all():  # near-singular product: regularise, as pytorch-fid does
         eps = np.eye(sa.shape[0]) * 1e-6
@@ -19,10 +48,223 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(((mu_a - mu_b) ** 2).sum() + np.trace(sa) + np.trace(sb) - 2 * np.trace(covmean))
 
 
+def mmd2_unbiased(x: np.ndarray, y: np.ndarray) -> float:
+    """Unbiased MMD^2 of two samples with KID's kernel (x.y / d + 1)^3 (diagonals excluded)."""
+    d = x.shape[1]
+    kxx, kyy, kxy = [(p @ q.T / d + 1) ** 3 for p, q in ((x, x), (y, y), (x, y))]
+    m, n = len(x), len(y)
+    return float((kxx.sum() - np.trace(kxx)) / (m * (m - 1)) + (kyy.sum() - np.trace(kyy)) / (n * (n - 1))
+                 - 2 * kxy.mean())
+
+
+def kid(a: np.ndarray, b: np.ndarray, subsets: int = 100, subset_size: int = 1000, seed: int = 0) -> tuple[float, float]:
+    """KID: mean and std of mmd2_unbiased over `subsets` random subsets of min(subset_size, |a|, |b|)
+    rows of each set (drawn without replacement; seeded)."""
+    a, b = _features_pair(a, b, "KID")
+    m = min(subset_size, len(a), len(b))
+    r = make_rng(seed, "kid")
+    vals = [mmd2_unbiased(a[r.choice(len(a), m, replace=False)], b[r.choice(len(b), m, replace=False)])
+            for _ in range(subsets)]
+    return float(np.mean(vals)), float(np.std(vals))
+
+
+def clip_score(image_emb: np.ndarray, text_emb: np.ndarray) -> float:
+    """Mean over views of 100 * max(cos(image_i, caption_i), 0)."""
+    a, b = np.asarray(image_emb, np.float64), np.asarray(text_emb, np.float64)
+    if a.shape != b.shape or a.ndim != 2 or not len(a):
+        raise PanogenError(f"CLIP-score: image and caption embeddings must pair up as (N, D), got {a.shape}, {b.shape}")
+    cos = (a * b).sum(1) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-12)
+    return float(100 * np.maximum(cos, 0).mean())
+
+
+def seam_score(views: np.ndarray, vfov_deg: float) -> float:
+    """Discontinuity of a panorama's 36 views across their shared boundaries, in 8-bit levels.
+
+    For each of the 36 horizontally adjacent pairs (view i and the view 30 degrees to its right in
+    the same elevation row, including the wrap-around pair 11 -> 0, 23 -> 12, 35 -> 24 where
+    outpainting closes its loop), the right neighbour is reprojected into view i's camera (a pure
+    rotation, `panogenpp.generation.reproject`) and the mean absolute RGB difference is taken over
+    the pixels both views see; the score is the mean over the pairs. A geometrically consistent
+    panorama (e.g. views sliced from one skybox) scores only its resampling error; views that
+    disagree where they overlap, which a stitched panorama shows as seams, score higher.
+    """
+    from .generation import reproject  # geometry shared with the outpainting canvases
+
+    views = np.asarray(views)
+    if views.ndim != 4 or views.shape[0] != 36 or views.shape[-1] != 3:
+        raise PanogenError(f"seam score: expected the 36 views (36, H, W, 3) of a panorama, got {views.shape}")
+    v = views.astype(np.float64)
+    diffs = []
+    for row in range(3):
+        for k in range(12):
+            i, j = 12 * row + k, 12 * row + (k + 1) % 12
+            warped, valid = reproject(v[j], j, i, math.radians(vfov_deg))
+            diffs.append(np.abs(v[i][valid] - warped[valid]).mean())
+    return float(np.mean(diffs))
+
+
 def thumbnail_features(images: np.ndarray, size: tuple[int, int] = (8, 6)) -> np.ndarray:
-    """A stand-in feature until the workflow's image encoder exists: area-averaged RGB
-    thumbnails (N, w*h*3) in [0, 1]."""
+    """A pixel baseline feature: area-averaged RGB thumbnails (N, w*h*3) in [0, 1]."""
     from PIL import Image
 
     return np.stack([np.asarray(Image.fromarray(im).resize(size, Image.BOX), np.float64).ravel() / 255
                      for im in images])
+
+
+# ----------------------------------------------------------------------------- extractors
+
+class EncoderExtractor:
+    """FID/KID features from the workflow's CLIP encoder: its projected image embeddings."""
+
+    def __init__(self, encoder):
+        self.encoder = encoder
+        self.name = f"clip:{encoder.name} ({encoder.model.config.projection_dim}-d projected)"
+
+    def __call__(self, images: np.ndarray) -> np.ndarray:
+        return self.encoder.embed_images(images).astype(np.float64)
+
+
+class InceptionExtractor:
+    """pytorch-fid's Inception-v3 pool3 features (2048-d), weights from a local file (no download)."""
+
+    def __init__(self, weights: str | Path, device: str = "cpu", batch_size: int = 50):
+        import os
+        import tempfile
+
+        import torch
+
+        weights = Path(weights)
+        if not weights.is_file():
+            raise PanogenError(f"quality.inception_weights: {weights} not found; give the path of pytorch-fid's "
+                               f"{INCEPTION_FILE} or set quality.extractor to encoder")
+        try:
+            from pytorch_fid.inception import InceptionV3
+        except ImportError:
+            raise PanogenError("quality.inception_weights: Inception-v3 FID needs the pytorch-fid package "
+                               "(pip install pytorch-fid==0.3.0); or set quality.extractor to encoder") from None
+        # pytorch-fid fetches its weights through torch.hub's cache: a cache holding only this file
+        hub = Path(tempfile.mkdtemp(prefix="fid_hub_"))
+        (hub / "checkpoints").mkdir()
+        os.symlink(weights.resolve(), hub / "checkpoints" / INCEPTION_FILE)
+        old = torch.hub.get_dir()
+        torch.hub.set_dir(str(hub))
+        try:
+            self.model = InceptionV3([InceptionV3.BLOCK_INDEX_BY_DIM[2048]]).to(device).eval()
+        finally:
+            torch.hub.set_dir(old)
+        self.device, self.batch_size = device, batch_size
+        self.name = f"inception-v3 pool3 (pytorch-fid, {weights.name})"
+
+    def __call__(self, images: np.ndarray) -> np.ndarray:
+        import torch
+
+        out = []
+        with torch.no_grad():
+            for s in range(0, len(images), self.batch_size):
+                x = torch.from_numpy(np.ascontiguousarray(images[s:s + self.batch_size])).permute(0, 3, 1, 2)
+                f = self.model(x.float().div(255).to(self.device))[0]  # resized to 299 and scaled inside
+                out.append(f.squeeze(-1).squeeze(-1).cpu().numpy())
+        return np.concatenate(out).astype(np.float64)
+
+
+def make_extractor(qcfg: dict, encoder, device: str = "cpu"):
+    """`quality.extractor`: inception, encoder, or auto (inception when the weights file exists)."""
+    kind, weights = qcfg["extractor"], qcfg["inception_weights"]
+    if kind == "inception" and not weights:
+        raise PanogenError("quality.inception_weights: extractor 'inception' needs the path of pytorch-fid's "
+                           f"{INCEPTION_FILE}; or set quality.extractor to encoder")
+    if kind == "inception" or (kind == "auto" and weights and Path(weights).is_file()):
+        return InceptionExtractor(weights, device)
+    return EncoderExtractor(encoder)
+
+
+# ----------------------------------------------------------------------------- the table
+
+def sample_views(items: list, n: int | None, seed: int, name: str) -> list:
+    """A seeded sample of n items (all, in order, when n is None or there are fewer)."""
+    if n is None or n >= len(items):
+        return list(items)
+    idx = np.sort(make_rng(seed, "quality", name).choice(len(items), n, replace=False))
+    return [items[i] for i in idx]
+
+
+def _panoramas(folders: dict):
+    """(scan, viewpoint, folder) of every viewpoint folder of the given {scan: folder}."""
+    from .features.extract import viewpoint_folders
+
+    return [(scan, vp, Path(f)) for scan, f in sorted(folders.items()) for vp in viewpoint_folders(f)]
+
+
+def _read(items, fmt: str, views_cfg: dict) -> np.ndarray:
+    from .views import read_rgb, view_path
+
+    out = []
+    for _, vp, ix, folder in items:
+        path = view_path(folder, vp, ix, fmt)
+        im = read_rgb(path, f"regenerate {folder}")
+        if im.shape[:2] != (views_cfg["height"], views_cfg["width"]):
+            raise PanogenError(f"{path}: view is {im.shape[1]}x{im.shape[0]}, expected "
+                               f"{views_cfg['width']}x{views_cfg['height']} (views.width/height)")
+        out.append(im)
+    return np.stack(out)
+
+
+def _embed(items, fmt, views_cfg, fn, chunk: int = 512) -> np.ndarray:
+    """fn over the images of items, read chunk by chunk (N can be 10,000 real-size views)."""
+    return np.concatenate([fn(_read(items[s:s + chunk], fmt, views_cfg)) for s in range(0, len(items), chunk)])
+
+
+def set_quality(name: str, folders: dict, fmt: str, real_feats: np.ndarray, extractor, encoder, captions: dict,
+                qcfg: dict, views_cfg: dict, seed: int, score_fid: bool = True) -> dict:
+    """One row: FID/KID of a set's sampled views against real_feats, CLIP-score of the sampled views
+    with their captions, and the mean seam score of all the set's panoramas."""
+    from .features.extract import read_panorama
+
+    panos = _panoramas(folders)
+    if not panos:
+        raise PanogenError(f"quality: set {name} has no panoramas in {sorted(map(str, folders.values()))}")
+    items = sample_views([(s, v, ix, f) for s, v, f in panos for ix in range(36)], qcfg["n_views"], seed, name)
+    missing = [(s, v, ix) for s, v, ix, _ in items if (s, v, ix) not in captions]
+    if missing:
+        s, v, ix = missing[0]
+        raise PanogenError(f"quality: no caption for {s}_{v}_{ix} (set {name}); run the captions rule for scan {s}")
+    emb = _embed(items, fmt, views_cfg, encoder.embed_images)
+    feats = emb.astype(np.float64) if isinstance(extractor, EncoderExtractor) else _embed(items, fmt, views_cfg, extractor)
+    text = encoder.encode_text([captions[(s, v, ix)] for s, v, ix, _ in items]).numpy()
+    row = {"FID": np.nan, "KID": np.nan, "KID_std": np.nan}
+    if score_fid:
+        k, k_std = kid(feats, real_feats, qcfg["kid_subsets"], qcfg["kid_subset_size"], seed)
+        row = {"FID": frechet_distance(feats, real_feats), "KID": k, "KID_std": k_std}
+    seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate {f}"),
+                        views_cfg["vfov"]) for _, v, f in panos]
+    return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
+            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats}
+
+
+def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qcfg: dict, views_cfg: dict,
+              seed: int, out: str | Path, device: str = "cpu", labels: dict | None = None):
+    """Write Table 6 to `out` (CSV): one row per generated set (named by labels, e.g. the sets'
+    `label` in generate.sets), then the real views themselves as a reference row (FID/KID blank).
+
+    real_folders: {scan: original views folder} of the generated split's scans;
+    gen_folders: {set: {scan: generated folder}}; captions: {(scan, viewpoint, view): caption}."""
+    import pandas as pd
+
+    from .io import atomic_path
+
+    extractor = make_extractor(qcfg, encoder, device)
+    real = set_quality("original", real_folders, views_cfg["format"], None, extractor, encoder, captions, qcfg,
+                       views_cfg, seed, score_fid=False)
+    rows = []
+    for name, folders in gen_folders.items():
+        r = set_quality(name, folders, "png", real["_feats"], extractor, encoder, captions, qcfg, views_cfg, seed)
+        rows.append({"method": (labels or {}).get(name, name), "set": name, **r})
+    rows.append({"method": "Original views (reference)", "set": "original", **real})
+    df = pd.DataFrame(rows).drop(columns="_feats")
+    df["n_real"] = real["n_views"]
+    df["extractor"] = extractor.name
+    df = df[["method", "set", "FID", "KID", "KID_std", "CLIP-score", "seam score", "extractor", "n_views", "n_real",
+             "n_panoramas"]]
+    with atomic_path(out) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.6g")
+    return df

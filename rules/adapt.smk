@@ -1,6 +1,9 @@
 # LoRA domain adaptation of the text-to-image and inpainting base models (Algorithm 1).
 
+from panogenpp.experiments import adapter_variants
+
 TRAIN_SCANS = [s for s in SCANS if SPLIT_OF[s] == "train"]
+ADAPTER_VARIANTS = adapter_variants(config)
 ADAPTER_FILES = ["pytorch_lora_weights.safetensors", "loss.csv", "loss.png", "adapter.json"]
 
 
@@ -8,8 +11,10 @@ rule adapt:
     input:
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=TRAIN_SCANS),
         views=expand(f"{WORK}/views/{{scan}}", scan=TRAIN_SCANS),
-    output:
-        [f"{WORK}/adapters/{{kind}}/{name}" for name in ADAPTER_FILES],
+    output:  # the loss plot also goes into `snakemake --report`
+        [report(f"{WORK}/adapters/{{kind}}/{name}", caption="../report/adapt_loss.rst", category="Domain adaptation",
+                subcategory="{kind}") if name == "loss.png" else f"{WORK}/adapters/{{kind}}/{name}"
+         for name in ADAPTER_FILES],
     wildcard_constraints:
         kind="text2img|inpaint",
     params:
@@ -17,7 +22,7 @@ rule adapt:
         adapt={**config["adapt"], "device": config["diffusion"]["device"], "dtype": config["diffusion"]["dtype"]},
         seed=config["seed"],
         views_dir=f"{WORK}/views",
-    threads: 2
+    threads: config["diffusion"]["threads"]
     resources:
         gpu=1 if config["diffusion"]["device"].startswith("cuda") else 0,
     log:
@@ -26,3 +31,23 @@ rule adapt:
         f"{LOGS}/benchmarks/adapt/{{kind}}.tsv"
     script:
         "../workflow_scripts/adapt.py"
+
+
+# The adapter ablations (Table 5: panoramas used for training, Figure 6: LoRA rank): the same
+# training with one setting changed (panogenpp.experiments.adapter_variants).
+use rule adapt as adapt_variant with:
+    output:
+        [f"{WORK}/adapters/{{variant}}/{{kind}}/{name}" for name in ADAPTER_FILES],
+    wildcard_constraints:
+        kind="text2img|inpaint",
+        variant="|".join(ADAPTER_VARIANTS),
+    params:
+        base=lambda w: config["diffusion"][w.kind],
+        adapt=lambda w: {**config["adapt"], **ADAPTER_VARIANTS[w.variant], "device": config["diffusion"]["device"],
+                         "dtype": config["diffusion"]["dtype"]},
+        seed=config["seed"],
+        views_dir=f"{WORK}/views",
+    log:
+        f"{LOGS}/adapt/{{variant}}/{{kind}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/adapt/{{variant}}/{{kind}}.tsv"

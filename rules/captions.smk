@@ -20,6 +20,8 @@ rule captions:
         views=config["views"],
         seed=config["seed"],
         data_dir=DATA,
+    resources:
+        gpu=1 if config["captions"]["device"].startswith("cuda") else 0,
     log:
         f"{LOGS}/captions/{{scan}}.log",
     benchmark:

@@ -1,6 +1,11 @@
 # Generated environments: one folder per (set, scan) of 36 views per panorama, and a figure.
 
-GEN_SETS = config["generate"]["sets"]
+import re
+
+from panogenpp.experiments import generated_sets
+
+GEN_SETS = generated_sets(config)  # the configured sets, then the ablations' (panogenpp.experiments)
+MAIN_SETS = list(config["generate"]["sets"])
 GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]
 
 
@@ -11,7 +16,8 @@ def generate_inputs(w):
         inputs["views"] = f"{WORK}/views/{w.scan}"
     if s["adapters"]:
         kinds = ["inpaint"] + (["text2img"] if s["setting"] == "outpaint" else [])
-        inputs["adapters"] = [f"{WORK}/adapters/{k}/pytorch_lora_weights.safetensors" for k in kinds]
+        variant = f"{s['adapter']}/" if "adapter" in s else ""
+        inputs["adapters"] = [f"{WORK}/adapters/{variant}{k}/pytorch_lora_weights.safetensors" for k in kinds]
     return inputs
 
 
@@ -21,7 +27,7 @@ rule generate:
     output:
         directory(f"{WORK}/generated/{{set}}/{{scan}}"),
     wildcard_constraints:
-        set="|".join(GEN_SETS),
+        set="|".join(map(re.escape, GEN_SETS)),
     params:
         spec=lambda w: GEN_SETS[w.set],
         generate=config["generate"],
@@ -29,7 +35,7 @@ rule generate:
         views=config["views"],
         seed=config["seed"],
         views_dir=f"{WORK}/views",
-    threads: 2
+    threads: config["diffusion"]["threads"]
     resources:
         gpu=1 if config["diffusion"]["device"].startswith("cuda") else 0,
     log:
@@ -42,11 +48,12 @@ rule generate:
 
 rule generation_figure:
     input:
-        expand(f"{WORK}/panoramas/{{set}}/{{scan}}", set=["original", *GEN_SETS], scan=GEN_SCANS),
+        expand(f"{WORK}/panoramas/{{set}}/{{scan}}", set=["original", *MAIN_SETS], scan=GEN_SCANS),
     output:
-        f"{RESULTS}/figures/generation_comparison.png",
+        report(f"{RESULTS}/figures/generation_comparison.png", caption="../report/generation_figure.rst",
+               category="Generated environments"),
     params:
-        sets=["original", *GEN_SETS],
+        sets=["original", *MAIN_SETS],
         scans=GEN_SCANS,
         panoramas_dir=f"{WORK}/panoramas",
         rows=3,

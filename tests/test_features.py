@@ -2,26 +2,39 @@
 import h5py
 import numpy as np
 import pytest
+from PIL import Image
 
 from panogenpp.errors import PanogenError
 from panogenpp.features import FeatureReader, merge_shards, write_shard
+
+WORDS = ["a photo of a kitchen with a stove", "a photo of a bedroom with a bed", "a photo of a sofa in a living room",
+         "a photo of a bathroom with a toilet and a sink", "a photo of an office with a desk and a chair"]
+
+
+def save_tiny_clip(out):
+    """A super-tiny random CLIPModel folder made by the same builders as models/tiny-clip."""
+    import torch
+
+    from panogenpp.diffusion.tiny import train_tokenizer
+    from panogenpp.features.pretrain import build_model, build_processor, save_folder
+
+    tok = train_tokenizer(WORDS * 4, vocab_size=300, max_length=16)
+    torch.manual_seed(0)
+    mcfg = {"image_size": 32, "patch_size": 8, "projection_dim": 12, "max_length": 16,
+            "vision": {"hidden_size": 24, "intermediate_size": 48, "num_hidden_layers": 1, "num_attention_heads": 2},
+            "text": {"hidden_size": 16, "intermediate_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2}}
+    save_folder(out, build_model(mcfg, tok), build_processor(32), tok)
+    return out
 
 
 @pytest.fixture(scope="module")
 def tiny_clip(tmp_path_factory):
     import torch
-    from transformers import (CLIPConfig, CLIPImageProcessorPil, CLIPModel, ViTConfig, ViTForImageClassification,
-                              ViTImageProcessorPil)
+    from transformers import ViTConfig, ViTForImageClassification, ViTImageProcessorPil
 
     out = tmp_path_factory.mktemp("clip")
+    save_tiny_clip(out / "clip")
     torch.manual_seed(0)
-    cfg = CLIPConfig(text_config={"hidden_size": 16, "intermediate_size": 32, "num_hidden_layers": 1,
-                                  "num_attention_heads": 2, "vocab_size": 64},
-                     vision_config={"hidden_size": 24, "intermediate_size": 48, "num_hidden_layers": 1,
-                                    "num_attention_heads": 2, "image_size": 32, "patch_size": 8},
-                     projection_dim=12)
-    CLIPModel(cfg).save_pretrained(out / "clip")
-    CLIPImageProcessorPil(size={"shortest_edge": 32}, crop_size={"height": 32, "width": 32}).save_pretrained(out / "clip")
     vit = ViTForImageClassification(ViTConfig(hidden_size=16, intermediate_size=32, num_hidden_layers=1,
                                               num_attention_heads=2, image_size=32, patch_size=8, num_labels=1000))
     vit.save_pretrained(out / "vit")
@@ -29,8 +42,8 @@ def tiny_clip(tmp_path_factory):
     return out
 
 
-def _views(seed):
-    return np.random.default_rng(seed).integers(0, 255, (36, 48, 64, 3)).astype(np.uint8)
+def _views(seed, h=48, w=64):
+    return np.random.default_rng(seed).integers(0, 255, (36, h, w, 3)).astype(np.uint8)
 
 
 def test_clip_encoder_dims_and_determinism(tiny_clip):
@@ -38,51 +51,159 @@ def test_clip_encoder_dims_and_determinism(tiny_clip):
 
     enc = ClipEncoder(str(tiny_clip / "clip"), batch_size=7)
     f = enc.encode(_views(0))
-    assert f.shape == (36, 12) and f.dtype == np.float32 and enc.dim == 12
+    assert f.shape == (36, 12) and f.dtype == np.float32 and enc.dim == 12 and enc.logits_dim == 0
     assert np.array_equal(f, ClipEncoder(str(tiny_clip / "clip"), batch_size=7).encode(_views(0)))  # same bytes
     assert np.allclose(f, ClipEncoder(str(tiny_clip / "clip"), batch_size=36).encode(_views(0)), atol=1e-5)
-    pre = ClipEncoder(str(tiny_clip / "clip"), pre_projection=True, logits_model=str(tiny_clip / "vit"))
+    pre = ClipEncoder(str(tiny_clip / "clip"), pre_projection=True, logits="imagenet", logits_model=str(tiny_clip / "vit"))
     g = pre.encode(_views(0))
-    assert g.shape == (36, 24 + 1000) and pre.dim == 1024
+    assert g.shape == (36, 24 + 1000) and pre.dim == 1024 and pre.feature_dim == 24 and pre.logits_dim == 1000
 
 
-def test_missing_model_is_one_clear_error(tmp_path):
+def test_zero_shot_logits_are_scaled_cosines_with_the_class_prompts(tiny_clip):
+    import torch
+
+    from panogenpp.features.encoders import ClipEncoder, class_prompts, region_classes
+
+    classes = region_classes()
+    assert classes[:2] == ["living room", "kitchen"] and "stairs" in classes and "wall" not in classes
+    prompts = class_prompts(["stairs", "kitchen", "armchair"])
+    assert prompts == ["a photo of a staircase", "a photo of a kitchen", "a photo of an armchair"]
+    enc = ClipEncoder(str(tiny_clip / "clip"), logits="zero_shot")
+    # the tokenizer really splits the prompts into words (not only begin/end tokens)
+    assert len(enc.tokenizer("a photo of a kitchen").input_ids) > 4
+    x = _views(3)[:5]
+    row = enc.encode(x)
+    assert row.shape == (5, 12 + len(classes)) and enc.attrs()["logits_dim"] == len(classes)
+    img = torch.nn.functional.normalize(torch.from_numpy(enc.embed_images(x)), dim=-1)
+    txt = torch.nn.functional.normalize(enc.encode_text(class_prompts(classes)), dim=-1)
+    scale = float(enc.model.logit_scale.exp())
+    assert np.allclose(row[:, 12:], scale * (img @ txt.T).numpy(), atol=1e-4)
+    assert np.allclose(row[:, :12], enc.embed_images(x), atol=1e-6)  # features first, then the logits
+
+
+def test_missing_model_and_bad_settings_are_one_clear_error(tmp_path, tiny_clip):
+    from transformers import CLIPTokenizer
+
     from panogenpp.features.encoders import ClipEncoder
 
     with pytest.raises(PanogenError, match="cannot load"):
         ClipEncoder(str(tmp_path / "nothing"))
+    with pytest.raises(PanogenError, match="features.logits_model"):
+        ClipEncoder(str(tiny_clip / "clip"), logits="imagenet")
+    with pytest.raises(PanogenError, match="features.logits"):
+        ClipEncoder(str(tiny_clip / "clip"), logits="soft")
+    # a tokenizer saved without its vocabulary turns every word into one unknown token
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(tiny_clip / "clip", bad)
+    for f in bad.glob("tokenizer*"):
+        f.unlink()
+    CLIPTokenizer(model_max_length=16).save_pretrained(bad)
+    with pytest.raises(PanogenError, match="special tokens only"):
+        ClipEncoder(str(bad), logits="zero_shot")
 
 
 def test_hdf5_layout_reads_back_as_duet_expects(tiny_clip, tmp_path):
     from panogenpp.features.encoders import ClipEncoder
 
-    enc = ClipEncoder(str(tiny_clip / "clip"))
+    enc = ClipEncoder(str(tiny_clip / "clip"), logits="zero_shot")
     views = {("scanA", "vp1"): _views(1), ("scanA", "vp2"): _views(2), ("scanB", "vp3"): _views(3)}
     feats = {k: enc.encode(v) for k, v in views.items()}
-    write_shard(tmp_path / "a.h5", [(s, v, feats[(s, v)]) for s, v in feats if s == "scanA"], 640, 480, 60)
-    write_shard(tmp_path / "b.h5", [(s, v, feats[(s, v)]) for s, v in feats if s == "scanB"], 640, 480, 60)
+    write_shard(tmp_path / "a.h5", [(s, v, feats[(s, v)]) for s, v in feats if s == "scanA"], 640, 480, 60, enc.attrs())
+    write_shard(tmp_path / "b.h5", [(s, v, feats[(s, v)]) for s, v in feats if s == "scanB"], 640, 480, 60, enc.attrs())
     assert merge_shards([tmp_path / "a.h5", tmp_path / "b.h5"], tmp_path / "all.hdf5") == 3
+    d = 12 + enc.logits_dim
     with h5py.File(tmp_path / "all.hdf5", "r") as f:
         assert sorted(f.keys()) == ["scanA_vp1", "scanA_vp2", "scanB_vp3"]
         ds = f["scanA_vp2"]
-        assert ds.shape == (36, 12) and ds.dtype == np.float32
+        assert ds.shape == (36, d) and ds.dtype == np.float32
         assert dict(ds.attrs) == {"scanId": "scanA", "viewpointId": "vp2", "image_w": 640, "image_h": 480, "vfov": 60.0}
+        assert f.attrs["feature_dim"] == 12 and f.attrs["logits_dim"] == enc.logits_dim
+        assert f.attrs["encoder"] == str(tiny_clip / "clip") and f.attrs["logits"] == "zero_shot"
+        assert f.attrs["encoder_weights"].startswith("sha256:")  # same folder, new weights: a different file
+        assert list(f.attrs["logits_classes"])[:2] == ["living room", "kitchen"]
     r = FeatureReader(tmp_path / "all.hdf5")
     for (s, v), x in feats.items():
         got = r.get(s, v)
         assert np.array_equal(got, x)
         # row i is view i: the row of view 5 is the encoding of view 5 alone
         assert np.allclose(got[5], enc.encode(views[(s, v)][5:6])[0], atol=1e-5)
-    assert r.dim == 12 and "scanB_vp3" in r
+    assert r.dim == d and r.feature_dim == 12 and r.logits_dim == enc.logits_dim and "scanB_vp3" in r
     with pytest.raises(PanogenError, match="scanB_nope"):
         r.get("scanB", "nope")
 
 
-def test_shards_reject_bad_shapes_and_duplicate_keys(tmp_path):
+def test_shards_reject_bad_shapes_duplicate_keys_and_mixed_encoders(tmp_path):
     with pytest.raises(PanogenError, match="expected"):
         write_shard(tmp_path / "x.h5", [("s", "v", np.zeros((35, 4)))], 1, 1, 60)
-    write_shard(tmp_path / "a.h5", [("s", "v", np.zeros((36, 4)))], 1, 1, 60)
-    write_shard(tmp_path / "b.h5", [("s", "v", np.ones((36, 4)))], 1, 1, 60)
+    with pytest.raises(PanogenError, match=r"expected \(36, 6\)"):  # feature_dim + logits_dim = 6
+        write_shard(tmp_path / "x.h5", [("s", "v", np.zeros((36, 4)))], 1, 1, 60, {"feature_dim": 4, "logits_dim": 2})
+    assert not (tmp_path / "x.h5").exists()
+    write_shard(tmp_path / "a.h5", [("s", "v", np.zeros((36, 4)))], 1, 1, 60, {"encoder": "e1"})
+    write_shard(tmp_path / "b.h5", [("s", "v", np.ones((36, 4)))], 1, 1, 60, {"encoder": "e1"})
+    write_shard(tmp_path / "c.h5", [("t", "v", np.ones((36, 4)))], 1, 1, 60, {"encoder": "e2"})
     with pytest.raises(PanogenError, match="already"):
         merge_shards([tmp_path / "a.h5", tmp_path / "b.h5"], tmp_path / "m.hdf5")
+    with pytest.raises(PanogenError, match="another encoder"):
+        merge_shards([tmp_path / "a.h5", tmp_path / "c.h5"], tmp_path / "m.hdf5")
     assert not (tmp_path / "m.hdf5").exists()
+    (tmp_path / "junk.hdf5").write_text("not hdf5")
+    with pytest.raises(PanogenError, match="junk.hdf5: not a readable HDF5"):
+        FeatureReader(tmp_path / "junk.hdf5").keys()
+
+
+def _write_views(folder, vp, views, fmt="png"):
+    (folder / vp).mkdir(parents=True, exist_ok=True)
+    for ix, im in enumerate(views):
+        Image.fromarray(im).save(folder / vp / f"{ix}.{fmt}")
+
+
+def test_encode_scan_writes_every_viewpoint_in_view_order(tiny_clip, tmp_path):
+    from panogenpp.features.encoders import ClipEncoder
+    from panogenpp.features.extract import encode_scan
+
+    enc = ClipEncoder(str(tiny_clip / "clip"), logits="zero_shot")
+    scan_dir = tmp_path / "views" / "scanA"
+    pano = {"vpB": _views(5), "vpA": _views(6)}
+    for vp, v in pano.items():
+        _write_views(scan_dir, vp, v)
+    (scan_dir / ".vpC.partial").mkdir()  # a staging folder is not a viewpoint
+    vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
+    assert encode_scan(enc, scan_dir, "scanA", tmp_path / "s.hdf5", vcfg, progress=False) == 2
+    r = FeatureReader(tmp_path / "s.hdf5")
+    assert sorted(r.keys()) == ["scanA_vpA", "scanA_vpB"]
+    for vp, v in pano.items():
+        assert np.array_equal(r.get("scanA", vp), enc.encode(v))
+    with h5py.File(tmp_path / "s.hdf5") as f:
+        assert dict(f["scanA_vpA"].attrs)["image_w"] == 64 and f["scanA_vpA"].attrs["vfov"] == 60.0
+
+    (scan_dir / "vpA" / "17.png").unlink()
+    with pytest.raises(PanogenError, match=r"vpA/17.png: missing") as e:
+        encode_scan(enc, scan_dir, "scanA", tmp_path / "t.hdf5", vcfg, progress=False)
+    assert "\n" not in str(e.value) and not (tmp_path / "t.hdf5").exists()
+    with pytest.raises(PanogenError, match="the config says 80x60"):
+        encode_scan(enc, scan_dir, "scanA", tmp_path / "t.hdf5", {**vcfg, "width": 80, "height": 60}, progress=False)
+    with pytest.raises(PanogenError, match="views folder missing"):
+        encode_scan(enc, tmp_path / "nope", "scanA", tmp_path / "t.hdf5", vcfg, progress=False)
+
+
+def test_weights_fingerprint_changes_with_the_weights_of_the_same_folder(tmp_path):
+    from panogenpp.features.encoders import weights_fingerprint
+
+    folder = save_tiny_clip(tmp_path / "clip")
+    before = weights_fingerprint(str(folder), None)
+    save_tiny_clip(tmp_path / "clip")  # same seed: same bytes
+    assert weights_fingerprint(str(folder), None) == before
+    data = bytearray((folder / "model.safetensors").read_bytes())
+    data[-1] ^= 1  # one bit of one weight
+    (folder / "model.safetensors").write_bytes(bytes(data))
+    assert weights_fingerprint(str(folder), None) != before
+
+
+def test_training_captions_lose_their_colour_words_only():
+    from panogenpp.features.pretrain import strip_colours
+
+    assert (strip_colours("a photo of a purple sofa in a living room with dark grey walls and a blue tiled floor")
+            == "a photo of a sofa in a living room with walls and a tiled floor")
+    assert strip_colours("a photo of a kitchen with a stove") == "a photo of a kitchen with a stove"

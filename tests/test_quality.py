@@ -1,7 +1,13 @@
-import numpy as np
-import pytest
+"""FID, KID, CLIP-score, seam score and the Table 6 writer."""
+import math
 
-from panogenpp.quality import frechet_distance
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from panogenpp.errors import PanogenError
+from panogenpp.quality import clip_score, fid_table, frechet_distance, kid, mmd2_unbiased, seam_score
 
 
 def test_frechet_distance_of_a_set_with_itself_is_zero():
@@ -16,3 +22,114 @@ def test_frechet_distance_matches_the_closed_form_for_gaussians():
     a = g.normal(size=(n, d))
     b = g.normal(size=(n, d)) * 2.0 + 3.0
     assert frechet_distance(a, b) == pytest.approx(d * 9 + d * (1 - 2) ** 2, rel=0.02)
+
+
+def test_wrong_shaped_features_are_one_clear_error():
+    with pytest.raises(PanogenError, match="same D"):
+        frechet_distance(np.zeros((10, 3)), np.zeros((10, 4)))
+    with pytest.raises(PanogenError, match="KID"):
+        kid(np.zeros((10, 3)), np.zeros(10))
+    with pytest.raises(PanogenError, match="pair up"):
+        clip_score(np.ones((3, 4)), np.ones((2, 4)))
+
+
+def test_unbiased_mmd_matches_the_definition_by_loops():
+    g = np.random.default_rng(2)
+    x, y = g.normal(size=(5, 3)), g.normal(size=(4, 3)) + 0.5
+
+    def k(a, b):
+        return (a @ b / 3 + 1) ** 3
+
+    xx = sum(k(x[i], x[j]) for i in range(5) for j in range(5) if i != j) / 20
+    yy = sum(k(y[i], y[j]) for i in range(4) for j in range(4) if i != j) / 12
+    xy = sum(k(x[i], y[j]) for i in range(5) for j in range(4)) / 20
+    assert mmd2_unbiased(x, y) == pytest.approx(xx + yy - 2 * xy, rel=1e-12)
+
+
+def test_kid_is_near_zero_for_one_distribution_and_positive_for_a_shift():
+    g = np.random.default_rng(3)
+    a, b = g.normal(size=(2000, 8)), g.normal(size=(2000, 8))
+    same, same_std = kid(a, b, subsets=20, subset_size=500, seed=0)
+    shifted, _ = kid(a, b + 1.0, subsets=20, subset_size=500, seed=0)
+    assert abs(same) < 3 * same_std + 1e-3  # unbiased: centred on 0, can be slightly negative
+    assert shifted > 0.5 and shifted > 50 * abs(same)
+    assert kid(a, b, subsets=20, subset_size=500, seed=0) == (same, same_std)  # seeded
+
+
+def test_clip_score_is_100_times_the_clipped_cosine():
+    img = np.array([[1.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    txt = np.array([[1.0, 1.0], [-1.0, 0.0], [3.0, 0.0]])  # cos = 0.7071, -1 (clipped to 0), 1
+    assert clip_score(img, txt) == pytest.approx(100 * (math.sqrt(0.5) + 0 + 1) / 3)
+
+
+def _analytic_panorama(width=64, height=48, vfov_deg=60.0):
+    """36 views of a smooth colour field of the viewing direction: consistent by construction."""
+    from panogenpp import geometry
+
+    views = []
+    for ix in range(36):
+        h, e = geometry.view_angles(ix)
+        d = geometry.perspective_rays(float(h), float(e), width, height, math.radians(vfov_deg))
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        views.append(np.round(127.5 + 100 * d).astype(np.uint8))
+    return np.stack(views)
+
+
+def test_seam_score_is_low_for_a_seamless_panorama_and_rises_with_a_discontinuity():
+    views = _analytic_panorama()
+    seamless = seam_score(views, 60.0)
+    assert seamless < 1.0  # resampling and rounding error only
+    broken = views.copy()
+    broken[23] += 20  # the last horizon view, off by 20 levels: pairs 22->23 and 23->12 disagree by 20
+    assert seam_score(broken, 60.0) == pytest.approx(seamless + 2 * 20 / 36, abs=0.1)
+    with pytest.raises(PanogenError, match="36 views"):
+        seam_score(views[:12], 60.0)
+
+
+def _write(folder, vp, views):
+    (folder / vp).mkdir(parents=True, exist_ok=True)
+    for ix, im in enumerate(views):
+        Image.fromarray(im).save(folder / vp / f"{ix}.png")
+
+
+def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
+    from test_features import save_tiny_clip
+
+    from panogenpp.features.encoders import ClipEncoder
+
+    enc = ClipEncoder(str(save_tiny_clip(tmp_path / "clip")))
+    g = np.random.default_rng(4)
+    real = {vp: _analytic_panorama() for vp in ("vp1", "vp2")}
+    for vp, v in real.items():
+        _write(tmp_path / "views" / "scanA", vp, v)
+        _write(tmp_path / "gen" / "same" / "scanA", vp, v)  # a "generated" set identical to the real views
+    noisy = g.integers(0, 255, (36, 48, 64, 3)).astype(np.uint8)
+    _write(tmp_path / "gen" / "noise" / "scanA", "vp1", noisy)
+    captions = {("scanA", vp, ix): "a photo of a kitchen" for vp in ("vp1", "vp2") for ix in range(36)}
+    qcfg = {"n_views": None, "extractor": "auto", "inception_weights": None, "kid_subsets": 5,
+            "kid_subset_size": 30}
+    vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
+    gen = {name: {"scanA": tmp_path / "gen" / name / "scanA"} for name in ("same", "noise")}
+    df = fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "t.csv",
+                   labels={"same": "Copy"})
+    back = pd.read_csv(tmp_path / "t.csv")
+    assert list(back.columns) == ["method", "set", "FID", "KID", "KID_std", "CLIP-score", "seam score", "extractor",
+                                  "n_views", "n_real", "n_panoramas"]
+    assert list(back["method"]) == ["Copy", "noise", "Original views (reference)"]
+    assert back["extractor"].str.startswith("clip:").all() and back["extractor"].nunique() == 1
+    assert list(back["n_views"]) == [72, 36, 72] and (back["n_real"] == 72).all()
+    same, noise, ref = df.iloc[0], df.iloc[1], df.iloc[2]
+    assert same["FID"] == pytest.approx(0, abs=1e-6) and noise["FID"] > 1e-3
+    assert noise["seam score"] > 10 * same["seam score"]
+    assert same["CLIP-score"] == pytest.approx(ref["CLIP-score"]) and np.isnan(ref["FID"])
+
+    # bad input: a missing view and an unconfigured Inception extractor are one line each
+    (tmp_path / "gen" / "noise" / "scanA" / "vp1" / "3.png").unlink()
+    with pytest.raises(PanogenError, match=r"vp1/3.png: missing"):
+        fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "u.csv")
+    with pytest.raises(PanogenError, match="quality.inception_weights"):
+        fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception"}, vcfg, 0, tmp_path / "u.csv")
+    with pytest.raises(PanogenError, match="quality.inception_weights: .*not found"):
+        fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception", "inception_weights": "no.pth"}, vcfg, 0,
+                  tmp_path / "u.csv")
+    assert not (tmp_path / "u.csv").exists()

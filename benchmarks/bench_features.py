@@ -1,0 +1,160 @@
+"""Features of the embedded default's encoder (models/tiny-clip): a linear probe of room type, and
+encoding speed and memory.
+
+Probe: multinomial logistic regression (L2, full-batch L-BFGS, features standardised on the
+training set) trained on the views of the train scans of data/world and tested on the views of
+the val_unseen scans (other houses, other style families). The label of a view is the room it
+shows (`panogenpp.captions.world.view_room` of the world's per-view metadata). Compared side by
+side with: the majority class; random vectors of the same dimension; the same CLIP architecture
+with random weights; `panogenpp.quality.thumbnail_features` (8x6 RGB thumbnails); the encoder's
+zero-shot room logits (no training at all); and, as a ceiling for what a view shows, the true
+presence of each object class in the view. The same probe per viewpoint: the mean of its 36 view
+rows, labelled with the room the viewpoint is in.
+
+Speed: views encoded per second (batch 64, the features section's settings) against the
+thumbnail baseline; peak memory as the process's peak RSS (resource.getrusage) after the model
+load and after encoding, above the RSS before the model was loaded.
+
+Run: OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_features.py
+     [--encoder models/tiny-clip --world data/world --views work/views]
+(figures go to benchmarks/RESULTS.md by hand)
+"""
+import argparse
+import json
+import platform
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from panogenpp.captions.world import view_room
+from panogenpp.features.encoders import ClipEncoder
+from panogenpp.features.extract import read_panorama, viewpoint_folders
+from panogenpp.quality import thumbnail_features
+from panogenpp.world.layout import CLASSES, ROOM_TYPES
+
+
+def rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def load_split(world: Path, views: Path, scans: list[str]):
+    """All 36 views of every viewpoint; per view: the room it shows and the object classes in it
+    (world metadata); per viewpoint: the room the viewpoint is in."""
+    images, labels, present, pano_rooms = [], [], [], []
+    for scan in scans:
+        meta = json.loads((world / "v1" / "scans" / scan / "world_metadata.json").read_text())["views"]
+        for vp in viewpoint_folders(views / scan):
+            images.extend(read_panorama(views / scan, vp, "png", 128, 96, "rerun the views rule"))
+            labels.extend(ROOM_TYPES.index(view_room(v)) for v in meta[vp])
+            present.extend([v["objects"].get(c, 0) > 0.002 for c in CLASSES] for v in meta[vp])
+            pano_rooms.append(ROOM_TYPES.index(meta[vp][0]["room"]))
+    return np.stack(images), np.array(labels), np.array(present, float), np.array(pano_rooms)
+
+
+def panorama_mean(f: np.ndarray) -> np.ndarray:
+    """One vector per viewpoint: the mean of its 36 view rows."""
+    return f.reshape(-1, 36, f.shape[1]).mean(1)
+
+
+def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:
+    """Test accuracy of an L2-regularised softmax regression fitted on (xtr, ytr)."""
+    mu, sd = xtr.mean(0), xtr.std(0) + 1e-6
+    a = torch.tensor((xtr - mu) / sd, dtype=torch.float64)
+    b = torch.tensor((xte - mu) / sd, dtype=torch.float64)
+    y = torch.tensor(ytr)
+    k = len(ROOM_TYPES)
+    w = torch.zeros(a.shape[1], k, dtype=torch.float64, requires_grad=True)
+    c = torch.zeros(k, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([w, c], max_iter=steps, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = torch.nn.functional.cross_entropy(a @ w + c, y) + l2 * (w ** 2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    with torch.no_grad():
+        return float(((b @ w + c).argmax(1).numpy() == yte).mean())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--encoder", default="models/tiny-clip")
+    ap.add_argument("--world", default="data/world")
+    ap.add_argument("--views", default="work/views")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    world, views = Path(args.world), Path(args.views)
+    splits = json.loads((world / "annotations" / "splits.json").read_text())
+    xtr, ytr, otr, ptr = load_split(world, views, splits["train"])
+    xte, yte, ote, pte = load_split(world, views, splits["val_unseen"])
+    print(f"machine: {platform.processor() or platform.machine()}, torch threads 1, {platform.python_version()}")
+    print(f"views: train {len(xtr)} ({len(splits['train'])} scans), val_unseen {len(xte)} "
+          f"({len(splits['val_unseen'])} scans); classes {np.bincount(yte, minlength=9).tolist()} (val_unseen)")
+
+    rss0 = rss_mb()
+    enc = ClipEncoder(args.encoder, logits="zero_shot", batch_size=64)
+    rss_load = rss_mb()
+    t = time.perf_counter()
+    ftr = enc.encode(xtr)
+    fte = enc.encode(xte)
+    dt = time.perf_counter() - t
+    rss_enc = rss_mb()
+    n = len(xtr) + len(xte)
+    t = time.perf_counter()
+    ttr, tte = thumbnail_features(xtr), thumbnail_features(xte)
+    dt_thumb = time.perf_counter() - t
+    d = enc.feature_dim
+    print(f"encoder {args.encoder}: feature_dim {d}, logits_dim {enc.logits_dim}, "
+          f"{sum(p.numel() for p in enc.model.parameters())} params")
+    print(f"speed: {n / dt:.0f} views/s (batch 64, 1 thread; {dt:.1f} s for {n}); thumbnail baseline "
+          f"{n / dt_thumb:.0f} views/s; ratio encoder/thumbnail {dt_thumb / dt:.3f}")
+    print(f"peak RSS: {rss0:.0f} MB before the model, {rss_load:.0f} MB after loading (+{rss_load - rss0:.0f}), "
+          f"{rss_enc:.0f} MB after encoding {n} views (+{rss_enc - rss0:.0f}, images held in RAM)")
+
+    results = {"majority class": float((yte == np.bincount(ytr).argmax()).mean())}
+    r = np.random.default_rng(0)
+    results[f"random vectors ({d}-d)"] = probe(r.normal(size=(len(xtr), d)), ytr, r.normal(size=(len(xte), d)), yte)
+    rand_dir = Path("work/bench_features/random_clip")
+    if not (rand_dir / "model.safetensors").is_file():  # same architecture, random weights
+        from transformers import CLIPModel
+
+        torch.manual_seed(0)
+        m = CLIPModel(enc.model.config)
+        from panogenpp.features.pretrain import save_folder
+
+        save_folder(rand_dir, m, enc.processor, enc._tokenizer())
+    rnd = ClipEncoder(str(rand_dir), batch_size=64)
+    results[f"random-weight CLIP ({d}-d)"] = probe(rnd.encode(xtr), ytr, rnd.encode(xte), yte)
+    results[f"thumbnails ({ttr.shape[1]}-d)"] = probe(ttr, ytr, tte, yte)
+    results[f"tiny-clip features ({d}-d)"] = probe(ftr[:, :d], ytr, fte[:, :d], yte)
+    results[f"tiny-clip features + logits ({enc.dim}-d)"] = probe(ftr, ytr, fte, yte)
+    # zero-shot: the room columns of the logits (region_classes starts with the room types)
+    assert enc.classes[:len(ROOM_TYPES)] == list(ROOM_TYPES)
+    results["tiny-clip zero-shot (no training)"] = float((fte[:, d:d + len(ROOM_TYPES)].argmax(1) == yte).mean())
+    results["ceiling: true object presence (35 classes)"] = probe(otr, ytr, ote, yte)
+    print("room-type accuracy on val_unseen views (label: the room the view shows):")
+    for k, v in results.items():
+        print(f"  {k:45s} {100 * v:5.1f}%")
+    row = np.tile(np.repeat([0, 1, 2], 12), len(xte) // 36)
+    rtr = np.tile(np.repeat([0, 1, 2], 12), len(xtr) // 36)
+    per_row = [probe(ftr[rtr == r, :d], ytr[rtr == r], fte[row == r, :d], yte[row == r]) for r in range(3)]
+    print("  tiny-clip, one probe per elevation (down / horizon / up): "
+          + " / ".join(f"{100 * a:.1f}%" for a in per_row))
+    pano = {"majority class": float((pte == np.bincount(ptr).argmax()).mean()),
+            f"random vectors ({d}-d)": probe(r.normal(size=(len(ptr), d)), ptr, r.normal(size=(len(pte), d)), pte),
+            f"thumbnails ({ttr.shape[1]}-d)": probe(panorama_mean(ttr), ptr, panorama_mean(tte), pte),
+            f"tiny-clip features ({d}-d)": probe(panorama_mean(ftr[:, :d]), ptr, panorama_mean(fte[:, :d]), pte),
+            "ceiling: true object presence (35 classes)": probe(panorama_mean(otr), ptr, panorama_mean(ote), pte)}
+    print(f"room-type accuracy on val_unseen viewpoints ({len(pte)}; mean of the 36 view rows; label: the "
+          "viewpoint's room):")
+    for k, v in pano.items():
+        print(f"  {k:45s} {100 * v:5.1f}%")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+# Pre-training of the embedded default's image encoder (models/tiny-clip/): a tiny transformers
+# CLIPModel trained contrastively (symmetric InfoNCE) on the generic image-caption corpus that the
+# tiny diffusion models use (never on the target houses).
+#   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip
+# Everything that reproduces the committed weights is here. `minutes` is a wall-clock training
+# budget turned into a fixed step count after 20 steps (saved; a resumed run keeps it).
+seed: 11
+threads: 1                          # the machine is shared; OMP_WAIT_POLICY=PASSIVE is set by the script
+work_dir: work/pretrain_clip        # checkpoints and the tokenizer (resumable)
+checkpoint_minutes: 2
+
+corpus:                             # the same generic corpus as configs/pretrain_tiny.yaml (cached .npz)
+  cache_dir: work/pretrain_corpus
+  width: 128
+  height: 96
+  vfov_deg: 60
+  max_elev_deg: 35
+  supersample: 2
+  workers: 1
+  generic: {seed: 2000, split: pretrain, n_images: 8000, views_per_house: 6,
+            families: [vivid, random, dark, monochrome, industrial]}
+  heldout:                          # target-domain views, only measured (retrieval), never trained on
+    {seed: 1000, split: heldout_target, n_images: 250, views_per_house: 2,
+     families: [warm, classic, rustic, modern, pastel]}
+
+model:
+  image_size: 96                    # views are resized (shortest edge) and centre-cropped to this, as CLIP does
+  patch_size: 12                    # 8x8 = 64 patches (64 px / patch 8 in the first run: 39% probe)
+  vision: {hidden_size: 128, intermediate_size: 384, num_hidden_layers: 4, num_attention_heads: 4}
+  text: {hidden_size: 96, intermediate_size: 288, num_hidden_layers: 2, num_attention_heads: 4}
+  projection_dim: 128
+  vocab_size: 1024                  # byte-level BPE trained on the corpus captions
+  max_length: 32
+
+train:
+  minutes: 11
+  max_steps: 100000
+  batch_size: 128
+  lr: 1.0e-3
+  weight_decay: 0.05
+  warmup_steps: 40
+  ema_decay: 0.99
+  color_gain: 0.3                   # per-channel gains 1 +- 0.3 and brightness 1 +- 0.3: colour is not the room
+  channel_shuffle: 0.5              # share of images with their RGB channels permuted
+  strip_colours: true               # colour words removed from the training captions
+  save_dtype: float16               # the committed weights (loaded as float32)

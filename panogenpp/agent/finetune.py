@@ -1,0 +1,90 @@
+"""DUET fine-tuning (Algorithm 2, lines 8-16) and greedy prediction.
+
+Each iteration: a teacher-forced rollout (the agent follows the expert) weighted by lambda_tf,
+plus a rollout whose actions are sampled from the agent's fused logits with the pseudo
+interactive demonstrator's choice as the target at every step (j minimising d(current, j) +
+d(j, goal), stop at the goal).  Visited viewpoints' features are replaced by a generated set's
+with probability replace_prob.  Every eval_every iterations the agent is scored greedily on the
+validation splits with panogenpp.eval; the checkpoint with the best val_unseen SR is kept (on a
+tie, the earlier one).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from ..eval import aggregate, score_predictions
+from ..seeding import derive_seed, rng
+from .env import Features
+from .training import build_agent, load_episodes, load_weights, save_state, train
+
+
+@torch.no_grad()
+def greedy(agent, episodes: list[dict], batch_size: int) -> list[dict]:
+    """Leaderboard predictions [{instr_id, trajectory: [[vp, heading, elevation], ...]}]."""
+    agent.model.eval()
+    out = []
+    for s in range(0, len(episodes), batch_size):
+        _, eps = agent.rollout(episodes[s:s + batch_size], "greedy")
+        out += [{"instr_id": e.instr_id, "trajectory": e.trajectory()} for e in eps]
+    return out
+
+
+def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations: dict, features: dict,
+             generated: list, replace_prob: float, tokenizer_dir, init, out_dir, seed: int) -> dict:
+    """See panogenpp.agent.  Returns {"best_iteration", "best_sr", "val": {split: SR at best}}."""
+    fcfg = cfg.get("finetune", {})
+    episodes, graphs = load_episodes(train_annotations, connectivity_dir)
+    val = {split: load_episodes([p], connectivity_dir) for split, p in val_annotations.items()}
+    for eps, g in val.values():
+        graphs.update(g)
+    feats = Features(features, generated, replace_prob if generated else 0.0,
+                     keep_per_episode=bool(fcfg.get("keep_per_episode", False)),
+                     replace_candidates=bool(fcfg.get("replace_candidates", True)), seed=seed, stage="finetune")
+    agent = build_agent(cfg, feats, graphs, tokenizer_dir, seed)
+    if init:
+        load_weights(agent.model, init)
+    # validation always sees the original environments
+    val_agent = type(agent)(agent.model, agent.tokenizer, Features({"original": features["original"]}),
+                            graphs, agent.max_text, agent.max_steps, agent.device)
+    batch_size = min(int(fcfg.get("batch_size", 8)), len(episodes))
+    lam = float(fcfg.get("lambda_tf", 0.2))
+    eval_batch = int(fcfg.get("eval_batch_size", 64))
+    out_dir = Path(out_dir)
+    split_key = "val_unseen" if "val_unseen" in val else next(iter(val), None)
+
+    def step(it):
+        r = rng(seed, "finetune", it)
+        batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
+        tf, _ = agent.rollout(batch, "teacher", it)
+        gen = torch.Generator(agent.device).manual_seed(derive_seed(seed, "finetune", it, "sample") % 2**63)
+        pid, _ = agent.rollout(batch, "sample", it, gen)
+        return {"loss": lam * tf + pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
+
+    def after(it, row, extra):
+        if it % int(fcfg.get("eval_every", fcfg["iterations"])) and it != int(fcfg["iterations"]):
+            return
+        for split, (eps, _) in val.items():
+            preds = greedy(val_agent, eps, eval_batch)
+            row[f"sr_{split}"] = aggregate(score_predictions(preds, eps, graphs))["SR"]
+        score = row.get(f"sr_{split_key}", 0.0)
+        if "best_sr" not in extra or score > extra["best_sr"]:
+            extra.update(best_sr=score, best_iteration=it, best_val={k: v for k, v in row.items() if k.startswith("sr_")})
+            save_state(out_dir / "best.pt", agent.model.state_dict())
+
+    cfg_run = {**fcfg, "checkpoint_every": fcfg.get("eval_every")}  # a checkpoint at each validation
+    extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv")
+    if extra is None:
+        return {"stopped": True}
+    return {"stopped": False, "best_iteration": extra.get("best_iteration"), "best_sr": extra.get("best_sr"),
+            "val": extra.get("best_val", {})}
+
+
+def predict(cfg: dict, *, checkpoint, connectivity_dir, annotations, features_path, tokenizer_dir) -> list[dict]:
+    """Greedy predictions of the agent at `checkpoint` for every episode of `annotations`."""
+    episodes, graphs = load_episodes([annotations], connectivity_dir)
+    agent = build_agent(cfg, Features({"original": features_path}), graphs, tokenizer_dir)
+    load_weights(agent.model, checkpoint)
+    return greedy(agent, episodes, int(cfg.get("finetune", {}).get("eval_batch_size", 64)))

@@ -1,0 +1,166 @@
+"""DUET ("Think Global, Act Local", Chen et al., CVPR 2022), sized from a config dict.
+
+    instruction ──► text encoder (BERT layers) ─────────────────────────────┐ (keys/values)
+    36 views + angles + navigability ──► panorama encoder ──► view tokens    │
+        │ mean over a visited node's views / candidate token of an observed node
+        ▼                                                                    ▼
+    global map: [stop] + map nodes + step emb + position emb ──► cross-modal layers with a
+                graph-distance attention bias ──► one logit per node (stop at 0)
+    local: [stop] + current view tokens + position emb ──► cross-modal layers ──► one logit per token
+    dynamic fusion: w = sigmoid(f([g_stop; l_stop])); fused = w·global + (1−w)·local mapped onto
+    the map (candidate → its node; nodes only reachable by going back get the summed logits of the
+    visited candidates, DUET's backtracking logit; stop ← local stop)
+
+Heads for pre-training: MLM (text tokens attend to the map, LXMERT-style, through the same
+cross-attention weights), MRM (masked view tokens of the local branch), SAP (the logits above).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ..errors import PanogenError
+
+POS_DIM = 6  # sin/cos relative heading, sin/cos relative elevation, straight distance, path distance
+
+
+def mlp(d_in: int, hidden: int, d_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(d_in, hidden), nn.GELU(), nn.LayerNorm(hidden), nn.Linear(hidden, d_out))
+
+
+class CrossLayer(nn.Module):
+    """Visual tokens attend to the text, then to each other (optionally with an additive bias)."""
+
+    def __init__(self, hidden: int, heads: int, ffn: int, dropout: float):
+        super().__init__()
+        self.heads = heads
+        self.cross = nn.MultiheadAttention(hidden, heads, dropout=dropout, batch_first=True)
+        self.self_attn = nn.MultiheadAttention(hidden, heads, dropout=dropout, batch_first=True)
+        self.ffn = nn.Sequential(nn.Linear(hidden, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, hidden))
+        self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x, x_pad, txt, txt_pad, bias=None):
+        x = self.norms[0](x + self.drop(self.cross(x, txt, txt, key_padding_mask=txt_pad, need_weights=False)[0]))
+        mask = None
+        if bias is not None:  # (B, N, N) -> (B*heads, N, N), padded keys at -inf
+            mask = bias.masked_fill(x_pad[:, None, :], float("-inf")).repeat_interleave(self.heads, dim=0)
+        x = self.norms[1](x + self.drop(self.self_attn(x, x, x, attn_mask=mask,
+                                                       key_padding_mask=None if bias is not None else x_pad,
+                                                       need_weights=False)[0]))
+        return self.norms[2](x + self.drop(self.ffn(x)))
+
+    def language(self, txt, vis, vis_pad):
+        """MLM direction: text attends to the visual tokens (shared weights, as LXMERT shares them)."""
+        txt = self.norms[0](txt + self.cross(txt, vis, vis, key_padding_mask=vis_pad, need_weights=False)[0])
+        return self.norms[2](txt + self.ffn(txt))
+
+
+class DUET(nn.Module):
+    """cfg: hidden, heads, text_layers, pano_layers, cross_layers, dropout, vocab_size, feature_dim,
+    logits_dim (0: MRM regresses features), max_text, max_steps, bert_init (path or None)."""
+
+    def __init__(self, cfg: dict):
+        super().__init__()
+        from transformers import BertConfig, BertModel
+
+        self.cfg = dict(cfg)
+        h, heads, drop = cfg["hidden"], cfg["heads"], cfg.get("dropout", 0.0)
+        ffn = cfg.get("ffn", 4 * h)
+        if cfg.get("bert_init"):
+            try:
+                self.text = BertModel.from_pretrained(cfg["bert_init"], num_hidden_layers=cfg["text_layers"],
+                                                      add_pooling_layer=False)
+            except (OSError, ValueError) as exc:
+                raise PanogenError(f"agent.model.bert_init {cfg['bert_init']!r}: cannot be loaded "
+                                   f"({str(exc).splitlines()[0]}); give a local BERT folder") from None
+            if self.text.config.hidden_size != h:
+                raise PanogenError(f"agent.model.bert_init {cfg['bert_init']}: hidden size "
+                                   f"{self.text.config.hidden_size}, but agent.model.hidden is {h}; make them equal")
+        else:
+            self.text = BertModel(BertConfig(
+                vocab_size=cfg["vocab_size"], hidden_size=h, num_hidden_layers=cfg["text_layers"],
+                num_attention_heads=heads, intermediate_size=ffn, max_position_embeddings=cfg["max_text"],
+                hidden_dropout_prob=drop, attention_probs_dropout_prob=drop), add_pooling_layer=False)
+        self.img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
+        self.angle = nn.Sequential(nn.Linear(4, h), nn.LayerNorm(h))
+        self.nav_type = nn.Embedding(3, h)  # 0 other view, 1 navigable candidate, 2 stop
+        self.pano = nn.TransformerEncoder(
+            nn.TransformerEncoderLayer(h, heads, ffn, drop, activation="gelu", batch_first=True),
+            cfg["pano_layers"], enable_nested_tensor=False)
+        self.step = nn.Embedding(cfg["max_steps"] + 2, h)
+        self.gpos = nn.Sequential(nn.Linear(POS_DIM, h), nn.LayerNorm(h))
+        self.lpos = nn.Sequential(nn.Linear(POS_DIM, h), nn.LayerNorm(h))
+        self.global_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg["cross_layers"]))
+        self.local_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg["cross_layers"]))
+        self.dist_bias = nn.Linear(1, 1)
+        self.global_head, self.local_head = mlp(h, h, 1), mlp(h, h, 1)
+        self.fuse = nn.Linear(2 * h, 1)
+        self.mlm_head = mlp(h, h, self.text.config.vocab_size)
+        self.mrm_head = mlp(h, h, cfg["logits_dim"] or cfg["feature_dim"])
+
+    # -- encoders
+    def encode_text(self, ids, mask):
+        return self.text(input_ids=ids, attention_mask=mask).last_hidden_state
+
+    def encode_panorama(self, feats, angles, types, pad):
+        """feats (N, V, F), angles (N, V, 4), types (N, V) long, pad (N, V) bool -> (N, V, H)."""
+        x = self.img(feats) + self.angle(angles) + self.nav_type(types)
+        return self.pano(x, src_key_padding_mask=pad)
+
+    # -- one navigation step
+    def with_stop(self, x):
+        """Row 0 of both branches is the stop token: a learned embedding (nav type 2)."""
+        return torch.cat([x[:, :1] + self.nav_type.weight[2], x[:, 1:]], 1)
+
+    def global_inputs(self, g):
+        return self.with_stop(g["nodes"] + self.step(g["steps"]) + self.gpos(g["pos"]))
+
+    def forward(self, txt, txt_pad, g, l):
+        """txt (B, L, H), txt_pad (B, L) bool (True = padding).
+        g: nodes (B, M, H) (row 0 = stop, zeros), steps (B, M), pos (B, M, 6), dists (B, M, M),
+           pad (B, M), visited (B, M) bool.
+        l: tokens (B, K, H) (row 0 = stop), pos (B, K, 6), pad (B, K), cand (B, K) bool (stop
+           included), node (B, K) long: the map index of each candidate token (0 elsewhere).
+        Returns global/local/fused logits (masked with -inf), fusion weight, local outputs."""
+        x = self.global_inputs(g)
+        bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
+        for layer in self.global_layers:
+            x = layer(x, g["pad"], txt, txt_pad, bias)
+        y = self.with_stop(l["tokens"] + self.lpos(l["pos"]))
+        for layer in self.local_layers:
+            y = layer(y, l["pad"], txt, txt_pad)
+        g_valid = ~g["pad"] & ~g["visited"]
+        g_valid[:, 0] = True
+        g_raw = self.global_head(x).squeeze(-1)
+        l_raw = self.local_head(y).squeeze(-1)
+        w = torch.sigmoid(self.fuse(torch.cat([x[:, 0], y[:, 0]], -1)))  # (B, 1)
+        # local logits onto the map: unvisited candidates to their node, the rest of the
+        # unvisited map gets the backtracking logit (sum over visited candidates), stop to stop
+        node_visited = torch.gather(g["visited"], 1, l["node"])
+        cand = l["cand"].clone()
+        cand[:, 0] = False
+        back = (l_raw * (cand & node_visited)).sum(1, keepdim=True)
+        ahead = cand & ~node_visited
+        mapped = back.expand_as(g_raw).clone()
+        mapped = mapped.scatter(1, torch.where(ahead, l["node"], 0), torch.where(ahead, l_raw, back))
+        mapped[:, 0] = l_raw[:, 0]
+        neg = float("-inf")
+        return {
+            "global": g_raw.masked_fill(~g_valid, neg),
+            "local": l_raw.masked_fill(~l["cand"], neg),
+            "fused": (w * g_raw + (1 - w) * mapped).masked_fill(~g_valid, neg),
+            "weight": w.squeeze(-1),
+            "local_out": y,
+        }
+
+    def mlm(self, txt, g):
+        """Masked-token logits: text states attend to the map layer by layer."""
+        vis = self.global_inputs(g)
+        for layer in self.global_layers:
+            txt = layer.language(txt, vis, g["pad"])
+        return self.mlm_head(txt)
+
+    def mrm(self, local_out):
+        return self.mrm_head(local_out)

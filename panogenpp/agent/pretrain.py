@@ -1,0 +1,123 @@
+"""DUET pre-training (Algorithm 2, lines 1-7): MLM, MRM and SAP, one task per batch drawn by the
+configured ratios (DUET's task mixing), over the original and the generated environments.
+
+Every task starts from a random point t of the expert path with the teacher's history (the
+nodes path[0..t] visited), as DUET's pre-training samples a trajectory prefix:
+* MLM: 15% of the instruction's tokens (never special or padding), 80% [MASK], 10% a random
+  token, 10% kept; predicted from text states that attend to the map.
+* MRM: 15% of the current panorama's view tokens (at least one) zeroed; the local branch's
+  outputs there predict the region classes: KL(softmax(target logits) || prediction), or the
+  view features by regression when the feature file has no logits.
+* SAP: the next node of the path (stop at its end): CE on the global, local and fused logits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..errors import PanogenError
+from ..seeding import rng
+from .env import Features, token_count
+from .training import build_agent, load_episodes, save_state, train
+
+TASKS = ("mlm", "mrm", "sap")
+
+
+def mask_tokens(ids: torch.Tensor, attention: torch.Tensor, tokenizer, r: np.random.Generator, prob=0.15):
+    """BERT masking: (inputs, labels) with labels -100 wherever a token is not masked."""
+    ids = ids.clone()
+    special = torch.tensor([[t in tokenizer.all_special_ids for t in row] for row in ids.tolist()])
+    eligible = (attention == 1) & ~special
+    pick = torch.from_numpy(r.random(ids.shape) < prob) & eligible
+    for i in range(len(ids)):  # at least one masked token per instruction
+        if not pick[i].any() and eligible[i].any():
+            pick[i, int(r.choice(np.flatnonzero(eligible[i].numpy())))] = True
+    labels = torch.where(pick, ids, torch.full_like(ids, -100))
+    u = torch.from_numpy(r.random(ids.shape))
+    normal = [t for t in range(len(tokenizer)) if t not in tokenizer.all_special_ids]
+    random_ids = torch.from_numpy(np.asarray(normal)[r.integers(len(normal), size=ids.shape)])
+    ids[pick & (u < 0.8)] = tokenizer.mask_token_id
+    swap = pick & (u >= 0.8) & (u < 0.9)
+    ids[swap] = random_ids[swap]
+    return ids, labels
+
+
+def view_mask(n: int, r: np.random.Generator, prob=0.15) -> np.ndarray:
+    mask = r.random(n) < prob
+    if not mask.any():
+        mask[int(r.integers(n))] = True
+    return mask
+
+
+def sap_targets(episodes, ts, maps, obs):
+    """(global, local) target indices: the path's next node (0 = stop at the path's end)."""
+    g, l = [], []
+    for e, t, nodes, ob in zip(episodes, ts, maps, obs):
+        nxt = e["path"][t + 1] if t + 1 < len(e["path"]) else None
+        g.append(0 if nxt is None else nodes.index(nxt) + 1)
+        l.append(0 if nxt is None else ob["nodes"].index(nxt) + 1)
+    return torch.tensor(g), torch.tensor(l)
+
+
+def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generator) -> torch.Tensor:
+    model = agent.model
+    d = agent.device
+    ts = [int(r.integers(len(e["path"]))) for e in batch]
+    ids, att = agent.text(batch)
+    if task == "mlm":
+        inputs, labels = (x.to(d) for x in mask_tokens(ids, att, agent.tokenizer, r))
+        g, *_ = agent.history(batch, ts, it)
+        logits = model.mlm(model.encode_text(inputs, att.to(d)), g)
+        return F.cross_entropy(logits.flatten(0, 1), labels.flatten(), ignore_index=-100)
+    ids, att = ids.to(d), att.to(d)
+    pad = att == 0
+    if task == "mrm":
+        masks = [view_mask(token_count(agent.graphs[e["scan"]], e["path"][t]), r) for e, t in zip(batch, ts)]
+        g, l, maps, eps, obs = agent.history(batch, ts, it, mrm_masks=masks)
+        res = model(model.encode_text(ids, att), pad, g, l)
+        preds = torch.cat([model.mrm(res["local_out"][i, 1:len(m) + 1][torch.from_numpy(m).to(d)])
+                           for i, m in enumerate(masks)])
+        if agent.features.logits_dim:
+            target = torch.cat([torch.softmax(torch.from_numpy(ob["targets"][m]), -1) for ob, m in zip(obs, masks)])
+            return F.kl_div(F.log_softmax(preds, -1), target.to(d), reduction="batchmean")
+        target = torch.cat([torch.from_numpy(ob["feats"][m]) for ob, m in zip(obs, masks)]).to(d)
+        return F.mse_loss(preds, target)
+    g, l, maps, eps, obs = agent.history(batch, ts, it)
+    res = model(model.encode_text(ids, att), pad, g, l)
+    gt, lt = (x.to(d) for x in sap_targets(batch, ts, maps, obs))
+    return F.cross_entropy(res["global"], gt) + F.cross_entropy(res["local"], lt) + F.cross_entropy(res["fused"], gt)
+
+
+def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, generated: list, tokenizer_dir,
+             out_dir, seed: int) -> dict:
+    """See panogenpp.agent.  Returns {"iterations", "stopped"} (stopped: ended by stop_after)."""
+    pcfg = cfg.get("pretrain", {})
+    weights = {k: float(v) for k, v in pcfg.get("tasks", {"mlm": 1, "mrm": 1, "sap": 1}).items()}
+    if not weights or set(weights) - set(TASKS) or sum(weights.values()) <= 0:
+        raise PanogenError(f"agent.pretrain.tasks: {weights}: give positive ratios for some of {', '.join(TASKS)}")
+    names = sorted(weights)
+    probs = np.array([weights[k] for k in names]) / sum(weights.values())
+    episodes, graphs = load_episodes(annotations, connectivity_dir)
+    feats = Features(features, generated, float(pcfg.get("generated_prob", 0.5)) if generated else 0.0,
+                     replace_candidates=bool(pcfg.get("replace_candidates", True)), seed=seed,
+                     stage="pretrain", per_batch=True)
+    agent = build_agent(cfg, feats, graphs, tokenizer_dir, seed)
+    batch_size = min(int(pcfg.get("batch_size", 64)), len(episodes))
+
+    def step(it):
+        r = rng(seed, "pretrain", it)
+        task = names[int(r.choice(len(names), p=probs))]
+        batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
+        loss = task_loss(agent, task, batch, it, r)
+        return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
+
+    out_dir = Path(out_dir)
+    extra = train("pretrain", pcfg, agent.model, seed, out_dir, step)
+    if extra is None:
+        return {"iterations": None, "stopped": True}
+    save_state(out_dir / "model.pt", agent.model.state_dict())
+    return {"iterations": int(pcfg["iterations"]), "stopped": False}

@@ -1,0 +1,126 @@
+"""What pre-training and fine-tuning share: building the agent from files, the seeded, resumable
+optimisation loop (AdamW, betas (0.9, 0.98)) and atomic checkpoints.
+
+Resuming: every iteration draws its batch and reseeds torch from (seed, stage, iteration), and a
+checkpoint holds the model, the optimiser and the log (no RNG state), so a run killed after a
+checkpoint and restarted ends with exactly the weights of an uninterrupted run."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import torch
+
+from ..errors import PanogenError
+from ..io import atomic_path
+from ..eval import load_episodes as eval_episodes
+from ..mp3d import load_graph
+from ..seeding import derive_seed
+from .env import Features
+from .model import DUET
+from .text import load_tokenizer
+from .walk import Agent
+
+MODEL_DEFAULTS = {"hidden": 64, "heads": 4, "text_layers": 1, "pano_layers": 1, "cross_layers": 1,
+                  "dropout": 0.0, "max_text": 80, "max_steps": 15, "bert_init": None}
+
+
+def model_config(cfg: dict, tokenizer, features: Features) -> dict:
+    m = {**MODEL_DEFAULTS, **cfg.get("model", {})}
+    m.update(vocab_size=len(tokenizer), feature_dim=features.feature_dim, logits_dim=features.logits_dim)
+    return m
+
+
+def load_episodes(paths, connectivity_dir) -> tuple[list[dict], dict]:
+    """Episodes of R2R-family files (validated by panogenpp.eval) and their scans' graphs."""
+    episodes = [e for p in paths for e in eval_episodes(p, connectivity_dir)]
+    if not episodes:
+        raise PanogenError(f"{', '.join(map(str, paths))}: no episodes; check the annotation files")
+    return episodes, {s: load_graph(connectivity_dir, s) for s in sorted({e["scan"] for e in episodes})}
+
+
+def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed: int = 0) -> Agent:
+    """The agent with a freshly initialised DUET, its initial weights seeded from (seed, "init")."""
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    m = cfg.get("model", {})
+    tokenizer = load_tokenizer(tokenizer_dir, m.get("max_text", MODEL_DEFAULTS["max_text"]))
+    torch.manual_seed(derive_seed(seed, "init") % 2**63)
+    device = cfg.get("device", "cpu")
+    model = DUET(model_config(cfg, tokenizer, features)).to(device)
+    return Agent(model, tokenizer, features, graphs, model.cfg["max_text"],
+                 int(cfg.get("finetune", {}).get("max_steps", model.cfg["max_steps"])), device)
+
+
+def load_weights(model: torch.nn.Module, path) -> None:
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError) as exc:
+        raise PanogenError(f"{path}: cannot load the agent weights ({str(exc).splitlines()[0]}); rerun its training") from None
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise PanogenError(f"{path}: weights do not fit the configured model ({len(missing)} missing, "
+                           f"{len(unexpected)} unexpected, e.g. {(missing + unexpected)[0]}); "
+                           "use the same agent.model config as the run that wrote them")
+
+
+def save_state(path, state: dict) -> None:
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+
+
+def write_log(path, rows: list[dict]) -> None:
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields)
+            w.writeheader()
+            w.writerows(rows)
+
+
+def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
+          log_name: str = "loss.csv") -> dict | None:
+    """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming.
+
+    `after(it, row, extra)` runs at each checkpoint (before it is written) and may add columns to
+    the row and keys to `extra` (kept in the checkpoint).  Returns the final `extra`, or None
+    when `stop_after` ended this run early (as a kill would; the next run resumes)."""
+    for key in ("iterations", "lr"):
+        if key not in scfg:
+            raise PanogenError(f"agent.{stage}.{key} is not set; add it to the agent section of the config")
+    out_dir = Path(out_dir)
+    ckpt = out_dir / "ckpt" / "last.pt"
+    opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=(0.9, 0.98),
+                            weight_decay=float(scfg.get("weight_decay", 0.0)))
+    start, rows, extra = 0, [], {}
+    if ckpt.exists():
+        state = torch.load(ckpt, map_location="cpu", weights_only=True)
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        start, rows, extra = state["iteration"], state["rows"], state["extra"]
+    total, every = int(scfg["iterations"]), int(scfg.get("checkpoint_every") or scfg["iterations"])
+    stop_after = scfg.get("stop_after")
+    clip = float(scfg.get("grad_clip", 5.0))
+    for it in range(start, total):
+        torch.manual_seed(derive_seed(seed, stage, it) % 2**63)
+        model.train()
+        losses = step(it)
+        opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), clip)
+        opt.step()
+        row = {"iteration": it + 1, **{k: float(v.detach()) if torch.is_tensor(v) else float(v) for k, v in losses.items()}}
+        if not math.isfinite(row["loss"]):
+            raise PanogenError(f"{stage}: loss is {row['loss']} at iteration {it + 1}; lower {stage}.lr")
+        rows.append(row)
+        done = it + 1
+        if done % every == 0 or done == total or (stop_after and done - start >= stop_after):
+            if after is not None:
+                after(done, row, extra)
+            save_state(ckpt, {"model": model.state_dict(), "optimizer": opt.state_dict(), "iteration": done,
+                              "rows": rows, "extra": extra})
+            write_log(out_dir / log_name, rows)
+            if stop_after and done - start >= stop_after and done < total:
+                return None
+    return extra

@@ -1,0 +1,205 @@
+"""The agent loop shared by pre-training, fine-tuning and prediction: observations -> DUET inputs
+-> one decision per step, the map growing as DUET's graph memory does (a visited node's embedding
+is the mean of its panorama's tokens; an observed node's is the mean of the candidate tokens that
+saw it)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .env import VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, start_episode, wrap
+from .text import encode
+
+DIST_SCALE = 10.0  # metres -> position feature units (houses are ~10 m across)
+
+
+def angle_feats(rel_heading: float, rel_elevation: float) -> list[float]:
+    return [math.sin(rel_heading), math.cos(rel_heading), math.sin(rel_elevation), math.cos(rel_elevation)]
+
+
+def known_distances(ep: Episode, nodes: list[str]) -> np.ndarray:
+    """All-pairs shortest distances over the agent's known graph (Floyd-Warshall on the map)."""
+    index = {n: i for i, n in enumerate(nodes)}
+    d = np.full((len(nodes), len(nodes)), np.inf)
+    np.fill_diagonal(d, 0.0)
+    for u, v, w in ep.known.edges(data="weight"):
+        d[index[u], index[v]] = d[index[v], index[u]] = w
+    for k in range(len(nodes)):
+        d = np.minimum(d, d[:, k:k + 1] + d[k:k + 1, :])
+    return d
+
+
+class Agent:
+    def __init__(self, model, tokenizer, features: Features, graphs: dict, max_text: int, max_steps: int,
+                 device: str = "cpu"):
+        self.model, self.tokenizer, self.features = model, tokenizer, features
+        self.graphs, self.max_text, self.max_steps, self.device = graphs, max_text, max_steps, torch.device(device)
+
+    # -- observations
+    def observe(self, ep: Episode, step: int, iteration: int) -> dict:
+        """The current panorama as DUET's view tokens: one per candidate (its view's feature, its
+        own angle), then every view no candidate uses."""
+        pano, cand_feats, targets, _ = self.features.observe(ep.scan, ep.current, ep.instr_id, step, iteration)
+        heading = ep.headings[-1]
+        cands = candidates(ep.graph, ep.current)
+        views, feats, angles, types, nodes = [], [], [], [], []
+        for c in cands:
+            views.append(c.view_index)
+            feats.append(cand_feats[c.view_index])
+            angles.append(angle_feats(*c.relative(heading)))
+            types.append(1)
+            nodes.append(c.viewpoint)
+        used = set(views)
+        for ix in range(36):
+            if ix not in used:
+                views.append(ix)
+                feats.append(pano[ix])
+                angles.append(angle_feats(wrap(VIEW_HEADINGS[ix] - heading), VIEW_ELEVATIONS[ix]))
+                types.append(0)
+        return {"feats": np.stack(feats), "angles": np.array(angles, np.float32), "types": types,
+                "views": views, "nodes": nodes, "targets": None if targets is None else targets[views]}
+
+    def encode_panos(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> list[torch.Tensor]:
+        n, v = len(obs), max(len(o["types"]) for o in obs)
+        feats = torch.zeros(n, v, obs[0]["feats"].shape[1])
+        angles, types = torch.zeros(n, v, 4), torch.zeros(n, v, dtype=torch.long)
+        pad = torch.ones(n, v, dtype=torch.bool)
+        for i, o in enumerate(obs):
+            k = len(o["types"])
+            f = torch.from_numpy(o["feats"])
+            if masks is not None and masks[i] is not None:
+                f = f.masked_fill(torch.from_numpy(masks[i])[:, None], 0.0)  # MRM: masked views are zeroed
+            feats[i, :k], angles[i, :k] = f, torch.from_numpy(o["angles"])
+            types[i, :k], pad[i, :k] = torch.tensor(o["types"]), False
+        d = self.device  # inputs are built on the CPU, then moved once
+        out = self.model.encode_panorama(feats.to(d), angles.to(d), types.to(d), pad.to(d))
+        return [out[i, :len(o["types"])] for i, o in enumerate(obs)]
+
+    @staticmethod
+    def update_map(ep: Episode, ob: dict, out: torch.Tensor) -> None:
+        ep.memory[ep.current] = (out.mean(0), 1)  # a visited node is rewritten with its panorama's mean
+        for k, node in enumerate(ob["nodes"]):
+            if node not in ep.visited:
+                s, c = ep.memory.get(node, (0.0, 0))
+                ep.memory[node] = (s + out[k], c + 1)
+
+    @staticmethod
+    def node_embedding(ep: Episode, node: str) -> torch.Tensor:
+        s, c = ep.memory[node]
+        return s / c
+
+    # -- one step's DUET inputs
+    def step_inputs(self, eps: list[Episode], obs: list[dict], outs: list[torch.Tensor]):
+        h = outs[0].shape[-1]
+        maps = [ep.map_nodes() for ep in eps]
+        b, m, k = len(eps), 1 + max(map(len, maps)), 1 + max(len(o["types"]) for o in obs)
+        g = {"steps": torch.zeros(b, m, dtype=torch.long),
+             "pos": torch.zeros(b, m, 6), "dists": torch.zeros(b, m, m),
+             "pad": torch.ones(b, m, dtype=torch.bool), "visited": torch.zeros(b, m, dtype=torch.bool)}
+        l = {"pos": torch.zeros(b, k, 6), "pad": torch.ones(b, k, dtype=torch.bool),
+             "cand": torch.zeros(b, k, dtype=torch.bool), "node": torch.zeros(b, k, dtype=torch.long)}
+        nodes_rows, token_rows = [], []
+        for i, (ep, ob, out, nodes) in enumerate(zip(eps, obs, outs, maps)):
+            n = len(nodes)
+            nodes_rows.append(torch.stack([out.new_zeros(h)] + [self.node_embedding(ep, x) for x in nodes]))
+            token_rows.append(torch.cat([out.new_zeros(1, h), out]))
+            dist = known_distances(ep, nodes)
+            here = nodes.index(ep.current)
+            pos = np.zeros((n, 6), np.float32)
+            heading = ep.headings[-1]
+            for j, x in enumerate(nodes):
+                t = ep.graph.positions[x] - ep.graph.positions[ep.current]
+                rel = (wrap(math.atan2(t[0], t[1]) - heading), math.atan2(t[2], math.hypot(t[0], t[1]))) \
+                    if j != here else (0.0, 0.0)
+                pos[j] = angle_feats(*rel) + [float(np.linalg.norm(t)) / DIST_SCALE, dist[here, j] / DIST_SCALE]
+            g["pos"][i, 1:n + 1] = torch.from_numpy(pos)
+            g["dists"][i, 1:n + 1, 1:n + 1] = torch.from_numpy(dist / DIST_SCALE).float()
+            g["pad"][i, :n + 1] = False
+            g["visited"][i, 1:n + 1] = torch.tensor([x in ep.visited for x in nodes])
+            g["steps"][i, 1:n + 1] = torch.tensor([min(ep.visited.get(x, 0), self.max_steps + 1) for x in nodes])
+            v = len(ob["types"])
+            l["pad"][i, :v + 1] = False
+            l["cand"][i, 0] = True
+            index = {x: j for j, x in enumerate(nodes)}
+            for j, node in enumerate(ob["nodes"]):
+                l["cand"][i, j + 1] = True
+                l["node"][i, j + 1] = index[node] + 1
+                l["pos"][i, j + 1] = g["pos"][i, index[node] + 1]
+            l["pos"][i, len(ob["nodes"]) + 1:v + 1, :4] = torch.from_numpy(ob["angles"][len(ob["nodes"]):])
+        g = {name: x.to(self.device) for name, x in g.items()}
+        l = {name: x.to(self.device) for name, x in l.items()}
+        g["nodes"] = torch.nn.utils.rnn.pad_sequence(nodes_rows, batch_first=True)
+        l["tokens"] = torch.nn.utils.rnn.pad_sequence(token_rows, batch_first=True)
+        return g, l, maps
+
+    # -- whole episodes
+    def text(self, episodes: list[dict]):
+        """(input_ids, attention_mask) on the CPU."""
+        return encode(self.tokenizer, [e["instruction"] for e in episodes], self.max_text)
+
+    def rollout(self, episodes: list[dict], mode: str, iteration: int = 0, generator=None):
+        """mode 'teacher' (follow the expert), 'sample' (sample from the fused logits; the expert's
+        choice is the target) or 'greedy' (argmax, no loss).  Returns (loss summed over steps,
+        averaged over episodes; None when greedy) and the finished Episodes."""
+        ids, mask = (x.to(self.device) for x in self.text(episodes))
+        txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
+        eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
+        goals = [e["path"][-1] for e in episodes]
+        loss = torch.zeros((), device=self.device)
+        for t in range(self.max_steps + 1):
+            active = [i for i, e in enumerate(eps) if not e.stopped]
+            if not active:
+                break
+            obs = [self.observe(eps[i], t, iteration) for i in active]
+            outs = self.encode_panos(obs)
+            for i, ob, out in zip(active, obs, outs):
+                self.update_map(eps[i], ob, out)
+            g, l, maps = self.step_inputs([eps[i] for i in active], obs, outs)
+            res = self.model(txt[active], txt_pad[active], g, l)
+            logits = res["fused"]
+            if mode != "greedy":
+                experts = [expert_next(self.graphs[eps[i].scan], eps[i], goals[i]) for i in active]
+                target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
+                                      device=self.device)
+                loss = loss + F.cross_entropy(logits, target, reduction="sum") / len(episodes)
+            if mode == "teacher":
+                action = target
+            elif mode == "sample":
+                action = torch.multinomial(torch.softmax(logits.detach(), -1), 1, generator=generator).squeeze(1)
+            else:
+                action = logits.argmax(-1)
+            stop_prob = torch.softmax(logits.detach(), -1)[:, 0]
+            for j, i in enumerate(active):
+                ep, a = eps[i], int(action[j])
+                ep.stop_scores[ep.current] = float(stop_prob[j])
+                if a == 0 or t == self.max_steps:
+                    # DUET stops at the visited node with the highest stop probability
+                    ep.move(max(ep.stop_scores, key=ep.stop_scores.get))
+                    ep.stopped = True
+                else:
+                    ep.move(maps[j][a - 1])
+        return (None if mode == "greedy" else loss), eps
+
+    def history(self, episodes: list[dict], ts: list[int], iteration: int, mrm_masks=None):
+        """Walk each episode's reference path to its point ts[i] (the teacher's history) and
+        return the DUET inputs there: (g, l, maps, eps, current observations).  mrm_masks[i]
+        masks view tokens of the current panorama (None: no masking)."""
+        eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
+        last = [None] * len(eps)
+        for t in range(max(ts) + 1):
+            active = [i for i in range(len(eps)) if t <= ts[i]]
+            obs = [self.observe(eps[i], t, iteration) for i in active]
+            masks = None if mrm_masks is None else [mrm_masks[i] if t == ts[i] else None for i in active]
+            outs = self.encode_panos(obs, masks)
+            for i, ob, out in zip(active, obs, outs):
+                self.update_map(eps[i], ob, out)
+                if t == ts[i]:
+                    last[i] = (ob, out)
+                else:
+                    eps[i].move(episodes[i]["path"][t + 1])
+        g, l, maps = self.step_inputs(eps, [x[0] for x in last], [x[1] for x in last])
+        return g, l, maps, eps, [x[0] for x in last]

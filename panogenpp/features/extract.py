@@ -1,0 +1,67 @@
+"""Feature shards: the 36 views of every viewpoint folder of one scan, encoded into one HDF5 shard.
+
+The same code serves the original views (`{work}/views/{scan}`) and a generated set
+(`{work}/generated/{set}/{scan}`, which holds only the generated viewpoints): every viewpoint
+folder found is encoded, in sorted order, so a shard's bytes depend on its inputs only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..errors import PanogenError, check_id
+from ..geometry import N_VIEWS
+from ..views import read_rgb, view_path
+from . import write_shard
+from .encoders import ClipEncoder
+
+
+def encoder_from_config(fcfg: dict) -> ClipEncoder:
+    """The encoder of the config's `features` section."""
+    return ClipEncoder(fcfg["encoder"], pre_projection=fcfg["pre_projection"], logits=fcfg["logits"],
+                       logits_model=fcfg["logits_model"], device=fcfg["device"], dtype=fcfg["dtype"],
+                       batch_size=fcfg["batch_size"], prompt=fcfg["prompt"])
+
+
+def viewpoint_folders(folder: str | Path) -> list[str]:
+    """Viewpoint ids of a views-layout folder (sub-folders; hidden staging folders are skipped)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise PanogenError(f"{folder}: views folder missing; run the views (or generate) rule for this scan")
+    vps = sorted(p.name for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
+    return [check_id(v, "viewpoint", folder) for v in vps]
+
+
+def read_panorama(folder: str | Path, viewpoint: str, fmt: str, width: int, height: int, fix: str) -> np.ndarray:
+    """The 36 views (36, H, W, 3) uint8 of one viewpoint, each checked against the configured size."""
+    views = []
+    for ix in range(N_VIEWS):
+        path = view_path(folder, viewpoint, ix, fmt)
+        im = read_rgb(path, fix)
+        if im.shape[:2] != (height, width):
+            raise PanogenError(f"{path}: view is {im.shape[1]}x{im.shape[0]}, the config says "
+                               f"{width}x{height} (views.width/height); {fix}")
+        views.append(im)
+    return np.stack(views)
+
+
+def encode_scan(encoder: ClipEncoder, folder: str | Path, scan: str, out: str | Path, views: dict,
+                progress: bool = True) -> int:
+    """Write the shard `out` for every viewpoint folder of `folder` (one scan). views: the config's
+    `views` section (format, width, height, vfov; they also become the DUET attributes). Returns
+    the number of viewpoints."""
+    check_id(scan, "scan", folder)
+    vps = viewpoint_folders(folder)
+    if not vps:
+        raise PanogenError(f"{folder}: no viewpoint folders; rerun the rule that writes it")
+    fix = f"regenerate {folder}"
+
+    def items():
+        for vp in tqdm(vps, desc=f"features {scan}", disable=not progress):
+            pano = read_panorama(folder, vp, views["format"], views["width"], views["height"], fix)
+            yield scan, vp, encoder.encode(pano)
+
+    return write_shard(out, items(), views["width"], views["height"], views["vfov"], attrs=encoder.attrs())

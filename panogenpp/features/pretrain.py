@@ -1,0 +1,238 @@
+"""Resumable contrastive pre-training of the embedded default's image encoder (a tiny CLIP).
+
+    python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip
+
+A transformers `CLIPModel` (the class of openai/clip-vit-base-patch16, so `ClipEncoder` loads both
+through the same code) with a byte-level BPE `CLIPTokenizer` learned from the captions, trained
+with CLIP's symmetric InfoNCE loss on the generic corpus of `panogenpp.diffusion.corpus` (other
+looks than the target houses). Images go through the saved `CLIPImageProcessor` (shortest edge
+resize, centre crop, CLIP's mean/std) except that training takes a random crop along the long
+side, random flips, random colour gains and channel permutations, and the colour words are removed
+from the training captions (`strip_colours`), so that the features carry objects and rooms rather
+than the corpus' colours; pairs with the same caption are all positives.
+
+The loop is `panogenpp.diffusion.pretrain.run_phase`: a wall-clock budget turned into a fixed step
+count, checkpoints in `work_dir`, resume on restart, EMA weights. The output folder holds the
+model (`save_dtype` safetensors), processor, tokenizer, `metrics.json` (steps, loss, held-out
+target-domain retrieval accuracy) and is loadable by `CLIPModel.from_pretrained(out)`.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see panogenpp.diffusion.pretrain
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+import yaml
+
+from ..diffusion import corpus as C
+from ..diffusion import tiny
+from ..diffusion.pretrain import Checkpoint, log, run_phase
+from ..diffusion.pipelines import torch_dtype
+from ..io import write_json
+from ..seeding import derive_seed
+from ..seeding import rng as make_rng
+from .encoders import image_embeds, text_embeds
+
+
+def build_model(mcfg: dict, tokenizer):
+    from transformers import CLIPConfig, CLIPModel
+
+    ids = {"bos_token_id": tokenizer.bos_token_id, "eos_token_id": tokenizer.eos_token_id,
+           "pad_token_id": tokenizer.pad_token_id}
+    cfg = CLIPConfig(
+        text_config={**mcfg["text"], "vocab_size": len(tokenizer), "max_position_embeddings": mcfg["max_length"],
+                     "hidden_act": "gelu", **ids},
+        vision_config={**mcfg["vision"], "image_size": mcfg["image_size"], "patch_size": mcfg["patch_size"],
+                       "hidden_act": "gelu"},
+        projection_dim=mcfg["projection_dim"])
+    return CLIPModel(cfg)
+
+
+def build_processor(image_size: int):
+    from transformers import CLIPImageProcessorPil
+
+    return CLIPImageProcessorPil(size={"shortest_edge": image_size},
+                                 crop_size={"height": image_size, "width": image_size})
+
+
+def save_folder(out: str | Path, model, processor, tokenizer) -> None:
+    """A folder that `CLIPModel`, `AutoImageProcessor` and `AutoTokenizer.from_pretrained` load."""
+    model.save_pretrained(out)
+    processor.save_pretrained(out)
+    tokenizer.save_pretrained(out)
+
+
+def uncropped(processor, images: np.ndarray, batch: int = 500) -> torch.Tensor:
+    """Images resized like the processor does, not cropped nor normalised: float16 (N, 3, S, L) in [0, 1]."""
+    out = []
+    for i in range(0, len(images), batch):
+        px = processor(images=list(images[i:i + batch]), do_center_crop=False, do_normalize=False,
+                       return_tensors="pt")["pixel_values"]
+        out.append(px.half())
+    return torch.cat(out)
+
+
+def normalise(processor, x: torch.Tensor) -> torch.Tensor:
+    mean = torch.tensor(processor.image_mean).view(1, 3, 1, 1)
+    std = torch.tensor(processor.image_std).view(1, 3, 1, 1)
+    return (x - mean) / std
+
+
+def clip_loss(model, pixel_values, input_ids, attention_mask) -> torch.Tensor:
+    """CLIP's symmetric cross-entropy over the batch's image-text similarity matrix. Captions repeat
+    in this corpus ("a photo of a corner of a bathroom"), so every pair with the same caption is a
+    positive (the target spreads evenly over them) instead of a false negative."""
+    img = F.normalize(image_embeds(model, pixel_values), dim=-1)
+    txt = F.normalize(text_embeds(model, input_ids, attention_mask), dim=-1)
+    logits = model.logit_scale.exp().clamp(max=100) * img @ txt.T
+    same = (input_ids[:, None] == input_ids[None]).all(-1).float()
+    target = same / same.sum(1, keepdim=True)
+    return (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)) / 2
+
+
+COLOUR_WORDS = re.compile(r"\b(dark grey|dark red|black|white|grey|brown|beige|orange|yellow|pink|red|green|blue|"
+                          r"purple) ")
+
+
+def strip_colours(caption: str) -> str:
+    """The caption without the colour words of `panogenpp.captions.world.colour_name`: in the generic
+    corpus colour is the easiest cue to match and says nothing about rooms or objects."""
+    return COLOUR_WORDS.sub("", caption)
+
+
+@torch.no_grad()
+def retrieval(model, processor, tokenizer, images: np.ndarray, captions: list[str]) -> dict:
+    """Top-1 image->caption retrieval among distinct captions, and the fraction whose best caption
+    names the right room (all on held-out target-domain views)."""
+    model.eval()
+    px = processor(images=list(images), return_tensors="pt")["pixel_values"]
+    uniq = sorted(set(captions))
+    tok = tokenizer(uniq, padding=True, truncation=True, return_tensors="pt")
+    img = F.normalize(image_embeds(model, px), dim=-1)
+    txt = F.normalize(text_embeds(model, tok.input_ids, tok.attention_mask), dim=-1)
+    best = (img @ txt.T).argmax(1).numpy()
+    truth = np.array([uniq.index(c) for c in captions])
+    return {"heldout_top1_caption": round(float((best == truth).mean()), 4),
+            "heldout_distinct_captions": len(uniq), "chance": round(1 / len(uniq), 4)}
+
+
+def n_params(m) -> int:
+    return sum(p.numel() for p in m.parameters())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="configs/clip_tiny.yaml")
+    ap.add_argument("--out", default="models/tiny-clip")
+    ap.add_argument("--smoke", action="store_true", help="a few steps on a corpus slice, in a scratch work dir")
+    args = ap.parse_args(argv)
+    cfg = yaml.safe_load(Path(args.config).read_text())
+    tc, mc, cc = cfg["train"], cfg["model"], cfg["corpus"]
+    if args.smoke:
+        cfg["work_dir"] = str(Path(cfg["work_dir"]) / "smoke")
+        tc.update(max_steps=3, minutes=0.3, warmup_steps=2)
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    seed = cfg["seed"]
+    work, out = Path(cfg["work_dir"]), Path(args.out)
+    work.mkdir(parents=True, exist_ok=True)
+    common = {k: cc[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")}
+
+    def corpus_for(part: str) -> dict:
+        p = cc[part]
+        return C.load_or_render(Path(cc["cache_dir"]) / f"{part}.npz", workers=cc["workers"], seed=p["seed"],
+                                split=p["split"], n_images=p["n_images"], families=tuple(p["families"]),
+                                views_per_house=p["views_per_house"], **common)
+
+    generic, heldout = corpus_for("generic"), corpus_for("heldout")
+    overlap = set(map(str, generic["scans"])) & set(map(str, heldout["scans"]))
+    assert not overlap, f"held-out scans leak into the corpus: {sorted(overlap)[:3]}"
+    images, captions = generic["images"], [str(c) for c in generic["captions"]]
+    if args.smoke:
+        images, captions = images[:256], captions[:256]
+
+    from transformers import CLIPTokenizer
+
+    tok_dir = work / "tokenizer"
+    if not (tok_dir / "tokenizer.json").is_file():
+        tiny.train_tokenizer(captions, mc["vocab_size"], mc["max_length"]).save_pretrained(tok_dir)
+    tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["max_length"])
+    train_captions = [strip_colours(c) for c in captions] if tc["strip_colours"] else captions
+    enc = tokenizer(train_captions, padding="max_length", max_length=mc["max_length"], truncation=True, return_tensors="pt")
+    processor = build_processor(mc["image_size"])
+    t0 = time.time()
+    pixels = uncropped(processor, images)  # (N, 3, S, L): random crops along L at train time
+    log(f"corpus: {len(images)} images {tuple(pixels.shape[1:])}, {len(heldout['images'])} held-out; "
+        f"preprocessed in {time.time() - t0:.0f} s")
+    torch.manual_seed(derive_seed(seed, "clip_init") % (2**63))
+    model = build_model(mc, tokenizer)
+    S, (h, w) = mc["image_size"], pixels.shape[2:]
+    N = len(images)
+
+    def step_fn(step):
+        r = make_rng(seed, "clip", step)
+        idx = r.integers(N, size=tc["batch_size"])
+        ys, xs = r.integers(0, h - S + 1, size=len(idx)), r.integers(0, w - S + 1, size=len(idx))
+        x = torch.stack([pixels[i, :, y:y + S, c:c + S] for i, y, c in zip(idx, ys, xs)]).float()
+        flip = torch.from_numpy(r.uniform(size=len(idx)) < 0.5)
+        x[flip] = x[flip].flip(-1)
+        g = tc["color_gain"]
+        gain = torch.from_numpy(r.uniform(1 - g, 1 + g, size=(len(idx), 3, 1, 1)) *
+                                r.uniform(1 - g, 1 + g, size=(len(idx), 1, 1, 1))).float()
+        x = (x * gain).clamp(0, 1)
+        shuffle = np.flatnonzero(r.uniform(size=len(idx)) < tc["channel_shuffle"])
+        for i in shuffle:  # colour carries no room semantics: permute the RGB channels
+            x[i] = x[i, torch.from_numpy(r.permutation(3))]
+        x = normalise(processor, x)
+        model.train()
+        loss = clip_loss(model, x, enc.input_ids[idx], enc.attention_mask[idx])
+        return loss, {}
+
+    decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "embedding" not in n]
+    no_decay = [p for n, p in model.named_parameters() if not (p.ndim >= 2 and "embedding" not in n)]
+    groups = [{"params": decay, "lr": tc["lr"], "weight_decay": tc["weight_decay"]},
+              {"params": no_decay, "lr": tc["lr"], "weight_decay": 0.0}]
+    summary = run_phase("clip", tc, cfg, work, {"clip": model}, groups, step_fn, ema_modules={"clip": model})
+    model.load_state_dict(Checkpoint(work, "clip").load()["ema"]["clip"])
+    model.eval().requires_grad_(False)
+
+    save_dtype = torch_dtype(tc["save_dtype"])
+    saved = model.to(save_dtype)
+    out.mkdir(parents=True, exist_ok=True)
+    save_folder(out, saved, processor, tokenizer)
+    from transformers import CLIPModel
+
+    reloaded = CLIPModel.from_pretrained(out, dtype=torch.float32).eval()  # what ClipEncoder will see
+    model = model.float()
+    hx = heldout["images"]
+    with torch.no_grad():
+        px = processor(images=list(hx[:64]), return_tensors="pt")["pixel_values"]
+        a = F.normalize(image_embeds(model, px), dim=-1)
+        b = F.normalize(image_embeds(reloaded, px), dim=-1)
+    metrics = {"params": {"vision": n_params(reloaded.vision_model) + n_params(reloaded.visual_projection),
+                          "text": n_params(reloaded.text_model) + n_params(reloaded.text_projection),
+                          "total": n_params(reloaded)},
+               "corpus": {"generic_images": int(N), "generic_families": cc["generic"]["families"],
+                          "heldout_target_views": int(len(hx)), "vocab_size": len(tokenizer)},
+               "train": {**summary, "batch_size": tc["batch_size"], "threads": cfg.get("threads", 1)},
+               "logit_scale": round(float(reloaded.logit_scale.detach().exp()), 3),
+               f"{tc['save_dtype']}_vs_fp32_min_cosine": round(float((a * b).sum(1).min()), 6),
+               **retrieval(reloaded, processor, tokenizer, hx, [str(c) for c in heldout["captions"]]),
+               "size_mb": round(sum(p.stat().st_size for p in out.glob("*.safetensors")) / 2**20, 2)}
+    write_json(out / "metrics.json", metrics, indent=2)
+    log(f"wrote {out}: {json.dumps(metrics)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+# View features for the agent (DUET's HDF5 layout): one shard per (set, scan), merged per set.
+# "original" has every scan (the agent needs all splits); a generated set (the configured ones and
+# the ablations' of rules/generate.smk) has the scans it generated.
+import os
+import re
+
+FEATURE_SETS = {"original": SCANS, **{s: GEN_SCANS for s in GEN_SETS}}
+
+
+def encoder_input(w):  # a local encoder folder is an input: new weights, new features
+    return [config["features"]["encoder"]] if os.path.isdir(config["features"]["encoder"]) else []
+
+
+rule features:
+    input:
+        panorama_views,  # rules/panoramas.smk: the views folder of a set and scan
+        encoder=encoder_input,
+    output:
+        f"{WORK}/features/shards/{{set}}/{{scan}}.hdf5",
+    wildcard_constraints:
+        set="|".join(map(re.escape, FEATURE_SETS)),
+    params:
+        features=config["features"],
+        views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
+    threads: 1
+    resources:
+        gpu=1 if config["features"]["device"].startswith("cuda") else 0,
+    log:
+        f"{LOGS}/features/{{set}}/{{scan}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/features/{{set}}/{{scan}}.tsv"
+    script:
+        "../workflow_scripts/features.py"
+
+
+rule features_merge:
+    input:
+        lambda w: expand(f"{WORK}/features/shards/{w.set}/{{scan}}.hdf5", scan=FEATURE_SETS[w.set]),
+    output:
+        f"{WORK}/features/{{set}}.hdf5",
+    wildcard_constraints:
+        set="|".join(map(re.escape, FEATURE_SETS)),
+    log:
+        f"{LOGS}/features/{{set}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/features/{{set}}.tsv"
+    script:
+        "../workflow_scripts/features.py"

@@ -1,0 +1,33 @@
+# Quality of the generated environments (Table 6): FID, KID, CLIP-score and seam score of every
+# configured generated set (generate.sets: the rows of Table 6) against the original views of the
+# same scans.
+
+TABLE6_SETS = list(config["generate"]["sets"])
+
+
+rule fid_table:
+    input:
+        real=expand(f"{WORK}/views/{{scan}}", scan=GEN_SCANS),
+        generated=expand(f"{WORK}/generated/{{set}}/{{scan}}", set=TABLE6_SETS, scan=GEN_SCANS),
+        captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=GEN_SCANS),
+    output:
+        f"{RESULTS}/fid_table.csv",
+    params:
+        sets=TABLE6_SETS,
+        labels={s: GEN_SETS[s]["label"] for s in TABLE6_SETS},
+        scans=GEN_SCANS,
+        generated_dir=f"{WORK}/generated",
+        views_dir=f"{WORK}/views",
+        features=config["features"],
+        quality=config["quality"],
+        views=config["views"],
+        seed=config["seed"],
+    threads: 1
+    resources:
+        gpu=1 if config["features"]["device"].startswith("cuda") else 0,
+    log:
+        f"{LOGS}/fid_table.log",
+    benchmark:
+        f"{LOGS}/benchmarks/fid_table.tsv"
+    script:
+        "../workflow_scripts/quality.py"

@@ -1,0 +1,146 @@
+"""Tokenizer, MLM/MRM/SAP batch construction, DUET's fusion and a single-batch overfit, on the
+tiny test world with random per-viewpoint features."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from panogenpp.agent import build_tokenizer, load_tokenizer
+from panogenpp.agent.env import Features
+from panogenpp.agent.pretrain import mask_tokens, sap_targets, task_loss, view_mask
+from panogenpp.agent.training import build_agent, load_episodes
+from panogenpp.features import write_shard
+from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
+from panogenpp.seeding import rng
+
+TINY = {"model": {"hidden": 32, "heads": 2, "text_layers": 1, "pano_layers": 1, "cross_layers": 1},
+        "tokenizer": {"vocab_size": 300}, "finetune": {"max_steps": 6}}
+FEATURE_DIM, LOGITS_DIM = 8, 5
+
+
+def write_features(path, world, seed, keep=lambda scan, vp: True):
+    conn = world / "connectivity"
+    rows = []
+    for scan in load_scans(conn / "scans.txt"):
+        for vp in load_graph(conn, scan).nodes:
+            if keep(scan, vp):
+                rows.append((scan, vp, rng(seed, "test-features", scan, vp).normal(size=(36, FEATURE_DIM + LOGITS_DIM))))
+    write_shard(path, rows, 64, 48, 60)
+    with h5py.File(path, "a") as f:
+        f.attrs["feature_dim"], f.attrs["logits_dim"] = FEATURE_DIM, LOGITS_DIM
+
+
+@pytest.fixture(scope="session")
+def agent_world(world_dir, tmp_path_factory):
+    """Tokenizer folder and feature files (original: every viewpoint; gen: every other one)."""
+    out = tmp_path_factory.mktemp("agent")
+    train = world_dir / "annotations" / "R2R_train.json"
+    build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(train))], TINY, out / "tok")
+    write_features(out / "orig.h5", world_dir, 0)
+    write_features(out / "gen.h5", world_dir, 1, keep=lambda scan, vp: int(vp, 16) % 2 == 0)
+    return {"world": world_dir, "tok": out / "tok", "features": {"original": out / "orig.h5", "gen": out / "gen.h5"}}
+
+
+def make_agent(agent_world, cfg=TINY):
+    episodes, graphs = load_episodes([agent_world["world"] / "annotations" / "R2R_train.json"],
+                                     agent_world["world"] / "connectivity")
+    return build_agent(cfg, Features(agent_world["features"]), graphs, agent_world["tok"]), episodes
+
+
+def test_tokenizer_round_trip(agent_world, tmp_path):
+    tok = load_tokenizer(agent_world["tok"], 40)
+    text = expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))[0]["instruction"]
+    ids = tok(text)["input_ids"]
+    assert ids[0] == tok.cls_token_id and ids[-1] == tok.sep_token_id
+    words = [t for t in ids if t not in tok.all_special_ids]
+    assert len(words) >= len(text.split()) and tok.unk_token_id not in ids
+    assert tok.decode(words).replace(" ", "") == text.lower().replace(" ", "")
+    tok.save_pretrained(tmp_path / "again")
+    assert load_tokenizer(tmp_path / "again", 40)(text)["input_ids"] == ids
+    assert len(tok(text * 5, truncation=True)["input_ids"]) == 40
+
+
+def test_mlm_masking_rates_and_labels(agent_world):
+    tok = load_tokenizer(agent_world["tok"], 80)
+    texts = [e["instruction"] for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
+    enc = tok(texts * 20, padding=True, return_tensors="pt")
+    ids, att = enc["input_ids"], enc["attention_mask"]
+    inputs, labels = mask_tokens(ids, att, tok, rng(0, "test"))
+    special = torch.isin(ids, torch.tensor(tok.all_special_ids))
+    eligible = (att == 1) & ~special
+    masked = labels != -100
+    assert not (masked & ~eligible).any()                      # never special tokens or padding
+    assert torch.equal(labels[masked], ids[masked])            # targets are the original tokens
+    assert (labels[~masked] == -100).all()
+    assert 0.12 < masked.sum() / eligible.sum() < 0.18         # 15% of the tokens
+    share = (inputs[masked] == tok.mask_token_id).float().mean()
+    kept = (inputs[masked] == ids[masked]).float().mean()
+    assert 0.74 < share < 0.86 and 0.06 < kept < 0.16          # 80% [MASK], 10% kept (+ random hits)
+    assert torch.equal(inputs[~masked], ids[~masked])
+    assert masked.any(1).all()                                 # at least one per instruction
+    m = np.stack([view_mask(37, rng(0, "v", k)) for k in range(400)])
+    assert 0.13 < m.mean() < 0.17 and m.any(1).all()
+
+
+def test_sap_and_mrm_batch_construction(agent_world):
+    agent, episodes = make_agent(agent_world)
+    batch = episodes[:4]
+    ts = [0, 1, len(batch[2]["path"]) - 1, 2]
+    g, l, maps, eps, obs = agent.history(batch, ts, 0)
+    for e, t, ep, nodes in zip(batch, ts, eps, maps):
+        assert ep.path == e["path"][:t + 1]                      # the teacher's history
+        assert list(ep.visited) == e["path"][:t + 1]
+        assert nodes[:t + 1] == e["path"][:t + 1]
+    gt, lt = sap_targets(batch, ts, maps, obs)
+    for i, (e, t) in enumerate(zip(batch, ts)):
+        if t + 1 == len(e["path"]):
+            assert gt[i] == 0 and lt[i] == 0                      # stop at the path's end
+        else:
+            assert maps[i][gt[i] - 1] == e["path"][t + 1]          # the expert's next node
+            assert obs[i]["nodes"][lt[i] - 1] == e["path"][t + 1]
+            assert not g["visited"][i, gt[i]] and l["cand"][i, lt[i]]
+    # MRM targets are the region logits of the token's view at the current viewpoint
+    reader = agent.features.readers["original"]
+    for e, t, ob in zip(batch, ts, obs):
+        row = reader.get(e["scan"], e["path"][t])
+        assert np.array_equal(ob["targets"], row[ob["views"], FEATURE_DIM:])
+        assert np.array_equal(ob["feats"], row[ob["views"], :FEATURE_DIM])
+        assert sorted(ob["views"][len(ob["nodes"]):] + sorted(set(ob["views"][:len(ob["nodes"])]))) == list(range(36))
+
+
+def test_fusion_maps_local_logits_onto_the_map(agent_world):
+    agent, episodes = make_agent(agent_world)
+    e = episodes[0]
+    g, l, maps, eps, obs = agent.history([e], [1], 0)
+    ids, att = agent.text([e])
+    with torch.no_grad():
+        res = agent.model(agent.model.encode_text(ids, att), att == 0, g, l)
+    w = res["weight"][0]
+    glob, loc, fused = res["global"][0], res["local"][0], res["fused"][0]
+    nodes, ob = maps[0], obs[0]
+    back = sum(loc[k + 1] for k, n in enumerate(ob["nodes"]) if n in eps[0].visited)
+    for j, n in enumerate(nodes, start=1):
+        if n in eps[0].visited:
+            assert fused[j] == -np.inf
+        elif n in ob["nodes"]:
+            assert fused[j] == pytest.approx(float(w * glob[j] + (1 - w) * loc[ob["nodes"].index(n) + 1]), abs=1e-5)
+        else:
+            assert fused[j] == pytest.approx(float(w * glob[j] + (1 - w) * back), abs=1e-5)
+    assert fused[0] == pytest.approx(float(w * glob[0] + (1 - w) * loc[0]), abs=1e-5)
+
+
+def test_model_overfits_a_single_batch(agent_world):
+    agent, episodes = make_agent(agent_world)
+    batch = episodes[:4]
+    opt = torch.optim.AdamW(agent.model.parameters(), lr=3e-3)
+    losses = []
+    for it in range(40):
+        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"))  # the same points every time
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < losses[0] / 10

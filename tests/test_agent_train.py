@@ -1,0 +1,97 @@
+"""Pre-training and fine-tuning: kill-and-resume gives the uninterrupted run's weights, the same
+seed the same weights, the best checkpoint and its log, and predictions in the leaderboard format."""
+
+from __future__ import annotations
+
+import copy
+import csv
+
+import pytest
+import torch
+
+from panogenpp.agent import finetune, predict, pretrain
+from panogenpp.eval import score_predictions
+from panogenpp.mp3d import expand_episodes, load_r2r
+from test_agent_model import TINY, agent_world  # noqa: F401  (agent_world: the shared fixture)
+
+CFG = {**TINY,
+       "pretrain": {"iterations": 4, "batch_size": 4, "lr": 1e-3, "checkpoint_every": 2,
+                    "tasks": {"mlm": 1, "mrm": 1, "sap": 1}, "generated_prob": 0.5},
+       "finetune": {"iterations": 4, "batch_size": 2, "lr": 1e-3, "lambda_tf": 0.2, "max_steps": 4,
+                    "eval_every": 2}}
+
+
+def run_pretrain(world, out, seed=0, **over):
+    cfg = copy.deepcopy(CFG)
+    cfg["pretrain"].update(over)
+    return pretrain(cfg, connectivity_dir=world["world"] / "connectivity",
+                    annotations=[world["world"] / "annotations" / "R2R_train.json"], features=world["features"],
+                    generated=["gen"], tokenizer_dir=world["tok"], out_dir=out, seed=seed)
+
+
+def run_finetune(world, out, init=None, **over):
+    cfg = copy.deepcopy(CFG)
+    cfg["finetune"].update(over)
+    ann = world["world"] / "annotations"
+    return finetune(cfg, connectivity_dir=world["world"] / "connectivity", train_annotations=[ann / "R2R_train.json"],
+                    val_annotations={"val_seen": ann / "R2R_val_seen.json", "val_unseen": ann / "R2R_val_unseen.json"},
+                    features=world["features"], generated=["gen"], replace_prob=0.5, tokenizer_dir=world["tok"],
+                    init=init, out_dir=out, seed=0)
+
+
+def weights(path):
+    return torch.load(path, weights_only=True)
+
+
+def same(a, b):
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_pretrain_resume_and_determinism(agent_world, tmp_path):
+    run_pretrain(agent_world, tmp_path / "full")
+    assert run_pretrain(agent_world, tmp_path / "killed", stop_after=2) == {"iterations": None, "stopped": True}
+    assert not (tmp_path / "killed" / "model.pt").exists()
+    assert (tmp_path / "killed" / "ckpt" / "last.pt").exists()
+    run_pretrain(agent_world, tmp_path / "killed")  # resumes at iteration 2
+    full, resumed = weights(tmp_path / "full" / "model.pt"), weights(tmp_path / "killed" / "model.pt")
+    assert same(full, resumed)
+    with open(tmp_path / "full" / "loss.csv") as f:
+        rows = list(csv.DictReader(f))
+    with open(tmp_path / "killed" / "loss.csv") as f:
+        assert list(csv.DictReader(f)) == rows
+    assert [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
+    run_pretrain(agent_world, tmp_path / "again")
+    assert same(full, weights(tmp_path / "again" / "model.pt"))
+    run_pretrain(agent_world, tmp_path / "other", seed=1)
+    assert not same(full, weights(tmp_path / "other" / "model.pt"))
+
+
+def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_path):
+    run_pretrain(agent_world, tmp_path / "pre", iterations=2)
+    init = tmp_path / "pre" / "model.pt"
+    result = run_finetune(agent_world, tmp_path / "ft", init=init)
+    with open(tmp_path / "ft" / "log.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
+    evaluated = [r for r in rows if r["sr_val_unseen"]]
+    assert [r["iteration"] for r in evaluated] == ["2", "4"]
+    srs = [float(r["sr_val_unseen"]) for r in evaluated]
+    best = 2 if srs[0] >= srs[1] else 4                       # a tie keeps the earlier
+    assert result["best_iteration"] == best and result["best_sr"] == max(srs)
+
+    run_finetune(agent_world, tmp_path / "killed", init=init, stop_after=2)
+    run_finetune(agent_world, tmp_path / "killed", init=init)
+    assert same(weights(tmp_path / "ft" / "ckpt" / "last.pt")["model"], weights(tmp_path / "killed" / "ckpt" / "last.pt")["model"])
+    assert same(weights(tmp_path / "ft" / "best.pt"), weights(tmp_path / "killed" / "best.pt"))
+
+    ann = agent_world["world"] / "annotations" / "R2R_val_unseen.json"
+    preds = predict(CFG, checkpoint=tmp_path / "ft" / "best.pt", connectivity_dir=agent_world["world"] / "connectivity",
+                    annotations=ann, features_path=agent_world["features"]["original"], tokenizer_dir=agent_world["tok"])
+    episodes = expand_episodes(load_r2r(ann))
+    assert [p["instr_id"] for p in preds] == [e["instr_id"] for e in episodes]
+    for p, e in zip(preds, episodes):
+        assert p["trajectory"][0][0] == e["path"][0]
+        assert all(len(point) == 3 for point in p["trajectory"])
+    rows = score_predictions(preds, episodes, agent_world["world"] / "connectivity")
+    # predict reproduces the validation that chose the best checkpoint
+    assert 100 * sum(r["SR"] for r in rows) / len(rows) == pytest.approx(result["val"]["sr_val_unseen"])

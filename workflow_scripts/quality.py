@@ -1,0 +1,21 @@
+"""Rule fid_table: Table 6 (FID, KID, CLIP-score, seam score) of the generated sets."""
+from panogenpp.captions import read_captions
+from panogenpp.features.extract import encoder_from_config
+from panogenpp.quality import fid_table
+from panogenpp.workflow import run
+
+
+def main():
+    import torch
+
+    torch.set_num_threads(snakemake.threads)  # noqa: F821
+    p = snakemake.params  # noqa: F821
+    captions = {(r["scan"], r["viewpoint"], r["view"]): r["caption"]
+                for f in snakemake.input.captions for r in read_captions(f)}  # noqa: F821
+    real = {s: f"{p.views_dir}/{s}" for s in p.scans}
+    generated = {name: {s: f"{p.generated_dir}/{name}/{s}" for s in p.scans} for name in p.sets}
+    fid_table(real, generated, captions, encoder_from_config(p.features), p.quality, p.views, p.seed,
+              snakemake.output[0], p.features["device"], p.labels)  # noqa: F821
+
+
+run(snakemake, main)  # noqa: F821
