@@ -52,7 +52,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   weight_decay: 0.0
   batch_size: 8
   grad_accum: 1
-  steps: 200
+  steps: 150
   resolution: [128, 96]   # width, height the views are trained at
   mixed_precision: "no"   # no | bf16
   gradient_checkpointing: false
@@ -63,8 +63,8 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
 
 generate:                 # new environments (Section 3.3); each set is a rule output per scan
   splits: [train]         # scans of these splits get generated panoramas
-  max_per_scan: 3         # viewpoints per scan (a seeded sample); null: all
-  steps: 10               # denoising steps
+  max_per_scan: 2         # viewpoints per scan (a seeded sample); null: all. 2 and 6 steps keep the whole pipeline in 15 min on 2 cores
+  steps: 6                # denoising steps (real: 50)
   guidance_scale: 4.0
   batch_size: 16          # views per pipeline call
   group_size: 4           # panoramas generated together (their views batched)

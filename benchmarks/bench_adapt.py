@@ -2,9 +2,10 @@
 text-to-image samples are from real views before and after adaptation.
 
 Needs the default workflow's captions and adapters (snakemake --cores 2 all_adapters).
-The distance is the Fréchet distance (FID's formula) on 8x6 RGB thumbnails, a stated proxy until
-the workflow's image encoder exists (issue 6), against (a) training-house views, the adaptation's
-target, and (b) held-out val_unseen views.
+The distance is FID's formula on the workflow's own image features (quality.make_extractor: the
+tiny CLIP's projected embeddings, as fid_table uses them), and also on 8x6 RGB thumbnails (colour
+layout alone), against (a) training-house views, the adaptation's target, and (b) held-out
+val_unseen views.
 
 Run: python benchmarks/bench_adapt.py [--samples 96] [--steps 20]
 """
@@ -22,7 +23,8 @@ import yaml
 from panogenpp import adapt as A
 from panogenpp.captions import read_captions
 from panogenpp.diffusion.pipelines import load_pipeline
-from panogenpp.quality import frechet_distance, thumbnail_features
+from panogenpp.features.extract import encoder_from_config
+from panogenpp.quality import frechet_distance, make_extractor, thumbnail_features
 from panogenpp.views import read_rgb
 from panogenpp.world import plan
 
@@ -59,14 +61,16 @@ def main():
     recs = [r for s in train for r in read_captions(work / "captions" / f"{s}.jsonl")]
     picks = [recs[i] for i in g.choice(len(recs), args.samples, replace=False)]
     prompts = [r["caption"] for r in picks]
-    real_train = thumbnail_features(np.stack([read_rgb(work / "views" / r["scan"] / r["viewpoint"] / f"{r['view']}.png", "")
-                                              for r in picks]))
+    extractor = make_extractor(cfg["quality"], encoder_from_config(cfg["features"]))
+    measures = {"FID[" + extractor.name + "]": extractor, "thumbnail-FD": thumbnail_features}
+    train_imgs = np.stack([read_rgb(work / "views" / r["scan"] / r["viewpoint"] / f"{r['view']}.png", "")
+                           for r in picks])
     unseen_views = [p for s in unseen for p in (work / "views" / s).glob("*/*.png")]
-    real_unseen = thumbnail_features(np.stack([read_rgb(unseen_views[i], "")
-                                               for i in g.choice(len(unseen_views), args.samples, replace=False)]))
+    unseen_imgs = np.stack([read_rgb(unseen_views[i], "")
+                            for i in g.choice(len(unseen_views), args.samples, replace=False)])
+    real = {m: (f(train_imgs), f(unseen_imgs)) for m, f in measures.items()}
     w, h = cfg["views"]["width"], cfg["views"]["height"]
     pipe = load_pipeline(cfg["diffusion"]["text2img"], False)
-    out = {}
     for name, scale in (("base", None), ("adapted", 1.0)):
         if name == "adapted":
             pipe.load_lora_weights(work / "adapters" / "text2img")
@@ -76,11 +80,12 @@ def main():
             res = pipe(prompts[s:s + 16], height=h, width=w, num_inference_steps=cfg["generate"]["steps"],
                        guidance_scale=cfg["generate"]["guidance_scale"], generator=gens, output_type="np").images
             imgs += [np.clip(np.rint(r * 255), 0, 255).astype(np.uint8) for r in res]
-        f = thumbnail_features(np.stack(imgs))
-        out[name] = (frechet_distance(f, real_train), frechet_distance(f, real_unseen))
-        print(f"text-to-image {name}: thumbnail-FD to training views {out[name][0]:.3f}, "
-              f"to val_unseen views {out[name][1]:.3f} ({len(prompts)} samples)")
-    print(f"reference: training vs val_unseen real views {frechet_distance(real_train, real_unseen):.3f}")
+        for m, f in measures.items():
+            feats = f(np.stack(imgs))
+            print(f"text-to-image {name}: {m} to training views {frechet_distance(feats, real[m][0]):.3f}, "
+                  f"to val_unseen views {frechet_distance(feats, real[m][1]):.3f} ({len(prompts)} samples)")
+    for m in measures:
+        print(f"reference {m}: training vs val_unseen real views {frechet_distance(*real[m]):.3f}")
 
 
 if __name__ == "__main__":

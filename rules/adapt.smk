@@ -1,5 +1,7 @@
 # LoRA domain adaptation of the text-to-image and inpainting base models (Algorithm 1).
 
+import os
+
 from panogenpp.experiments import adapter_variants
 
 TRAIN_SCANS = [s for s in SCANS if SPLIT_OF[s] == "train"]
@@ -7,10 +9,19 @@ ADAPTER_VARIANTS = adapter_variants(config)
 ADAPTER_FILES = ["pytorch_lora_weights.safetensors", "loss.csv", "loss.png", "adapter.json"]
 
 
+def base_weights(kind):
+    """A local base model's weight files (new base weights, new adapters); none for a model id."""
+    base = config["diffusion"][kind]
+    parts = ["unet/diffusion_pytorch_model.safetensors", "vae/diffusion_pytorch_model.safetensors",
+             "text_encoder/model.safetensors"]
+    return [f"{base}/{p}" for p in parts] if os.path.isdir(base) else []
+
+
 rule adapt:
     input:
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=TRAIN_SCANS),
         views=expand(f"{WORK}/views/{{scan}}", scan=TRAIN_SCANS),
+        base=lambda w: base_weights(w.kind),
     output:  # the loss plot also goes into `snakemake --report`
         [report(f"{WORK}/adapters/{{kind}}/{name}", caption="../report/adapt_loss.rst", category="Domain adaptation",
                 subcategory="{kind}") if name == "loss.png" else f"{WORK}/adapters/{{kind}}/{name}"

@@ -12,6 +12,7 @@ GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]
 def generate_inputs(w):
     s = GEN_SETS[w.set]
     inputs = {"captions": f"{WORK}/captions/{w.scan}.jsonl", "connectivity": f"{DATA}/connectivity/{w.scan}_connectivity.json"}
+    inputs["base"] = base_weights("inpaint") + (base_weights("text2img") if s["setting"] == "outpaint" else [])
     if s["setting"] == "inpaint":
         inputs["views"] = f"{WORK}/views/{w.scan}"
     if s["adapters"]:
