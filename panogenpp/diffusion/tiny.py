@@ -3,7 +3,7 @@
 Same classes as the real checkpoints, built from configs (nothing is downloaded):
 diffusers `AutoencoderKL` + `UNet2DConditionModel` (4 input channels for text-to-image, 9 for
 inpainting), transformers `CLIPTextModel` + `CLIPTokenizer` (a byte-level BPE with CLIP's
-pipeline, trained on the corpus captions), and a DDPM (training) / DDIM (sampling) scheduler
+pipeline, trained on the corpus captions), and a DDPM (training) / Euler ancestral (sampling) scheduler
 with SD's scaled-linear betas and epsilon prediction. `save_pipeline` writes a folder that
 `StableDiffusionPipeline.from_pretrained(dir)` / `StableDiffusionInpaintPipeline.from_pretrained(dir)`
 load exactly as they load a downloaded stabilityai folder.
@@ -131,14 +131,18 @@ def inpaint_unet_from(unet, extra_channels: int = 5):
 
 
 def build_scheduler(cfg: dict | None = None, kind: str = "ddpm"):
-    from diffusers import DDIMScheduler, DDPMScheduler
+    """kind "ddpm": the training scheduler; "ancestral": the pipelines' sampler. Measured on the
+    committed models: deterministic samplers (DDIM, Euler, DPM-Solver) turn their imperfect
+    low-noise predictions into tiled textures, while an ancestral sampler's fresh noise at every
+    step gives smooth walls and floors, so the tiny pipelines ship Euler ancestral."""
+    from diffusers import DDPMScheduler, EulerAncestralDiscreteScheduler
 
     c = merged({"scheduler": cfg or {}})["scheduler"]
     common = dict(num_train_timesteps=c["num_train_timesteps"], beta_start=c["beta_start"], beta_end=c["beta_end"],
-                  beta_schedule=c["beta_schedule"], prediction_type=c["prediction_type"], clip_sample=False)
+                  beta_schedule=c["beta_schedule"], prediction_type=c["prediction_type"])
     if kind == "ddpm":
-        return DDPMScheduler(**common)
-    return DDIMScheduler(**common, set_alpha_to_one=False, steps_offset=1)
+        return DDPMScheduler(**common, clip_sample=False)
+    return EulerAncestralDiscreteScheduler(**common, steps_offset=1)
 
 
 def build_tiny_components(cfg: dict | None = None, captions=None, tokenizer=None, inpainting: bool = False) -> dict:
@@ -152,7 +156,7 @@ def build_tiny_components(cfg: dict | None = None, captions=None, tokenizer=None
     if inpainting:
         unet = inpaint_unet_from(unet)
     return {"vae": build_vae(c["vae"]), "unet": unet, "text_encoder": text_encoder, "tokenizer": tokenizer,
-            "scheduler": build_scheduler(c["scheduler"], "ddim")}
+            "scheduler": build_scheduler(c["scheduler"], "ancestral")}
 
 
 def n_params(module) -> int:
