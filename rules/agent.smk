@@ -61,6 +61,8 @@ rule agent_pretrain:
         agent=config["agent"],
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
+    resources:
+        gpu=1 if config["agent"]["device"].startswith("cuda") else 0,
     log:
         f"{LOGS}/agent_pretrain/{{pset}}/seed{{seed}}.log",
     benchmark:
@@ -85,6 +87,8 @@ rule agent_finetune:
         val_splits=lambda w: AGENT_TASKS[w.task],
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
+    resources:
+        gpu=1 if config["agent"]["device"].startswith("cuda") else 0,
     log:
         f"{LOGS}/agent_finetune/{{task}}/{{exp}}/seed{{seed}}.log",
     benchmark:
@@ -113,6 +117,8 @@ rule agent_eval:
         splits=lambda w: eval_splits(w.task),
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
+    resources:
+        gpu=1 if config["agent"]["device"].startswith("cuda") else 0,
     log:
         f"{LOGS}/agent_eval/{{task}}/{{exp}}/seed{{seed}}.log",
     benchmark:
@@ -150,7 +156,7 @@ for _table in ["r2r", "r4r", *[t for t in TABLES if t != "r2r"]]:
         input:
             table_inputs(_table, _table in ("r2r", "r4r")),
         output:
-            table=f"{RESULTS}/{TABLE_FILE[_table]}.csv",
+            table=report(f"{RESULTS}/{TABLE_FILE[_table]}.csv", caption="../report/agent_table.rst", category="Tables"),
             scores=f"{RESULTS}/{TABLE_FILE[_table]}_scores.csv",
         params:
             rows=table_rows(config, "r2r" if _table == "r4r" else _table),

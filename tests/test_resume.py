@@ -1,0 +1,160 @@
+"""Resume after a kill: the tiny workflow SIGKILLed during captioning, LoRA training and generation,
+then resumed with the README's commands (`snakemake --unlock ...`, then the same command), ends
+with the bytes of an uninterrupted run and redoes none of the work finished before the kill."""
+import hashlib
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
+
+
+def _config(base: Path, test_config, tiny_bases) -> Path:
+    cfg = yaml.safe_load(yaml.safe_dump(test_config))
+    cfg.update(data_dir=str(base / "data"), results_dir=str(base / "results"), work_dir=str(base / "work"))
+    cfg["diffusion"].update(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"))
+    cfg["captions"]["batch_size"] = 1  # many small appends: a kill lands inside the stage
+    cfg["generate"]["group_size"] = 1  # one panorama at a time: a kill can fall between them
+    base.mkdir(parents=True)
+    (base / "config.yaml").write_text(yaml.safe_dump(cfg))
+    return base / "config.yaml"
+
+
+def _command(targets: list[str], config: Path) -> list[str]:
+    return [*SNAKEMAKE, *targets, "--cores", "2", "--configfile", str(config)]
+
+
+def _hashes(base: Path) -> dict[str, str]:
+    files = [p for top in ("data", "work", "results") for p in (base / top).rglob("*")
+             if p.is_file() and "logs" not in p.relative_to(base).parts]
+    # generation.json names the adapters' folder: the run's own path, written as BASE
+    return {str(p.relative_to(base)): hashlib.sha256(p.read_bytes().replace(str(base).encode(), b"BASE")).hexdigest()
+            for p in files}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, test_config, tiny_bases):
+    """One uninterrupted run of every case's target (the case configs are the same apart from paths)."""
+    base = tmp_path_factory.mktemp("reference")
+    config = _config(base / "run", test_config, tiny_bases)
+    run = subprocess.run(_command([target for target, _ in CASES.values()], config), cwd=ROOT,
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return _hashes(base / "run")
+
+
+def _captions_started(work: Path):
+    return [p for p in (work / "captions").glob("*.jsonl.partial") if p.stat().st_size > 0]
+
+
+def _adapt_checkpointed(work: Path):
+    return list((work / "adapters").glob("*/checkpoints/step_*.pt"))
+
+
+def _generation_started(work: Path):
+    return list((work / "generated").glob("*/.*.partial/*/generation.json"))
+
+
+# stage: (target, the moment to kill: some of the stage's work is saved, the stage not finished)
+CASES = {
+    "captions": ("all_captions", _captions_started),
+    "adapt": ("all_adapters", _adapt_checkpointed),
+    "generate": ("all_generated", _generation_started),
+}
+
+
+def _kill_during(cmd: list[str], moment, work: Path, delay: float) -> None:
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        while not moment(work):
+            assert proc.poll() is None, "the run ended before the moment to kill it"
+            time.sleep(0.005)
+        time.sleep(delay)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
+def _final(path: Path) -> Path:
+    """Where a file in a job's staging folder (.{scan}.partial/) ends up when the job finishes."""
+    return Path(*[re.sub(r"^\.(.+)\.partial$", r"\1", part) for part in path.parts])
+
+
+def _rerun_outputs(cmd: list[str]) -> list[Path]:
+    """Outputs of the jobs the resumed run will run (Snakemake's dry run)."""
+    dry = subprocess.run([*cmd, "-n"], cwd=ROOT, capture_output=True, text=True)
+    assert dry.returncode == 0, dry.stderr[-2000:]
+    return [Path(f) for line in dry.stdout.splitlines() if line.strip().startswith("output:")
+            for f in line.split(":", 1)[1].strip().split(", ")]
+
+
+def _finished_files(work: Path, rerun: list[Path]) -> dict[Path, int]:
+    """mtime of every file finished before the kill (a job's output that will not run again, or
+    a panorama in a staging folder .{scan}.partial/), at its path once its job has ended."""
+    files = [*(work / "captions").glob("*.jsonl"), *(work / "adapters").glob("*/*"),
+             *(work / "generated").glob("*/*/*/*")]
+    return {_final(p): p.stat().st_mtime_ns for p in files
+            if p.is_file() and not any(p == o or o in p.parents for o in rerun)}
+
+
+def _first_progress(log: Path, label: str) -> int:
+    """Where the restarted job's progress bar started (tqdm's `initial`: the work it kept)."""
+    m = re.search(rf"{label}[^|]*\|[^|]*\|\s*(\d+)/(\d+)", log.read_text())
+    assert m, log.read_text()[-2000:]
+    return int(m[1])
+
+
+@pytest.mark.parametrize("stage", list(CASES))
+def test_killed_run_resumes_to_the_same_bytes(stage, reference, tmp_path, test_config, tiny_bases):
+    target, moment = CASES[stage]
+    config = _config(tmp_path / "run", test_config, tiny_bases)
+    work, logs = tmp_path / "run" / "work", tmp_path / "run" / "results" / "logs"
+    cmd = _command([target], config)
+    _kill_during(cmd, moment, work, delay=random.Random(stage).uniform(0.0, 0.3))
+
+    unlock = subprocess.run([*cmd, "--unlock"], cwd=ROOT, capture_output=True, text=True)
+    assert unlock.returncode == 0, unlock.stderr[-2000:]
+    kept = _finished_files(work, _rerun_outputs(cmd))
+    if stage == "captions":
+        (part,) = _captions_started(work)
+        lines_kept = part.read_bytes().count(b"\n")  # complete lines; a cut last line is redone
+        assert not part.with_suffix("").exists(), "killed after the stage finished"
+    elif stage == "adapt":
+        running = [c for c in _adapt_checkpointed(work)
+                   if not (c.parents[1] / "pytorch_lora_weights.safetensors").exists()]
+        assert running, "killed after the stage finished"
+        ckpt = max(running)
+        kind, step = ckpt.parents[1].name, int(ckpt.stem.split("_")[1])
+    else:
+        staged = _generation_started(work)
+        assert staged and not any(_final(p.parents[1]).exists() for p in staged), "killed after the stage finished"
+
+    rerun = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+
+    for path, mtime in kept.items():  # nothing finished before the kill was written again
+        assert path.stat().st_mtime_ns == mtime, path
+    if stage == "captions":
+        assert _first_progress(logs / "captions" / f"{part.name[:-len('.jsonl.partial')]}.log", "captions") == lines_kept
+    elif stage == "adapt":
+        assert _first_progress(logs / "adapt" / f"{kind}.log", f"adapt {kind}") == step
+    else:  # the staged panoramas of the killed job among the kept files
+        assert {_final(p) for p in staged} <= set(kept)
+    assert not list(work.rglob("*.partial")), "a staging file or folder was left behind"
+
+    resumed = _hashes(tmp_path / "run")
+    assert resumed, "nothing written"
+    assert set(resumed) <= set(reference)
+    assert {f: reference[f] for f in resumed} == resumed
+    expected = {"captions": "work/captions/", "adapt": "work/adapters/", "generate": "work/generated/"}[stage]
+    assert any(f.startswith(expected) for f in resumed)
