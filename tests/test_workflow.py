@@ -12,7 +12,7 @@ SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
 def _config(tmp_path, test_config, **changes):
-    cfg = yaml.safe_load(yaml.safe_dump(test_config))
+    cfg = yaml.safe_load(yaml.safe_dump(test_config, sort_keys=False))
     cfg["data_dir"] = str(tmp_path / "data")
     cfg["results_dir"] = str(tmp_path / "results")
     cfg["work_dir"] = str(tmp_path / "work")
@@ -26,7 +26,7 @@ def _config(tmp_path, test_config, **changes):
         else:
             node[last] = value
     path = tmp_path / "config.yaml"
-    path.write_text(yaml.safe_dump(cfg))
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))  # the sets keep their order (the tables' rows)
     return path
 
 
@@ -38,7 +38,8 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(tmp_path, test_config
     # random super-tiny base models stand in for models/tiny-sd here, to keep the test fast
     cfg = _config(tmp_path, test_config, **{"diffusion.text2img": str(tiny_bases / "text2img"),
                                             "diffusion.inpaint": str(tiny_bases / "inpaint")})
-    targets = ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated")
+    targets = ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated",
+               "all_features", "fid_table", str(tmp_path / "results" / "r2r_table.csv"))
     run = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg))
     assert run.returncode == 0, run.stderr[-3000:]
     data = tmp_path / "data"
@@ -73,6 +74,27 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(tmp_path, test_config
             assert json.loads((vp / "generation.json").read_text())["set"] == s
         assert len(list((work / "panoramas" / s / train[0]).glob("*.png"))) == len(gen)
     assert (tmp_path / "results" / "figures" / "generation_comparison.png").stat().st_size > 10000
+    import h5py
+    import pandas as pd
+
+    with h5py.File(work / "features" / "original.hdf5") as f:  # every viewpoint of every scan, DUET's layout
+        assert len(f) == sum(len([p for p in (work / "views" / s).iterdir() if p.is_dir()]) for s in scans)
+        ds = f[next(iter(f))]
+        assert ds.shape == (36, f.attrs["feature_dim"] + f.attrs["logits_dim"]) and ds.dtype == "float32"
+    fid = pd.read_csv(tmp_path / "results" / "fid_table.csv")
+    assert {"PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting"} <= set(fid["method"])
+    assert fid["extractor"].dropna().str.startswith("clip:").all()
+    table = pd.read_csv(tmp_path / "results" / "r2r_table.csv")
+    assert list(table["method"]) == ["DUET", "PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting",
+                                     "random walk", "shortest-path oracle"]
+    oracle = table.set_index("method").loc["shortest-path oracle"]
+    assert float(oracle["val_seen SR"]) == 100.0 and float(oracle["val_unseen NE"]) == 0.0
+    n_val = len(json.loads((data / "annotations" / "R2R_val_seen.json").read_text()))
+    scores = pd.read_csv(tmp_path / "results" / "r2r_table_scores.csv")
+    assert set(scores["split"]) == {"val_seen", "val_unseen"}
+    assert (scores[scores["split"] == "val_seen"]["n"] == 3 * n_val).all()  # one episode per instruction
+    sub = json.loads((tmp_path / "results" / "agent" / "R2R" / "none" / "seed0" / "submission.json").read_text())
+    assert sub and all(t["trajectory"][0][0] for t in sub)
     again = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg), "-n")
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
