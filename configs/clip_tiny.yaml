@@ -33,7 +33,7 @@ model:
   max_length: 32
 
 train:
-  minutes: 11
+  minutes: 29                       # 11 in the first run (probe 36.6%); extended in session 2
   max_steps: 100000
   batch_size: 128
   lr: 1.0e-3
