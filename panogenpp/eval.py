@@ -525,6 +525,9 @@ def evaluate_agent(predict_split, annotations: Mapping[str, str | Path], connect
     submission: list[dict] = []
     for split, path in annotations.items():
         episodes = load_episodes(path, connectivity_dir)
+        if not episodes:
+            raise PanogenError(f"{path}: no episodes to evaluate the {split} split on; "
+                               "give a non-empty annotation file (a small world may join no R4R paths)")
         predictions = predict_split(path, episodes)
         if split == submission_split:
             submission = predictions
