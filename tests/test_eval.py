@@ -348,3 +348,15 @@ def test_evaluate_agent_scores_val_splits_and_writes_the_test_submission(world_d
     n_test = sum(len(i["instructions"]) for i in json.loads(ann["test"].read_text()))
     assert len(sub) == n_test and all(item["instr_id"].count("_") == 1 for item in sub)
     assert len(pd.read_csv(out["episodes"])) == scores["n"].sum()
+
+
+def test_evaluate_agent_names_an_empty_split_file(world_dir, tmp_path):
+    from panogenpp.errors import PanogenError
+    from panogenpp.eval import evaluate_agent
+
+    empty = tmp_path / "R4R_val_unseen.json"
+    empty.write_text("[]")
+    with pytest.raises(PanogenError, match=r"R4R_val_unseen.json: no episodes"):
+        evaluate_agent(lambda path, eps: [], {"val_unseen": empty}, world_dir / "connectivity",
+                       tmp_path / "s.csv", tmp_path / "e.csv", tmp_path / "sub.json")
+    assert not (tmp_path / "s.csv").exists()
