@@ -1,7 +1,10 @@
 """Generation throughput on the embedded default's tiny models: views batched across a group of
 panoramas (what the workflow does) against one pipeline call per view, same images and seeds.
 
-Run: python benchmarks/bench_generate.py [--panoramas 4] [--threads 1] [--steps 10]
+Run: python benchmarks/bench_generate.py [--panoramas 4] [--threads 1] [--steps 10] [--dtype bfloat16]
+
+bfloat16 on a CPU is fast only with native bf16 units (AMX / avx512_bf16, as on the machine of
+benchmarks/RESULTS.md); check `lscpu` before choosing it.
 
 Outpainting's horizon is sequential, so its batched calls hold one view per panorama of the group:
 its batch is the group size (all panoramas here).
@@ -25,6 +28,7 @@ def main():
     ap.add_argument("--panoramas", type=int, default=4)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=None, help="denoising steps (default: config.yaml's)")
+    ap.add_argument("--dtype", default=None, help="diffusion.dtype (default: config.yaml's)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from pathlib import Path
@@ -32,6 +36,8 @@ def main():
     cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config.yaml").read_text())
     if args.steps:
         cfg["generate"]["steps"] = args.steps
+    if args.dtype:
+        cfg["diffusion"]["dtype"] = args.dtype
     w, h = cfg["views"]["width"], cfg["views"]["height"]
     house = generate_house(5, "train", 0, "warm", cfg["world"])
     r = Renderer(house)
@@ -40,7 +46,7 @@ def main():
         views = np.stack([r.perspective(k, *map(float, G.view_angles(ix)), w, h, math.radians(60))[0] for ix in range(36)])
         panos.append(Panorama(house.scan, house.viewpoints[k].image_id, ["a photo of a living room with a sofa"] * 36, views))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {args.panoramas} panoramas x 36 views "
-          f"at {w}x{h}, {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
+          f"at {w}x{h}, {cfg['diffusion']['dtype']}, {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
     for setting in ("inpaint", "outpaint"):
         rates = {}
         for label, batch, group in (("one call per view", 1, 1), ("batched", cfg["generate"]["batch_size"], args.panoramas)):

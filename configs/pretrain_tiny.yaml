@@ -77,8 +77,19 @@ phases:
     warmup_steps: 100
     caption_dropout: 0.1             # classifier-free guidance
     ema_decay: 0.995
+  text2img_mean:                     # session 3: continued from the text2img EMA weights on posterior
+    latents: mean                    # means (the tiny VAE's posterior std is 0.26x the latents' std:
+    minutes: 60                      # noise the UNet cannot predict at low t; sampling made tiles of it)
+    max_steps: 100000
+    batch_size: 32
+    lr: 5.0e-4
+    text_lr: 2.5e-4
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.995
   inpaint:
-    minutes: 20                      # restarted from the 85-min text2img UNet (12 min before: ignored the context)
+    latents: mean                    # session 3: retrained from the text2img_mean UNet
+    minutes: 28                      # (session 2: 20 min from the sample-trained UNet)
     max_steps: 100000
     batch_size: 16                   # each step also VAE-encodes the masked images
     lr: 8.0e-4

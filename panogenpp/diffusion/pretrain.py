@@ -7,6 +7,10 @@ domain:
   1. vae       AutoencoderKL: L1 + L2 + small KL on random crops (fully convolutional).
   2. text2img  UNet (4 input channels) + CLIPTextModel jointly, frozen VAE, epsilon prediction,
                caption dropout for classifier-free guidance, EMA weights.
+  2b. text2img_mean  (optional) the same, continued from the text2img EMA weights on posterior
+               means instead of posterior samples: the tiny VAE's posterior std is 0.26x the
+               latents' std, noise that the UNet cannot predict at low t and that sampling turned
+               into tiled textures (SD's posterior is far tighter, so SD trains on samples).
   3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
                StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
                (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
@@ -46,7 +50,7 @@ from ..seeding import rng as make_rng
 from . import corpus as C
 from . import tiny
 
-PHASES = ("vae", "text2img", "inpaint")
+PHASES = ("vae", "text2img", "text2img_mean", "inpaint")
 
 
 def log(msg: str) -> None:
@@ -374,7 +378,7 @@ def main(argv=None) -> int:
     cfg = yaml.safe_load(Path(args.config).read_text())
     if args.smoke:
         cfg["work_dir"] = str(Path(cfg["work_dir"]) / "smoke")
-        for p in PHASES:
+        for p in set(PHASES) & set(cfg["phases"]):
             cfg["phases"][p].update(max_steps=3, minutes=0.5, warmup_steps=2)
         cfg["samples"].update(steps=2, seeds=[0])
     torch.set_num_threads(int(cfg.get("threads", 2)))
@@ -471,10 +475,10 @@ def main(argv=None) -> int:
     write_metrics()
 
     # ---- phase 2: text-to-image UNet + text encoder
-    pc = cfg["phases"]["text2img"]
-
-    def latents_for(idx, gen):
+    def latents_for(idx, gen, pc):
         m, sd = mean[idx].float(), std[idx].float()
+        if pc.get("latents", "sample") == "mean":
+            return m * sf
         return (m + sd * torch.randn(m.shape, generator=gen)) * sf
 
     def cond_ids(idx, r, p_drop):
@@ -483,29 +487,36 @@ def main(argv=None) -> int:
         ids[drop] = uncond[0]
         return ids
 
-    def t2i_step(step):
-        r = make_rng(seed, "text2img", step)
-        g = torch_gen(seed, "text2img_noise", step)
-        idx = torch.from_numpy(r.integers(N, size=pc["batch_size"]))
-        z = latents_for(idx, g)
-        noise = torch.randn(z.shape, generator=g)
-        t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g)
-        h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
-        pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
-        return F.mse_loss(pred, noise), {}
+    def t2i_phase(name):
+        pc = cfg["phases"][name]
 
-    unet.requires_grad_(True)
-    te.requires_grad_(True)
-    s = run_phase("text2img", pc, cfg, work, {"unet": unet, "text_encoder": te},
-                  [{"params": list(unet.parameters()), "lr": pc["lr"]},
-                   {"params": list(te.parameters()), "lr": pc["text_lr"]}],
-                  t2i_step, ema_modules={"unet": unet, "text_encoder": te})
-    ema = Checkpoint(work, "text2img").load()["ema"]
-    unet.load_state_dict(ema["unet"])
-    te.load_state_dict(ema["text_encoder"])
-    unet.eval().requires_grad_(False)
-    te.eval().requires_grad_(False)
-    metrics["text2img"] = s
+        def t2i_step(step):
+            r = make_rng(seed, name, step)
+            g = torch_gen(seed, f"{name}_noise", step)
+            idx = torch.from_numpy(r.integers(N, size=pc["batch_size"]))
+            z = latents_for(idx, g, pc)
+            noise = torch.randn(z.shape, generator=g)
+            t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g)
+            h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
+            pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
+            return F.mse_loss(pred, noise), {}
+
+        unet.train().requires_grad_(True)
+        te.train().requires_grad_(True)
+        s = run_phase(name, pc, cfg, work, {"unet": unet, "text_encoder": te},
+                      [{"params": list(unet.parameters()), "lr": pc["lr"]},
+                       {"params": list(te.parameters()), "lr": pc["text_lr"]}],
+                      t2i_step, ema_modules={"unet": unet, "text_encoder": te})
+        ema = Checkpoint(work, name).load()["ema"]
+        unet.load_state_dict(ema["unet"])
+        te.load_state_dict(ema["text_encoder"])
+        unet.eval().requires_grad_(False)
+        te.eval().requires_grad_(False)
+        metrics[name] = s
+
+    t2i_phase("text2img")
+    if "text2img_mean" in cfg["phases"]:  # continues from the text2img EMA weights just loaded
+        t2i_phase("text2img_mean")
     save_folders(out, comps, tiny.inpaint_unet_from(unet))
     write_metrics()
     if not args.no_samples:
@@ -520,7 +531,7 @@ def main(argv=None) -> int:
         g = torch_gen(seed, "inpaint_noise", step)
         idx_np = r.integers(N, size=pc["batch_size"])
         idx = torch.from_numpy(idx_np)
-        z = latents_for(idx, g)
+        z = latents_for(idx, g, pc)
         m = torch.from_numpy(random_masks(r, len(idx), Hh, Ww, pc["full_mask_prob"], vae_factor))
         x = to_tensor(images[idx_np])
         with torch.no_grad():
