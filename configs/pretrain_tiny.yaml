@@ -77,9 +77,10 @@ phases:
     warmup_steps: 100
     caption_dropout: 0.1             # classifier-free guidance
     ema_decay: 0.995
-  text2img_mean:                     # session 3: continued from the text2img EMA weights on posterior
-    latents: mean                    # means (the tiny VAE's posterior std is 0.26x the latents' std:
-    minutes: 60                      # noise the UNet cannot predict at low t; sampling made tiles of it)
+  text2img_mean:                     # continued from the text2img EMA weights on posterior means (the
+    latents: mean                    # tiny VAE's posterior std is 0.26x the latents' std: noise the UNet
+    minutes: 45                      # cannot predict at low t; sampling made tiles of it). Session 4 ran
+                                     # it and inpaint with --init-from models/tiny-sd --start-phase text2img_mean
     max_steps: 100000
     batch_size: 32
     lr: 5.0e-4
@@ -88,8 +89,8 @@ phases:
     caption_dropout: 0.1
     ema_decay: 0.995
   inpaint:
-    latents: mean                    # session 3: retrained from the text2img_mean UNet
-    minutes: 28                      # (session 2: 20 min from the sample-trained UNet)
+    latents: mean                    # retrained from the text2img_mean UNet
+    minutes: 24                      # (session 2: 20 min on samples from the text2img UNet)
     max_steps: 100000
     batch_size: 16                   # each step also VAE-encodes the masked images
     lr: 8.0e-4

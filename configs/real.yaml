@@ -36,6 +36,7 @@ diffusion:
   device: cuda
   dtype: bfloat16
   attention: sdpa
+  vae_slicing: true       # memory: 36 views of 512x512 through the VAE decoder at once
   threads: 4  # data loading beside the GPU
 
 adapt:                    # the paper: rank 64, constant lr 1e-7, batch 8, 40,000 iterations

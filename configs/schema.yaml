@@ -56,7 +56,7 @@ properties:
   diffusion:
     type: object
     additionalProperties: false
-    required: [text2img, inpaint, device, dtype, attention, threads]
+    required: [text2img, inpaint, device, dtype, attention, vae_slicing, threads]
     description: the base text-to-image and inpainting models
     properties:
       threads: {type: integer, minimum: 1, description: "CPU threads of each adapt / generate job"}
@@ -65,6 +65,7 @@ properties:
       device: {type: string, description: "cpu, cuda, cuda:0, ..."}
       dtype: {enum: [float32, bfloat16, float16]}
       attention: {enum: [sdpa, slicing, xformers]}
+      vae_slicing: {type: boolean, description: "decode / encode a batch one image at a time (AutoencoderKL.enable_slicing)"}
   adapt:
     type: object
     additionalProperties: false

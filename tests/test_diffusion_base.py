@@ -133,3 +133,16 @@ def test_psnr_and_lr_schedule_by_hand():
     assert lr_factor(0, 10, 100) == pytest.approx(0.1)
     assert lr_factor(10, 10, 100) == pytest.approx(1.0)
     assert lr_factor(100, 10, 100) == pytest.approx(0.1)
+
+
+def test_vae_slicing_decodes_the_same_images():
+    from panogenpp.diffusion.pipelines import load_pipeline
+
+    sliced = load_pipeline(str(MODELS / "inpaint"), True, vae_slicing=True)
+    whole = load_pipeline(str(MODELS / "inpaint"), True, vae_slicing=False)
+    assert sliced.vae.use_slicing and not whole.vae.use_slicing
+    z = torch.randn(3, 4, 24, 32, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        a, b = sliced.vae.decode(z).sample, whole.vae.decode(z).sample
+    assert a.shape == (3, 3, 96, 128)
+    assert torch.allclose(a, b, atol=1e-4)  # only the batching of the convolutions differs

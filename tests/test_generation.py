@@ -74,7 +74,7 @@ def test_outpaint_order_makes_every_view_once_after_its_source():
 @pytest.fixture(scope="module")
 def gens(tiny_bases):
     diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
-                     dtype="float32", attention="sdpa")
+                     dtype="float32", attention="sdpa", vae_slicing=True)
     cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, loop_closure=True,
                mask_strategy="PRM", paste_back=True)
     views = dict(width=W, height=H, vfov=60)
@@ -180,7 +180,7 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
                "unet.down_blocks.1.attentions.0.transformer_blocks.0.attn1.to_q.lora_B.weight": torch.zeros(999, 4)},
               bad / "pytorch_lora_weights.safetensors")
     diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
-                     dtype="float32", attention="sdpa")
+                     dtype="float32", attention="sdpa", vae_slicing=True)
     cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, loop_closure=False,
                mask_strategy="PRM", paste_back=True)
     with pytest.raises(PanogenError, match="does not fit"):

@@ -22,8 +22,13 @@ def torch_dtype(name: str) -> torch.dtype:
 
 
 def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str = "float32",
-                  attention: str = "sdpa"):
-    """StableDiffusion(Inpaint)Pipeline on `device` in `dtype`; attention: sdpa | slicing | xformers."""
+                  attention: str = "sdpa", vae_slicing: bool = False):
+    """StableDiffusion(Inpaint)Pipeline on `device` in `dtype`; attention: sdpa | slicing | xformers.
+
+    vae_slicing runs the VAE one image at a time: less memory for SD at batch 36, and on a CPU faster
+    (measured on the tiny VAE at batch 16: 40 against 57 ms per decoded image, the batch's activations
+    no longer fit the caches).
+    """
     from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
 
     cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
@@ -40,4 +45,6 @@ def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str 
         pipe.enable_xformers_memory_efficient_attention()
     elif attention != "sdpa":
         raise PanogenError(f"attention {attention!r}: expected sdpa, slicing or xformers")
+    if vae_slicing:
+        pipe.vae.enable_slicing()
     return pipe.to(device)

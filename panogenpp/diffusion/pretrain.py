@@ -374,7 +374,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="models/tiny-sd")
     ap.add_argument("--smoke", action="store_true", help="a few steps per phase in a scratch work dir")
     ap.add_argument("--no-samples", action="store_true")
+    ap.add_argument("--init-from", type=Path, help="a previous run's --out folder (e.g. models/tiny-sd): start from "
+                    "its weights and tokenizer instead of the phases before --start-phase")
+    ap.add_argument("--start-phase", choices=PHASES[1:], help="with --init-from: the first phase to train")
     args = ap.parse_args(argv)
+    if (args.init_from is None) != (args.start_phase is None):
+        ap.error("--init-from and --start-phase go together")
+    start = PHASES.index(args.start_phase) if args.start_phase else 0
+    if args.init_from and not (args.init_from / "text2img" / "model_index.json").is_file():
+        ap.error(f"--init-from {args.init_from}: no text2img/model_index.json there (expected a pretrain --out folder)")
     cfg = yaml.safe_load(Path(args.config).read_text())
     if args.smoke:
         cfg["work_dir"] = str(Path(cfg["work_dir"]) / "smoke")
@@ -408,7 +416,9 @@ def main(argv=None) -> int:
     mc = tiny.merged(cfg["models"])
     tok_dir = work / "tokenizer"
     from transformers import CLIPTokenizer
-    if not (tok_dir / "tokenizer.json").is_file():
+    if args.init_from:  # the token ids must stay those the loaded text encoder was trained with
+        tok_dir = args.init_from / "text2img" / "tokenizer"
+    elif not (tok_dir / "tokenizer.json").is_file():
         tiny.train_tokenizer(captions, mc["text"]["vocab_size"], mc["text"]["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["text"]["max_length"])
     ids_all = tokenizer(captions, padding="max_length", max_length=tokenizer.model_max_length, truncation=True,
@@ -417,10 +427,20 @@ def main(argv=None) -> int:
                        return_tensors="pt").input_ids
     torch.manual_seed(derive_seed(cfg["seed"], "init") % (2**63))
     comps = tiny.build_tiny_components(cfg["models"], tokenizer=tokenizer)
+    if args.init_from:
+        from diffusers import AutoencoderKL, UNet2DConditionModel
+        from transformers import CLIPTextModel
+        src = args.init_from / "text2img"
+        comps.update(vae=AutoencoderKL.from_pretrained(src, subfolder="vae", torch_dtype=torch.float32),
+                     unet=UNet2DConditionModel.from_pretrained(src, subfolder="unet", torch_dtype=torch.float32),
+                     text_encoder=CLIPTextModel.from_pretrained(src, subfolder="text_encoder", dtype=torch.float32))
+        log(f"initialised from {src}; training from phase {args.start_phase}")
     vae, unet, te = comps["vae"], comps["unet"], comps["text_encoder"]
     train_sched = tiny.build_scheduler(mc["scheduler"], "ddpm")
     metrics_path = out / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() and not args.smoke else {}
+    if args.init_from and (args.init_from / "metrics.json").is_file():  # the phases not run here
+        metrics = {**json.loads((args.init_from / "metrics.json").read_text()), **metrics}
     metrics["params"] = {k: tiny.n_params(comps[k]) for k in ("vae", "unet", "text_encoder")}
     metrics["corpus"] = {"generic_images": int(len(images)), "heldout_target_views": int(len(heldout["images"])),
                          "generic_families": cc["generic"]["families"], "heldout_families": cc["heldout"]["families"],
@@ -454,7 +474,11 @@ def main(argv=None) -> int:
 
     unet.requires_grad_(False)
     te.requires_grad_(False)
-    s = run_phase("vae", pc, cfg, work, {"vae": vae}, [{"params": list(vae.parameters()), "lr": pc["lr"]}], vae_step)
+    if start == 0:
+        s = run_phase("vae", pc, cfg, work, {"vae": vae}, [{"params": list(vae.parameters()), "lr": pc["lr"]}],
+                      vae_step)
+    else:
+        s = metrics["vae"]
     vae.eval().requires_grad_(False)
     lat_path = work / "latents.pt"
     lat = torch.load(lat_path, weights_only=True) if lat_path.is_file() and not args.smoke else {}
@@ -465,14 +489,17 @@ def main(argv=None) -> int:
         mean, std = encode_all(vae, images)
         torch.save({"mean": mean, "std": std, "vae_step": s["steps"]}, lat_path)
         log(f"encoded {N} latents in {time.time() - t0:.0f} s")
-    sub = (mean[:1000].float() + std[:1000].float() * torch.randn(mean[:1000].shape, generator=torch_gen(seed, "sf")))
-    sf = float(1.0 / sub.std())
-    vae.register_to_config(scaling_factor=sf)
-    metrics["vae"] = {**s, "scaling_factor": round(sf, 5), **vae_report(vae, heldout["images"], images)}
-    log(f"vae: {metrics['vae']}")
-    unet.eval()
-    save_folders(out, comps, tiny.inpaint_unet_from(unet))
-    write_metrics()
+    if start == 0:
+        sub = mean[:1000].float() + std[:1000].float() * torch.randn(mean[:1000].shape, generator=torch_gen(seed, "sf"))
+        sf = float(1.0 / sub.std())
+        vae.register_to_config(scaling_factor=sf)
+        metrics["vae"] = {**s, "scaling_factor": round(sf, 5), **vae_report(vae, heldout["images"], images)}
+        log(f"vae: {metrics['vae']}")
+        unet.eval()
+        save_folders(out, comps, tiny.inpaint_unet_from(unet))
+        write_metrics()
+    else:  # the loaded VAE keeps the scaling factor its UNets were trained with
+        sf = float(vae.config.scaling_factor)
 
     # ---- phase 2: text-to-image UNet + text encoder
     def latents_for(idx, gen, pc):
@@ -514,8 +541,9 @@ def main(argv=None) -> int:
         te.eval().requires_grad_(False)
         metrics[name] = s
 
-    t2i_phase("text2img")
-    if "text2img_mean" in cfg["phases"]:  # continues from the text2img EMA weights just loaded
+    if start <= PHASES.index("text2img"):
+        t2i_phase("text2img")
+    if "text2img_mean" in cfg["phases"] and start <= PHASES.index("text2img_mean"):  # continues from the text2img EMA weights just loaded
         t2i_phase("text2img_mean")
     save_folders(out, comps, tiny.inpaint_unet_from(unet))
     write_metrics()

@@ -111,7 +111,8 @@ class EnvironmentGenerator:
         self.name, self.setting, self.seed = name, setting, seed
         self.cfg, self.vfov = gcfg, math.radians(views_cfg["vfov"])
         self.width, self.height = views_cfg["width"], views_cfg["height"]
-        kw = dict(device=diffusion["device"], dtype=diffusion["dtype"], attention=diffusion["attention"])
+        kw = dict(device=diffusion["device"], dtype=diffusion["dtype"], attention=diffusion["attention"],
+                  vae_slicing=diffusion["vae_slicing"])
         self.inpaint = load_pipeline(diffusion["inpaint"], True, **kw)
         self.models = {"inpaint": diffusion["inpaint"]}
         self.adapters = adapters or {}
