@@ -1,0 +1,87 @@
+"""The base-model pre-training script (panogenpp.diffusion.pretrain) end to end on a micro config."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from panogenpp.diffusion import pretrain
+
+ROOT = Path(__file__).resolve().parents[1]
+from conftest import SMALL_DIFFUSION  # noqa: E402
+
+
+def micro_config(tmp: Path) -> dict:
+    cfg = yaml.safe_load((ROOT / "configs" / "pretrain_tiny.yaml").read_text())
+    cfg.update(threads=1, work_dir=str(tmp / "work"), checkpoint_minutes=100)
+    c = cfg["corpus"]
+    c.update(cache_dir=str(tmp / "corpus"), width=32, height=24, supersample=1, workers=1)
+    c["generic"].update(n_images=12, views_per_house=4)
+    c["heldout"].update(n_images=4, views_per_house=2)
+    for part, over in SMALL_DIFFUSION.items():
+        cfg["models"][part].update(over)
+    cfg["models"]["text"]["vocab_size"] = 300
+    for p in cfg["phases"].values():
+        p.update(max_steps=3, warmup_steps=1, minutes=5, batch_size=4)
+    cfg["phases"]["vae"]["crop"] = [16, 16]
+    cfg["samples"].update(steps=1, seeds=[0], prompts=cfg["samples"]["prompts"][:1])
+    return cfg
+
+
+def unet_weights(folder: Path) -> dict:
+    from safetensors.torch import load_file
+
+    return load_file(folder / "unet" / "diffusion_pytorch_model.safetensors")
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pretrain")
+    cfg = micro_config(tmp)
+    (tmp / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    assert pretrain.main(["--config", str(tmp / "cfg.yaml"), "--out", str(tmp / "out")]) == 0
+    return tmp, cfg
+
+
+def test_all_phases_write_loadable_folders_and_metrics(first_run):
+    import json
+
+    from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
+
+    tmp, cfg = first_run
+    out = tmp / "out"
+    m = json.loads((out / "metrics.json").read_text())
+    for phase in pretrain.PHASES:
+        assert m[phase]["steps"] == 3, phase
+    assert (out / "samples.png").is_file() and (out / "inpaint_samples.png").is_file()
+    t2i = StableDiffusionPipeline.from_pretrained(out / "text2img", torch_dtype=torch.float32)
+    inp = StableDiffusionInpaintPipeline.from_pretrained(out / "inpaint", torch_dtype=torch.float32)
+    assert t2i.unet.config.in_channels == 4 and inp.unet.config.in_channels == 9
+    assert t2i.vae.config.scaling_factor == pytest.approx(m["vae"]["scaling_factor"], abs=1e-5)
+
+
+def test_init_from_trains_only_the_later_phases(first_run):
+    tmp, cfg = first_run
+    cfg = copy.deepcopy(cfg)
+    cfg["work_dir"] = str(tmp / "work2")  # no checkpoints: only --init-from can supply the earlier phases
+    cfg["phases"]["inpaint"]["lr"] = 1e-2
+    (tmp / "cfg2.yaml").write_text(yaml.safe_dump(cfg))
+    first = tmp / "out"
+    assert pretrain.main(["--config", str(tmp / "cfg2.yaml"), "--out", str(tmp / "out2"), "--no-samples",
+                          "--init-from", str(first), "--start-phase", "inpaint"]) == 0
+    a, b = unet_weights(first / "text2img"), unet_weights(tmp / "out2" / "text2img")
+    assert all(torch.equal(a[k], b[k]) for k in a)  # the text-to-image UNet is the one loaded
+    a, b = unet_weights(first / "inpaint"), unet_weights(tmp / "out2" / "inpaint")
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # the inpainting UNet was trained again
+    assert not (tmp / "work2" / "vae.pt").exists() and (tmp / "work2" / "inpaint.pt").is_file()
+
+
+def test_init_from_needs_a_start_phase(first_run, capsys):
+    tmp, _ = first_run
+    with pytest.raises(SystemExit):
+        pretrain.main(["--config", str(tmp / "cfg.yaml"), "--init-from", str(tmp / "out")])
+    assert "--init-from and --start-phase go together" in capsys.readouterr().err
