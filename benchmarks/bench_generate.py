@@ -2,6 +2,7 @@
 panoramas (what the workflow does) against one pipeline call per view, same images and seeds.
 
 Run: python benchmarks/bench_generate.py [--panoramas 4] [--threads 1] [--steps 10] [--dtype bfloat16]
+     [--batch 36] [--no-vae-slicing]
 
 bfloat16 on a CPU is fast only with native bf16 units (AMX / avx512_bf16, as on the machine of
 benchmarks/RESULTS.md); check `lscpu` before choosing it.
@@ -29,6 +30,9 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=None, help="denoising steps (default: config.yaml's)")
     ap.add_argument("--dtype", default=None, help="diffusion.dtype (default: config.yaml's)")
+    ap.add_argument("--batch", type=int, default=None, help="generate.batch_size (default: config.yaml's)")
+    ap.add_argument("--vae-slicing", action=argparse.BooleanOptionalAction, default=None,
+                    help="diffusion.vae_slicing (default: config.yaml's)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from pathlib import Path
@@ -38,6 +42,10 @@ def main():
         cfg["generate"]["steps"] = args.steps
     if args.dtype:
         cfg["diffusion"]["dtype"] = args.dtype
+    if args.batch:
+        cfg["generate"]["batch_size"] = args.batch
+    if args.vae_slicing is not None:
+        cfg["diffusion"]["vae_slicing"] = args.vae_slicing
     w, h = cfg["views"]["width"], cfg["views"]["height"]
     house = generate_house(5, "train", 0, "warm", cfg["world"])
     r = Renderer(house)
@@ -46,7 +54,7 @@ def main():
         views = np.stack([r.perspective(k, *map(float, G.view_angles(ix)), w, h, math.radians(60))[0] for ix in range(36)])
         panos.append(Panorama(house.scan, house.viewpoints[k].image_id, ["a photo of a living room with a sofa"] * 36, views))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {args.panoramas} panoramas x 36 views "
-          f"at {w}x{h}, {cfg['diffusion']['dtype']}, {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
+          f"at {w}x{h}, {cfg['diffusion']['dtype']}, vae_slicing {cfg['diffusion']['vae_slicing']}, {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
     for setting in ("inpaint", "outpaint"):
         rates = {}
         for label, batch, group in (("one call per view", 1, 1), ("batched", cfg["generate"]["batch_size"], args.panoramas)):
