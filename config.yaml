@@ -41,7 +41,7 @@ diffusion:                # base models: a diffusers folder or model id each
   device: cpu
   dtype: float32          # float32 | bfloat16 | float16
   attention: sdpa         # sdpa | slicing | xformers
-  vae_slicing: true       # the VAE one image at a time: on a CPU faster than whole batches
+  vae_slicing: true       # the VAE one image at a time: less memory; as fast with 1 thread
   threads: 1  # per adapt/generate job: on 2 cores two 1-thread jobs beat one 2-thread job
 
 adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64, lr 1e-7, batch 8, 40000 steps

@@ -25,9 +25,9 @@ def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str 
                   attention: str = "sdpa", vae_slicing: bool = False):
     """StableDiffusion(Inpaint)Pipeline on `device` in `dtype`; attention: sdpa | slicing | xformers.
 
-    vae_slicing runs the VAE one image at a time: less memory for SD at batch 36, and on a CPU faster
-    (measured on the tiny VAE at batch 16: 40 against 57 ms per decoded image, the batch's activations
-    no longer fit the caches).
+    vae_slicing runs the VAE one image at a time: less memory (SD decodes 36 views of 512x512 at
+    once otherwise). Measured on the tiny models (benchmarks/RESULTS.md): the same speed with one CPU
+    thread, 15% slower batched generation with two.
     """
     from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
 
