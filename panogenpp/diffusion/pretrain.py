@@ -255,9 +255,9 @@ def encode_all(vae, images: np.ndarray, batch: int = 64) -> tuple[torch.Tensor, 
     means, stds = [], []
     vae.eval()
     for i in range(0, len(images), batch):
-        dist = vae.encode(to_tensor(images[i:i + batch])).latent_dist
-        means.append(dist.mean.half())
-        stds.append(dist.std.half())
+        dist = vae.encode(to_tensor(images[i:i + batch]).to(vae.device)).latent_dist
+        means.append(dist.mean.half().cpu())
+        stds.append(dist.std.half().cpu())
     return torch.cat(means), torch.cat(stds)
 
 
@@ -265,7 +265,7 @@ def encode_all(vae, images: np.ndarray, batch: int = 64) -> tuple[torch.Tensor, 
 def vae_report(vae, heldout: np.ndarray, generic: np.ndarray) -> dict:
     """PSNR of reconstructions (posterior mode and a sample) on held-out target views, fp32 and fp16 weights."""
     vae.eval()
-    x = to_tensor(heldout)
+    x = to_tensor(heldout).to(vae.device)
     out = {}
     for label, model in (("fp32", vae), ("fp16_weights", copy.deepcopy(vae).half().float())):
         vals, vals_s, recs = [], [], []
@@ -281,7 +281,7 @@ def vae_report(vae, heldout: np.ndarray, generic: np.ndarray) -> dict:
             rec32 = torch.cat(recs)
         else:
             out["fp16_vs_fp32_max_abs_diff"] = round(float((torch.cat(recs) - rec32).abs().max()), 5)
-    g = to_tensor(generic[:250])
+    g = to_tensor(generic[:250]).to(vae.device)
     out["generic_psnr_mode_db"] = round(float(psnr(vae.decode(vae.encode(g).latent_dist.mode()).sample, g).mean()), 2)
     return out
 
@@ -374,6 +374,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="models/tiny-sd")
     ap.add_argument("--smoke", action="store_true", help="a few steps per phase in a scratch work dir")
     ap.add_argument("--no-samples", action="store_true")
+    ap.add_argument("--device", default="cpu", help="cpu, cuda, ... (noise is drawn on the CPU either way)")
     ap.add_argument("--init-from", type=Path, help="a previous run's --out folder (e.g. models/tiny-sd): start from "
                     "its weights and tokenizer instead of the phases before --start-phase")
     ap.add_argument("--start-phase", choices=PHASES[1:], help="with --init-from: the first phase to train")
@@ -435,7 +436,8 @@ def main(argv=None) -> int:
                      unet=UNet2DConditionModel.from_pretrained(src, subfolder="unet", torch_dtype=torch.float32),
                      text_encoder=CLIPTextModel.from_pretrained(src, subfolder="text_encoder", dtype=torch.float32))
         log(f"initialised from {src}; training from phase {args.start_phase}")
-    vae, unet, te = comps["vae"], comps["unet"], comps["text_encoder"]
+    dev = torch.device(args.device)
+    vae, unet, te = (comps[k].to(dev) for k in ("vae", "unet", "text_encoder"))
     train_sched = tiny.build_scheduler(mc["scheduler"], "ddpm")
     metrics_path = out / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() and not args.smoke else {}
@@ -466,7 +468,7 @@ def main(argv=None) -> int:
         if pc.get("color_gain", 0) > 0:  # per-channel gains (tinted light): the VAE must keep any colour cast
             g = 1 + r.uniform(-pc["color_gain"], pc["color_gain"], size=(len(idx), 1, 1, 3))
             batch = np.clip(batch * g + 0.5, 0, 255).astype(np.uint8)
-        x = to_tensor(batch)
+        x = to_tensor(batch).to(dev)
         dist = vae.encode(x).latent_dist
         rec = vae.decode(dist.sample(torch_gen(seed, "vae_noise", step))).sample
         l1, l2, kl = (rec - x).abs().mean(), (rec - x).pow(2).mean(), dist.kl().mean()
@@ -505,14 +507,14 @@ def main(argv=None) -> int:
     def latents_for(idx, gen, pc):
         m, sd = mean[idx].float(), std[idx].float()
         if pc.get("latents", "sample") == "mean":
-            return m * sf
-        return (m + sd * torch.randn(m.shape, generator=gen)) * sf
+            return (m * sf).to(dev)
+        return ((m + sd * torch.randn(m.shape, generator=gen)) * sf).to(dev)
 
     def cond_ids(idx, r, p_drop):
         ids = ids_all[idx].clone()
         drop = torch.from_numpy(r.uniform(size=len(idx)) < p_drop)
         ids[drop] = uncond[0]
-        return ids
+        return ids.to(dev)
 
     def t2i_phase(name):
         pc = cfg["phases"][name]
@@ -522,8 +524,8 @@ def main(argv=None) -> int:
             g = torch_gen(seed, f"{name}_noise", step)
             idx = torch.from_numpy(r.integers(N, size=pc["batch_size"]))
             z = latents_for(idx, g, pc)
-            noise = torch.randn(z.shape, generator=g)
-            t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g)
+            noise = torch.randn(z.shape, generator=g).to(dev)
+            t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
             h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
             pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
             return F.mse_loss(pred, noise), {}
@@ -552,7 +554,7 @@ def main(argv=None) -> int:
 
     # ---- phase 3: inpainting UNet
     pc = cfg["phases"]["inpaint"]
-    iunet = tiny.inpaint_unet_from(unet).train().requires_grad_(True)
+    iunet = tiny.inpaint_unet_from(unet).to(dev).train().requires_grad_(True)
 
     def inp_step(step):
         r = make_rng(seed, "inpaint", step)
@@ -560,15 +562,15 @@ def main(argv=None) -> int:
         idx_np = r.integers(N, size=pc["batch_size"])
         idx = torch.from_numpy(idx_np)
         z = latents_for(idx, g, pc)
-        m = torch.from_numpy(random_masks(r, len(idx), Hh, Ww, pc["full_mask_prob"], vae_factor))
-        x = to_tensor(images[idx_np])
+        m = torch.from_numpy(random_masks(r, len(idx), Hh, Ww, pc["full_mask_prob"], vae_factor)).to(dev)
+        x = to_tensor(images[idx_np]).to(dev)
         with torch.no_grad():
             # as StableDiffusionInpaintPipeline: masked image = image * (mask < 0.5), sampled latents
             mz = vae.encode(x * (m < 0.5)).latent_dist.sample(g) * sf
             h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
         ml = F.interpolate(m, size=z.shape[-2:])
-        noise = torch.randn(z.shape, generator=g)
-        t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g)
+        noise = torch.randn(z.shape, generator=g).to(dev)
+        t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
         inp = torch.cat([train_sched.add_noise(z, noise, t), ml, mz], dim=1)
         pred = iunet(inp, t, h).sample
         return F.mse_loss(pred, noise), {}
