@@ -432,8 +432,8 @@ def main(argv=None) -> int:
         from diffusers import AutoencoderKL, UNet2DConditionModel
         from transformers import CLIPTextModel
         src = args.init_from / "text2img"
-        comps.update(vae=AutoencoderKL.from_pretrained(src, subfolder="vae", torch_dtype=torch.float32),
-                     unet=UNet2DConditionModel.from_pretrained(src, subfolder="unet", torch_dtype=torch.float32),
+        comps.update(vae=AutoencoderKL.from_pretrained(src, subfolder="vae", dtype=torch.float32),
+                     unet=UNet2DConditionModel.from_pretrained(src, subfolder="unet", dtype=torch.float32),
                      text_encoder=CLIPTextModel.from_pretrained(src, subfolder="text_encoder", dtype=torch.float32))
         log(f"initialised from {src}; training from phase {args.start_phase}")
     dev = torch.device(args.device)
@@ -545,7 +545,8 @@ def main(argv=None) -> int:
 
     if start <= PHASES.index("text2img"):
         t2i_phase("text2img")
-    if "text2img_mean" in cfg["phases"] and start <= PHASES.index("text2img_mean"):  # continues from the text2img EMA weights just loaded
+    # text2img_mean continues from the text2img EMA weights just loaded (or from --init-from)
+    if "text2img_mean" in cfg["phases"] and start <= PHASES.index("text2img_mean"):
         t2i_phase("text2img_mean")
     save_folders(out, comps, tiny.inpaint_unet_from(unet))
     write_metrics()
