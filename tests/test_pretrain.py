@@ -9,10 +9,10 @@ import pytest
 import torch
 import yaml
 
+from conftest import SMALL_DIFFUSION
 from panogenpp.diffusion import pretrain
 
 ROOT = Path(__file__).resolve().parents[1]
-from conftest import SMALL_DIFFUSION  # noqa: E402
 
 
 def micro_config(tmp: Path) -> dict:
@@ -24,7 +24,6 @@ def micro_config(tmp: Path) -> dict:
     c["heldout"].update(n_images=4, views_per_house=2)
     for part, over in SMALL_DIFFUSION.items():
         cfg["models"][part].update(over)
-    cfg["models"]["text"]["vocab_size"] = 300
     for p in cfg["phases"].values():
         p.update(max_steps=3, warmup_steps=1, minutes=5, batch_size=4)
     cfg["phases"]["vae"]["crop"] = [16, 16]
