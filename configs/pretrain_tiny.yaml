@@ -88,9 +88,21 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.995
+  text2img_snr:                      # continued from text2img_mean with min-SNR-5 weighting (session 5:
+    latents: mean                    # text changed the epsilon loss by only 1-4 %; see pretrain.py)
+    snr_gamma: 5.0                   # --init-from models/tiny-sd --start-phase text2img_snr
+    minutes: 55
+    max_steps: 100000
+    batch_size: 32
+    lr: 5.0e-4
+    text_lr: 5.0e-4
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.995
   inpaint:
-    latents: mean                    # retrained from the text2img_mean UNet
-    minutes: 24                      # (session 2: 20 min on samples from the text2img UNet)
+    latents: mean                    # retrained from the text2img_snr UNet (session 4: from text2img_mean,
+    snr_gamma: 5.0                   # 24 min, no weighting)
+    minutes: 25
     max_steps: 100000
     batch_size: 16                   # each step also VAE-encodes the masked images
     lr: 8.0e-4

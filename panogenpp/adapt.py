@@ -150,17 +150,18 @@ def unet_inputs(m: Models, images: torch.Tensor, noise: torch.Tensor, timesteps:
     return torch.cat([noisy, small.to(noisy.dtype), masked_latents], dim=1), latents
 
 
-def loss_fn(m: Models, pred: torch.Tensor, latents: torch.Tensor, noise: torch.Tensor, timesteps: torch.Tensor,
+def loss_fn(scheduler, pred: torch.Tensor, latents: torch.Tensor, noise: torch.Tensor, timesteps: torch.Tensor,
             min_snr_gamma: float | None) -> torch.Tensor:
-    if m.scheduler.config.prediction_type == "v_prediction":
-        target = m.scheduler.get_velocity(latents, noise, timesteps)
+    """Eq. 2 with the scheduler's prediction type; also the base models' pre-training loss."""
+    if scheduler.config.prediction_type == "v_prediction":
+        target = scheduler.get_velocity(latents, noise, timesteps)
     else:
         target = noise
     err = F.mse_loss(pred.float(), target.float(), reduction="none").mean(dim=(1, 2, 3))
     if min_snr_gamma:
-        abar = m.scheduler.alphas_cumprod.to(timesteps.device)[timesteps]
+        abar = scheduler.alphas_cumprod.to(timesteps.device)[timesteps]
         snr = abar / (1 - abar)
-        w = torch.clamp(snr, max=min_snr_gamma) / (snr + 1 if m.scheduler.config.prediction_type == "v_prediction" else snr)
+        w = torch.clamp(snr, max=min_snr_gamma) / (snr + 1 if scheduler.config.prediction_type == "v_prediction" else snr)
         err = err * w
     return err.mean()
 
@@ -229,7 +230,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
                                   max_length=m.tokenizer.model_max_length, return_tensors="pt").input_ids.to(device)
                 text = m.text_encoder(ids)[0]
                 pred = m.unet(x, timesteps, text).sample
-                loss = loss_fn(m, pred, latents, noise, timesteps, cfg["min_snr_gamma"]) / accum
+                loss = loss_fn(m.scheduler, pred, latents, noise, timesteps, cfg["min_snr_gamma"]) / accum
             loss.backward()
             total += float(loss.detach())
         opt.step()

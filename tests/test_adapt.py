@@ -95,7 +95,7 @@ def test_frozen_base_is_bit_identical_and_loss_falls(bases, data, tmp_path):
                 x, lat = A.unet_inputs(m, images, noise, t, None)
                 ids = m.tokenizer(caps, padding="max_length", max_length=m.tokenizer.model_max_length,
                                   return_tensors="pt").input_ids
-                total += float(A.loss_fn(m, m.unet(x, t, m.text_encoder(ids)[0]).sample, lat, noise, t, None))
+                total += float(A.loss_fn(m.scheduler, m.unet(x, t, m.text_encoder(ids)[0]).sample, lat, noise, t, None))
         return total / 8
 
     base_loss = fixed_loss()
@@ -191,12 +191,12 @@ def test_min_snr_and_v_prediction_weighting(bases):
     m = A.load_models(str(bases / "text2img"))
     t = torch.tensor([999, 1])
     pred, lat, noise = torch.zeros(2, 4, 2, 2), torch.ones(2, 4, 2, 2), torch.ones(2, 4, 2, 2)
-    plain = A.loss_fn(m, pred, lat, noise, t, None)
+    plain = A.loss_fn(m.scheduler, pred, lat, noise, t, None)
     assert float(plain) == pytest.approx(1.0)
     abar = m.scheduler.alphas_cumprod[t]
     snr = abar / (1 - abar)
     expect = float((torch.clamp(snr, max=5.0) / snr).mean())
-    assert float(A.loss_fn(m, pred, lat, noise, t, 5.0)) == pytest.approx(expect, rel=1e-5)
+    assert float(A.loss_fn(m.scheduler, pred, lat, noise, t, 5.0)) == pytest.approx(expect, rel=1e-5)
 
 
 def _adapt_cli(bases, data, out, config):

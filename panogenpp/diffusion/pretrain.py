@@ -11,6 +11,9 @@ domain:
                means instead of posterior samples: the tiny VAE's posterior std is 0.26x the
                latents' std, noise that the UNet cannot predict at low t and that sampling turned
                into tiled textures (SD's posterior is far tighter, so SD trains on samples).
+  2c. text2img_snr  (optional) continued from 2b with min-SNR loss weighting (`snr_gamma`): the plain
+               epsilon loss is dominated by low-noise steps (fine texture), where the caption barely
+               matters; the weighting moves the training signal to the steps that set the layout.
   3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
                StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
                (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
@@ -45,12 +48,13 @@ import torch
 import torch.nn.functional as F
 import yaml
 
+from ..adapt import loss_fn
 from ..seeding import derive_seed
 from ..seeding import rng as make_rng
 from . import corpus as C
 from . import tiny
 
-PHASES = ("vae", "text2img", "text2img_mean", "inpaint")
+PHASES = ("vae", "text2img", "text2img_mean", "text2img_snr", "inpaint")
 
 
 def log(msg: str) -> None:
@@ -528,7 +532,7 @@ def main(argv=None) -> int:
             t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
             h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
             pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
-            return F.mse_loss(pred, noise), {}
+            return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
 
         unet.train().requires_grad_(True)
         te.train().requires_grad_(True)
@@ -545,9 +549,10 @@ def main(argv=None) -> int:
 
     if start <= PHASES.index("text2img"):
         t2i_phase("text2img")
-    # text2img_mean continues from the text2img EMA weights just loaded (or from --init-from)
-    if "text2img_mean" in cfg["phases"] and start <= PHASES.index("text2img_mean"):
-        t2i_phase("text2img_mean")
+    # each continues from the EMA weights of the phase before (or from --init-from)
+    for name in ("text2img_mean", "text2img_snr"):
+        if name in cfg["phases"] and start <= PHASES.index(name):
+            t2i_phase(name)
     save_folders(out, comps, tiny.inpaint_unet_from(unet))
     write_metrics()
     if not args.no_samples:
@@ -574,7 +579,7 @@ def main(argv=None) -> int:
         t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
         inp = torch.cat([train_sched.add_noise(z, noise, t), ml, mz], dim=1)
         pred = iunet(inp, t, h).sample
-        return F.mse_loss(pred, noise), {}
+        return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
 
     vae_factor = 2 ** (len(vae.config.block_out_channels) - 1)
     s = run_phase("inpaint", pc, cfg, work, {"unet": iunet}, [{"params": list(iunet.parameters()), "lr": pc["lr"]}],
