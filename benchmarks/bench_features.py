@@ -59,11 +59,10 @@ def panorama_mean(f: np.ndarray) -> np.ndarray:
     return f.reshape(-1, 36, f.shape[1]).mean(1)
 
 
-def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:
-    """Test accuracy of an L2-regularised softmax regression fitted on (xtr, ytr)."""
+def fit_probe(xtr, ytr, l2=1e-3, steps=200):
+    """An L2-regularised softmax regression fitted on (xtr, ytr); returns x -> predicted classes."""
     mu, sd = xtr.mean(0), xtr.std(0) + 1e-6
     a = torch.tensor((xtr - mu) / sd, dtype=torch.float64)
-    b = torch.tensor((xte - mu) / sd, dtype=torch.float64)
     y = torch.tensor(ytr)
     k = len(ROOM_TYPES)
     w = torch.zeros(a.shape[1], k, dtype=torch.float64, requires_grad=True)
@@ -77,8 +76,17 @@ def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:
         return loss
 
     opt.step(closure)
-    with torch.no_grad():
-        return float(((b @ w + c).argmax(1).numpy() == yte).mean())
+
+    @torch.no_grad()
+    def predict(x):
+        return (torch.tensor((x - mu) / sd, dtype=torch.float64) @ w + c).argmax(1).numpy()
+
+    return predict
+
+
+def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:
+    """Test accuracy of an L2-regularised softmax regression fitted on (xtr, ytr)."""
+    return float((fit_probe(xtr, ytr, l2, steps)(xte) == yte).mean())
 
 
 def main():

@@ -1,0 +1,146 @@
+"""Does a text-to-image base model follow its prompt? Two measures, for one or more model folders
+side by side (issue 4: "text-to-image samples show recognisable indoor scenes").
+
+1. Reliance on the caption: the UNet's epsilon MSE on held-out target-domain views (the pre-training
+   corpus's `heldout` set, encoded with the model's VAE, posterior mean) at fixed timesteps, with the
+   view's own caption, with another view's caption (shuffled), and with the empty caption. Equal
+   numbers mean the UNet ignores the text.
+2. Prompt following: for every room type, `--seeds` samples of "a photo of a {room}"; a judge
+   classifies each sample's room and the accuracy is compared with chance (1 / number of rooms).
+   The judge is a linear probe (benchmarks/bench_features.fit_probe) on models/tiny-clip features,
+   fitted on generic-corpus images labelled with the room named in their caption, and its own
+   accuracy on held-out corpus images and on target views is printed beside it, so that a low
+   sample score can be told apart from a weak judge.
+
+Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_text_following.py \
+        --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20]
+The corpus comes from configs/pretrain_tiny.yaml's cache (rendered there when absent, ~4 min).
+(figures go to benchmarks/RESULTS.md by hand)
+"""
+import argparse
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+import yaml
+from bench_features import fit_probe
+
+from panogenpp.diffusion import corpus as C
+from panogenpp.diffusion.pretrain import to_tensor
+from panogenpp.features.encoders import ClipEncoder
+from panogenpp.world.layout import ROOM_TYPES
+
+TIMESTEPS = (999, 900, 700, 500, 200, 50)
+
+
+def caption_room(caption: str) -> int:
+    """Index of the room type named in a corpus caption, -1 when none is."""
+    hits = [(caption.find(r), i) for i, r in enumerate(ROOM_TYPES) if r in caption]
+    return min(hits)[1] if hits else -1
+
+
+def load_corpus(config: str) -> tuple[dict, dict]:
+    cfg = yaml.safe_load(Path(config).read_text())["corpus"]
+    common = {k: cfg[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")}
+    out = []
+    for part in ("generic", "heldout"):
+        p = cfg[part]
+        out.append(C.load_or_render(Path(cfg["cache_dir"]) / f"{part}.npz", workers=cfg["workers"], seed=p["seed"],
+                                    split=p["split"], n_images=p["n_images"], families=tuple(p["families"]),
+                                    views_per_house=p["views_per_house"], **common))
+    return out[0], out[1]
+
+
+@torch.no_grad()
+def caption_reliance(pipe, train_sched, images: np.ndarray, captions: list[str], seed: int = 0) -> dict:
+    """{t: (mse own caption, mse shuffled caption, mse empty caption)}"""
+    x = to_tensor(images)
+    z = torch.cat([pipe.vae.encode(x[i:i + 50]).latent_dist.mean for i in range(0, len(x), 50)])
+    z = z * pipe.vae.config.scaling_factor
+
+    def embed(texts):
+        ids = pipe.tokenizer(texts, padding="max_length", max_length=pipe.tokenizer.model_max_length,
+                             truncation=True, return_tensors="pt").input_ids
+        return pipe.text_encoder(ids)[0]
+
+    own = embed(captions)
+    shuffled = torch.roll(own, 1, dims=0)  # neighbours come from other houses or other views
+    empty = embed([""]).expand_as(own)
+    g = torch.Generator().manual_seed(seed)
+    out = {}
+    for tv in TIMESTEPS:
+        noise = torch.randn(z.shape, generator=g)
+        t = torch.full((len(z),), tv)
+        noisy = train_sched.add_noise(z, noise, t)
+        out[tv] = tuple(F.mse_loss(pipe.unet(noisy, t, h).sample, noise).item() for h in (own, shuffled, empty))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--models", nargs="+", default=["models/tiny-sd/text2img"])
+    ap.add_argument("--encoder", default="models/tiny-clip")
+    ap.add_argument("--config", default="configs/pretrain_tiny.yaml")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--guidance", type=float, nargs="+", default=[4.0, 7.5])
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    from diffusers import DDPMScheduler, StableDiffusionPipeline
+
+    generic, heldout = load_corpus(args.config)
+    print(f"machine: {platform.processor() or platform.machine()}, torch threads {args.threads}, "
+          f"Python {platform.python_version()}, torch {torch.__version__}")
+
+    enc = ClipEncoder(args.encoder, batch_size=64)
+    d = enc.feature_dim
+    labels = np.array([caption_room(str(c)) for c in generic["captions"]])
+    keep = np.flatnonzero(labels >= 0)
+    split = int(0.75 * len(keep))
+    tr, te = keep[:split], keep[split:]
+    feats = enc.encode(generic["images"][keep])[:, :d]
+    ftr, fte = feats[:split], feats[split:]
+    h_labels = np.array([caption_room(str(c)) for c in heldout["captions"]])
+    h_keep = np.flatnonzero(h_labels >= 0)
+    fh = enc.encode(heldout["images"][h_keep])[:, :d]
+    judge = fit_probe(ftr, labels[tr])
+    judge_generic = float((judge(fte) == labels[te]).mean())
+    judge_target = float((judge(fh) == h_labels[h_keep]).mean())
+    print(f"judge: probe on {args.encoder} features, fitted on {len(tr)} generic-corpus images "
+          f"({len(generic['images']) - len(keep)} without a room in the caption left out); accuracy "
+          f"{100 * judge_generic:.1f}% on {len(te)} held-out corpus images, {100 * judge_target:.1f}% on "
+          f"{len(h_keep)} target-domain views; chance {100 / len(ROOM_TYPES):.1f}%")
+
+    prompts = [f"a photo of a {r}" for r in ROOM_TYPES]
+    for model in args.models:
+        pipe = StableDiffusionPipeline.from_pretrained(model, dtype=torch.float32)
+        pipe.set_progress_bar_config(disable=True)
+        rel = caption_reliance(pipe, DDPMScheduler.from_config(pipe.scheduler.config), heldout["images"],
+                               [str(c) for c in heldout["captions"]])
+        print(f"\n{model}")
+        print("  epsilon MSE on target views, t: own caption / shuffled / empty (shuffled / own)")
+        for tv, (a, b, c) in rel.items():
+            print(f"    t={tv:4d}: {a:.5f} / {b:.5f} / {c:.5f} ({b / a:.3f})")
+        W, H = heldout["images"].shape[2], heldout["images"].shape[1]
+        for gs in args.guidance:
+            t0 = time.perf_counter()
+            correct, predicted = 0, np.zeros(len(ROOM_TYPES), int)
+            for r, prompt in enumerate(prompts):
+                gens = [torch.Generator().manual_seed(s) for s in range(args.seeds)]
+                imgs = pipe([prompt] * args.seeds, height=H, width=W, num_inference_steps=args.steps,
+                            guidance_scale=gs, generator=gens, output_type="np").images
+                pred = judge(enc.encode((imgs * 255).round().astype(np.uint8))[:, :d])
+                predicted += np.bincount(pred, minlength=len(ROOM_TYPES))
+                correct += int((pred == r).sum())
+            n = args.seeds * len(prompts)
+            print(f"  guidance {gs}: prompt following {100 * correct / n:.1f}% of {n} samples (chance "
+                  f"{100 / len(ROOM_TYPES):.1f}%); samples per predicted room "
+                  f"{predicted.tolist()}; {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
