@@ -9,7 +9,8 @@ side with: the majority class; random vectors of the same dimension; the same CL
 with random weights; `panogenpp.quality.thumbnail_features` (8x6 RGB thumbnails); the encoder's
 zero-shot room logits (no training at all); and, as a ceiling for what a view shows, the true
 presence of each object class in the view. The same probe per viewpoint: the mean of its 36 view
-rows, labelled with the room the viewpoint is in.
+rows, labelled with the room the viewpoint is in; and the per-view probe's class probabilities averaged
+over the viewpoint's 36 views (a soft vote).
 
 Speed: views encoded per second (batch 64, the features section's settings) against the
 thumbnail baseline; peak memory as the process's peak RSS (resource.getrusage) after the model
@@ -60,7 +61,7 @@ def panorama_mean(f: np.ndarray) -> np.ndarray:
 
 
 def fit_probe(xtr, ytr, l2=1e-3, steps=200):
-    """An L2-regularised softmax regression fitted on (xtr, ytr); returns x -> predicted classes."""
+    """An L2-regularised softmax regression fitted on (xtr, ytr); returns x -> class probabilities."""
     mu, sd = xtr.mean(0), xtr.std(0) + 1e-6
     a = torch.tensor((xtr - mu) / sd, dtype=torch.float64)
     y = torch.tensor(ytr)
@@ -79,14 +80,14 @@ def fit_probe(xtr, ytr, l2=1e-3, steps=200):
 
     @torch.no_grad()
     def predict(x):
-        return (torch.tensor((x - mu) / sd, dtype=torch.float64) @ w + c).argmax(1).numpy()
+        return torch.softmax(torch.tensor((x - mu) / sd, dtype=torch.float64) @ w + c, 1).numpy()
 
     return predict
 
 
 def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:
     """Test accuracy of an L2-regularised softmax regression fitted on (xtr, ytr)."""
-    return float((fit_probe(xtr, ytr, l2, steps)(xte) == yte).mean())
+    return float((fit_probe(xtr, ytr, l2, steps)(xte).argmax(1) == yte).mean())
 
 
 def main():
@@ -157,7 +158,10 @@ def main():
             f"random vectors ({d}-d)": probe(r.normal(size=(len(ptr), d)), ptr, r.normal(size=(len(pte), d)), pte),
             f"thumbnails ({ttr.shape[1]}-d)": probe(panorama_mean(ttr), ptr, panorama_mean(tte), pte),
             f"tiny-clip features ({d}-d)": probe(panorama_mean(ftr[:, :d]), ptr, panorama_mean(fte[:, :d]), pte),
-            "ceiling: true object presence (35 classes)": probe(panorama_mean(otr), ptr, panorama_mean(ote), pte)}
+            "ceiling: true object presence (35 classes)": probe(panorama_mean(otr), ptr, panorama_mean(ote), pte),
+            # the per-view probe (5,688 training rows, not 158), its probabilities averaged over the 36 views
+            "tiny-clip, per-view probe, mean of 36 views' probabilities": float(
+                (panorama_mean(fit_probe(ftr[:, :d], ytr)(fte[:, :d])).argmax(1) == pte).mean())}
     print(f"room-type accuracy on val_unseen viewpoints ({len(pte)}; mean of the 36 view rows; label: the "
           "viewpoint's room):")
     for k, v in pano.items():

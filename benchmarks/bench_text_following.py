@@ -108,8 +108,8 @@ def main():
     h_keep = np.flatnonzero(h_labels >= 0)
     fh = enc.encode(heldout["images"][h_keep])[:, :d]
     judge = fit_probe(ftr, labels[tr])
-    judge_generic = float((judge(fte) == labels[te]).mean())
-    judge_target = float((judge(fh) == h_labels[h_keep]).mean())
+    judge_generic = float((judge(fte).argmax(1) == labels[te]).mean())
+    judge_target = float((judge(fh).argmax(1) == h_labels[h_keep]).mean())
     print(f"judge: probe on {args.encoder} features, fitted on {len(tr)} generic-corpus images "
           f"({len(generic['images']) - len(keep)} without a room in the caption left out); accuracy "
           f"{100 * judge_generic:.1f}% on {len(te)} held-out corpus images, {100 * judge_target:.1f}% on "
@@ -133,7 +133,7 @@ def main():
                 gens = [torch.Generator().manual_seed(s) for s in range(args.seeds)]
                 imgs = pipe([prompt] * args.seeds, height=H, width=W, num_inference_steps=args.steps,
                             guidance_scale=gs, generator=gens, output_type="np").images
-                pred = judge(enc.encode((imgs * 255).round().astype(np.uint8))[:, :d])
+                pred = judge(enc.encode((imgs * 255).round().astype(np.uint8))[:, :d]).argmax(1)
                 predicted += np.bincount(pred, minlength=len(ROOM_TYPES))
                 correct += int((pred == r).sum())
             n = args.seeds * len(prompts)
