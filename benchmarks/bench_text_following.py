@@ -11,6 +11,10 @@ side by side (issue 4: "text-to-image samples show recognisable indoor scenes").
    fitted on generic-corpus images labelled with the room named in their caption, and its own
    accuracy on held-out corpus images and on target views is printed beside it, so that a low
    sample score can be told apart from a weak judge.
+3. Distance of samples from real views: `--fid-samples` samples with the captions of held-out
+   target-domain views, FID's formula (quality.frechet_distance) on the tiny CLIP's projected
+   embeddings (quality.EncoderExtractor, as fid_table), against those views and against as many
+   generic-corpus views, at each of `--fid-steps` sampling steps.
 
 Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_text_following.py \
         --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20]
@@ -31,6 +35,7 @@ from bench_features import fit_probe
 from panogenpp.diffusion import corpus as C
 from panogenpp.diffusion.pretrain import to_tensor
 from panogenpp.features.encoders import ClipEncoder
+from panogenpp.quality import EncoderExtractor, frechet_distance
 from panogenpp.world.layout import ROOM_TYPES
 
 TIMESTEPS = (999, 900, 700, 500, 200, 50)
@@ -87,6 +92,8 @@ def main():
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--guidance", type=float, nargs="+", default=[4.0, 7.5])
+    ap.add_argument("--fid-samples", type=int, default=96)
+    ap.add_argument("--fid-steps", type=int, nargs="+", default=[6, 20])
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -116,6 +123,10 @@ def main():
           f"{len(h_keep)} target-domain views; chance {100 / len(ROOM_TYPES):.1f}%")
 
     prompts = [f"a photo of a {r}" for r in ROOM_TYPES]
+    extractor = EncoderExtractor(enc)
+    n_fid = args.fid_samples
+    fid_prompts = [str(c) for c in heldout["captions"][:n_fid]]
+    real = {"target views": extractor(heldout["images"][:n_fid]), "generic views": extractor(generic["images"][-n_fid:])}
     for model in args.models:
         pipe = StableDiffusionPipeline.from_pretrained(model, dtype=torch.float32)
         pipe.set_progress_bar_config(disable=True)
@@ -140,6 +151,15 @@ def main():
             print(f"  guidance {gs}: prompt following {100 * correct / n:.1f}% of {n} samples (chance "
                   f"{100 / len(ROOM_TYPES):.1f}%); samples per predicted room "
                   f"{predicted.tolist()}; {time.perf_counter() - t0:.0f} s")
+        for steps in args.fid_steps:
+            imgs = []
+            for i in range(0, n_fid, 16):
+                gens = [torch.Generator().manual_seed(s) for s in range(i, min(i + 16, n_fid))]
+                imgs.append(pipe(fid_prompts[i:i + 16], height=H, width=W, num_inference_steps=steps,
+                                 guidance_scale=4.0, generator=gens, output_type="np").images)
+            f = extractor((np.concatenate(imgs) * 255).round().astype(np.uint8))
+            print(f"  FID[{extractor.name}] of {n_fid} samples ({steps} steps, guidance 4) to "
+                  + ", ".join(f"{k} {frechet_distance(f, v):.2f}" for k, v in real.items()))
 
 
 if __name__ == "__main__":
