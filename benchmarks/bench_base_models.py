@@ -1,5 +1,6 @@
-"""Does a text-to-image base model follow its prompt? Two measures, for one or more model folders
-side by side (issue 4: "text-to-image samples show recognisable indoor scenes").
+"""The base diffusion models: do they follow the prompt and the kept context, and how far are their
+samples from real views? For one or more model folders side by side (issue 4: "text-to-image
+samples show recognisable indoor scenes").
 
 1. Reliance on the caption: the UNet's epsilon MSE on held-out target-domain views (the pre-training
    corpus's `heldout` set, encoded with the model's VAE, posterior mean) at fixed timesteps, with the
@@ -15,9 +16,13 @@ side by side (issue 4: "text-to-image samples show recognisable indoor scenes").
    target-domain views, FID's formula (quality.frechet_distance) on the tiny CLIP's projected
    embeddings (quality.EncoderExtractor, as fid_table), against those views and against as many
    generic-corpus views, at each of `--fid-steps` sampling steps.
+4. Reliance of an inpainting UNet (`--inpaint` folders) on the kept context: its epsilon MSE on
+   the held-out target views with random masks (pretrain.random_masks) and the view's own
+   masked-image latents, against another view's masked-image latents under the same mask.
 
-Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_text_following.py \
-        --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20]
+Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_base_models.py \
+        --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20] \
+        --inpaint models/tiny-sd/inpaint work/tiny-sd-new/inpaint
 The corpus comes from configs/pretrain_tiny.yaml's cache (rendered there when absent, ~4 min).
 (figures go to benchmarks/RESULTS.md by hand)
 """
@@ -33,7 +38,7 @@ import yaml
 from bench_features import fit_probe
 
 from panogenpp.diffusion import corpus as C
-from panogenpp.diffusion.pretrain import to_tensor
+from panogenpp.diffusion.pretrain import random_masks, to_tensor
 from panogenpp.features.encoders import ClipEncoder
 from panogenpp.quality import EncoderExtractor, frechet_distance
 from panogenpp.world.layout import ROOM_TYPES
@@ -84,9 +89,36 @@ def caption_reliance(pipe, train_sched, images: np.ndarray, captions: list[str],
     return out
 
 
+@torch.no_grad()
+def context_reliance(pipe, train_sched, images: np.ndarray, captions: list[str], seed: int = 0) -> dict:
+    """{t: (mse own masked-image latents, mse another view's)} for an inpainting pipeline."""
+    x = to_tensor(images)
+    sf = pipe.vae.config.scaling_factor
+    masks = torch.from_numpy(random_masks(np.random.default_rng(seed), len(x), x.shape[2], x.shape[3], 0.0))
+    z = torch.cat([pipe.vae.encode(x[i:i + 50]).latent_dist.mean for i in range(0, len(x), 50)]) * sf
+    mz = torch.cat([pipe.vae.encode((x * (masks < 0.5))[i:i + 50]).latent_dist.mean
+                    for i in range(0, len(x), 50)]) * sf
+    other = torch.cat([pipe.vae.encode((torch.roll(x, 1, 0) * (masks < 0.5))[i:i + 50]).latent_dist.mean
+                       for i in range(0, len(x), 50)]) * sf
+    small = F.interpolate(masks, size=z.shape[-2:])
+    ids = pipe.tokenizer(captions, padding="max_length", max_length=pipe.tokenizer.model_max_length,
+                         truncation=True, return_tensors="pt").input_ids
+    h = pipe.text_encoder(ids)[0]
+    g = torch.Generator().manual_seed(seed)
+    out = {}
+    for tv in TIMESTEPS:
+        noise = torch.randn(z.shape, generator=g)
+        t = torch.full((len(z),), tv)
+        noisy = train_sched.add_noise(z, noise, t)
+        out[tv] = tuple(F.mse_loss(pipe.unet(torch.cat([noisy, small, m], 1), t, h).sample, noise).item()
+                        for m in (mz, other))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--models", nargs="+", default=["models/tiny-sd/text2img"])
+    ap.add_argument("--models", nargs="*", default=["models/tiny-sd/text2img"])
+    ap.add_argument("--inpaint", nargs="*", default=[])
     ap.add_argument("--encoder", default="models/tiny-clip")
     ap.add_argument("--config", default="configs/pretrain_tiny.yaml")
     ap.add_argument("--seeds", type=int, default=8)
@@ -97,7 +129,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from diffusers import DDPMScheduler, StableDiffusionPipeline
+    from diffusers import DDPMScheduler, StableDiffusionInpaintPipeline, StableDiffusionPipeline
 
     generic, heldout = load_corpus(args.config)
     print(f"machine: {platform.processor() or platform.machine()}, torch threads {args.threads}, "
@@ -160,6 +192,15 @@ def main():
             f = extractor((np.concatenate(imgs) * 255).round().astype(np.uint8))
             print(f"  FID[{extractor.name}] of {n_fid} samples ({steps} steps, guidance 4) to "
                   + ", ".join(f"{k} {frechet_distance(f, v):.2f}" for k, v in real.items()))
+
+    for model in args.inpaint:
+        pipe = StableDiffusionInpaintPipeline.from_pretrained(model, dtype=torch.float32)
+        rel = context_reliance(pipe, DDPMScheduler.from_config(pipe.scheduler.config), heldout["images"],
+                               [str(c) for c in heldout["captions"]])
+        print(f"\n{model}")
+        print("  epsilon MSE on target views with random masks, t: own masked-image latents / another view's (ratio)")
+        for tv, (a, b) in rel.items():
+            print(f"    t={tv:4d}: {a:.5f} / {b:.5f} ({b / a:.3f})")
 
 
 if __name__ == "__main__":
