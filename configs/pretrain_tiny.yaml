@@ -99,6 +99,18 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.995
+  text2img_offset:                   # continued from text2img_snr with offset noise (session 5: the initial
+    latents: mean                    # noise's channel means set a sample's colour, correlation 0.90-0.97)
+    offset_noise: 0.1                # --init-from models/tiny-sd --start-phase text2img_offset
+    snr_gamma: 5.0                   #   --stop-after text2img_offset
+    minutes: 18
+    max_steps: 100000
+    batch_size: 32
+    lr: 3.0e-4
+    text_lr: 0.0                     # the text encoder stays that of inpaint's training
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.99
   inpaint:
     latents: mean                    # retrained from the text2img_snr UNet (session 4: from text2img_mean,
     snr_gamma: 5.0                   # 24 min, no weighting)
@@ -110,6 +122,18 @@ phases:
     caption_dropout: 0.1
     ema_decay: 0.99
     full_mask_prob: 0.15             # as SD-inpainting, some samples are masked everywhere
+  inpaint_offset:                    # the inpaint UNet continued with offset noise (session 5, run beside
+    latents: mean                    # text2img_offset: --init-from models/tiny-sd --start-phase inpaint_offset)
+    offset_noise: 0.1
+    snr_gamma: 5.0
+    minutes: 18
+    max_steps: 100000
+    batch_size: 16
+    lr: 4.0e-4
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.99
+    full_mask_prob: 0.15
 
 samples:
   steps: 40

@@ -17,6 +17,7 @@ domain:
   3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
                StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
                (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
+  3b. inpaint_offset  (optional) the inpainting UNet continued with offset noise.
 
 Each phase trains for a wall-clock budget (`minutes`); after 20 steps the budget is turned into a
 fixed step count (`planned_steps`, saved), so the learning-rate schedule depends on the step only
@@ -54,7 +55,7 @@ from ..seeding import rng as make_rng
 from . import corpus as C
 from . import tiny
 
-PHASES = ("vae", "text2img", "text2img_mean", "text2img_snr", "inpaint")
+PHASES = ("vae", "text2img", "text2img_mean", "text2img_snr", "text2img_offset", "inpaint", "inpaint_offset")
 
 
 def log(msg: str) -> None:
@@ -382,10 +383,12 @@ def main(argv=None) -> int:
     ap.add_argument("--init-from", type=Path, help="a previous run's --out folder (e.g. models/tiny-sd): start from "
                     "its weights and tokenizer instead of the phases before --start-phase")
     ap.add_argument("--start-phase", choices=PHASES[1:], help="with --init-from: the first phase to train")
+    ap.add_argument("--stop-after", choices=PHASES, default=PHASES[-1], help="the last phase to train")
     args = ap.parse_args(argv)
     if (args.init_from is None) != (args.start_phase is None):
         ap.error("--init-from and --start-phase go together")
     start = PHASES.index(args.start_phase) if args.start_phase else 0
+    stop = PHASES.index(args.stop_after)
     if args.init_from and not (args.init_from / "text2img" / "model_index.json").is_file():
         ap.error(f"--init-from {args.init_from}: no text2img/model_index.json there (expected a pretrain --out folder)")
     cfg = yaml.safe_load(Path(args.config).read_text())
@@ -514,6 +517,12 @@ def main(argv=None) -> int:
             return (m * sf).to(dev)
         return ((m + sd * torch.randn(m.shape, generator=gen)) * sf).to(dev)
 
+    def noise_like(z, gen, pc):
+        noise = torch.randn(z.shape, generator=gen)
+        if pc.get("offset_noise"):
+            noise = noise + pc["offset_noise"] * torch.randn((z.shape[0], z.shape[1], 1, 1), generator=gen)
+        return noise.to(dev)
+
     def cond_ids(idx, r, p_drop):
         ids = ids_all[idx].clone()
         drop = torch.from_numpy(r.uniform(size=len(idx)) < p_drop)
@@ -528,43 +537,57 @@ def main(argv=None) -> int:
             g = torch_gen(seed, f"{name}_noise", step)
             idx = torch.from_numpy(r.integers(N, size=pc["batch_size"]))
             z = latents_for(idx, g, pc)
-            noise = torch.randn(z.shape, generator=g).to(dev)
+            noise = noise_like(z, g, pc)
             t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
             h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
             pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
             return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
 
-        unet.train().requires_grad_(True)
-        te.train().requires_grad_(True)
-        s = run_phase(name, pc, cfg, work, {"unet": unet, "text_encoder": te},
-                      [{"params": list(unet.parameters()), "lr": pc["lr"]},
-                       {"params": list(te.parameters()), "lr": pc["text_lr"]}],
-                      t2i_step, ema_modules={"unet": unet, "text_encoder": te})
+        # text_lr 0 keeps the text encoder, so that an inpainting UNet trained with it stays valid
+        models = {"unet": unet, "text_encoder": te} if pc["text_lr"] > 0 else {"unet": unet}
+        groups = [{"params": list(unet.parameters()), "lr": pc["lr"]}]
+        if pc["text_lr"] > 0:
+            groups.append({"params": list(te.parameters()), "lr": pc["text_lr"]})
+        for m in models.values():
+            m.train().requires_grad_(True)
+        s = run_phase(name, pc, cfg, work, models, groups, t2i_step, ema_modules=models)
         ema = Checkpoint(work, name).load()["ema"]
-        unet.load_state_dict(ema["unet"])
-        te.load_state_dict(ema["text_encoder"])
+        for k, m in models.items():
+            m.load_state_dict(ema[k])
         unet.eval().requires_grad_(False)
         te.eval().requires_grad_(False)
         metrics[name] = s
 
-    if start <= PHASES.index("text2img"):
+    if start <= PHASES.index("text2img") <= stop:
         t2i_phase("text2img")
     # each continues from the EMA weights of the phase before (or from --init-from)
-    for name in ("text2img_mean", "text2img_snr"):
-        if name in cfg["phases"] and start <= PHASES.index(name):
+    for name in ("text2img_mean", "text2img_snr", "text2img_offset"):
+        if name in cfg["phases"] and start <= PHASES.index(name) <= stop:
             t2i_phase(name)
-    save_folders(out, comps, tiny.inpaint_unet_from(unet))
-    write_metrics()
-    if not args.no_samples:
-        sample_grids(out, cfg, heldout, ("text2img",))
+    if start <= PHASES.index("inpaint"):  # the inpainting UNet starts from the text-to-image one
+        iunet = tiny.inpaint_unet_from(unet)
+        save_folders(out, comps, iunet)
+        write_metrics()
+        if not args.no_samples:
+            sample_grids(out, cfg, heldout, ("text2img",))
+    else:  # 3b alone continues the inpainting UNet of --init-from
+        from diffusers import UNet2DConditionModel
+        iunet = UNet2DConditionModel.from_pretrained(args.init_from / "inpaint", subfolder="unet", dtype=torch.float32)
+    vae_factor = 2 ** (len(vae.config.block_out_channels) - 1)
 
-    # ---- phase 3: inpainting UNet
-    pc = cfg["phases"]["inpaint"]
-    iunet = tiny.inpaint_unet_from(unet).to(dev).train().requires_grad_(True)
+    # ---- phase 3: inpainting UNet (3b continues it)
+    def inp_phase(name, iunet):
+        pc = cfg["phases"][name]
+        iunet = iunet.to(dev).train().requires_grad_(True)
+        s = run_phase(name, pc, cfg, work, {"unet": iunet}, [{"params": list(iunet.parameters()), "lr": pc["lr"]}],
+                      lambda step: inp_step(step, name, pc, iunet), ema_modules={"unet": iunet})
+        iunet.load_state_dict(Checkpoint(work, name).load()["ema"]["unet"])
+        metrics[name] = s
+        return iunet.eval().requires_grad_(False)
 
-    def inp_step(step):
-        r = make_rng(seed, "inpaint", step)
-        g = torch_gen(seed, "inpaint_noise", step)
+    def inp_step(step, name, pc, iunet):
+        r = make_rng(seed, name, step)
+        g = torch_gen(seed, f"{name}_noise", step)
         idx_np = r.integers(N, size=pc["batch_size"])
         idx = torch.from_numpy(idx_np)
         z = latents_for(idx, g, pc)
@@ -575,18 +598,15 @@ def main(argv=None) -> int:
             mz = vae.encode(x * (m < 0.5)).latent_dist.sample(g) * sf
             h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
         ml = F.interpolate(m, size=z.shape[-2:])
-        noise = torch.randn(z.shape, generator=g).to(dev)
+        noise = noise_like(z, g, pc)
         t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
         inp = torch.cat([train_sched.add_noise(z, noise, t), ml, mz], dim=1)
         pred = iunet(inp, t, h).sample
         return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
 
-    vae_factor = 2 ** (len(vae.config.block_out_channels) - 1)
-    s = run_phase("inpaint", pc, cfg, work, {"unet": iunet}, [{"params": list(iunet.parameters()), "lr": pc["lr"]}],
-                  inp_step, ema_modules={"unet": iunet})
-    iunet.load_state_dict(Checkpoint(work, "inpaint").load()["ema"]["unet"])
-    iunet.eval().requires_grad_(False)
-    metrics["inpaint"] = s
+    for name in ("inpaint", "inpaint_offset"):
+        if name in cfg["phases"] and start <= PHASES.index(name) <= stop:
+            iunet = inp_phase(name, iunet)
     save_folders(out, comps, iunet)
     write_metrics()
     if not args.no_samples:
