@@ -84,3 +84,21 @@ def test_init_from_needs_a_start_phase(first_run, capsys):
     with pytest.raises(SystemExit):
         pretrain.main(["--config", str(tmp / "cfg.yaml"), "--init-from", str(tmp / "out")])
     assert "--init-from and --start-phase go together" in capsys.readouterr().err
+
+
+def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
+    tmp, cfg = first_run
+    cfg = copy.deepcopy(cfg)
+    cfg["work_dir"] = str(tmp / "work3")
+    cfg["phases"]["inpaint_offset"]["lr"] = 1e-7  # so that the result stays next to where it started
+    (tmp / "cfg3.yaml").write_text(yaml.safe_dump(cfg))
+    first = tmp / "out"
+    assert pretrain.main(["--config", str(tmp / "cfg3.yaml"), "--out", str(tmp / "out3"), "--no-samples",
+                          "--init-from", str(first), "--start-phase", "inpaint_offset"]) == 0
+    loaded, new = unet_weights(first / "inpaint"), unet_weights(tmp / "out3" / "inpaint")
+    # started from the text-to-image UNet, the 5 extra input channels would begin at zero
+    k = "conv_in.weight"
+    moved_before = (loaded[k][:, 4:].float().abs()).max()
+    moved_now = (new[k].float() - loaded[k].float()).abs().max()
+    assert moved_before > 0 and moved_now < moved_before / 10
+    assert not (tmp / "work3" / "inpaint.pt").exists() and (tmp / "work3" / "inpaint_offset.pt").is_file()
