@@ -18,7 +18,11 @@ samples show recognisable indoor scenes").
    generic-corpus views, at each of `--fid-steps` sampling steps.
 4. Reliance of an inpainting UNet (`--inpaint` folders) on the kept context: its epsilon MSE on
    the held-out target views with random masks (pretrain.random_masks) and the view's own
-   masked-image latents, against another view's masked-image latents under the same mask.
+   masked-image latents, against another view's masked-image latents under the same mask. And
+   in sampling (6 Euler-a steps, guidance 4, keep the centre, generate the border): the L1
+   error of the kept region without paste-back, and, over `--seeds` x 3 seeds of one view, the
+   correlation of each latent channel's mean in the sample with that in the initial noise (near
+   1: the seed, not the context, sets the colour).
 
 Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_base_models.py \
         --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20] \
@@ -195,12 +199,40 @@ def main():
 
     for model in args.inpaint:
         pipe = StableDiffusionInpaintPipeline.from_pretrained(model, dtype=torch.float32)
+        pipe.set_progress_bar_config(disable=True)
         rel = context_reliance(pipe, DDPMScheduler.from_config(pipe.scheduler.config), heldout["images"],
                                [str(c) for c in heldout["captions"]])
         print(f"\n{model}")
         print("  epsilon MSE on target views with random masks, t: own masked-image latents / another view's (ratio)")
         for tv, (a, b) in rel.items():
             print(f"    t={tv:4d}: {a:.5f} / {b:.5f} ({b / a:.3f})")
+        kept_l1, corr = sampling_context(pipe, heldout["images"], [str(c) for c in heldout["captions"]],
+                                         args.seeds * 3)
+        print(f"  sampling, centre kept: kept-region L1 {kept_l1:.3f} (on [0, 1], 16 views, no paste-back); "
+              f"correlation of sample and initial-noise channel means {np.round(corr, 2).tolist()}")
+
+
+@torch.no_grad()
+def sampling_context(pipe, images: np.ndarray, captions: list[str], n_seeds: int) -> tuple[float, np.ndarray]:
+    from PIL import Image
+
+    H, W = images.shape[1:3]
+    keep = np.zeros((H, W), bool)
+    keep[H // 4: 3 * H // 4, W // 4: 3 * W // 4] = True
+    mask = Image.fromarray(np.where(keep, 0, 255).astype(np.uint8))
+
+    def run(i, seed, output_type):
+        return pipe(captions[i], image=Image.fromarray(images[i]), mask_image=mask, height=H, width=W,
+                    num_inference_steps=6, guidance_scale=4.0, generator=torch.Generator().manual_seed(seed),
+                    output_type=output_type).images[0]
+
+    l1 = np.mean([np.abs(run(i, 0, "np")[keep] - images[i][keep] / 255).mean() for i in range(16)])
+    lat_shape = (pipe.vae.config.latent_channels, H // pipe.vae_scale_factor, W // pipe.vae_scale_factor)
+    noise_means = np.stack([torch.randn((1, *lat_shape), generator=torch.Generator().manual_seed(s))[0].mean((1, 2))
+                            for s in range(n_seeds)])  # the pipeline's initial latents for that seed
+    sample_means = np.stack([run(0, s, "latent").mean((1, 2)).numpy() for s in range(n_seeds)])
+    corr = np.array([np.corrcoef(noise_means[:, c], sample_means[:, c])[0, 1] for c in range(lat_shape[0])])
+    return float(l1), corr
 
 
 if __name__ == "__main__":
