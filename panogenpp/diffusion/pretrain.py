@@ -14,6 +14,10 @@ domain:
   2c. text2img_snr  (optional) continued from 2b with min-SNR loss weighting (`snr_gamma`): the plain
                epsilon loss is dominated by low-noise steps (fine texture), where the caption barely
                matters; the weighting moves the training signal to the steps that set the layout.
+  2d. text2img_offset  (optional) continued with offset noise (`offset_noise`: a per-image,
+               per-channel constant of that std added to the noise). The UNets' epsilon does not
+               carry the noise's channel means (regression slope 0.002 at t = 999), so in sampling
+               the initial noise's means became the colour, whatever the prompt or kept context.
   3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
                StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
                (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
