@@ -163,15 +163,20 @@ def main():
     n_fid = args.fid_samples
     fid_prompts = [str(c) for c in heldout["captions"][:n_fid]]
     real = {"target views": extractor(heldout["images"][:n_fid]), "generic views": extractor(generic["images"][-n_fid:])}
-    for model in args.models:
-        pipe = StableDiffusionPipeline.from_pretrained(model, dtype=torch.float32)
+    def reliance(cls, model, measure, header):
+        """Load a pipeline folder and print one reliance measure (its first two columns' ratio)."""
+        pipe = cls.from_pretrained(model, dtype=torch.float32)
         pipe.set_progress_bar_config(disable=True)
-        rel = caption_reliance(pipe, DDPMScheduler.from_config(pipe.scheduler.config), heldout["images"],
-                               [str(c) for c in heldout["captions"]])
-        print(f"\n{model}")
-        print("  epsilon MSE on target views, t: own caption / shuffled / empty (shuffled / own)")
-        for tv, (a, b, c) in rel.items():
-            print(f"    t={tv:4d}: {a:.5f} / {b:.5f} / {c:.5f} ({b / a:.3f})")
+        rel = measure(pipe, DDPMScheduler.from_config(pipe.scheduler.config), heldout["images"],
+                      [str(c) for c in heldout["captions"]])
+        print(f"\n{model}\n  {header}")
+        for tv, mse in rel.items():
+            print(f"    t={tv:4d}: " + " / ".join(f"{v:.5f}" for v in mse) + f" ({mse[1] / mse[0]:.3f})")
+        return pipe
+
+    for model in args.models:
+        pipe = reliance(StableDiffusionPipeline, model, caption_reliance,
+                        "epsilon MSE on target views, t: own caption / shuffled / empty (shuffled / own)")
         W, H = heldout["images"].shape[2], heldout["images"].shape[1]
         for gs in args.guidance:
             t0 = time.perf_counter()
@@ -198,14 +203,8 @@ def main():
                   + ", ".join(f"{k} {frechet_distance(f, v):.2f}" for k, v in real.items()))
 
     for model in args.inpaint:
-        pipe = StableDiffusionInpaintPipeline.from_pretrained(model, dtype=torch.float32)
-        pipe.set_progress_bar_config(disable=True)
-        rel = context_reliance(pipe, DDPMScheduler.from_config(pipe.scheduler.config), heldout["images"],
-                               [str(c) for c in heldout["captions"]])
-        print(f"\n{model}")
-        print("  epsilon MSE on target views with random masks, t: own masked-image latents / another view's (ratio)")
-        for tv, (a, b) in rel.items():
-            print(f"    t={tv:4d}: {a:.5f} / {b:.5f} ({b / a:.3f})")
+        pipe = reliance(StableDiffusionInpaintPipeline, model, context_reliance, "epsilon MSE on target views "
+                        "with random masks, t: own masked-image latents / another view's (ratio)")
         kept_l1, corr = sampling_context(pipe, heldout["images"], [str(c) for c in heldout["captions"]],
                                          args.seeds * 3)
         print(f"  sampling, centre kept: kept-region L1 {kept_l1:.3f} (on [0, 1], 16 views, no paste-back); "
