@@ -20,9 +20,12 @@ samples show recognisable indoor scenes").
    the held-out target views with random masks (pretrain.random_masks) and the view's own
    masked-image latents, against another view's masked-image latents under the same mask. And
    in sampling (6 Euler-a steps, guidance 4, keep the centre, generate the border): the L1
-   error of the kept region without paste-back, and, over `--seeds` x 3 seeds of one view, the
-   correlation of each latent channel's mean in the sample with that in the initial noise (near
-   1: the seed, not the context, sets the colour).
+   error of the kept region without paste-back, and the seed colour of 5.
+5. Seed colour, for both kinds of pipeline: over `--seeds` x 3 seeds of one prompt (and one kept
+   view), the correlation of each latent channel's mean in the sample with that in the initial
+   noise (near 1: the seed, not the prompt or context, sets the colour), and its cause, the
+   regression slope of the UNet's predicted epsilon channel means on the noise's at t = 999 (0:
+   the noise's means are never removed; 1: they are).
 
 Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_base_models.py \
         --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20] \
@@ -134,6 +137,7 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from diffusers import DDPMScheduler, StableDiffusionInpaintPipeline, StableDiffusionPipeline
+    from PIL import Image
 
     generic, heldout = load_corpus(args.config)
     print(f"machine: {platform.processor() or platform.machine()}, torch threads {args.threads}, "
@@ -174,10 +178,15 @@ def main():
             print(f"    t={tv:4d}: " + " / ".join(f"{v:.5f}" for v in mse) + f" ({mse[1] / mse[0]:.3f})")
         return pipe
 
+    W, H = heldout["images"].shape[2], heldout["images"].shape[1]
     for model in args.models:
         pipe = reliance(StableDiffusionPipeline, model, caption_reliance,
                         "epsilon MSE on target views, t: own caption / shuffled / empty (shuffled / own)")
-        W, H = heldout["images"].shape[2], heldout["images"].shape[1]
+        kitchen = "a photo of a kitchen with a stove"
+        corr = seed_colour(pipe, args.seeds * 3, H, W, prompt=kitchen)
+        print(f"  seed colour: correlation of sample and initial-noise channel means over {args.seeds * 3} seeds "
+              f"of '{kitchen}' {np.round(corr, 2).tolist()}; epsilon's slope on the noise's channel means at "
+              f"t=999 {noise_mean_slope(pipe, kitchen, H, W):.3f}")
         for gs in args.guidance:
             t0 = time.perf_counter()
             correct, predicted = 0, np.zeros(len(ROOM_TYPES), int)
@@ -205,33 +214,82 @@ def main():
     for model in args.inpaint:
         pipe = reliance(StableDiffusionInpaintPipeline, model, context_reliance, "epsilon MSE on target views "
                         "with random masks, t: own masked-image latents / another view's (ratio)")
-        kept_l1, corr = sampling_context(pipe, heldout["images"], [str(c) for c in heldout["captions"]],
-                                         args.seeds * 3)
+        captions = [str(c) for c in heldout["captions"]]
+        kept_l1 = sampling_context(pipe, heldout["images"], captions)
+        view = Image.fromarray(heldout["images"][0])
+        mask = Image.fromarray(np.where(centre_mask(H, W), 0, 255).astype(np.uint8))
+        corr = seed_colour(pipe, args.seeds * 3, H, W, prompt=captions[0], image=view, mask_image=mask)
+        slope = noise_mean_slope(pipe, captions[0], H, W, extra=masked_latents(pipe, heldout["images"][0]))
         print(f"  sampling, centre kept: kept-region L1 {kept_l1:.3f} (on [0, 1], 16 views, no paste-back); "
-              f"correlation of sample and initial-noise channel means {np.round(corr, 2).tolist()}")
+              f"correlation of sample and initial-noise channel means over {args.seeds * 3} seeds "
+              f"{np.round(corr, 2).tolist()}; epsilon's slope on the noise's channel means at t=999 {slope:.3f}")
+
+
+def centre_mask(H: int, W: int) -> np.ndarray:
+    """True where the centre is kept (the inpainting masking strategy's default region)."""
+    keep = np.zeros((H, W), bool)
+    keep[H // 4: 3 * H // 4, W // 4: 3 * W // 4] = True
+    return keep
 
 
 @torch.no_grad()
-def sampling_context(pipe, images: np.ndarray, captions: list[str], n_seeds: int) -> tuple[float, np.ndarray]:
+def sampling_context(pipe, images: np.ndarray, captions: list[str]) -> float:
+    """Kept-region L1 of 16 held-out views inpainted around their kept centre, without paste-back."""
     from PIL import Image
 
     H, W = images.shape[1:3]
-    keep = np.zeros((H, W), bool)
-    keep[H // 4: 3 * H // 4, W // 4: 3 * W // 4] = True
+    keep = centre_mask(H, W)
     mask = Image.fromarray(np.where(keep, 0, 255).astype(np.uint8))
+    return float(np.mean([np.abs(pipe(captions[i], image=Image.fromarray(images[i]), mask_image=mask, height=H,
+                                      width=W, num_inference_steps=6, guidance_scale=4.0,
+                                      generator=torch.Generator().manual_seed(0), output_type="np").images[0][keep]
+                                 - images[i][keep] / 255).mean() for i in range(16)]))
 
-    def run(i, seed, output_type):
-        return pipe(captions[i], image=Image.fromarray(images[i]), mask_image=mask, height=H, width=W,
-                    num_inference_steps=6, guidance_scale=4.0, generator=torch.Generator().manual_seed(seed),
-                    output_type=output_type).images[0]
 
-    l1 = np.mean([np.abs(run(i, 0, "np")[keep] - images[i][keep] / 255).mean() for i in range(16)])
+@torch.no_grad()
+def seed_colour(pipe, n_seeds: int, H: int, W: int, **call) -> np.ndarray:
+    """Per latent channel, over `n_seeds` seeds of one call (6 Euler-a steps, guidance 4): the
+    correlation of the sample's mean with the initial noise's mean. Near 1: the seed, not the prompt
+    or the kept context, sets the colour."""
     lat_shape = (pipe.vae.config.latent_channels, H // pipe.vae_scale_factor, W // pipe.vae_scale_factor)
     noise_means = np.stack([torch.randn((1, *lat_shape), generator=torch.Generator().manual_seed(s))[0].mean((1, 2))
                             for s in range(n_seeds)])  # the pipeline's initial latents for that seed
-    sample_means = np.stack([run(0, s, "latent").mean((1, 2)).numpy() for s in range(n_seeds)])
-    corr = np.array([np.corrcoef(noise_means[:, c], sample_means[:, c])[0, 1] for c in range(lat_shape[0])])
-    return float(l1), corr
+    sample_means = np.stack([pipe(**call, height=H, width=W, num_inference_steps=6, guidance_scale=4.0,
+                                  generator=torch.Generator().manual_seed(s), output_type="latent"
+                                  ).images[0].mean((1, 2)).numpy() for s in range(n_seeds)])
+    return np.array([np.corrcoef(noise_means[:, c], sample_means[:, c])[0, 1] for c in range(lat_shape[0])])
+
+
+@torch.no_grad()
+def noise_mean_slope(pipe, prompt: str, H: int, W: int, extra: torch.Tensor | None = None, n: int = 64) -> float:
+    """The cause behind seed_colour: at the sampler's first step (t = 999, pure noise), the regression
+    slope of the predicted epsilon's channel means on the noise's channel means, over `n` noises. 1:
+    the UNet removes the noise's means; 0: they stay in the sample. `extra`: an inpainting UNet's
+    mask and masked-image latent channels."""
+    from diffusers import EulerAncestralDiscreteScheduler
+
+    sched = EulerAncestralDiscreteScheduler.from_config(pipe.scheduler.config)
+    sched.set_timesteps(6)
+    t = sched.timesteps[0]
+    noise = torch.randn((n, pipe.vae.config.latent_channels, H // pipe.vae_scale_factor, W // pipe.vae_scale_factor),
+                        generator=torch.Generator().manual_seed(0))
+    x = sched.scale_model_input(noise * sched.init_noise_sigma, t)
+    if extra is not None:
+        x = torch.cat([x, extra.expand(n, -1, -1, -1)], 1)
+    ids = pipe.tokenizer([prompt] * n, padding="max_length", max_length=pipe.tokenizer.model_max_length,
+                         truncation=True, return_tensors="pt").input_ids
+    eps_means = pipe.unet(x, t, pipe.text_encoder(ids)[0]).sample.mean((2, 3)).flatten()
+    noise_means = noise.mean((2, 3)).flatten()
+    return float((noise_means * eps_means).sum() / (noise_means * noise_means).sum())
+
+
+def masked_latents(pipe, image: np.ndarray) -> torch.Tensor:
+    """The inpainting UNet's 5 extra input channels for one view with its centre kept."""
+    H, W = image.shape[:2]
+    keep = torch.from_numpy(centre_mask(H, W)).float()[None, None]
+    x = to_tensor(image[None]) * keep
+    mz = pipe.vae.encode(x).latent_dist.mean * pipe.vae.config.scaling_factor
+    return torch.cat([F.interpolate(1 - keep, size=mz.shape[-2:]), mz], 1)
 
 
 if __name__ == "__main__":

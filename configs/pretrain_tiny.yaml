@@ -111,6 +111,18 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.99
+  text2img_offset2:                  # session 6: offset 0.1 moved the slope of the predicted epsilon on the
+    latents: mean                    # noise's channel means only to 0.010; a 6-min probe at 0.3 reached 0.35
+    offset_noise: 0.3                # --init-from models/tiny-sd --start-phase text2img_offset2
+    snr_gamma: 5.0                   #   --stop-after text2img_offset2 (run beside inpaint_offset2, 1 thread each)
+    minutes: 70
+    max_steps: 100000
+    batch_size: 32
+    lr: 3.0e-4
+    text_lr: 0.0
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.995
   inpaint:
     latents: mean                    # retrained from the text2img_snr UNet (session 4: from text2img_mean,
     snr_gamma: 5.0                   # 24 min, no weighting)
@@ -133,6 +145,18 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.99
+    full_mask_prob: 0.15
+  inpaint_offset2:                   # --init-from models/tiny-sd --start-phase inpaint_offset2
+    latents: mean
+    offset_noise: 0.3
+    snr_gamma: 5.0
+    minutes: 70
+    max_steps: 100000
+    batch_size: 16
+    lr: 4.0e-4
+    warmup_steps: 50
+    caption_dropout: 0.1
+    ema_decay: 0.995
     full_mask_prob: 0.15
 
 samples:

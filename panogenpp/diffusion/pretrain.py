@@ -18,10 +18,12 @@ domain:
                per-channel constant of that std added to the noise). The UNets' epsilon does not
                carry the noise's channel means (regression slope 0.002 at t = 999), so in sampling
                the initial noise's means became the colour, whatever the prompt or kept context.
+  2e. text2img_offset2  (optional) the same with a larger offset: at 32x24 latents the initial
+               noise's channel means have std 0.18, and 0.1 barely moved the slope (0.010).
   3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
                StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
                (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
-  3b. inpaint_offset  (optional) the inpainting UNet continued with offset noise.
+  3b. inpaint_offset, 3c. inpaint_offset2  (optional) the inpainting UNet continued with offset noise.
 
 Each phase trains for a wall-clock budget (`minutes`); after 20 steps the budget is turned into a
 fixed step count (`planned_steps`, saved), so the learning-rate schedule depends on the step only
@@ -59,7 +61,8 @@ from ..seeding import rng as make_rng
 from . import corpus as C
 from . import tiny
 
-PHASES = ("vae", "text2img", "text2img_mean", "text2img_snr", "text2img_offset", "inpaint", "inpaint_offset")
+PHASES = ("vae", "text2img", "text2img_mean", "text2img_snr", "text2img_offset", "text2img_offset2", "inpaint",
+          "inpaint_offset", "inpaint_offset2")
 
 
 def log(msg: str) -> None:
@@ -565,7 +568,7 @@ def main(argv=None) -> int:
     if start <= PHASES.index("text2img") <= stop:
         t2i_phase("text2img")
     # each continues from the EMA weights of the phase before (or from --init-from)
-    for name in ("text2img_mean", "text2img_snr", "text2img_offset"):
+    for name in ("text2img_mean", "text2img_snr", "text2img_offset", "text2img_offset2"):
         if name in cfg["phases"] and start <= PHASES.index(name) <= stop:
             t2i_phase(name)
     if start <= PHASES.index("inpaint"):  # the inpainting UNet starts from the text-to-image one
@@ -608,7 +611,7 @@ def main(argv=None) -> int:
         pred = iunet(inp, t, h).sample
         return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
 
-    for name in ("inpaint", "inpaint_offset"):
+    for name in ("inpaint", "inpaint_offset", "inpaint_offset2"):
         if name in cfg["phases"] and start <= PHASES.index(name) <= stop:
             iunet = inp_phase(name, iunet)
     save_folders(out, comps, iunet)
