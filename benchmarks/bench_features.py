@@ -161,7 +161,9 @@ def main():
             "ceiling: true object presence (35 classes)": probe(panorama_mean(otr), ptr, panorama_mean(ote), pte),
             # the per-view probe (5,688 training rows, not 158), its probabilities averaged over the 36 views
             "tiny-clip, per-view probe, mean of 36 views' probabilities": float(
-                (panorama_mean(fit_probe(ftr[:, :d], ytr)(fte[:, :d])).argmax(1) == pte).mean())}
+                (panorama_mean(fit_probe(ftr[:, :d], ytr)(fte[:, :d])).argmax(1) == pte).mean()),
+            "ceiling, per-view probe, mean of 36 views' probabilities": float(
+                (panorama_mean(fit_probe(otr, ytr)(ote)).argmax(1) == pte).mean())}
     print(f"room-type accuracy on val_unseen viewpoints ({len(pte)}; mean of the 36 view rows; label: the "
           "viewpoint's room):")
     for k, v in pano.items():
