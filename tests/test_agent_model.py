@@ -144,3 +144,33 @@ def test_model_overfits_a_single_batch(agent_world):
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < losses[0] / 10
+
+
+def test_tokenizer_vocabulary_by_hand(tmp_path):
+    from panogenpp.agent.text import SPECIAL
+    from panogenpp.errors import PanogenError
+
+    build_tokenizer(["Go left. go", "Turn LEFT"], {"tokenizer": {"vocab_size": 100}}, tmp_path / "t")
+    tok = load_tokenizer(tmp_path / "t", 20)
+    chars = list(".efglnortu")
+    expected = SPECIAL + chars + ["##" + c for c in chars] + ["go", "left", "turn"]  # count 2, 2, then 1
+    assert sorted(tok.get_vocab(), key=tok.get_vocab().get) == expected
+    assert tok.tokenize("go often") == ["go", "o", "##f", "##t", "##e", "##n"]  # unseen word: characters
+    build_tokenizer(["Go left. go", "Turn LEFT"], {"tokenizer": {"vocab_size": 27}}, tmp_path / "cap")
+    capped = load_tokenizer(tmp_path / "cap", 20).get_vocab()
+    assert sorted(capped, key=capped.get) == expected[:27]  # go, left kept; turn cut
+    with pytest.raises(PanogenError, match="vocab_size 15"):  # 5 special + 7 characters x 2
+        build_tokenizer(["Go left. go"], {"tokenizer": {"vocab_size": 15}}, tmp_path / "small")
+
+
+def test_tokenizer_same_bytes_in_every_process(tmp_path):
+    """tokenizers' WordPieceTrainer gave another vocabulary per process (hash-map order)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from panogenpp.agent import build_tokenizer; "
+            "build_tokenizer([f'walk past the {w} and stop at door {i}' for i, w in enumerate("
+            "'bed sofa sink stove table lamp rug chair desk tub'.split() * 7)], {}, sys.argv[1])")
+    for name in ("a", "b"):
+        subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], check=True)
+    assert (tmp_path / "a" / "tokenizer.json").read_bytes() == (tmp_path / "b" / "tokenizer.json").read_bytes()

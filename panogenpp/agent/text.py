@@ -1,6 +1,7 @@
 """Instruction tokenizer: `bert-base-uncased` (an id or a local folder) for real runs; for the
-embedded default a WordPiece vocabulary trained on the training instructions with `tokenizers`,
-saved as a transformers `BertTokenizerFast` folder, so both load through `AutoTokenizer`."""
+embedded default a WordPiece vocabulary of the training instructions (`tokenizers` model, normaliser
+and pre-tokeniser), saved as a transformers `BertTokenizerFast` folder, so both load through
+`AutoTokenizer`."""
 
 from __future__ import annotations
 
@@ -11,21 +12,37 @@ SPECIAL = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]
 
 
 def build_tokenizer(instructions: list[str], cfg: dict, out_dir) -> None:
-    """Train a lower-cased BERT WordPiece vocabulary (cfg['tokenizer']['vocab_size'], default 1000)
-    on `instructions` and save it as a BertTokenizerFast folder at `out_dir` (atomically)."""
-    from tokenizers import Tokenizer, decoders, models, normalizers, pre_tokenizers, processors, trainers
+    """A lower-cased BERT WordPiece vocabulary for `instructions`, saved as a BertTokenizerFast folder
+    at `out_dir` (atomically): the special tokens, every character seen (alone and as a "##"
+    continuation, so that no word becomes [UNK]), then whole words by descending count (ties in
+    alphabetical order) up to cfg['tokenizer']['vocab_size'] (default 1000), those seen at least
+    `min_frequency` times (default 1).
+
+    Not `tokenizers`' WordPieceTrainer: it gives another vocabulary in every process (hash-map
+    order decides its merge ties, huggingface/tokenizers#1794), and with it every agent row of
+    the tables. The instructions of the embedded default are templated, so their words fit the
+    vocabulary whole; a word left out is split into characters."""
+    from collections import Counter
+
+    from tokenizers import Tokenizer, decoders, models, normalizers, pre_tokenizers, processors
     from transformers import BertTokenizerFast
 
     if not instructions:
         raise PanogenError("build_tokenizer: no instructions to train the vocabulary on; check the train annotations")
     tcfg = cfg.get("tokenizer", {})
-    tok = Tokenizer(models.WordPiece(unk_token="[UNK]"))
-    tok.normalizer = normalizers.BertNormalizer(lowercase=True)
-    tok.pre_tokenizer = pre_tokenizers.BertPreTokenizer()
-    tok.decoder = decoders.WordPiece()
-    trainer = trainers.WordPieceTrainer(vocab_size=int(tcfg.get("vocab_size", 1000)), special_tokens=SPECIAL,
-                                        min_frequency=int(tcfg.get("min_frequency", 1)))
-    tok.train_from_iterator(sorted(instructions), trainer)  # sorted: the same vocabulary from any order
+    size, min_freq = int(tcfg.get("vocab_size", 1000)), int(tcfg.get("min_frequency", 1))
+    normalizer, pre = normalizers.BertNormalizer(lowercase=True), pre_tokenizers.BertPreTokenizer()
+    counts = Counter(w for text in instructions for w, _ in pre.pre_tokenize_str(normalizer.normalize_str(text)))
+    chars = sorted({c for w in counts for c in w})
+    vocab = SPECIAL + chars + ["##" + c for c in chars]
+    if len(vocab) > size:
+        raise PanogenError(f"agent.tokenizer.vocab_size {size}: the instructions alone have {len(chars)} distinct "
+                           f"characters, which need {len(vocab)} entries; raise vocab_size")
+    known = set(vocab)
+    words = [w for w, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])) if n >= min_freq and w not in known]
+    vocab += words[:size - len(vocab)]
+    tok = Tokenizer(models.WordPiece({t: i for i, t in enumerate(vocab)}, unk_token="[UNK]"))
+    tok.normalizer, tok.pre_tokenizer, tok.decoder = normalizer, pre, decoders.WordPiece()
     cls, sep = tok.token_to_id("[CLS]"), tok.token_to_id("[SEP]")
     tok.post_processor = processors.TemplateProcessing(single="[CLS] $A [SEP]", pair="[CLS] $A [SEP] $B [SEP]",
                                                        special_tokens=[("[CLS]", cls), ("[SEP]", sep)])
