@@ -58,6 +58,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   mixed_precision: "no"   # no | bf16
   gradient_checkpointing: false
   min_snr_gamma: null     # e.g. 5.0 for min-SNR weighting
+  noise_offset: 0.3       # offset noise, as models/tiny-sd was pre-trained (its README); SD 2.1: 0
   mask_strategy: PRM      # masks of the inpainting adapter: PRM | SRM | ERM | HIM
   checkpoint_every: 50
   max_panoramas: null     # null: every training panorama (Table 5 sweeps this)

@@ -115,7 +115,7 @@ def main():
     cfg = {"device": dev, "rank": 64, "alpha": 64, "dropout": 0.0, "text_encoder": True, "lr": 1e-7,
            "weight_decay": 0.0, "batch_size": args.batch, "grad_accum": 1, "steps": args.train_steps,
            "resolution": [res, res], "mixed_precision": args.mixed_precision, "gradient_checkpointing": True,
-           "min_snr_gamma": None, "mask_strategy": "PRM", "checkpoint_every": 10**9}
+           "min_snr_gamma": None, "noise_offset": 0.0, "mask_strategy": "PRM", "checkpoint_every": 10**9}
     if args.train_steps < 3:
         raise SystemExit("--train-steps: at least 3 (the first is warm-up, the last ends with saving)")
     with tempfile.TemporaryDirectory() as tmp:

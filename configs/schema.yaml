@@ -70,7 +70,7 @@ properties:
     type: object
     additionalProperties: false
     required: [rank, alpha, dropout, text_encoder, lr, weight_decay, batch_size, grad_accum, steps, resolution,
-               mixed_precision, gradient_checkpointing, min_snr_gamma, mask_strategy, checkpoint_every, max_panoramas]
+               mixed_precision, gradient_checkpointing, min_snr_gamma, noise_offset, mask_strategy, checkpoint_every, max_panoramas]
     description: LoRA domain adaptation (Algorithm 1)
     properties:
       rank: {type: integer, minimum: 1}
@@ -91,6 +91,7 @@ properties:
       mixed_precision: {enum: ["no", bf16]}
       gradient_checkpointing: {type: boolean}
       min_snr_gamma: {type: [number, "null"], exclusiveMinimum: 0}
+      noise_offset: {type: number, minimum: 0, description: "offset noise std; the base model's pre-training value (0 for SD 2.1)"}
       mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
       checkpoint_every: {type: integer, minimum: 1}
       max_panoramas: {type: [integer, "null"], minimum: 1}

@@ -150,6 +150,16 @@ def unet_inputs(m: Models, images: torch.Tensor, noise: torch.Tensor, timesteps:
     return torch.cat([noisy, small.to(noisy.dtype), masked_latents], dim=1), latents
 
 
+def draw_noise(shape: tuple, generator: torch.Generator, offset: float = 0.0) -> torch.Tensor:
+    """Gaussian noise; with `offset` > 0 plus a per-sample, per-channel constant of that std (offset
+    noise). A model pre-trained with it removes the noise's channel means in sampling instead of
+    keeping them as the sample's colour; fine-tuning it without would train that away."""
+    noise = torch.randn(shape, generator=generator)
+    if offset:
+        noise = noise + offset * torch.randn((*shape[:2], 1, 1), generator=generator)
+    return noise
+
+
 def loss_fn(scheduler, pred: torch.Tensor, latents: torch.Tensor, noise: torch.Tensor, timesteps: torch.Tensor,
             min_snr_gamma: float | None) -> torch.Tensor:
     """Eq. 2 with the scheduler's prediction type; also the base models' pre-training loss."""
@@ -219,7 +229,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
                                                    for _ in range(bs)]))[:, None]
             tgen = torch.Generator().manual_seed(derive_seed(seed, "adapt", kind, step, micro, "noise"))
             timesteps = torch.randint(0, m.scheduler.config.num_train_timesteps, (bs,), generator=tgen)
-            noise = torch.randn((bs, m.vae.config.latent_channels, height // f, width // f), generator=tgen)
+            noise = draw_noise((bs, m.vae.config.latent_channels, height // f, width // f), tgen, cfg["noise_offset"])
             images, timesteps, noise = images.to(device), timesteps.to(device), noise.to(device)
             if masks is not None:
                 masks = masks.to(device)

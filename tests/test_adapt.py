@@ -52,7 +52,7 @@ def cfg(**kw):
     c = dict(device="cpu", dtype="float32", rank=4, alpha=4, dropout=0.0, text_encoder=True,
              gradient_checkpointing=False, lr=1e-3, weight_decay=0.0, resolution=[64, 48], steps=4, grad_accum=1,
              batch_size=2, mixed_precision="no", mask_strategy="PRM", checkpoint_every=2, min_snr_gamma=None,
-             max_panoramas=None)
+             noise_offset=0.0, max_panoramas=None)
     c.update(kw)
     return c
 
@@ -229,3 +229,25 @@ def test_killed_training_resumes_to_the_same_weights(bases, data, tmp_path):
     a, b = load_file(tmp_path / "full" / A.ADAPTER_FILE), load_file(tmp_path / "killed" / A.ADAPTER_FILE)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     assert (tmp_path / "full" / "loss.csv").read_text() == (tmp_path / "killed" / "loss.csv").read_text()
+
+
+def test_offset_noise_adds_one_constant_per_sample_and_channel():
+    shape = (64, 4, 6, 8)
+    plain = A.draw_noise(shape, torch.Generator().manual_seed(3))
+    assert torch.equal(plain, torch.randn(shape, generator=torch.Generator().manual_seed(3)))
+    offset = A.draw_noise(shape, torch.Generator().manual_seed(3), 0.5)
+    delta = offset - plain  # the same first draw, then one constant per (sample, channel)
+    assert torch.allclose(delta, delta[:, :, :1, :1].expand(shape), atol=1e-6)
+    g = torch.Generator().manual_seed(3)
+    torch.randn(shape, generator=g)
+    assert torch.allclose(delta[:, :, 0, 0], 0.5 * torch.randn((64, 4), generator=g), atol=1e-6)
+
+
+def test_adapter_training_uses_the_configured_offset(bases, data, tmp_path, monkeypatch):
+    seen = []
+    real = A.draw_noise
+    monkeypatch.setattr(A, "draw_noise", lambda shape, g, offset=0.0: seen.append(offset) or real(shape, g, offset))
+    pairs = A.training_pairs(*data, 1, 0)
+    A.fit(A.load_models(str(bases / "text2img")), "text2img", pairs, cfg(steps=1, noise_offset=0.3), tmp_path / "a",
+          seed=0, progress=False)
+    assert seen == [0.3]

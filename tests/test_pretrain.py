@@ -94,7 +94,8 @@ def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
     (tmp / "cfg3.yaml").write_text(yaml.safe_dump(cfg))
     first = tmp / "out"
     assert pretrain.main(["--config", str(tmp / "cfg3.yaml"), "--out", str(tmp / "out3"), "--no-samples",
-                          "--init-from", str(first), "--start-phase", "inpaint_offset"]) == 0
+                          "--init-from", str(first), "--start-phase", "inpaint_offset",
+                          "--stop-after", "inpaint_offset"]) == 0
     loaded, new = unet_weights(first / "inpaint"), unet_weights(tmp / "out3" / "inpaint")
     # started from the text-to-image UNet, the 5 extra input channels would begin at zero
     k = "conv_in.weight"
@@ -102,3 +103,4 @@ def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
     moved_now = (new[k].float() - loaded[k].float()).abs().max()
     assert moved_before > 0 and moved_now < moved_before / 10
     assert not (tmp / "work3" / "inpaint.pt").exists() and (tmp / "work3" / "inpaint_offset.pt").is_file()
+    assert not (tmp / "work3" / "inpaint_offset2.pt").exists()  # --stop-after

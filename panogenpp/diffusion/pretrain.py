@@ -55,7 +55,7 @@ import torch
 import torch.nn.functional as F
 import yaml
 
-from ..adapt import loss_fn
+from ..adapt import draw_noise, loss_fn
 from ..seeding import derive_seed
 from ..seeding import rng as make_rng
 from . import corpus as C
@@ -525,10 +525,7 @@ def main(argv=None) -> int:
         return ((m + sd * torch.randn(m.shape, generator=gen)) * sf).to(dev)
 
     def noise_like(z, gen, pc):
-        noise = torch.randn(z.shape, generator=gen)
-        if pc.get("offset_noise"):
-            noise = noise + pc["offset_noise"] * torch.randn((z.shape[0], z.shape[1], 1, 1), generator=gen)
-        return noise.to(dev)
+        return draw_noise(tuple(z.shape), gen, pc.get("offset_noise", 0.0)).to(dev)
 
     def cond_ids(idx, r, p_drop):
         ids = ids_all[idx].clone()
