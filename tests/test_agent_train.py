@@ -21,12 +21,12 @@ CFG = {**TINY,
                     "eval_every": 2}}
 
 
-def run_pretrain(world, out, seed=0, **over):
+def run_pretrain(world, out, seed=0, tok=None, **over):
     cfg = copy.deepcopy(CFG)
     cfg["pretrain"].update(over)
     return pretrain(cfg, connectivity_dir=world["world"] / "connectivity",
                     annotations=[world["world"] / "annotations" / "R2R_train.json"], features=world["features"],
-                    generated=["gen"], tokenizer_dir=world["tok"], out_dir=out, seed=seed)
+                    generated=["gen"], tokenizer_dir=tok or world["tok"], out_dir=out, seed=seed)
 
 
 def run_finetune(world, out, init=None, **over):
@@ -64,6 +64,22 @@ def test_pretrain_resume_and_determinism(agent_world, tmp_path):
     assert same(full, weights(tmp_path / "again" / "model.pt"))
     run_pretrain(agent_world, tmp_path / "other", seed=1)
     assert not same(full, weights(tmp_path / "other" / "model.pt"))
+
+
+def test_a_rerun_with_a_new_input_starts_again(agent_world, tmp_path):
+    """Snakemake reruns a job whose input changed; its old checkpoint must not be resumed."""
+    from panogenpp.agent import build_tokenizer
+
+    run_pretrain(agent_world, tmp_path / "out")  # finished: ckpt/last.pt at the last iteration
+    before = weights(tmp_path / "out" / "model.pt")
+    texts = [e["instruction"] for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
+    build_tokenizer(texts, {"tokenizer": {"vocab_size": 60}}, tmp_path / "tok2")  # another vocabulary size
+    run_pretrain(agent_world, tmp_path / "out", tok=tmp_path / "tok2")
+    run_pretrain(agent_world, tmp_path / "fresh", tok=tmp_path / "tok2")
+    after = weights(tmp_path / "out" / "model.pt")
+    assert same(after, weights(tmp_path / "fresh" / "model.pt"))
+    key = "text.embeddings.word_embeddings.weight"
+    assert after[key].shape[0] < before[key].shape[0]  # the new vocabulary, not the old checkpoint
 
 
 def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_path):

@@ -18,7 +18,7 @@ import torch
 from ..eval import aggregate, score_predictions
 from ..seeding import derive_seed, rng
 from .env import Features
-from .training import build_agent, load_episodes, load_weights, save_state, train
+from .training import build_agent, load_episodes, load_weights, run_fingerprint, save_state, train
 
 
 @torch.no_grad()
@@ -75,7 +75,10 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
             save_state(out_dir / "best.pt", agent.model.state_dict())
 
     cfg_run = {**fcfg, "checkpoint_every": fcfg.get("eval_every")}  # a checkpoint at each validation
-    extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv")
+    fp = run_fingerprint(cfg=cfg, seed=seed, connectivity=connectivity_dir, train=train_annotations,
+                         val=val_annotations, features=features, generated=generated, replace_prob=replace_prob,
+                         tokenizer=tokenizer_dir, init=init)
+    extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp)
     if extra is None:
         return {"stopped": True}
     return {"stopped": False, "best_iteration": extra.get("best_iteration"), "best_sr": extra.get("best_sr"),

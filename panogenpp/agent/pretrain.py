@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from ..errors import PanogenError
 from ..seeding import rng
 from .env import Features, token_count
-from .training import build_agent, load_episodes, save_state, train
+from .training import build_agent, load_episodes, run_fingerprint, save_state, train
 
 TASKS = ("mlm", "mrm", "sap")
 
@@ -116,7 +116,9 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
-    extra = train("pretrain", pcfg, agent.model, seed, out_dir, step)
+    fp = run_fingerprint(cfg=cfg, seed=seed, connectivity=connectivity_dir, annotations=annotations,
+                         features=features, generated=generated, tokenizer=tokenizer_dir)
+    extra = train("pretrain", pcfg, agent.model, seed, out_dir, step, fingerprint=fp)
     if extra is None:
         return {"iterations": None, "stopped": True}
     save_state(out_dir / "model.pt", agent.model.state_dict())

@@ -3,12 +3,18 @@ optimisation loop (AdamW, betas (0.9, 0.98)) and atomic checkpoints.
 
 Resuming: every iteration draws its batch and reseeds torch from (seed, stage, iteration), and a
 checkpoint holds the model, the optimiser and the log (no RNG state), so a run killed after a
-checkpoint and restarted ends with exactly the weights of an uninterrupted run."""
+checkpoint and restarted ends with exactly the weights of an uninterrupted run. A checkpoint also
+holds the fingerprint of the run's config and input files, and only the same run resumes from it:
+Snakemake reruns a job when an input changed (a new tokenizer, new features), and that run must
+start again rather than continue, or finish as, the old one."""
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import math
+import sys
 from pathlib import Path
 
 import torch
@@ -79,8 +85,24 @@ def write_log(path, rows: list[dict]) -> None:
             w.writerows(rows)
 
 
+def run_fingerprint(**parts) -> str:
+    """A hash of a run's config values and input files (every file's path, size and mtime; folders
+    recursively): equal for the same run, different once an input was rewritten."""
+    def ident(v):
+        if isinstance(v, dict):
+            return {str(k): ident(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [ident(x) for x in v]
+        if isinstance(v, Path) or (isinstance(v, str) and Path(v).exists()):
+            p = Path(v)
+            files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+            return [[str(f), f.stat().st_size, f.stat().st_mtime_ns] if f.exists() else [str(f)] for f in files]
+        return v
+    return hashlib.sha256(json.dumps(ident(parts), sort_keys=True, default=str).encode()).hexdigest()
+
+
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
-          log_name: str = "loss.csv") -> dict | None:
+          log_name: str = "loss.csv", fingerprint: str | None = None) -> dict | None:
     """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming.
 
     `after(it, row, extra)` runs at each checkpoint (before it is written) and may add columns to
@@ -94,8 +116,11 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
     opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=(0.9, 0.98),
                             weight_decay=float(scfg.get("weight_decay", 0.0)))
     start, rows, extra = 0, [], {}
-    if ckpt.exists():
-        state = torch.load(ckpt, map_location="cpu", weights_only=True)
+    state = torch.load(ckpt, map_location="cpu", weights_only=True) if ckpt.exists() else None
+    if state is not None and state.get("fingerprint") != fingerprint:
+        print(f"{stage}: {ckpt} is from a run with other inputs or settings; starting again", file=sys.stderr)
+        state = None
+    if state is not None:
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         start, rows, extra = state["iteration"], state["rows"], state["extra"]
@@ -119,7 +144,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
             if after is not None:
                 after(done, row, extra)
             save_state(ckpt, {"model": model.state_dict(), "optimizer": opt.state_dict(), "iteration": done,
-                              "rows": rows, "extra": extra})
+                              "rows": rows, "extra": extra, "fingerprint": fingerprint})
             write_log(out_dir / log_name, rows)
             if stop_after and done - start >= stop_after and done < total:
                 return None
