@@ -75,8 +75,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
             save_state(out_dir / "best.pt", agent.model.state_dict())
 
     cfg_run = {**fcfg, "checkpoint_every": fcfg.get("eval_every")}  # a checkpoint at each validation
-    fp = run_fingerprint(cfg=cfg, seed=seed, connectivity=connectivity_dir, train=train_annotations,
-                         val=val_annotations, features=features, generated=generated, replace_prob=replace_prob,
+    fp = run_fingerprint({"agent": cfg, "seed": seed, "replace_prob": replace_prob}, connectivity=connectivity_dir,
+                         train=train_annotations, val=val_annotations, features=features, generated=generated,
                          tokenizer=tokenizer_dir, init=init)
     extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp)
     if extra is None:

@@ -116,7 +116,7 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
-    fp = run_fingerprint(cfg=cfg, seed=seed, connectivity=connectivity_dir, annotations=annotations,
+    fp = run_fingerprint({"agent": cfg, "seed": seed}, connectivity=connectivity_dir, annotations=annotations,
                          features=features, generated=generated, tokenizer=tokenizer_dir)
     extra = train("pretrain", pcfg, agent.model, seed, out_dir, step, fingerprint=fp)
     if extra is None:

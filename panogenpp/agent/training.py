@@ -85,20 +85,21 @@ def write_log(path, rows: list[dict]) -> None:
             w.writerows(rows)
 
 
-def run_fingerprint(**parts) -> str:
-    """A hash of a run's config values and input files (every file's path, size and mtime; folders
-    recursively): equal for the same run, different once an input was rewritten."""
+def run_fingerprint(settings: dict, **inputs) -> str:
+    """A hash of a run's settings and its input files (for every path in `inputs`, nested in dicts
+    or lists, each file's path, size and mtime; folders recursively): equal for the same run,
+    different once an input was rewritten. Other values in `inputs` count as settings."""
     def ident(v):
         if isinstance(v, dict):
             return {str(k): ident(x) for k, x in v.items()}
         if isinstance(v, (list, tuple)):
             return [ident(x) for x in v]
-        if isinstance(v, Path) or (isinstance(v, str) and Path(v).exists()):
+        if isinstance(v, (str, Path)) and Path(v).exists():
             p = Path(v)
             files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
-            return [[str(f), f.stat().st_size, f.stat().st_mtime_ns] if f.exists() else [str(f)] for f in files]
+            return [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files]
         return v
-    return hashlib.sha256(json.dumps(ident(parts), sort_keys=True, default=str).encode()).hexdigest()
+    return hashlib.sha256(json.dumps([settings, ident(inputs)], sort_keys=True, default=str).encode()).hexdigest()
 
 
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
