@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +28,7 @@ import torch.nn.functional as F
 
 from .diffusion.pipelines import torch_dtype
 from .errors import PanogenError
-from .io import atomic_path
+from .io import atomic_path, run_fingerprint
 from .masks import make_mask
 from .seeding import derive_seed, rng
 
@@ -205,7 +206,11 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
         m.unet.enable_gradient_checkpointing()
     opt = torch.optim.AdamW(params, lr=cfg["lr"], weight_decay=cfg["weight_decay"])
     ckpt_dir = out_dir / "checkpoints"
-    start, history = _resume(ckpt_dir, m, opt)
+    # only the same run resumes: settings, base model and training views (Snakemake reruns on a change)
+    fp = run_fingerprint({"kind": kind, "seed": seed, "cfg": {k: v for k, v in cfg.items() if k != "checkpoint_every"},
+                          "captions": [c for _, c in pairs]},
+                         base=m.unet.config.get("_name_or_path"), views=[p for p, _ in pairs])
+    start, history = _resume(ckpt_dir, m, opt, fp)
     width, height = cfg["resolution"]
     f = 2 ** (len(m.vae.config.block_out_channels) - 1)  # the VAE's downsampling factor
     if width % f or height % f:
@@ -246,7 +251,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
         opt.step()
         history.append((step + 1, total))
         if (step + 1) % cfg["checkpoint_every"] == 0 or step + 1 == steps:
-            _checkpoint(ckpt_dir, step + 1, m, opt, history)
+            _checkpoint(ckpt_dir, step + 1, m, opt, history, fp)
     _save_adapter(out_dir, m, inpaint, cfg["text_encoder"])
     _write_history(out_dir, history)
     shutil.rmtree(ckpt_dir, ignore_errors=True)
@@ -264,21 +269,26 @@ def lora_state(m: Models) -> dict:
     return state
 
 
-def _checkpoint(ckpt_dir: Path, step: int, m: Models, opt, history) -> None:
+def _checkpoint(ckpt_dir: Path, step: int, m: Models, opt, history, fingerprint: str) -> None:
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     with atomic_path(ckpt_dir / f"step_{step:08d}.pt") as tmp:
-        torch.save({"step": step, "lora": lora_state(m), "optimizer": opt.state_dict(), "history": history}, tmp)
+        torch.save({"step": step, "lora": lora_state(m), "optimizer": opt.state_dict(), "history": history,
+                    "fingerprint": fingerprint}, tmp)
     for old in sorted(ckpt_dir.glob("step_*.pt"))[:-1]:
         old.unlink()
 
 
-def _resume(ckpt_dir: Path, m: Models, opt) -> tuple[int, list]:
+def _resume(ckpt_dir: Path, m: Models, opt, fingerprint: str) -> tuple[int, list]:
     from peft.utils import set_peft_model_state_dict
 
     found = sorted(ckpt_dir.glob("step_*.pt"))
     if not found:
         return 0, []
     state = torch.load(found[-1], weights_only=True)
+    if state.get("fingerprint") != fingerprint:
+        print(f"adapt: {found[-1]} is from a run with other settings or views; starting again", file=sys.stderr)
+        shutil.rmtree(ckpt_dir)  # else its later step numbers would outrank the new run's checkpoints
+        return 0, []
     lora = state["lora"]
     set_peft_model_state_dict(m.unet, {k[5:]: v for k, v in lora.items() if k.startswith("unet.")})
     te = {k[13:]: v for k, v in lora.items() if k.startswith("text_encoder.")}

@@ -251,3 +251,26 @@ def test_adapter_training_uses_the_configured_offset(bases, data, tmp_path, monk
     A.fit(A.load_models(str(bases / "text2img")), "text2img", pairs, cfg(steps=1, noise_offset=0.3), tmp_path / "a",
           seed=0, progress=False)
     assert seen == [0.3]
+
+
+def test_checkpoint_of_other_settings_is_not_resumed(bases, data, tmp_path, monkeypatch):
+    pairs = A.training_pairs(*data, 1, 0)
+    real_save = A._save_adapter
+
+    def crash(*a, **k):
+        raise KeyboardInterrupt  # as a kill after the last checkpoint
+
+    monkeypatch.setattr(A, "_save_adapter", crash)
+    with pytest.raises(KeyboardInterrupt):
+        A.fit(A.load_models(str(bases / "text2img")), "text2img", pairs, cfg(steps=4), tmp_path / "out", 0, False)
+    assert (tmp_path / "out" / "checkpoints" / "step_00000004.pt").is_file()
+    monkeypatch.setattr(A, "_save_adapter", real_save)
+    # the rank changed: resuming would fail on the LoRA shapes, or with equal shapes continue the old run
+    A.fit(A.load_models(str(bases / "text2img")), "text2img", pairs, cfg(steps=2, rank=2, alpha=2), tmp_path / "out",
+          0, False)
+    A.fit(A.load_models(str(bases / "text2img")), "text2img", pairs, cfg(steps=2, rank=2, alpha=2), tmp_path / "new",
+          0, False)
+    from safetensors.torch import load_file
+
+    a, b = load_file(tmp_path / "out" / A.ADAPTER_FILE), load_file(tmp_path / "new" / A.ADAPTER_FILE)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

@@ -18,7 +18,8 @@ import torch
 from ..eval import aggregate, score_predictions
 from ..seeding import derive_seed, rng
 from .env import Features
-from .training import build_agent, load_episodes, load_weights, run_fingerprint, save_state, train
+from ..io import run_fingerprint
+from .training import build_agent, load_episodes, load_weights, save_state, train
 
 
 @torch.no_grad()

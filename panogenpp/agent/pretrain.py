@@ -22,7 +22,8 @@ import torch.nn.functional as F
 from ..errors import PanogenError
 from ..seeding import rng
 from .env import Features, token_count
-from .training import build_agent, load_episodes, run_fingerprint, save_state, train
+from ..io import run_fingerprint
+from .training import build_agent, load_episodes, save_state, train
 
 TASKS = ("mlm", "mrm", "sap")
 

@@ -11,8 +11,6 @@ start again rather than continue, or finish as, the old one."""
 from __future__ import annotations
 
 import csv
-import hashlib
-import json
 import math
 import sys
 from pathlib import Path
@@ -83,23 +81,6 @@ def write_log(path, rows: list[dict]) -> None:
             w = csv.DictWriter(f, fieldnames=fields)
             w.writeheader()
             w.writerows(rows)
-
-
-def run_fingerprint(settings: dict, **inputs) -> str:
-    """A hash of a run's settings and its input files (for every path in `inputs`, nested in dicts
-    or lists, each file's path, size and mtime; folders recursively): equal for the same run,
-    different once an input was rewritten. Other values in `inputs` count as settings."""
-    def ident(v):
-        if isinstance(v, dict):
-            return {str(k): ident(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [ident(x) for x in v]
-        if isinstance(v, (str, Path)) and Path(v).exists():
-            p = Path(v)
-            files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
-            return [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files]
-        return v
-    return hashlib.sha256(json.dumps([settings, ident(inputs)], sort_keys=True, default=str).encode()).hexdigest()
 
 
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
