@@ -71,6 +71,18 @@ def load_corpus(config: str) -> tuple[dict, dict]:
     return out[0], out[1]
 
 
+def mse_by_timestep(train_sched, z: torch.Tensor, seed: int, predict) -> dict:
+    """{t: one epsilon MSE per prediction of `predict(noisy, t)`} at each of TIMESTEPS, the noise
+    seeded once for all of them."""
+    g = torch.Generator().manual_seed(seed)
+    out = {}
+    for tv in TIMESTEPS:
+        noise = torch.randn(z.shape, generator=g)
+        t = torch.full((len(z),), tv)
+        out[tv] = tuple(F.mse_loss(pred, noise).item() for pred in predict(train_sched.add_noise(z, noise, t), t))
+    return out
+
+
 @torch.no_grad()
 def caption_reliance(pipe, train_sched, images: np.ndarray, captions: list[str], seed: int = 0) -> dict:
     """{t: (mse own caption, mse shuffled caption, mse empty caption)}"""
@@ -86,14 +98,8 @@ def caption_reliance(pipe, train_sched, images: np.ndarray, captions: list[str],
     own = embed(captions)
     shuffled = torch.roll(own, 1, dims=0)  # neighbours come from other houses or other views
     empty = embed([""]).expand_as(own)
-    g = torch.Generator().manual_seed(seed)
-    out = {}
-    for tv in TIMESTEPS:
-        noise = torch.randn(z.shape, generator=g)
-        t = torch.full((len(z),), tv)
-        noisy = train_sched.add_noise(z, noise, t)
-        out[tv] = tuple(F.mse_loss(pipe.unet(noisy, t, h).sample, noise).item() for h in (own, shuffled, empty))
-    return out
+    return mse_by_timestep(train_sched, z, seed,
+                           lambda noisy, t: (pipe.unet(noisy, t, h).sample for h in (own, shuffled, empty)))
 
 
 @torch.no_grad()
@@ -111,15 +117,8 @@ def context_reliance(pipe, train_sched, images: np.ndarray, captions: list[str],
     ids = pipe.tokenizer(captions, padding="max_length", max_length=pipe.tokenizer.model_max_length,
                          truncation=True, return_tensors="pt").input_ids
     h = pipe.text_encoder(ids)[0]
-    g = torch.Generator().manual_seed(seed)
-    out = {}
-    for tv in TIMESTEPS:
-        noise = torch.randn(z.shape, generator=g)
-        t = torch.full((len(z),), tv)
-        noisy = train_sched.add_noise(z, noise, t)
-        out[tv] = tuple(F.mse_loss(pipe.unet(torch.cat([noisy, small, m], 1), t, h).sample, noise).item()
-                        for m in (mz, other))
-    return out
+    return mse_by_timestep(train_sched, z, seed, lambda noisy, t: (
+        pipe.unet(torch.cat([noisy, small, m], 1), t, h).sample for m in (mz, other)))
 
 
 def main():
