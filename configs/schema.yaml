@@ -92,7 +92,11 @@ properties:
       gradient_checkpointing: {type: boolean}
       min_snr_gamma: {type: [number, "null"], exclusiveMinimum: 0}
       noise_offset: {type: number, minimum: 0, description: "offset noise std; the base model's pre-training value (0 for SD 2.1)"}
-      mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
+      mask_strategy:
+        description: "PRM | SRM | ERM | HIM, or a list of them (one drawn per training mask)"
+        anyOf:
+          - {enum: [PRM, SRM, ERM, HIM]}
+          - {type: array, minItems: 1, uniqueItems: true, items: {enum: [PRM, SRM, ERM, HIM]}}
       checkpoint_every: {type: integer, minimum: 1}
       max_panoramas: {type: [integer, "null"], minimum: 1}
   generate:

@@ -6,7 +6,8 @@ a batch of (view, caption) pairs, z = E_img(x), t ~ U{0..T-1}, eps ~ N(0, I),
 z_t = sqrt(abar_t) z + sqrt(1 - abar_t) eps, loss = || target - eps_theta(z_t, E_txt(y), t) ||^2
 with the scheduler's prediction type (epsilon, or v for v-prediction models), optionally min-SNR
 weighted. The inpainting adapter is trained mask-conditioned: its UNet sees 9 channels,
-[noisy latents (4), mask (1), masked-image latents (4)], masks from the configured strategy.
+[noisy latents (4), mask (1), masked-image latents (4)], masks from the configured strategy
+(or strategies).
 
 Resumable: a checkpoint every N steps (adapter, optimizer, loss history); every random draw of a
 step is seeded from (seed, "adapt", kind, step), so a killed and resumed run ends with the same
@@ -151,6 +152,16 @@ def unet_inputs(m: Models, images: torch.Tensor, noise: torch.Tensor, timesteps:
     return torch.cat([noisy, small.to(noisy.dtype), masked_latents], dim=1), latents
 
 
+def training_masks(strategy: str | list[str], n: int, height: int, width: int,
+                   g: np.random.Generator) -> torch.Tensor:
+    """(n, 1, H, W) masks for an inpainting batch. A list of strategies draws one per mask, so one
+    adapter learns every mask it will be used with (PRM in the inpainting setting, the half-view
+    canvases of outpainting, which HIM's halves match)."""
+    names = [strategy] if isinstance(strategy, str) else list(strategy)
+    picks = [names[int(g.integers(len(names)))] for _ in range(n)] if len(names) > 1 else names * n
+    return torch.from_numpy(np.stack([make_mask(s, height, width, g) for s in picks]))[:, None]
+
+
 def draw_noise(shape: tuple, generator: torch.Generator, offset: float = 0.0) -> torch.Tensor:
     """Gaussian noise; with `offset` > 0 plus a per-sample, per-channel constant of that std (offset
     noise). A model pre-trained with it removes the noise's channel means in sampling instead of
@@ -228,10 +239,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
             torch.manual_seed(derive_seed(seed, "adapt", kind, step, micro, "torch"))  # LoRA dropout
             idx = g.integers(0, len(pairs), bs)
             images, captions = load_batch(pairs, idx, width, height)
-            masks = None
-            if inpaint:
-                masks = torch.from_numpy(np.stack([make_mask(cfg["mask_strategy"], height, width, g)
-                                                   for _ in range(bs)]))[:, None]
+            masks = training_masks(cfg["mask_strategy"], bs, height, width, g) if inpaint else None
             tgen = torch.Generator().manual_seed(derive_seed(seed, "adapt", kind, step, micro, "noise"))
             timesteps = torch.randint(0, m.scheduler.config.num_train_timesteps, (bs,), generator=tgen)
             noise = draw_noise((bs, m.vae.config.latent_channels, height // f, width // f), tgen, cfg["noise_offset"])

@@ -274,3 +274,34 @@ def test_checkpoint_of_other_settings_is_not_resumed(bases, data, tmp_path, monk
 
     a, b = load_file(tmp_path / "out" / A.ADAPTER_FILE), load_file(tmp_path / "new" / A.ADAPTER_FILE)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_training_masks_one_strategy_or_a_mixture():
+    from panogenpp.masks import make_mask
+
+    H, W = 48, 64
+    one = A.training_masks("PRM", 3, H, W, np.random.default_rng(5))
+    g = np.random.default_rng(5)  # a single strategy draws exactly what make_mask draws
+    assert torch.equal(one, torch.from_numpy(np.stack([make_mask("PRM", H, W, g) for _ in range(3)]))[:, None])
+    mix = A.training_masks(["PRM", "HIM"], 400, H, W, np.random.default_rng(1))[:, 0]
+    prm = torch.from_numpy(make_mask("PRM", H, W, np.random.default_rng(0)))
+    is_prm = torch.tensor([torch.equal(m, prm) for m in mix])
+    halves = [torch.zeros(H, W) for _ in range(4)]
+    for h, sl in zip(halves, [np.s_[:, :W // 2], np.s_[:, W // 2:], np.s_[:H // 2], np.s_[H // 2:]]):
+        h[sl] = 1
+    is_him = torch.tensor([any(torch.equal(m, h) for h in halves) for m in mix])
+    assert bool((is_prm ^ is_him).all())  # every mask is one of the two kinds
+    assert 160 < int(is_prm.sum()) < 240  # drawn half and half (binomial sd 10)
+    assert int(is_him.sum()) == 400 - int(is_prm.sum())
+
+
+def test_mask_strategy_list_is_validated():
+    from panogenpp.config import check_config
+    from panogenpp.errors import PanogenError
+
+    conf = yaml.safe_load((ROOT / "configs" / "test.yaml").read_text())
+    conf["adapt"]["mask_strategy"] = ["PRM", "HIM"]
+    check_config(conf)
+    conf["adapt"]["mask_strategy"] = ["PRM", "XYZ"]
+    with pytest.raises(PanogenError, match="adapt.mask_strategy"):
+        check_config(conf)
