@@ -54,7 +54,7 @@ adapt:                    # the paper: rank 64, constant lr 1e-7, batch 8, 40,00
   gradient_checkpointing: true
   min_snr_gamma: null
   noise_offset: 0.0       # SD 2.1 was pre-trained without offset noise
-  mask_strategy: PRM
+  mask_strategy: [PRM, HIM]  # not stated in the paper; the adapter serves both settings (config.yaml)
   checkpoint_every: 1000
   max_panoramas: null     # Table 5 sweeps 1,000 to 7,705
 

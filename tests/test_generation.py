@@ -12,6 +12,7 @@ from panogenpp.masks import COVERAGE, centre_crop, make_mask
 
 W, H = 64, 48
 VFOV = math.radians(60)
+VIEWS = dict(width=W, height=H, vfov=60)
 
 
 def test_prm_keeps_a_128_crop_of_512_scaled_with_the_view():
@@ -73,12 +74,14 @@ def test_outpaint_order_makes_every_view_once_after_its_source():
 
 @pytest.fixture(scope="module")
 def gens(tiny_bases):
-    diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
-                     dtype="float32", attention="sdpa", vae_slicing=True)
     cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, loop_closure=True,
                mask_strategy="PRM", paste_back=True)
-    views = dict(width=W, height=H, vfov=60)
-    return {s: EnvironmentGenerator(s, s, diffusion, None, cfg, views, 0) for s in ("inpaint", "outpaint")}
+    return {s: EnvironmentGenerator(s, s, _diffusion(tiny_bases), None, cfg, VIEWS, 0) for s in ("inpaint", "outpaint")}
+
+
+def _diffusion(bases):
+    return dict(text2img=str(bases / "text2img"), inpaint=str(bases / "inpaint"), device="cpu", dtype="float32",
+                attention="sdpa", vae_slicing=True)
 
 
 @pytest.fixture(scope="module")
@@ -97,6 +100,16 @@ def test_inpainting_setting_keeps_the_centre_crop_and_is_deterministic(gens, pan
         assert not np.array_equal(o[:, 0], p.views[:, 0])  # the periphery is new
     again = gens["inpaint"].generate(panos[:2])
     assert all(np.array_equal(a, b) for a, b in zip(out, again))
+
+
+def test_sets_of_one_setting_share_their_noise(gens, panos, tiny_bases):
+    """Common random numbers: a set differs from another of its setting only by its models."""
+    g = gens["outpaint"]
+    mine = g.generate(panos[:1])[0]
+    twin = EnvironmentGenerator("panogen", "outpaint", _diffusion(tiny_bases), None, g.cfg, VIEWS, 0)
+    assert np.array_equal(twin.generate(panos[:1])[0], mine)
+    other_seed = EnvironmentGenerator("panogen", "outpaint", _diffusion(tiny_bases), None, g.cfg, VIEWS, 1)
+    assert not np.array_equal(other_seed.generate(panos[:1])[0], mine)
 
 
 def test_outpainting_setting_grows_a_consistent_panorama(gens, panos):

@@ -13,9 +13,13 @@ conditioned on both neighbours (22 and 12), which no predecessor does.
 PanoGen baseline: the outpainting setting with the base models and no adapters.
 
 Throughput and resume: a job loads its models once and generates a shard (a scan) in fixed groups
-of panoramas, batching views across the group; every random draw is seeded from (seed, set, scan,
-viewpoint, view), and groups have a fixed composition, so a killed job that is restarted skips
+of panoramas, batching views across the group; every random draw is seeded from (seed, setting,
+scan, viewpoint, view), and groups have a fixed composition, so a killed job that is restarted skips
 finished panoramas and writes byte-identical files.
+
+Sets of one setting share their random draws (common random numbers): PanoGen and PanoGen++
+outpainting start from the same noise, so their difference is the adapters' and not the seed's.
+Measured on the embedded default: two seeds of one set are about 8 FID apart on 16 panoramas.
 """
 
 from __future__ import annotations
@@ -126,7 +130,7 @@ class EnvironmentGenerator:
                 _load_adapter(self.text2img, self.adapters["text2img"], diffusion["text2img"])
 
     def _gen(self, key: tuple) -> torch.Generator:
-        return torch.Generator().manual_seed(derive_seed(self.seed, self.name, *key))
+        return torch.Generator().manual_seed(derive_seed(self.seed, "generate", self.setting, *key))
 
     def _run(self, pipe, prompts, keys, **images) -> list[np.ndarray]:
         out = []
@@ -155,7 +159,8 @@ class EnvironmentGenerator:
             for p in group:
                 for ix in range(geometry.N_VIEWS):
                     key = (p.scan, p.viewpoint, ix)
-                    m = make_mask(self.cfg["mask_strategy"], *shape, rng(self.seed, self.name, "mask", *key))
+                    g = rng(self.seed, "generate", self.setting, "mask", *key)
+                    m = make_mask(self.cfg["mask_strategy"], *shape, g)
                     items.append((key, p.captions[ix], p.views[ix], m))
             flat = self._inpaint_batch(items)
             return [np.stack(flat[i * 36:(i + 1) * 36]) for i in range(len(group))]
