@@ -91,6 +91,7 @@ quality:                  # Table 6: {results}/fid_table.csv, generated sets aga
   inception_weights: null # pytorch-fid's pt_inception-2015-12-05-6726825d.pth to use Inception-v3 (needs pytorch-fid)
   kid_subsets: 100        # KID: mean of the unbiased MMD^2 over random subsets
   kid_subset_size: 1000   # (capped at the smaller set's size)
+  fid_bootstrap: 10       # FID_std: bootstrap resamples of the panoramas (each an FID; 0: none)
 
 experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
   seeds: [0, 1, 2]           # agent seeds; the tables show mean ± std over them

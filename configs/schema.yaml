@@ -214,7 +214,7 @@ properties:
   quality:
     type: object
     additionalProperties: false
-    required: [n_views, extractor, inception_weights, kid_subsets, kid_subset_size]
+    required: [n_views, extractor, inception_weights, kid_subsets, kid_subset_size, fid_bootstrap]
     description: quality of the generated environments (rules/quality.smk, Table 6)
     properties:
       n_views: {type: [integer, "null"], minimum: 2, description: "views sampled per set (paper: 10000); null: all"}
@@ -222,6 +222,7 @@ properties:
       inception_weights: {type: [string, "null"], description: "path of pytorch-fid's pt_inception-2015-12-05-6726825d.pth"}
       kid_subsets: {type: integer, minimum: 1}
       kid_subset_size: {type: integer, minimum: 2}
+      fid_bootstrap: {type: integer, minimum: 0, description: "bootstrap resamples of the panoramas for FID_std; 0: none"}
   experiments:
     type: object
     additionalProperties: false

@@ -88,6 +88,7 @@ quality:                  # Table 6: {results}/fid_table.csv, generated sets aga
   inception_weights: null # pytorch-fid's pt_inception-2015-12-05-6726825d.pth (offline; needs pytorch-fid)
   kid_subsets: 10         # KID: mean of the unbiased MMD^2 over random subsets
   kid_subset_size: 100    # (capped at the smaller set's size)
+  fid_bootstrap: 5        # FID_std: bootstrap resamples of the panoramas; 0: none
 
 experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
   seeds: [0]           # agent seeds; the tables show mean ± std over them

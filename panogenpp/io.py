@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -52,16 +53,30 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
-def partial_dir(final: str | Path) -> Path:
+STAGE_MARK = ".fingerprint"
+
+
+def partial_dir(final: str | Path, fingerprint: str) -> Path:
     """Staging folder for a long job's per-item outputs: not a declared output, so it survives
-    a kill (and Snakemake's clean-up of incomplete outputs) and the restarted job resumes."""
+    a kill (and Snakemake's clean-up of incomplete outputs) and the restarted job resumes. It holds
+    the run's fingerprint (run_fingerprint); one left by a run with other settings or inputs is
+    emptied first, so a job never resumes another run's items."""
     final = Path(final)
-    return final.parent / f".{final.name}.partial"
+    stage = final.parent / f".{final.name}.partial"
+    mark = stage / STAGE_MARK
+    if stage.exists() and not (mark.is_file() and mark.read_text() == fingerprint):
+        print(f"{stage}: left by a run with other settings or inputs; starting again", file=sys.stderr)
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True, exist_ok=True)
+    if not mark.exists():
+        write_text(mark, fingerprint)
+    return stage
 
 
 def commit_dir(partial: str | Path, final: str | Path) -> None:
-    """Move a finished staging folder onto its final name."""
+    """Move a finished staging folder onto its final name (without its fingerprint)."""
     final = Path(final)
+    (Path(partial) / STAGE_MARK).unlink(missing_ok=True)
     if final.exists():
         shutil.rmtree(final)
     os.replace(partial, final)

@@ -62,14 +62,14 @@ def stitch_scan(views_dir, out_dir, width: int, height: int, vfov_deg: float, fm
     from tqdm import tqdm
 
     from .errors import PanogenError
-    from .io import atomic_path, commit_dir, partial_dir
+    from .io import atomic_path, commit_dir, partial_dir, run_fingerprint
     from .views import read_views
 
     views_dir = Path(views_dir)
     if not views_dir.is_dir():
         raise PanogenError(f"{views_dir}: views folder missing; run the views rule first")
-    stage = partial_dir(out_dir)
-    stage.mkdir(parents=True, exist_ok=True)
+    stage = partial_dir(out_dir, run_fingerprint({"width": width, "height": height, "vfov": vfov_deg, "format": fmt},
+                                                 views=views_dir))
     done = 0
     for vp in tqdm(sorted(p.name for p in views_dir.iterdir() if p.is_dir()), desc="stitch", disable=not progress):
         target = stage / f"{vp}.png"

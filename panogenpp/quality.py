@@ -48,6 +48,20 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(((mu_a - mu_b) ** 2).sum() + np.trace(sa) + np.trace(sb) - 2 * np.trace(covmean))
 
 
+def fid_bootstrap_std(feats: np.ndarray, panoramas, real_feats: np.ndarray, n: int, seed: int, name: str) -> float:
+    """Std of the FID over n resamples of a set's panoramas with replacement (each panorama's views
+    kept together, as they are generated together): how far another draw of as many panoramas
+    could land. NaN for n < 2 or a single panorama."""
+    ids = np.unique(np.asarray(panoramas), axis=0, return_inverse=True)[1].reshape(-1)
+    rows = [np.flatnonzero(ids == k) for k in range(ids.max() + 1)]
+    if n < 2 or len(rows) < 2:
+        return float("nan")
+    r = make_rng(seed, "quality", "bootstrap", name)
+    vals = [frechet_distance(feats[np.concatenate([rows[k] for k in r.integers(0, len(rows), len(rows))])], real_feats)
+            for _ in range(n)]
+    return float(np.std(vals, ddof=1))
+
+
 def mmd2_unbiased(x: np.ndarray, y: np.ndarray) -> float:
     """Unbiased MMD^2 of two samples with KID's kernel (x.y / d + 1)^3 (diagonals excluded)."""
     d = x.shape[1]
@@ -231,10 +245,13 @@ def set_quality(name: str, folders: dict, fmt: str, real_feats: np.ndarray, extr
     emb = _embed(items, fmt, views_cfg, encoder.embed_images)
     feats = emb.astype(np.float64) if isinstance(extractor, EncoderExtractor) else _embed(items, fmt, views_cfg, extractor)
     text = encoder.encode_text([captions[(s, v, ix)] for s, v, ix, _ in items]).numpy()
-    row = {"FID": np.nan, "KID": np.nan, "KID_std": np.nan}
+    row = {"FID": np.nan, "FID_std": np.nan, "KID": np.nan, "KID_std": np.nan}
     if score_fid:
         k, k_std = kid(feats, real_feats, qcfg["kid_subsets"], qcfg["kid_subset_size"], seed)
-        row = {"FID": frechet_distance(feats, real_feats), "KID": k, "KID_std": k_std}
+        row = {"FID": frechet_distance(feats, real_feats),
+               "FID_std": fid_bootstrap_std(feats, [(s, v) for s, v, _, _ in items], real_feats,
+                                            qcfg["fid_bootstrap"], seed, name),
+               "KID": k, "KID_std": k_std}
     seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate {f}"),
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
@@ -263,8 +280,8 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
     df = pd.DataFrame(rows).drop(columns="_feats")
     df["n_real"] = real["n_views"]
     df["extractor"] = extractor.name
-    df = df[["method", "set", "FID", "KID", "KID_std", "CLIP-score", "seam score", "extractor", "n_views", "n_real",
-             "n_panoramas"]]
+    df = df[["method", "set", "FID", "FID_std", "KID", "KID_std", "CLIP-score", "seam score", "extractor", "n_views",
+             "n_real", "n_panoramas"]]
     with atomic_path(out) as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     return df

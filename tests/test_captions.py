@@ -277,6 +277,31 @@ def test_truncated_last_line_is_dropped_and_recaptioned(world_setup, tmp_path):
     assert not partial_path(out).exists()
 
 
+def test_a_partial_file_of_other_settings_is_not_resumed(world_setup, tmp_path):
+    from panogenpp.captions import captioner_fingerprint
+
+    views, data = world_setup
+    refs = {}
+    for seed in (7, 8):
+        refs[seed] = tmp_path / f"ref{seed}" / f"{SCAN}.jsonl"
+        caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
+    assert refs[7].read_bytes() != refs[8].read_bytes()
+    fp = {seed: captioner_fingerprint({"backend": "world", "batch_size": 8}, seed, str(data)) for seed in (7, 8)}
+    assert fp[7] == captioner_fingerprint({"backend": "world", "batch_size": 32}, 7, str(data))  # batch size: same run
+    out = tmp_path / "out" / f"{SCAN}.jsonl"
+    out.parent.mkdir()
+    mark = partial_path(out).with_name(partial_path(out).name + ".fingerprint")
+    for seed, done_before in ((7, 10), (8, 0)):  # the seed-7 run's partial file, resumed by seed 7 only
+        partial_path(out).write_bytes(b"".join(refs[7].read_bytes().splitlines(keepends=True)[:10]))
+        mark.write_text(fp[7])
+        out.unlink(missing_ok=True)
+        counts = caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, out, 8,
+                              progress=False, fingerprint=fp[seed])
+        assert counts["done_before"] == done_before
+        assert out.read_bytes() == refs[seed].read_bytes()
+        assert not partial_path(out).exists() and not mark.exists()
+
+
 @pytest.mark.parametrize("which", ["partial", "final"])
 def test_corrupt_middle_line_is_an_error_and_file_kept(world_setup, tmp_path, which):
     views, data = world_setup

@@ -1,6 +1,8 @@
 """Environment generation: masks, canvases, both settings, determinism and resume."""
+import json
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,21 +123,21 @@ def test_outpainting_setting_grows_a_consistent_panorama(gens, panos):
         assert np.array_equal(out[dst][mask == 0], canvas[mask == 0]), dst
 
 
-def test_generate_scan_resumes_to_identical_bytes(gens, panos, tmp_path):
-    views_dir = tmp_path / "views"
+def _scan_inputs(panos, tmp_path):
     from PIL import Image
+
+    views_dir = tmp_path / "views"
     for p in panos:
         (views_dir / "scanA" / p.viewpoint).mkdir(parents=True)
         for ix in range(36):
             Image.fromarray(p.views[ix]).save(views_dir / "scanA" / p.viewpoint / f"{ix}.png")
     caps = {(p.viewpoint, ix): p.captions[ix] for p in panos for ix in range(36)}
-    vps = [p.viewpoint for p in panos]
-    gen = gens["inpaint"]
-    full = tmp_path / "full"
-    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", full, progress=False) == 3
-    # a run killed after its first group ...
-    real = gen.generate
-    calls = []
+    return views_dir, caps, [p.viewpoint for p in panos]
+
+
+def _killed_after_first_group(gen, vps, caps, views_dir, part) -> Path:
+    """Run generate_scan into `part` and kill it after its first group; returns the staging folder."""
+    real, calls = gen.generate, []
 
     def dying(group):
         calls.append(len(group))
@@ -144,20 +146,48 @@ def test_generate_scan_resumes_to_identical_bytes(gens, panos, tmp_path):
         return real(group)
 
     gen.generate = dying
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            generate_scan(gen, "scanA", vps, caps, views_dir, "png", part, progress=False)
+    finally:
+        gen.generate = real
+    return part.parent / f".{part.name}.partial"
+
+
+def test_generate_scan_resumes_to_identical_bytes(gens, panos, tmp_path):
+    views_dir, caps, vps = _scan_inputs(panos, tmp_path)
+    gen = gens["inpaint"]
+    full = tmp_path / "full"
+    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", full, progress=False) == 3
+    # a run killed after its first group ...
     part = tmp_path / "part"
-    with pytest.raises(KeyboardInterrupt):
-        generate_scan(gen, "scanA", vps, caps, views_dir, "png", part, progress=False)
-    gen.generate = real
-    stage = part.parent / ".part.partial"
+    stage = _killed_after_first_group(gen, vps, caps, views_dir, part)
     first = {f: os.stat(f).st_mtime_ns for f in stage.rglob("*.png")}
     assert len(first) == 2 * 36
     # ... and restarted skips the finished group and ends byte-identical
     assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", part, progress=False) == 1
     for f, t in first.items():
         assert os.stat(part / f.relative_to(stage)).st_mtime_ns == t
+    assert sorted(p.relative_to(part) for p in part.rglob("*")) == sorted(p.relative_to(full) for p in full.rglob("*"))
     for f in full.rglob("*"):
         if f.is_file():
             assert (part / f.relative_to(full)).read_bytes() == f.read_bytes(), f
+
+
+def test_a_staging_folder_of_other_settings_or_inputs_is_not_resumed(gens, panos, tiny_bases, tmp_path):
+    views_dir, caps, vps = _scan_inputs(panos, tmp_path)
+    gen = gens["inpaint"]
+    part = tmp_path / "part"
+    _killed_after_first_group(gen, vps, caps, views_dir, part)
+    more_steps = EnvironmentGenerator("inpaint", "inpaint", _diffusion(tiny_bases), None, {**gen.cfg, "steps": 3},
+                                      VIEWS, 0)
+    assert generate_scan(more_steps, "scanA", vps, caps, views_dir, "png", part, progress=False) == 3
+    assert json.loads((part / "vp0" / "generation.json").read_text())["steps"] == 3
+    # a rewritten view image of the scan (its inpainting input) counts as another run too
+    _killed_after_first_group(gen, vps, caps, views_dir, tmp_path / "again")
+    img = views_dir / "scanA" / "vp0" / "0.png"
+    os.utime(img, ns=(img.stat().st_atime_ns, img.stat().st_mtime_ns + 10**9))
+    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", tmp_path / "again", progress=False) == 3
 
 
 def test_select_viewpoints_is_seeded():

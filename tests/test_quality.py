@@ -7,7 +7,8 @@ import pytest
 from PIL import Image
 
 from panogenpp.errors import PanogenError
-from panogenpp.quality import clip_score, fid_table, frechet_distance, kid, mmd2_unbiased, seam_score
+from panogenpp.quality import (clip_score, fid_bootstrap_std, fid_table, frechet_distance, kid, mmd2_unbiased,
+                               seam_score)
 
 
 def test_frechet_distance_of_a_set_with_itself_is_zero():
@@ -22,6 +23,29 @@ def test_frechet_distance_matches_the_closed_form_for_gaussians():
     a = g.normal(size=(n, d))
     b = g.normal(size=(n, d)) * 2.0 + 3.0
     assert frechet_distance(a, b) == pytest.approx(d * 9 + d * (1 - 2) ** 2, rel=0.02)
+
+
+def test_fid_bootstrap_std_matches_the_spread_of_independent_draws():
+    # panoramas of 36 views that share a per-panorama offset, as generated views do
+    g = np.random.default_rng(2)
+    d, P, V = 3, 30, 36
+    real = g.normal(size=(20000, d))
+
+    def draw():
+        return (g.normal(size=(P, V, d)) * 0.9 + g.normal(size=(P, 1, d)) * 0.5 + 0.3).reshape(-1, d)
+
+    spread = np.std([frechet_distance(draw(), real) for _ in range(300)], ddof=1)
+    panos = [(f"scan{k % 3}", f"vp{k}") for k in range(P) for _ in range(V)]
+    boot = np.mean([fid_bootstrap_std(draw(), panos, real, 50, s, "set") for s in range(6)])
+    assert 0.7 * spread < boot < 1.4 * spread
+    # resampling single views instead of whole panoramas would hide most of the spread
+    x = draw()
+    per_view = fid_bootstrap_std(x, [(0, i) for i in range(P * V)], real, 50, 0, "set")
+    assert per_view < 0.6 * fid_bootstrap_std(x, panos, real, 50, 0, "set")
+    # seeded; undefined with fewer than two resamples or a single panorama
+    assert fid_bootstrap_std(x, panos, real, 10, 3, "set") == fid_bootstrap_std(x, panos, real, 10, 3, "set")
+    assert np.isnan(fid_bootstrap_std(x, panos, real, 1, 0, "set"))
+    assert np.isnan(fid_bootstrap_std(x, [("s", "vp")] * len(x), real, 10, 0, "set"))
 
 
 def test_wrong_shaped_features_are_one_clear_error():
@@ -107,19 +131,21 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
     _write(tmp_path / "gen" / "noise" / "scanA", "vp1", noisy)
     captions = {("scanA", vp, ix): "a photo of a kitchen" for vp in ("vp1", "vp2") for ix in range(36)}
     qcfg = {"n_views": None, "extractor": "auto", "inception_weights": None, "kid_subsets": 5,
-            "kid_subset_size": 30}
+            "kid_subset_size": 30, "fid_bootstrap": 4}
     vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
     gen = {name: {"scanA": tmp_path / "gen" / name / "scanA"} for name in ("same", "noise")}
     df = fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "t.csv",
                    labels={"same": "Copy"})
     back = pd.read_csv(tmp_path / "t.csv")
-    assert list(back.columns) == ["method", "set", "FID", "KID", "KID_std", "CLIP-score", "seam score", "extractor",
-                                  "n_views", "n_real", "n_panoramas"]
+    assert list(back.columns) == ["method", "set", "FID", "FID_std", "KID", "KID_std", "CLIP-score", "seam score",
+                                  "extractor", "n_views", "n_real", "n_panoramas"]
     assert list(back["method"]) == ["Copy", "noise", "Original views (reference)"]
     assert back["extractor"].str.startswith("clip:").all() and back["extractor"].nunique() == 1
     assert list(back["n_views"]) == [72, 36, 72] and (back["n_real"] == 72).all()
     same, noise, ref = df.iloc[0], df.iloc[1], df.iloc[2]
     assert same["FID"] == pytest.approx(0, abs=1e-6) and noise["FID"] > 1e-3
+    # two identical panoramas: every resample is the real set itself; one panorama: no spread to measure
+    assert same["FID_std"] == pytest.approx(0, abs=1e-6) and np.isnan(noise["FID_std"]) and np.isnan(ref["FID_std"])
     assert noise["seam score"] > 10 * same["seam score"]
     assert same["CLIP-score"] == pytest.approx(ref["CLIP-score"]) and np.isnan(ref["FID"])
 

@@ -210,6 +210,28 @@ def test_slice_scan_layout_and_resume(tmp_path, house):
         assert im.mode == "RGBA" and im.size == (64, 32)
 
 
+def test_a_staging_folder_of_other_settings_is_not_resumed(tmp_path, house):
+    sky, vps = _scan_files(tmp_path, house)
+    out = tmp_path / "views"
+    bad = sky / f"{vps[2].image_id}_skybox4_sami.jpg"
+    good = bad.read_bytes()
+    bad.write_bytes(b"not a jpeg")
+    with pytest.raises(Exception, match=bad.name):  # two viewpoints staged at 32x24 ...
+        slice_scan(vps, sky, out, "skybox", 32, 24, 60, "png", progress=False)
+    bad.write_bytes(good)
+    # ... are not resumed by a run at another size, and the finished folder holds no fingerprint
+    assert slice_scan(vps, sky, out, "skybox", 40, 30, 60, "png", progress=False) == 3
+    for v in vps:
+        with Image.open(out / v.image_id / "0.png") as im:
+            assert im.size == (40, 30)
+    assert sorted(p.name for p in out.iterdir()) == sorted(v.image_id for v in vps)
+    pano = tmp_path / "pano"
+    stage = tmp_path / ".pano.partial"
+    stage.mkdir()
+    (stage / f"{vps[0].image_id}.png").write_bytes(b"left by another run, without a fingerprint")
+    assert stitch_scan(out, pano, 64, 32, 60, "png", progress=False) == 3
+
+
 def _cli(*args):
     run = subprocess.run([sys.executable, "-m", "panogenpp.views", *args], capture_output=True, text=True)
     # what is left of stderr once the progress bar's lines are dropped

@@ -16,12 +16,13 @@ missing, and writes `{out}` atomically at the end.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
 from ..errors import PanogenError, check_id
-from ..io import write_json
+from ..io import run_fingerprint, write_json, write_text
 from .jsonl import N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, write_final
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
@@ -116,10 +117,20 @@ def make_captioner(cfg: dict, seed: int, data_dir: str | None) -> Captioner:
     raise PanogenError(f"captions.backend: {backend!r} is not one of world, blip2")
 
 
+def captioner_fingerprint(cfg: dict, seed: int, data_dir: str | None) -> str:
+    """What makes the captions (not batch size or device): a partial file resumes only under the same."""
+    c = {**DEFAULTS, **(cfg or {})}
+    settings = {"seed": seed, **{k: v for k, v in c.items() if k not in ("batch_size", "device", "splits")}}
+    # the world backend reads its captions from the world's files; BLIP-2 reads only the views
+    return run_fingerprint(settings, data_dir=data_dir if c["backend"] == "world" else None)
+
+
 def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jsonl: str | Path,
-                 batch_size: int, progress: bool = True) -> dict:
+                 batch_size: int, progress: bool = True, fingerprint: str | None = None) -> dict:
     """Caption every view of a scan into `out_jsonl`, resuming from `{out_jsonl}.partial`.
 
+    fingerprint (captioner_fingerprint): kept beside the partial file, which
+    is only resumed by a run with the same one (another model's captions are not mixed in).
     Returns {"scan", "views", "done_before", "captioned"}.
     """
     from tqdm import tqdm
@@ -127,6 +138,12 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     items = list_views(views_dir, scan)
     out = Path(out_jsonl)
     part = partial_path(out)
+    mark = part.with_name(part.name + ".fingerprint")
+    if fingerprint is not None and part.exists() and not (mark.is_file() and mark.read_text() == fingerprint):
+        print(f"{part}: left by a run with other settings; captioning again", file=sys.stderr)
+        part.unlink()
+    if fingerprint is not None and not part.exists():
+        write_text(mark, fingerprint)
     batch_size = max(1, int(batch_size))
     done: dict[tuple[str, int], dict] = {}
     final_records = None
@@ -168,6 +185,7 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     if records != final_records:
         write_final(out, records)
     part.unlink(missing_ok=True)
+    mark.unlink(missing_ok=True)
     return counts
 
 
@@ -186,6 +204,7 @@ def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
 
 
 __all__ = [
-    "ViewItem", "Captioner", "make_captioner", "caption_scan", "export_captions_json", "read_captions",
+    "ViewItem", "Captioner", "make_captioner", "caption_scan", "captioner_fingerprint", "export_captions_json",
+    "read_captions",
     "list_views", "list_scans", "load_image", "DEFAULTS",
 ]

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from ..errors import exit_on_error
-from . import DEFAULTS, caption_scan, export_captions_json, list_scans, make_captioner
+from . import DEFAULTS, caption_scan, captioner_fingerprint, export_captions_json, list_scans, make_captioner
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -42,7 +42,8 @@ def main(argv: list[str] | None = None) -> None:
         paths = []
         for scan in scans:
             path = out / f"{scan}.jsonl"
-            counts = caption_scan(captioner, scan, args.views, path, args.batch_size, progress=not args.no_progress)
+            counts = caption_scan(captioner, scan, args.views, path, args.batch_size, progress=not args.no_progress,
+                                  fingerprint=captioner_fingerprint(cfg, args.seed, args.data_dir))
             print(json.dumps(counts), flush=True)
             paths.append(path)
         if args.export:

@@ -36,7 +36,7 @@ from PIL import Image
 from .. import geometry
 from ..diffusion.pipelines import load_pipeline
 from ..errors import PanogenError
-from ..io import atomic_dir, commit_dir, partial_dir
+from ..io import atomic_dir, commit_dir, partial_dir, run_fingerprint
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
 from ..views import bilinear, read_views
@@ -236,9 +236,12 @@ def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], c
     captions: {(viewpoint, view): caption}. Returns the number of panoramas generated now."""
     from tqdm import tqdm
 
-    check_inputs(scan, viewpoints, captions, views_dir, views_fmt, gen.setting == "inpaint")
-    stage = partial_dir(out_dir)
-    stage.mkdir(parents=True, exist_ok=True)
+    inpaint = gen.setting == "inpaint"
+    check_inputs(scan, viewpoints, captions, views_dir, views_fmt, inpaint)
+    stage = partial_dir(out_dir, run_fingerprint(
+        {**gen.describe(), "scan": scan, "viewpoints": list(viewpoints),
+         "captions": [captions[(vp, ix)] for vp in viewpoints for ix in range(geometry.N_VIEWS)]},
+        models=gen.models, adapters=gen.adapters, views=str(Path(views_dir) / scan) if inpaint else None))
     size = gen.cfg["group_size"]
     groups = [viewpoints[i:i + size] for i in range(0, len(viewpoints), size)]
     done = 0

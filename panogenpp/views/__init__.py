@@ -181,13 +181,15 @@ def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: 
     of viewpoints sliced in this call."""
     from tqdm import tqdm
 
-    from ..io import atomic_dir, commit_dir, partial_dir
+    from ..io import atomic_dir, commit_dir, partial_dir, run_fingerprint
 
     if source not in SOURCES:
         raise PanogenError(f"views.source: {source!r} is not one of {', '.join(SOURCES)}")
     slicer = Slicer(width, height, vfov)
-    stage = partial_dir(out_dir)
-    stage.mkdir(parents=True, exist_ok=True)
+    # settings only: a face rewritten in place (a corrupt download fixed) keeps the other viewpoints
+    stage = partial_dir(out_dir, run_fingerprint(
+        {"source": source, "width": width, "height": height, "vfov": vfov, "format": fmt,
+         "viewpoints": [[v.image_id, np.asarray(v.rotation).tolist()] for v in viewpoints if v.included]}))
     done = 0
     for vp in tqdm([v for v in viewpoints if v.included], desc=f"views {Path(out_dir).name}", disable=not progress):
         if (stage / vp.image_id).is_dir():
