@@ -223,15 +223,21 @@ def _read(items, fmt: str, views_cfg: dict) -> np.ndarray:
     return np.stack(out)
 
 
-def _embed(items, fmt, views_cfg, fn, chunk: int = 512) -> np.ndarray:
-    """fn over the images of items, read chunk by chunk (N can be 10,000 real-size views)."""
-    return np.concatenate([fn(_read(items[s:s + chunk], fmt, views_cfg)) for s in range(0, len(items), chunk)])
+def _embed(items, fmt, views_cfg, fns, chunk: int = 512) -> list[np.ndarray]:
+    """Each of fns over the images of items, read once, chunk by chunk (N can be 10,000 real-size views)."""
+    parts = [[] for _ in fns]
+    for s in range(0, len(items), chunk):
+        images = _read(items[s:s + chunk], fmt, views_cfg)
+        for part, fn in zip(parts, fns):
+            part.append(fn(images))
+    return [np.concatenate(p) for p in parts]
 
 
-def set_quality(name: str, folders: dict, fmt: str, real_feats: np.ndarray, extractor, encoder, captions: dict,
-                qcfg: dict, views_cfg: dict, seed: int, score_fid: bool = True) -> dict:
-    """One row: FID/KID of a set's sampled views against real_feats, CLIP-score of the sampled views
-    with their captions, and the mean seam score of all the set's panoramas."""
+def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor, encoder, captions: dict,
+                qcfg: dict, views_cfg: dict, seed: int) -> dict:
+    """One row: FID (and its bootstrap std), KID and colour FD of a set's sampled views against the
+    real row `real` (None: this is the real row), CLIP-score of the sampled views with their
+    captions, and the mean seam score of all the set's panoramas."""
     from .features.extract import read_panorama
 
     panos = _panoramas(folders)
@@ -242,26 +248,31 @@ def set_quality(name: str, folders: dict, fmt: str, real_feats: np.ndarray, extr
     if missing:
         s, v, ix = missing[0]
         raise PanogenError(f"quality: no caption for {s}_{v}_{ix} (set {name}); run the captions rule for scan {s}")
-    emb = _embed(items, fmt, views_cfg, encoder.embed_images)
-    feats = emb.astype(np.float64) if isinstance(extractor, EncoderExtractor) else _embed(items, fmt, views_cfg, extractor)
+    own = isinstance(extractor, EncoderExtractor)
+    emb, thumbs, *other = _embed(items, fmt, views_cfg,
+                                 [encoder.embed_images, thumbnail_features] + ([] if own else [extractor]))
+    feats = emb.astype(np.float64) if own else other[0]
     text = encoder.encode_text([captions[(s, v, ix)] for s, v, ix, _ in items]).numpy()
-    row = {"FID": np.nan, "FID_std": np.nan, "KID": np.nan, "KID_std": np.nan}
-    if score_fid:
-        k, k_std = kid(feats, real_feats, qcfg["kid_subsets"], qcfg["kid_subset_size"], seed)
-        row = {"FID": frechet_distance(feats, real_feats),
-               "FID_std": fid_bootstrap_std(feats, [(s, v) for s, v, _, _ in items], real_feats,
+    row = {"FID": np.nan, "FID_std": np.nan, "KID": np.nan, "KID_std": np.nan, "colour FD": np.nan}
+    if real is not None:
+        k, k_std = kid(feats, real["_feats"], qcfg["kid_subsets"], qcfg["kid_subset_size"], seed)
+        row = {"FID": frechet_distance(feats, real["_feats"]),
+               "FID_std": fid_bootstrap_std(feats, [(s, v) for s, v, _, _ in items], real["_feats"],
                                             qcfg["fid_bootstrap"], seed, name),
-               "KID": k, "KID_std": k_std}
+               "KID": k, "KID_std": k_std, "colour FD": frechet_distance(thumbs, real["_thumbs"])}
     seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate {f}"),
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
-            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats}
+            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs}
 
 
 def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qcfg: dict, views_cfg: dict,
               seed: int, out: str | Path, device: str = "cpu", labels: dict | None = None):
     """Write Table 6 to `out` (CSV): one row per generated set (named by labels, e.g. the sets'
-    `label` in generate.sets), then the real views themselves as a reference row (FID/KID blank).
+    `label` in generate.sets), then the real views themselves as a reference row (FID, KID and
+    colour FD blank). Colour FD is the Frechet distance of 8x6 RGB thumbnails (thumbnail_features):
+    the colour layout, where the domain gap of a style lies and which the embedded default's
+    tiny CLIP is trained to ignore.
 
     real_folders: {scan: original views folder} of the generated split's scans;
     gen_folders: {set: {scan: generated folder}}; captions: {(scan, viewpoint, view): caption}."""
@@ -271,17 +282,17 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
 
     extractor = make_extractor(qcfg, encoder, device)
     real = set_quality("original", real_folders, views_cfg["format"], None, extractor, encoder, captions, qcfg,
-                       views_cfg, seed, score_fid=False)
+                       views_cfg, seed)
     rows = []
     for name, folders in gen_folders.items():
-        r = set_quality(name, folders, "png", real["_feats"], extractor, encoder, captions, qcfg, views_cfg, seed)
+        r = set_quality(name, folders, "png", real, extractor, encoder, captions, qcfg, views_cfg, seed)
         rows.append({"method": (labels or {}).get(name, name), "set": name, **r})
     rows.append({"method": "Original views (reference)", "set": "original", **real})
-    df = pd.DataFrame(rows).drop(columns="_feats")
+    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs"])
     df["n_real"] = real["n_views"]
     df["extractor"] = extractor.name
-    df = df[["method", "set", "FID", "FID_std", "KID", "KID_std", "CLIP-score", "seam score", "extractor", "n_views",
-             "n_real", "n_panoramas"]]
+    df = df[["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score", "seam score", "extractor",
+             "n_views", "n_real", "n_panoramas"]]
     with atomic_path(out) as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     return df

@@ -137,8 +137,8 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
     df = fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "t.csv",
                    labels={"same": "Copy"})
     back = pd.read_csv(tmp_path / "t.csv")
-    assert list(back.columns) == ["method", "set", "FID", "FID_std", "KID", "KID_std", "CLIP-score", "seam score",
-                                  "extractor", "n_views", "n_real", "n_panoramas"]
+    assert list(back.columns) == ["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score",
+                                  "seam score", "extractor", "n_views", "n_real", "n_panoramas"]
     assert list(back["method"]) == ["Copy", "noise", "Original views (reference)"]
     assert back["extractor"].str.startswith("clip:").all() and back["extractor"].nunique() == 1
     assert list(back["n_views"]) == [72, 36, 72] and (back["n_real"] == 72).all()
@@ -146,6 +146,12 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
     assert same["FID"] == pytest.approx(0, abs=1e-6) and noise["FID"] > 1e-3
     # two identical panoramas: every resample is the real set itself; one panorama: no spread to measure
     assert same["FID_std"] == pytest.approx(0, abs=1e-6) and np.isnan(noise["FID_std"]) and np.isnan(ref["FID_std"])
+    # colour FD: the thumbnails' Frechet distance, by hand for the noise set
+    from panogenpp.quality import thumbnail_features
+
+    assert same["colour FD"] == pytest.approx(0, abs=1e-5) and np.isnan(ref["colour FD"])
+    real_thumbs = thumbnail_features(np.concatenate([real["vp1"], real["vp2"]]))
+    assert noise["colour FD"] == pytest.approx(frechet_distance(thumbnail_features(noisy), real_thumbs), rel=1e-9)
     assert noise["seam score"] > 10 * same["seam score"]
     assert same["CLIP-score"] == pytest.approx(ref["CLIP-score"]) and np.isnan(ref["FID"])
 
