@@ -187,18 +187,23 @@ def _scan_files(tmp_path, house, n=3, size=32):
     return sky, vps
 
 
-def test_slice_scan_layout_and_resume(tmp_path, house):
+def _killed_after_two_viewpoints(tmp_path, house):
+    """A corrupt face on the third viewpoint stops slicing at 32x24 after two; the face is then fixed."""
     sky, vps = _scan_files(tmp_path, house)
     out = tmp_path / "views"
-    # a corrupt face on the third viewpoint stops the job after two viewpoints ...
     bad = sky / f"{vps[2].image_id}_skybox4_sami.jpg"
     good = bad.read_bytes()
     bad.write_bytes(b"not a jpeg")
     with pytest.raises(Exception, match=bad.name):
         slice_scan(vps, sky, out, "skybox", 32, 24, 60, "png", progress=False)
     assert not out.exists()
-    # ... and the rerun keeps those two and slices only the third
     bad.write_bytes(good)
+    return sky, vps, out
+
+
+def test_slice_scan_layout_and_resume(tmp_path, house):
+    sky, vps, out = _killed_after_two_viewpoints(tmp_path, house)
+    # the rerun keeps the two finished viewpoints and slices only the third
     assert slice_scan(vps, sky, out, "skybox", 32, 24, 60, "png", progress=False) == 1
     for v in vps:
         assert sorted(int(p.stem) for p in (out / v.image_id).glob("*.png")) == list(range(36))
@@ -211,15 +216,8 @@ def test_slice_scan_layout_and_resume(tmp_path, house):
 
 
 def test_a_staging_folder_of_other_settings_is_not_resumed(tmp_path, house):
-    sky, vps = _scan_files(tmp_path, house)
-    out = tmp_path / "views"
-    bad = sky / f"{vps[2].image_id}_skybox4_sami.jpg"
-    good = bad.read_bytes()
-    bad.write_bytes(b"not a jpeg")
-    with pytest.raises(Exception, match=bad.name):  # two viewpoints staged at 32x24 ...
-        slice_scan(vps, sky, out, "skybox", 32, 24, 60, "png", progress=False)
-    bad.write_bytes(good)
-    # ... are not resumed by a run at another size, and the finished folder holds no fingerprint
+    sky, vps, out = _killed_after_two_viewpoints(tmp_path, house)
+    # the two viewpoints staged at 32x24 are not resumed at another size; the finished folder has no mark
     assert slice_scan(vps, sky, out, "skybox", 40, 30, 60, "png", progress=False) == 3
     for v in vps:
         with Image.open(out / v.image_id / "0.png") as im:
