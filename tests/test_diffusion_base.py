@@ -70,6 +70,31 @@ def test_tokenizer_tokenizes_words_and_round_trips(t2i):
     assert len(padded) == tok.model_max_length == t2i.text_encoder.config.max_position_embeddings
 
 
+def test_bpe_merges_by_hand_and_same_bytes_in_every_process(tmp_path):
+    """"aab" and "ab": (a, b</w>) occurs twice, so it merges first; then (a, ab</w>)."""
+    import subprocess
+    import sys
+
+    from panogenpp.diffusion.tiny import BOS, EOS, train_tokenizer
+
+    tok = train_tokenizer(["aab", "AB"], vocab_size=1000, max_length=8)  # CLIP's normaliser lower-cases
+    vocab = tok.get_vocab()
+    assert len(vocab) == 2 + 256 + 1 + 2  # specials, byte alphabet, "b</w>", two merges
+    assert sorted(vocab, key=vocab.get)[-3:] == ["b</w>", "ab</w>", "aab</w>"]
+    assert tok.convert_ids_to_tokens(tok("aab ab").input_ids) == [BOS, "aab</w>", "ab</w>", EOS]
+    assert tok.convert_ids_to_tokens(tok("bab").input_ids) == [BOS, "b", "ab</w>", EOS]  # an unseen word
+    assert len(train_tokenizer(["aab", "ab"], vocab_size=260).get_vocab()) == 260  # stops at the size
+    # tokenizers' BpeTrainer broke ties in hash-map order: another vocabulary in every process
+    code = ("import sys; from panogenpp.diffusion.tiny import train_tokenizer; "
+            "train_tokenizer([f'a photo of a {w} with a {v}' for w in 'kitchen bedroom hall office'.split() "
+            "for v in 'bed sofa sink stove lamp rug'.split()], 400).save_pretrained(sys.argv[1])")
+    for name in ("a", "b"):
+        subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], check=True)
+    files = sorted(p.name for p in (tmp_path / "a").iterdir())
+    assert "tokenizer.json" in files
+    assert all((tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes() for f in files)
+
+
 def test_text2img_two_steps(t2i):
     img = t2i(CAPTION, height=96, width=128, num_inference_steps=2, guidance_scale=3.0,
               generator=torch.Generator().manual_seed(0), output_type="np").images

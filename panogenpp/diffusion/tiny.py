@@ -49,23 +49,54 @@ def merged(cfg: dict | None) -> dict:
 def train_tokenizer(captions, vocab_size: int = 1024, max_length: int = 32):
     """A CLIP-style byte-level BPE learned from captions, as a transformers CLIPTokenizer.
 
-    transformers 5's CLIPTokenizer ignores vocab_file/merges_file arguments, so the vocabulary
-    and merges are passed as objects and the result is saved/loaded with save/from_pretrained.
+    CLIP's normaliser and pre-tokeniser split the captions into words; every byte-level character
+    is in the vocabulary, and those seen ending a word also with "</w>"; then merges are learned
+    the usual way, the most frequent adjacent pair first, until vocab_size. Ties go to the pair
+    that sorts first: `tokenizers`' BpeTrainer breaks them in hash-map order and so gives another
+    vocabulary in every process (huggingface/tokenizers#1794). transformers 5's CLIPTokenizer
+    ignores vocab_file/merges_file arguments, so the vocabulary and merges are passed as objects
+    and the result is saved/loaded with save/from_pretrained.
     """
-    from tokenizers import Tokenizer, pre_tokenizers, trainers
-    from tokenizers.models import BPE
+    from collections import Counter
+
+    from tokenizers import pre_tokenizers
     from transformers import CLIPTokenizer
 
     proto = CLIPTokenizer(model_max_length=max_length)  # CLIP's normaliser and pre-tokeniser
-    tok = Tokenizer(BPE(continuing_subword_prefix="", end_of_word_suffix="</w>", unk_token=EOS))
-    tok.normalizer = proto.backend_tokenizer.normalizer
-    tok.pre_tokenizer = proto.backend_tokenizer.pre_tokenizer
-    trainer = trainers.BpeTrainer(vocab_size=vocab_size, special_tokens=[BOS, EOS], end_of_word_suffix="</w>",
-                                  initial_alphabet=pre_tokenizers.ByteLevel.alphabet(), show_progress=False)
-    tok.train_from_iterator(list(captions), trainer)
-    model = json.loads(tok.to_str())["model"]
-    merges = [tuple(m.split(" ")) if isinstance(m, str) else tuple(m) for m in model["merges"]]
-    return CLIPTokenizer(vocab=model["vocab"], merges=merges, model_max_length=max_length)
+    norm, pre = proto.backend_tokenizer.normalizer, proto.backend_tokenizer.pre_tokenizer
+    counts = Counter(w for c in captions for w, _ in pre.pre_tokenize_str(norm.normalize_str(c)) if w)
+    words = Counter()
+    for w, n in counts.items():
+        words[(*w[:-1], w[-1] + "</w>")] += n
+    vocab = [BOS, EOS] + sorted(pre_tokenizers.ByteLevel.alphabet())
+    vocab += sorted({syms[-1] for syms in words})  # the word-final characters seen, as tokenizers does
+    known, merges = set(vocab), []
+    while len(vocab) < vocab_size:
+        pairs = Counter()
+        for syms, n in words.items():
+            for pair in zip(syms, syms[1:]):
+                pairs[pair] += n
+        if not pairs:
+            break
+        a, b = min(pairs, key=lambda p: (-pairs[p], p))
+        merges.append((a, b))
+        if a + b not in known:
+            known.add(a + b)
+            vocab.append(a + b)
+        words = Counter({_merge(syms, a, b): n for syms, n in words.items()})
+    return CLIPTokenizer(vocab={t: i for i, t in enumerate(vocab)}, merges=merges, model_max_length=max_length)
+
+
+def _merge(syms: tuple, a: str, b: str) -> tuple:
+    out, i = [], 0
+    while i < len(syms):
+        if i + 1 < len(syms) and syms[i] == a and syms[i + 1] == b:
+            out.append(a + b)
+            i += 2
+        else:
+            out.append(syms[i])
+            i += 1
+    return tuple(out)
 
 
 # ----------------------------------------------------------------------------- models
