@@ -9,7 +9,7 @@
 #   results/r4r_table.csv   the same on R4R
 #   results/ablation_{replace,mask,panoramas,rank}.csv   Tables 3-5 and Figure 6
 #   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
-#   fid_table       Table 6: FID (± bootstrap std), KID, CLIP-score and seam score of the generated sets ({results}/fid_table.csv)
+#   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
 # Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate

@@ -59,8 +59,8 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   gradient_checkpointing: false
   min_snr_gamma: null     # e.g. 5.0 for min-SNR weighting
   noise_offset: 0.3       # offset noise, as models/tiny-sd was pre-trained (its README); SD 2.1: 0
-  mask_strategy: [PRM, HIM]  # inpainting adapter's masks, one drawn per view: PRM for the inpainting
-                          # setting, HIM's halves for outpainting's canvases (PRM alone: FID +5 on both)
+  mask_strategy: [PRM, HIM]  # inpainting adapter's masks, one drawn per mask: PRM for the inpainting
+                          # setting, HIM's halves for outpainting's canvases (PRM alone: 4-6 FID worse in both)
   checkpoint_every: 50
   max_panoramas: null     # null: every training panorama (Table 5 sweeps this)
 
