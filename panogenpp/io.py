@@ -56,6 +56,17 @@ def write_text(path: str | Path, text: str) -> None:
 STAGE_MARK = ".fingerprint"
 
 
+def claim_partial(partial: str | Path, mark: str | Path, fingerprint: str) -> None:
+    """Make `partial` (a staging file or folder) this run's: one whose `mark` holds another run's
+    fingerprint, or none, is removed first (its items must not be resumed); then `mark` holds ours."""
+    partial, mark = Path(partial), Path(mark)
+    if partial.exists() and not (mark.is_file() and mark.read_text() == fingerprint):
+        print(f"{partial}: left by a run with other settings or inputs; starting again", file=sys.stderr)
+        shutil.rmtree(partial) if partial.is_dir() else partial.unlink()
+    if not (mark.is_file() and mark.read_text() == fingerprint):
+        write_text(mark, fingerprint)
+
+
 def partial_dir(final: str | Path, fingerprint: str) -> Path:
     """Staging folder for a long job's per-item outputs: not a declared output, so it survives
     a kill (and Snakemake's clean-up of incomplete outputs) and the restarted job resumes. It holds
@@ -63,13 +74,7 @@ def partial_dir(final: str | Path, fingerprint: str) -> Path:
     emptied first, so a job never resumes another run's items."""
     final = Path(final)
     stage = final.parent / f".{final.name}.partial"
-    mark = stage / STAGE_MARK
-    if stage.exists() and not (mark.is_file() and mark.read_text() == fingerprint):
-        print(f"{stage}: left by a run with other settings or inputs; starting again", file=sys.stderr)
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True, exist_ok=True)
-    if not mark.exists():
-        write_text(mark, fingerprint)
+    claim_partial(stage, stage / STAGE_MARK, fingerprint)
     return stage
 
 

@@ -16,13 +16,12 @@ missing, and writes `{out}` atomically at the end.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
 from ..errors import PanogenError, check_id
-from ..io import run_fingerprint, write_json, write_text
+from ..io import claim_partial, run_fingerprint, write_json
 from .jsonl import N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, write_final
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
@@ -139,11 +138,8 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     out = Path(out_jsonl)
     part = partial_path(out)
     mark = part.with_name(part.name + ".fingerprint")
-    if fingerprint is not None and part.exists() and not (mark.is_file() and mark.read_text() == fingerprint):
-        print(f"{part}: left by a run with other settings; captioning again", file=sys.stderr)
-        part.unlink()
-    if fingerprint is not None and not part.exists():
-        write_text(mark, fingerprint)
+    if fingerprint is not None:
+        claim_partial(part, mark, fingerprint)
     batch_size = max(1, int(batch_size))
     done: dict[tuple[str, int], dict] = {}
     final_records = None
