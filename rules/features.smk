@@ -1,4 +1,5 @@
-# View features for the agent (DUET's HDF5 layout): one shard per (set, scan), merged per set.
+# View features for the agent (DUET's HDF5 layout): one job per set, which loads the encoder once and
+# writes a shard per scan (kept by a killed job) before merging them (panogenpp.features.extract.encode_set).
 # "original" has every scan (the agent needs all splits); a generated set (the configured ones and
 # the ablations' of rules/generate.smk) has the scans it generated.
 import os
@@ -13,33 +14,19 @@ def encoder_input(w):  # a local encoder folder is an input: new weights, new fe
 
 rule features:
     input:
-        panorama_views,  # rules/panoramas.smk: the views folder of a set and scan
+        views=lambda w: [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]],  # rules/panoramas.smk
         encoder=encoder_input,
     output:
-        f"{WORK}/features/shards/{{set}}/{{scan}}.hdf5",
+        f"{WORK}/features/{{set}}.hdf5",
     wildcard_constraints:
         set="|".join(map(re.escape, FEATURE_SETS)),
     params:
+        scans=lambda w: FEATURE_SETS[w.set],
         features=config["features"],
         views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
     threads: 1
     resources:
         gpu=1 if config["features"]["device"].startswith("cuda") else 0,
-    log:
-        f"{LOGS}/features/{{set}}/{{scan}}.log",
-    benchmark:
-        f"{LOGS}/benchmarks/features/{{set}}/{{scan}}.tsv"
-    script:
-        "../workflow_scripts/features.py"
-
-
-rule features_merge:
-    input:
-        lambda w: expand(f"{WORK}/features/shards/{w.set}/{{scan}}.hdf5", scan=FEATURE_SETS[w.set]),
-    output:
-        f"{WORK}/features/{{set}}.hdf5",
-    wildcard_constraints:
-        set="|".join(map(re.escape, FEATURE_SETS)),
     log:
         f"{LOGS}/features/{{set}}.log",
     benchmark:

@@ -1,7 +1,11 @@
 # Stitched equirect panoramas of a set of views: "original" or a generated set.
 
+def views_folder(set, scan):
+    return f"{WORK}/views/{scan}" if set == "original" else f"{WORK}/generated/{set}/{scan}"
+
+
 def panorama_views(w):
-    return f"{WORK}/views/{w.scan}" if w.set == "original" else f"{WORK}/generated/{w.set}/{w.scan}"
+    return views_folder(w.set, w.scan)
 
 
 rule panoramas:

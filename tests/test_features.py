@@ -188,6 +188,50 @@ def test_encode_scan_writes_every_viewpoint_in_view_order(tiny_clip, tmp_path):
         encode_scan(enc, tmp_path / "nope", "scanA", tmp_path / "t.hdf5", vcfg, progress=False)
 
 
+def test_encode_set_merges_its_scans_and_a_killed_job_keeps_finished_scans(tiny_clip, tmp_path, monkeypatch):
+    from panogenpp.features import extract
+    from panogenpp.features.encoders import ClipEncoder
+
+    enc = ClipEncoder(str(tiny_clip / "clip"), logits="zero_shot")
+    vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
+    folders = {}
+    for i, scan in enumerate(["scanB", "scanA"]):
+        folders[scan] = tmp_path / "views" / scan
+        _write_views(folders[scan], f"vp{i}", _views(i))
+    out = tmp_path / "set.hdf5"
+    assert extract.encode_set(enc, folders, out, vcfg, progress=False) == 2
+    r = FeatureReader(out)
+    assert sorted(r.keys()) == ["scanA_vp1", "scanB_vp0"] and not (tmp_path / ".set.hdf5.partial").exists()
+    assert np.array_equal(r.get("scanA", "vp1"), enc.encode(_views(1)))
+    reference = out.read_bytes()
+
+    encoded, real = [], extract.encode_scan
+
+    def dies_on_second_scan(encoder, folder, scan, shard, views, progress=True):
+        if encoded:
+            raise KeyboardInterrupt  # the job is killed inside its second scan
+        encoded.append(scan)
+        return real(encoder, folder, scan, shard, views, progress)
+
+    monkeypatch.setattr(extract, "encode_scan", dies_on_second_scan)
+    with pytest.raises(KeyboardInterrupt):
+        extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, progress=False)
+    stage = tmp_path / ".again.hdf5.partial"
+    kept = (stage / "scanB.hdf5").stat().st_mtime_ns
+    assert encoded == ["scanB"] and not (tmp_path / "again.hdf5").exists()
+    encoded.clear()
+    monkeypatch.setattr(extract, "encode_scan", lambda *a, **k: encoded.append(a[2]) or real(*a, **k))
+    extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, progress=False)
+    assert encoded == ["scanA"]  # the restarted job encodes only the scan it had not finished
+    assert kept and (tmp_path / "again.hdf5").read_bytes() == reference
+
+    (stage / "scanB.hdf5").parent.mkdir()  # staging of a run with other views (another size)
+    write_shard(stage / "scanB.hdf5", [("scanB", "vp0", np.zeros((36, enc.dim)))], 80, 60, 60, enc.attrs())
+    (stage / ".fingerprint").write_text("another run")
+    extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, progress=False)
+    assert (tmp_path / "again.hdf5").read_bytes() == reference
+
+
 def test_weights_fingerprint_changes_with_the_weights_of_the_same_folder(tmp_path):
     from panogenpp.features.encoders import weights_fingerprint
 

@@ -1,4 +1,5 @@
-"""Feature shards: the 36 views of every viewpoint folder of one scan, encoded into one HDF5 shard.
+"""Feature shards: the 36 views of every viewpoint folder of one scan, encoded into one HDF5 shard;
+a set's shards, encoded in one job and merged.
 
 The same code serves the original views (`{work}/views/{scan}`) and a generated set
 (`{work}/generated/{set}/{scan}`, which holds only the generated viewpoints): every viewpoint
@@ -7,6 +8,7 @@ folder found is encoded, in sorted order, so a shard's bytes depend on its input
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +16,9 @@ from tqdm import tqdm
 
 from ..errors import PanogenError, check_id
 from ..geometry import N_VIEWS
+from ..io import partial_dir, run_fingerprint
 from ..views import read_rgb, view_path
-from . import write_shard
+from . import merge_shards, write_shard
 from .encoders import ClipEncoder
 
 
@@ -65,3 +68,22 @@ def encode_scan(encoder: ClipEncoder, folder: str | Path, scan: str, out: str | 
             yield scan, vp, encoder.encode(pano)
 
     return write_shard(out, items(), views["width"], views["height"], views["vfov"], attrs=encoder.attrs())
+
+
+def encode_set(encoder: ClipEncoder, folders: dict[str, str | Path], out: str | Path, views: dict,
+               progress: bool = True) -> int:
+    """Write the feature file `out` of one environment set: folders maps each scan to its views
+    folder. One process encodes every scan (its start-up and the model load cost more than a
+    scan's encoding), each into a shard staged in `.{out}.partial/`, so a killed job keeps its
+    finished scans; then the shards are merged in the order of `folders`. Returns the viewpoints."""
+    settings = {"encoder": encoder.attrs(), "dtype": str(encoder.dtype), "views": views}
+    stage = partial_dir(out, run_fingerprint(settings, folders=folders))
+    shards = []
+    for scan, folder in folders.items():
+        shard = stage / f"{check_id(scan, 'scan', folder)}.hdf5"
+        if not shard.exists():
+            encode_scan(encoder, folder, scan, shard, views, progress)
+        shards.append(shard)
+    n = merge_shards(shards, out)
+    shutil.rmtree(stage)
+    return n
