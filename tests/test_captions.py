@@ -302,6 +302,30 @@ def test_a_partial_file_of_other_settings_is_not_resumed(world_setup, tmp_path):
         assert not partial_path(out).exists() and not mark.exists()
 
 
+def test_a_finished_file_is_kept_only_by_the_run_that_wrote_it(world_setup, tmp_path):
+    from panogenpp.captions import captioner_fingerprint
+
+    views, data = world_setup
+    fp = {seed: captioner_fingerprint({"backend": "world"}, seed, str(data)) for seed in (7, 8)}
+    refs = {}
+    for seed in (7, 8):
+        refs[seed] = tmp_path / f"ref{seed}" / f"{SCAN}.jsonl"
+        caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
+    out = tmp_path / "out" / f"{SCAN}.jsonl"
+    mark = out.with_name(out.name + ".fingerprint")
+
+    def run(seed):
+        return caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, out, 8,
+                            progress=False, fingerprint=fp[seed])
+
+    assert run(7)["captioned"] == 72 and mark.read_text() == fp[7]
+    assert run(7)["captioned"] == 0 and out.read_bytes() == refs[7].read_bytes()  # the same run: nothing to do
+    assert run(8)["captioned"] == 72 and out.read_bytes() == refs[8].read_bytes()  # another seed: all again
+    assert mark.read_text() == fp[8]
+    mark.unlink()  # a file without its fingerprint (an older version, or copied in): captioned again
+    assert run(8)["captioned"] == 72 and out.read_bytes() == refs[8].read_bytes()
+
+
 @pytest.mark.parametrize("which", ["partial", "final"])
 def test_corrupt_middle_line_is_an_error_and_file_kept(world_setup, tmp_path, which):
     views, data = world_setup

@@ -16,12 +16,13 @@ missing, and writes `{out}` atomically at the end.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
 from ..errors import PanogenError, check_id
-from ..io import claim_partial, run_fingerprint, write_json
+from ..io import claim_partial, run_fingerprint, write_json, write_text
 from .jsonl import N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, write_final
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
@@ -128,8 +129,10 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
                  batch_size: int, progress: bool = True, fingerprint: str | None = None) -> dict:
     """Caption every view of a scan into `out_jsonl`, resuming from `{out_jsonl}.partial`.
 
-    fingerprint (captioner_fingerprint): kept beside the partial file, which
-    is only resumed by a run with the same one (another model's captions are not mixed in).
+    fingerprint (captioner_fingerprint): kept beside the partial file, which is only resumed
+    by a run with the same one (another model's captions are not mixed in), and beside the
+    finished file (`{out_jsonl}.fingerprint`), whose captions are kept only by the same run:
+    an existing file of another captioner is captioned again.
     Returns {"scan", "views", "done_before", "captioned"}.
     """
     from tqdm import tqdm
@@ -138,14 +141,19 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     out = Path(out_jsonl)
     part = partial_path(out)
     mark = part.with_name(part.name + ".fingerprint")
+    final_mark = out.with_name(out.name + ".fingerprint")
     if fingerprint is not None:
         claim_partial(part, mark, fingerprint)
+    stale = fingerprint is not None and out.exists() and not (
+        final_mark.is_file() and final_mark.read_text() == fingerprint)
+    if stale:
+        print(f"{out}: written by another captioner or settings; captioning it again", file=sys.stderr)
     batch_size = max(1, int(batch_size))
     done: dict[tuple[str, int], dict] = {}
     final_records = None
     keep = None
     # Read everything first: a corrupt file stops the job before anything is written.
-    if out.exists():
+    if out.exists() and not stale:
         final_records = parse(out)[0]
         sources = [(out, final_records)]
     else:
@@ -180,6 +188,8 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     records = [done[(it.viewpoint, it.view)] for it in items]
     if records != final_records:
         write_final(out, records)
+    if fingerprint is not None and not (final_mark.is_file() and final_mark.read_text() == fingerprint):
+        write_text(final_mark, fingerprint)  # after the captions: a kill between leaves them stale, not wrong
     part.unlink(missing_ok=True)
     mark.unlink(missing_ok=True)
     return counts
