@@ -1,4 +1,5 @@
 import copy
+import hashlib
 from pathlib import Path
 
 import pytest
@@ -50,3 +51,14 @@ def tiny_bases(tmp_path_factory):
     save_pipeline(out / "inpaint", {**comps, "unet": inpaint_unet_from(comps["unet"])}, inpainting=True,
                   dtype=torch.float32)
     return out
+
+
+def output_hashes(base: Path) -> dict[str, str]:
+    """sha256 of every workflow output under base/{data,work,results}: logs and benchmarks aside
+    (they name paths and times), and the `*.fingerprint` sidecars of resumable outputs (hashes of
+    the inputs' paths and mtimes, another value in every run by design)."""
+    files = [p for top in ("data", "work", "results") for p in (base / top).rglob("*")
+             if p.is_file() and "logs" not in p.relative_to(base).parts and p.suffix != ".fingerprint"]
+    # generation.json names the adapters' folder: the run's own path, written as BASE
+    return {str(p.relative_to(base)): hashlib.sha256(p.read_bytes().replace(str(base).encode(), b"BASE")).hexdigest()
+            for p in files}

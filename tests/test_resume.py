@@ -1,7 +1,6 @@
 """Resume after a kill: the tiny workflow SIGKILLed during captioning, LoRA training and generation,
 then resumed with the README's commands (`snakemake --unlock ...`, then the same command), ends
 with the bytes of an uninterrupted run and redoes none of the work finished before the kill."""
-import hashlib
 import os
 import random
 import re
@@ -13,6 +12,8 @@ from pathlib import Path
 
 import pytest
 import yaml
+
+from conftest import output_hashes
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
@@ -33,14 +34,6 @@ def _command(targets: list[str], config: Path) -> list[str]:
     return [*SNAKEMAKE, *targets, "--cores", "2", "--configfile", str(config)]
 
 
-def _hashes(base: Path) -> dict[str, str]:
-    files = [p for top in ("data", "work", "results") for p in (base / top).rglob("*")
-             if p.is_file() and "logs" not in p.relative_to(base).parts]
-    # generation.json names the adapters' folder: the run's own path, written as BASE
-    return {str(p.relative_to(base)): hashlib.sha256(p.read_bytes().replace(str(base).encode(), b"BASE")).hexdigest()
-            for p in files}
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory, test_config, tiny_bases):
     """One uninterrupted run of every case's target (the case configs are the same apart from paths)."""
@@ -49,7 +42,7 @@ def reference(tmp_path_factory, test_config, tiny_bases):
     run = subprocess.run(_command([target for target, _ in CASES.values()], config), cwd=ROOT,
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-3000:]
-    return _hashes(base / "run")
+    return output_hashes(base / "run")
 
 
 def _captions_started(work: Path):
@@ -152,7 +145,7 @@ def test_killed_run_resumes_to_the_same_bytes(stage, reference, tmp_path, test_c
         assert {_final(p) for p in staged} <= set(kept)
     assert not list(work.rglob("*.partial")), "a staging file or folder was left behind"
 
-    resumed = _hashes(tmp_path / "run")
+    resumed = output_hashes(tmp_path / "run")
     assert resumed, "nothing written"
     assert set(resumed) <= set(reference)
     assert {f: reference[f] for f in resumed} == resumed

@@ -1,7 +1,6 @@
 """The cluster profile on a real one-node Slurm (slurm-wlm + munge, started here in a tmp dir):
 the tiny workflow submitted through snakemake-executor-plugin-slurm writes the same bytes as a
 local run. .ci/run installs slurm-wlm and munge; without them this test fails, it does not skip."""
-import hashlib
 import os
 import pwd
 import shutil
@@ -14,6 +13,8 @@ from pathlib import Path
 
 import pytest
 import yaml
+
+from conftest import output_hashes
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
@@ -152,15 +153,6 @@ def _test_profile(folder: Path) -> Path:
     return folder
 
 
-def _hashes(base: Path) -> dict[str, str]:
-    """sha256 of every workflow output (logs and benchmarks aside: they name paths and times)."""
-    files = [p for top in ("data", "work", "results") for p in (base / top).rglob("*")
-             if p.is_file() and "logs" not in p.relative_to(base).parts]
-    # generation.json names the adapters' folder: the run's own path, written as BASE
-    return {str(p.relative_to(base)): hashlib.sha256(p.read_bytes().replace(str(base).encode(), b"BASE")).hexdigest()
-            for p in files}
-
-
 def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config, tiny_bases):
     local = _config(tmp_path / "local", test_config, tiny_bases)
     run = subprocess.run([*SNAKEMAKE, TARGET, "--cores", "2", "--configfile", str(local)], cwd=ROOT,
@@ -190,7 +182,7 @@ def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config
     assert out.count("has been submitted with SLURM jobid") == expected < sum(counts.values())
     assert {p.name.split("_")[1] for p in logdir.glob("group_*")} == set(groups.values())
 
-    local_files, cluster_files = _hashes(tmp_path / "local"), _hashes(tmp_path / "slurm")
+    local_files, cluster_files = output_hashes(tmp_path / "local"), output_hashes(tmp_path / "slurm")
     assert any(f.startswith("work/generated/") for f in local_files)
     assert "results/figures/generation_comparison.png" in local_files
     assert cluster_files == local_files
