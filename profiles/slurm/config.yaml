@@ -24,7 +24,7 @@ set-resources:
   adapt: {mem_mb: 64000, runtime: 720}        # 40,000 steps; a job that runs out of time resumes from its checkpoint
   adapt_variant: {mem_mb: 64000, runtime: 720}
   generate: {mem_mb: 48000, runtime: 720}     # one (set, scan): up to ~130 panoramas of 36 views
-  features: {mem_mb: 16000, runtime: 120}     # CLIP ViT-B/16 over one (set, scan)'s views
+  features: {mem_mb: 16000, runtime: 240}     # CLIP ViT-B/16 over one set's views (original: ~380k); resumes by scan
   fid_table: {mem_mb: 32000, runtime: 240}
   agent_pretrain: {mem_mb: 32000, runtime: 1440}
   agent_finetune: {mem_mb: 32000, runtime: 1440}
