@@ -9,6 +9,7 @@ world:
   houses: {train: 8, val_unseen: 3, test: 2}
   viewpoints: [12, 24]
   two_floor_prob: 0.3
+  room_finishes: true     # walls and floors by room type (tiled kitchens, carpeted bedrooms)
   families:
     train: [warm, classic, rustic]      # training houses
     heldout: [modern, pastel]           # val_unseen and test houses: a different look

@@ -159,6 +159,9 @@ properties:
         minimum: 0
         maximum: 1
         description: probability that a house has two floors joined by stairs (number in [0, 1])
+      room_finishes:
+        type: boolean
+        description: "walls and floors finished by room type (tiled kitchens and bathrooms, carpeted bedrooms...); default false: the house's walls everywhere"
       families:
         type: object
         additionalProperties: false

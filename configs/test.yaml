@@ -8,6 +8,7 @@ world:
   houses: {train: 1, val_unseen: 1, test: 1}
   viewpoints: [12, 24]
   two_floor_prob: 0.5
+  room_finishes: true
   families:
     train: [warm]
     heldout: [modern]

@@ -176,6 +176,21 @@ def test_world_caption_materials_follow_style():
     assert "tiled walls" in " | ".join(world_caption(view_meta(0), tiled, make_rng(s, "m"), PROMPT) for s in range(60))
 
 
+def test_world_caption_materials_follow_room_finishes():
+    """A house with room finishes (world.room_finishes) describes each room's own walls and floor;
+    a room type without a finish keeps the house's walls and, if wet, the floor_wet tiles."""
+    style = {"materials": {**MATERIALS, "wallpaper": {"kind": "wallpaper", "rgb": [0.8, 0.2, 0.2]},
+                           "carpet": {"kind": "fabric", "rgb": [0.2, 0.3, 0.8]}},
+             "finishes": {"bedroom": {"wall": "wallpaper", "floor": "carpet"}}}
+    bedroom = {"view": 0, "room": "bedroom", "objects": {"wall": 0.4, "floor": 0.3, "bed": 0.1},
+               "rooms": {"bedroom": 1.0}}
+    text = " | ".join(world_caption(bedroom, style, make_rng(s, "f"), PROMPT) for s in range(60))
+    assert "red wallpapered walls" in text and "a blue carpet" in text
+    assert "green walls" not in text and "wooden floor" not in text
+    kitchen = " | ".join(world_caption(view_meta(0), style, make_rng(s, "f"), PROMPT) for s in range(60))
+    assert "a white tiled floor" in kitchen and "green walls" in kitchen
+
+
 def test_world_captions_deterministic_and_varied(world_setup):
     views, data = world_setup
     items = list_views(views, SCAN)

@@ -253,3 +253,44 @@ def test_skybox_faces_agree_with_direct_perspective_render(houses):
             assert good > 20, good
             # a reader that ignores the pose's rotation gets a different picture
             assert psnr(via(np.eye(3))) < good - 6
+
+
+def test_room_finishes_give_each_room_its_walls_and_floor():
+    """With world.room_finishes the rays from a viewpoint straight down and to the walls of its room
+    hit that room type's finish (ROOM_FINISHES), from both sides of a shared wall; the layout, the
+    viewpoints and the other materials are those of the same house without finishes."""
+    from panogenpp.world.styles import MATERIAL_ID, MATERIALS, ROOM_FINISHES
+
+    checked = {"floor": set(), "wall": set()}
+    for k in range(8):
+        plain = generate_house(3, "train", k, "warm", HOUSE_CFG)
+        house = generate_house(3, "train", k, "warm", {**HOUSE_CFG, "room_finishes": True})
+        assert [v.image_id for v in house.viewpoints] == [v.image_id for v in plain.viewpoints]
+        assert np.array_equal(house.unobstructed, plain.unobstructed)
+        n_old = MATERIAL_ID["light"] + 1  # the materials a house without finishes uses
+        assert np.array_equal(house.style.colors[:n_old], plain.style.colors[:n_old])
+        assert house.style.to_json()["finishes"]["bedroom"] == {"wall": "wallpaper", "floor": "carpet"}
+        assert "finishes" not in plain.style.to_json()
+        r = Renderer(house)
+        for i, v in enumerate(house.viewpoints):
+            room = house.rooms[v.room]
+            if v.doorway is not None or room.type == "stairs":
+                continue
+            wall, floor = ROOM_FINISHES[room.type]
+            down = np.array([[[0.0, 0.0, -1.0]]])
+            box, _, _ = r.cast(v.position, down)
+            if house.cls[box[0, 0]] == CLASS_ID["floor"]:
+                assert MATERIALS[house.mat[box[0, 0]]] == floor, (room.type, k)
+                checked["floor"].add(room.type)
+            for d in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                ray = np.array([[[d[0], d[1], 0.3]]]) / np.hypot(1, 0.3)  # above the furniture
+                box, t, _ = r.cast(v.position, ray)
+                b = box[0, 0]
+                hit = v.position + t[0, 0] * ray[0, 0]
+                x0, y0, x1, y1 = room.rect
+                own = x0 - 0.07 < hit[0] < x1 + 0.07 and y0 - 0.07 < hit[1] < y1 + 0.07
+                if b >= 0 and house.cls[b] == CLASS_ID["wall"] and own and hit[2] < room.z1:
+                    assert MATERIALS[house.mat[b]] == wall, (room.type, k, d)
+                    checked["wall"].add(room.type)
+    assert {"bedroom", "kitchen", "bathroom", "living room"} <= checked["floor"], checked
+    assert {"bedroom", "kitchen", "bathroom", "living room"} <= checked["wall"], checked

@@ -17,7 +17,7 @@ from ..errors import PanogenError
 from ..seeding import rng as make_rng
 
 STRUCTURE = {"wall", "floor", "ceiling", "light"}  # not "objects" when describing a scene
-WET_ROOMS = {"bathroom", "laundry room", "kitchen"}  # their floors use the "floor_wet" material
+WET_ROOMS = {"bathroom", "laundry room", "kitchen"}  # without room finishes their floors are "floor_wet"
 MIN_OBJECT = 0.005  # smallest pixel fraction worth naming
 MIN_WALL, MIN_FLOOR = 0.15, 0.08
 ROOM_NOUN = {"stairs": "staircase"}
@@ -125,9 +125,11 @@ def world_caption(view: dict, style: dict, rng, prompt: str = "a photo of") -> s
     objects = [c for c in view_objects(view) if OBJECT_NOUN.get(c, c) != noun]  # no "a staircase with a staircase"
     fractions = view.get("objects", {})
     mats = []
-    if fractions.get("wall", 0.0) >= MIN_WALL and "wall" in materials:
-        mats.append(_wall_phrase(materials["wall"]))
-    floor_mat = "floor_wet" if room_type in WET_ROOMS else "floor"
+    finish = style.get("finishes", {}).get(room_type)  # the house's room finishes (world.room_finishes)
+    wall_mat = finish["wall"] if finish else "wall"
+    floor_mat = finish["floor"] if finish else "floor_wet" if room_type in WET_ROOMS else "floor"
+    if fractions.get("wall", 0.0) >= MIN_WALL and wall_mat in materials:
+        mats.append(_wall_phrase(materials[wall_mat]))
     if fractions.get("floor", 0.0) >= MIN_FLOOR and floor_mat in materials:
         mats.append(_floor_phrase(materials[floor_mat]))
     if len(mats) == 2 and rng.uniform() < 0.5:

@@ -18,7 +18,7 @@ from .. import geometry
 from ..errors import PanogenError
 from ..seeding import rng as make_rng
 from . import furniture as F
-from .styles import MATERIAL_ID, Style, draw_style
+from .styles import MATERIAL_ID, ROOM_FINISHES, Style, draw_style
 
 FLOOR_HEIGHT = 3.0  # floor-to-floor
 CEILING = 2.8  # floor surface to ceiling
@@ -278,7 +278,7 @@ def _wall_segments(rooms, footprint):
     return segs
 
 
-def _build_walls(rng, boxes, rooms, doors, footprint):
+def _build_walls(rng, boxes, rooms, doors, footprint, finishes=False):
     segs = _wall_segments(rooms, footprint)
     door_at = {}
     for i, j, axis, c, centre in doors:
@@ -292,20 +292,28 @@ def _build_walls(rng, boxes, rooms, doors, footprint):
             start = g + DOOR_W / 2
         pieces.append((start, hi))
 
-        def wall_box(a, b, za, zb, mat="wall", cls="wall", thick=WALL_T, room=-1):
+        def wall_box(a, b, za, zb, mat="wall", cls="wall", thick=WALL_T, room=-1, side=0):
+            """side 0: centred on the wall line; -1 / +1: the half on its low / high side."""
+            c0, c1 = (c - thick / 2, c + thick / 2) if side == 0 else (c - thick / 2, c) if side < 0 else (c, c + thick / 2)
             if axis == 0:
-                boxes.add((c - thick / 2, a, za), (c + thick / 2, b, zb), mat, cls, room)
+                boxes.add((c0, a, za), (c1, b, zb), mat, cls, room)
             else:
-                boxes.add((a, c - thick / 2, za), (b, c + thick / 2, zb), mat, cls, room)
+                boxes.add((a, c0, za), (b, c1, zb), mat, cls, room)
 
         ext = beside[1] == -1
         wall_mat = "wall_accent" if ext and rng.uniform() < 0.3 else "wall"
         if rooms[beside[0]].type in ("bathroom", "laundry room"):
             wall_mat = "floor_wet" if rng.uniform() < 0.5 else wall_mat
-        for a, b in pieces:
-            wall_box(a - WALL_T / 2, b + WALL_T / 2, z0, z1, wall_mat, room=beside[0])
+        if finishes and not ext:  # each room's face of the wall in its own finish: two half slabs
+            faces = [(ROOM_FINISHES[rooms[i].type][0], i, -1 if _room_below(rooms[i], axis, c) else 1) for i in beside]
+        else:
+            faces = [(ROOM_FINISHES[rooms[beside[0]].type][0] if finishes else wall_mat, beside[0], 0)]
+        for mat, i, side in faces:
+            for a, b in pieces:
+                wall_box(a - WALL_T / 2, b + WALL_T / 2, z0, z1, mat, room=i, side=side)
         for g in cuts:
-            wall_box(g - DOOR_W / 2, g + DOOR_W / 2, z0 + DOOR_H, z1, wall_mat, room=beside[0])
+            for mat, i, side in faces:
+                wall_box(g - DOOR_W / 2, g + DOOR_W / 2, z0 + DOOR_H, z1, mat, room=i, side=side)
             # door frame: jambs and lintel trim, proud of the wall on both sides
             for s in (-1, 1):
                 e = g + s * DOOR_W / 2
@@ -330,10 +338,19 @@ def _build_walls(rng, boxes, rooms, doors, footprint):
             boxes.add((wc - ww / 2 - 0.05, face - 0.03, za - 0.06), (wc + ww / 2 + 0.05, face + 0.03, za), "trim", "window", room.index)
 
 
-def _build_slabs_and_stairs(boxes, rooms, stairs):
+def _room_below(room, axis, c) -> bool:
+    """Whether the room lies on the low-coordinate side of the wall line at c."""
+    x0, y0, x1, y1 = room.rect
+    return (x0 + x1 if axis == 0 else y0 + y1) / 2 < c
+
+
+def _build_slabs_and_stairs(boxes, rooms, stairs, finishes=False):
     for r in rooms:
         x0, y0, x1, y1 = r.rect
-        floor_mat = "floor_wet" if r.type in ("bathroom", "laundry room", "kitchen") else "floor"
+        if finishes:
+            floor_mat = ROOM_FINISHES[r.type][1]
+        else:
+            floor_mat = "floor_wet" if r.type in ("bathroom", "laundry room", "kitchen") else "floor"
         boxes.add((x0, y0, r.z0 - 0.1), (x1, y1, r.z0), floor_mat, "floor", r.index)
         boxes.add((x0, y0, r.z1), (x1, y1, r.z1 + 0.1), "ceiling", "ceiling", r.index)
         cx, cy, cz = r.light
@@ -537,8 +554,9 @@ def generate_house(seed: int, split: str, k: int, family: str, cfg: dict) -> Hou
         if doors is None:
             continue
         boxes = _Boxes()
-        _build_slabs_and_stairs(boxes, rooms, stairs)
-        _build_walls(rng, boxes, rooms, doors, footprint)
+        finishes = bool(cfg.get("room_finishes", False))
+        _build_slabs_and_stairs(boxes, rooms, stairs, finishes)
+        _build_walls(rng, boxes, rooms, doors, footprint, finishes)
         objects, blocked = _furnish(rng, boxes, rooms, doors)
         sites = _viewpoint_sites(rng, rooms, doors, stairs, blocked)
         if not vmin <= len(sites) <= vmax:
@@ -556,7 +574,7 @@ def generate_house(seed: int, split: str, k: int, family: str, cfg: dict) -> Hou
             rot = geometry.tilt_rotation(np.radians(rng.uniform(0.2, 1.2)), rng.uniform(0, 2 * np.pi)) \
                 @ geometry.level_skybox_rotation(rng.uniform(0, 2 * np.pi))
             vps.append(ViewpointSpec(_hex_id(seed, scan, n), pos[n], float(floor_z[n]), s[3], rot, s[4]))
-        style = draw_style(make_rng(seed, "style", scan), family)
+        style = draw_style(make_rng(seed, "style", scan), family, finishes)
         return House(scan, split, style, rooms, lo, hi, mat, cls, box_room, objects, vps,
                      unobstructed, visible, floors=2 if two_floor else 1,
                      meta={"footprint": [round(float(v), 3) for v in footprint], "attempt": attempt})

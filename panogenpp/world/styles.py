@@ -81,8 +81,27 @@ MATERIALS = (
     "wall", "wall_accent", "floor", "floor_wet", "ceiling", "trim", "wood", "wood_dark",
     "fabric", "fabric2", "bedding", "ceramic", "metal", "stone", "black", "glass", "mirror",
     "foliage", "art", "books", "rug", "light",
+    "wall_tile", "wallpaper", "panel", "carpet",  # room finishes (ROOM_FINISHES)
 )
 MATERIAL_ID = {m: i for i, m in enumerate(MATERIALS)}
+
+# Room finishes: (wall material, floor material) per room type, as real homes are finished (tiled
+# kitchens and bathrooms, carpeted and papered bedrooms, a panelled study), so that a view's room
+# type shows in its walls and floor and not only in its furniture. A world option
+# (world.room_finishes); without it every room has the house's "wall" and wet rooms "floor_wet",
+# which is what the generic pre-training corpus (panogenpp.diffusion.corpus) is drawn with.
+ROOM_FINISHES = {
+    "living room": ("wall", "floor"),
+    "dining room": ("wall_accent", "floor"),
+    "hallway": ("wall", "floor_wet"),
+    "stairs": ("wall", "floor"),
+    "closet": ("wall", "floor"),  # the closed space beside the stairs
+    "kitchen": ("wall_tile", "floor_wet"),
+    "bathroom": ("wall_tile", "floor_wet"),
+    "laundry room": ("wall_tile", "floor_wet"),
+    "bedroom": ("wallpaper", "carpet"),
+    "office": ("panel", "carpet"),
+}
 
 
 @dataclass(frozen=True)
@@ -94,8 +113,11 @@ class Style:
     light_rgb: np.ndarray  # (3,)
     light_power: float
     ambient: float
+    room_finishes: bool = False
 
     def to_json(self) -> dict:
+        finishes = {"finishes": {t: {"wall": w, "floor": f} for t, (w, f) in ROOM_FINISHES.items()}} \
+            if self.room_finishes else {}
         return {
             "family": self.family,
             "materials": {
@@ -105,6 +127,7 @@ class Style:
             "light_rgb": [round(float(c), 4) for c in self.light_rgb],
             "light_power": round(self.light_power, 4),
             "ambient": round(self.ambient, 4),
+            **finishes,
         }
 
 
@@ -114,7 +137,7 @@ def _hsv(rng: np.random.Generator, hues, sat, val) -> np.ndarray:
     return np.array(colorsys.hsv_to_rgb(h, rng.uniform(*sat), rng.uniform(*val)))
 
 
-def draw_style(rng: np.random.Generator, family_name: str) -> Style:
+def draw_style(rng: np.random.Generator, family_name: str, room_finishes: bool = False) -> Style:
     fam = FAMILIES[family_name]
     u = rng.uniform
     wall = _hsv(rng, fam.wall_hues, fam.wall_sat, fam.wall_val)
@@ -143,8 +166,15 @@ def draw_style(rng: np.random.Generator, family_name: str) -> Style:
         "rug": ("rug", _hsv(rng, fam.fabric_hues, fam.fabric_sat, (0.3, 0.6)), 0.1),
         "light": ("light", np.array([1.0, 0.97, 0.9]), 1.0),
     }
+    light_power, ambient = float(u(*fam.light_power)), float(u(*fam.ambient))
+    # drawn last, so that the other materials and the lighting are those of a house without finishes
+    spec |= {
+        "wall_tile": ("tile", _hsv(rng, fam.wall_hues, (0.0, 0.12), (0.82, 0.95)), 0.15),
+        "wallpaper": ("wallpaper", _hsv(rng, fam.fabric_hues, (0.15, 0.4), (0.55, 0.85)), 0.2),
+        "panel": ("wood", wood * 0.85, 0.25),
+        "carpet": ("fabric", _hsv(rng, fam.fabric_hues, (0.1, 0.35), (0.35, 0.6)), 0.05),
+    }
     kinds = np.array([KIND_ID[str(spec[m][0])] for m in MATERIALS])
     colors = np.clip(np.array([spec[m][1] for m in MATERIALS], dtype=np.float64), 0, 1)
     scales = np.array([spec[m][2] for m in MATERIALS], dtype=np.float64)
-    return Style(family_name, kinds, colors, scales, np.array(fam.light_rgb),
-                 float(u(*fam.light_power)), float(u(*fam.ambient)))
+    return Style(family_name, kinds, colors, scales, np.array(fam.light_rgb), light_power, ambient, room_finishes)
