@@ -1,11 +1,14 @@
 import copy
 import hashlib
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
 @pytest.fixture(scope="session")
@@ -62,3 +65,32 @@ def output_hashes(base: Path) -> dict[str, str]:
     # generation.json names the adapters' folder: the run's own path, written as BASE
     return {str(p.relative_to(base)): hashlib.sha256(p.read_bytes().replace(str(base).encode(), b"BASE")).hexdigest()
             for p in files}
+
+
+def workflow_config(base: Path, test_config, tiny_bases) -> Path:
+    """configs/test.yaml with its folders under base and the random tiny base models (fast): the
+    config of the shared run below and of every run compared with it (they differ in folders only)."""
+    cfg = yaml.safe_load(yaml.safe_dump(test_config, sort_keys=False))
+    cfg.update(data_dir=str(base / "data"), results_dir=str(base / "results"), work_dir=str(base / "work"))
+    cfg["diffusion"].update(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"))
+    cfg["captions"]["batch_size"] = 1  # many small appends: a kill lands inside the stage (test_resume)
+    cfg["generate"]["group_size"] = 1  # one panorama at a time: a kill can fall between them
+    base.mkdir(parents=True)
+    (base / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))  # sets keep their order
+    return base / "config.yaml"
+
+
+GENERATED_TARGETS = ("all_captions", "all_adapters", "all_generated")  # world to generated panoramas
+
+
+@pytest.fixture(scope="session")
+def generated_run(tmp_path_factory, test_config, tiny_bases):
+    """One uninterrupted `snakemake GENERATED_TARGETS` on workflow_config, run once: the reference that test_resume's resumed runs and test_slurm's cluster run must match,
+    and where test_workflow goes on with the rest of the pipeline. (folder, config, output_hashes
+    taken right after the run.)"""
+    base = tmp_path_factory.mktemp("generated") / "run"
+    config = workflow_config(base, test_config, tiny_bases)
+    run = subprocess.run([*SNAKEMAKE, *GENERATED_TARGETS, "--cores", "2", "--configfile", str(config)], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return base, config, output_hashes(base)

@@ -11,38 +11,15 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 
-from conftest import output_hashes
+from conftest import output_hashes, workflow_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
-def _config(base: Path, test_config, tiny_bases) -> Path:
-    cfg = yaml.safe_load(yaml.safe_dump(test_config))
-    cfg.update(data_dir=str(base / "data"), results_dir=str(base / "results"), work_dir=str(base / "work"))
-    cfg["diffusion"].update(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"))
-    cfg["captions"]["batch_size"] = 1  # many small appends: a kill lands inside the stage
-    cfg["generate"]["group_size"] = 1  # one panorama at a time: a kill can fall between them
-    base.mkdir(parents=True)
-    (base / "config.yaml").write_text(yaml.safe_dump(cfg))
-    return base / "config.yaml"
-
-
 def _command(targets: list[str], config: Path) -> list[str]:
     return [*SNAKEMAKE, *targets, "--cores", "2", "--configfile", str(config)]
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory, test_config, tiny_bases):
-    """One uninterrupted run of every case's target (the case configs are the same apart from paths)."""
-    base = tmp_path_factory.mktemp("reference")
-    config = _config(base / "run", test_config, tiny_bases)
-    run = subprocess.run(_command([target for target, _ in CASES.values()], config), cwd=ROOT,
-                         capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr[-3000:]
-    return output_hashes(base / "run")
 
 
 def _captions_started(work: Path):
@@ -108,9 +85,10 @@ def _first_progress(log: Path, label: str) -> int:
 
 
 @pytest.mark.parametrize("stage", list(CASES))
-def test_killed_run_resumes_to_the_same_bytes(stage, reference, tmp_path, test_config, tiny_bases):
+def test_killed_run_resumes_to_the_same_bytes(stage, generated_run, tmp_path, test_config, tiny_bases):
     target, moment = CASES[stage]
-    config = _config(tmp_path / "run", test_config, tiny_bases)
+    reference = generated_run[2]  # an uninterrupted run of every case's target (conftest)
+    config = workflow_config(tmp_path / "run", test_config, tiny_bases)
     work, logs = tmp_path / "run" / "work", tmp_path / "run" / "results" / "logs"
     cmd = _command([target], config)
     _kill_during(cmd, moment, work, delay=random.Random(stage).uniform(0.0, 0.3))

@@ -14,13 +14,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import output_hashes
+from conftest import GENERATED_TARGETS, output_hashes, workflow_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 DAEMONS = ["munged", "slurmctld", "slurmd"]
 CLIENTS = ["sinfo", "sbatch", "srun", "squeue", "scancel"]
-TARGET = "all_generated"
+TARGETS = GENERATED_TARGETS  # those of the local run it is compared with
 NODE_CPUS = 2
 
 
@@ -133,15 +133,6 @@ def slurm(tmp_path_factory):
                 p.wait()
 
 
-def _config(base: Path, test_config, tiny_bases) -> Path:
-    cfg = yaml.safe_load(yaml.safe_dump(test_config))
-    cfg.update(data_dir=str(base / "data"), results_dir=str(base / "results"), work_dir=str(base / "work"))
-    cfg["diffusion"].update(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"))
-    base.mkdir(parents=True)
-    (base / "config.yaml").write_text(yaml.safe_dump(cfg))
-    return base / "config.yaml"
-
-
 def _test_profile(folder: Path) -> Path:
     """profiles/slurm as it is, with its memory requests cut to the test node's 4 GB."""
     p = yaml.safe_load((ROOT / "profiles" / "slurm" / "config.yaml").read_text())
@@ -153,16 +144,11 @@ def _test_profile(folder: Path) -> Path:
     return folder
 
 
-def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config, tiny_bases):
-    local = _config(tmp_path / "local", test_config, tiny_bases)
-    run = subprocess.run([*SNAKEMAKE, TARGET, "--cores", "2", "--configfile", str(local)], cwd=ROOT,
-                         capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr[-3000:]
-
-    cluster = _config(tmp_path / "slurm", test_config, tiny_bases)
+def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config, tiny_bases, generated_run):
+    cluster = workflow_config(tmp_path / "slurm", test_config, tiny_bases)
     profile = _test_profile(tmp_path / "profile")
     logdir = tmp_path / "slurm_logs"
-    run = subprocess.run([*SNAKEMAKE, TARGET, "--profile", str(profile), "--configfile", str(cluster),
+    run = subprocess.run([*SNAKEMAKE, *TARGETS, "--profile", str(profile), "--configfile", str(cluster),
                           "--slurm-no-account", "--slurm-status-command", "squeue",
                           "--slurm-init-seconds-before-status-checks", "2",
                           "--slurm-logdir", str(logdir), "--slurm-keep-successful-logs"],
@@ -173,7 +159,7 @@ def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config
     # Every job went through sbatch, one submission per job or per group job (profile `groups`:
     # up to group-components jobs of a grouped rule in one submission).
     table = out.split("Job stats:", 1)[1].split("\n\n", 1)[0].splitlines()[3:]
-    counts = {r[0]: int(r[1]) for r in map(str.split, table) if len(r) == 2 and r[0] not in ("total", TARGET)}
+    counts = {r[0]: int(r[1]) for r in map(str.split, table) if len(r) == 2 and r[0] not in ("total", *TARGETS)}
     assert counts["generate"] == len(test_config["generate"]["sets"]) and counts["panoramas"] > 1
     profile_cfg = yaml.safe_load((profile / "config.yaml").read_text())
     per_group = profile_cfg["group-components"]
@@ -182,7 +168,7 @@ def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config
     assert out.count("has been submitted with SLURM jobid") == expected < sum(counts.values())
     assert {p.name.split("_")[1] for p in logdir.glob("group_*")} == set(groups.values())
 
-    local_files, cluster_files = output_hashes(tmp_path / "local"), output_hashes(tmp_path / "slurm")
+    local_files, cluster_files = generated_run[2], output_hashes(tmp_path / "slurm")  # the local run: conftest
     assert any(f.startswith("work/generated/") for f in local_files)
     assert "results/figures/generation_comparison.png" in local_files
     assert cluster_files == local_files

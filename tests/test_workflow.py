@@ -34,10 +34,10 @@ def _snakemake(*args):
     return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def test_the_pipeline_so_far_and_a_second_run_does_nothing(tmp_path, test_config, tiny_bases):
-    # random super-tiny base models stand in for models/tiny-sd here, to keep the test fast
-    cfg = _config(tmp_path, test_config, **{"diffusion.text2img": str(tiny_bases / "text2img"),
-                                            "diffusion.inpaint": str(tiny_bases / "inpaint")})
+def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_config):
+    # the run of all_generated shared with test_resume and test_slurm (conftest; random super-tiny
+    # base models stand in for models/tiny-sd there, to keep it fast), then the rest of the pipeline
+    tmp_path, cfg, _ = generated_run
     targets = ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated",
                "all_features", "fid_table", str(tmp_path / "results" / "r2r_table.csv"))
     run = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg))
