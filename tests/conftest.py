@@ -85,9 +85,10 @@ GENERATED_TARGETS = ("all_captions", "all_adapters", "all_generated")  # world t
 
 @pytest.fixture(scope="session")
 def generated_run(tmp_path_factory, test_config, tiny_bases):
-    """One uninterrupted `snakemake GENERATED_TARGETS` on workflow_config, run once: the reference that test_resume's resumed runs and test_slurm's cluster run must match,
-    and where test_workflow goes on with the rest of the pipeline. (folder, config, output_hashes
-    taken right after the run.)"""
+    """One uninterrupted `snakemake GENERATED_TARGETS` on workflow_config, run once: the reference
+    that test_resume's resumed runs and test_slurm's cluster run must match, and where
+    test_workflow goes on with the rest of the pipeline. (folder, config, output_hashes taken
+    right after the run.)"""
     base = tmp_path_factory.mktemp("generated") / "run"
     config = workflow_config(base, test_config, tiny_bases)
     run = subprocess.run([*SNAKEMAKE, *GENERATED_TARGETS, "--cores", "2", "--configfile", str(config)], cwd=ROOT,
