@@ -15,9 +15,9 @@ from pathlib import Path
 
 from ..errors import PanogenError
 from ..seeding import rng as make_rng
+from ..world.styles import WET_ROOMS
 
 STRUCTURE = {"wall", "floor", "ceiling", "light"}  # not "objects" when describing a scene
-WET_ROOMS = {"bathroom", "laundry room", "kitchen"}  # without room finishes their floors are "floor_wet"
 MIN_OBJECT = 0.005  # smallest pixel fraction worth naming
 MIN_WALL, MIN_FLOOR = 0.15, 0.08
 ROOM_NOUN = {"stairs": "staircase"}

@@ -18,7 +18,7 @@ from .. import geometry
 from ..errors import PanogenError
 from ..seeding import rng as make_rng
 from . import furniture as F
-from .styles import MATERIAL_ID, ROOM_FINISHES, Style, draw_style
+from .styles import MATERIAL_ID, ROOM_FINISHES, WET_ROOMS, Style, draw_style
 
 FLOOR_HEIGHT = 3.0  # floor-to-floor
 CEILING = 2.8  # floor surface to ceiling
@@ -350,7 +350,7 @@ def _build_slabs_and_stairs(boxes, rooms, stairs, finishes=False):
         if finishes:
             floor_mat = ROOM_FINISHES[r.type][1]
         else:
-            floor_mat = "floor_wet" if r.type in ("bathroom", "laundry room", "kitchen") else "floor"
+            floor_mat = "floor_wet" if r.type in WET_ROOMS else "floor"
         boxes.add((x0, y0, r.z0 - 0.1), (x1, y1, r.z0), floor_mat, "floor", r.index)
         boxes.add((x0, y0, r.z1), (x1, y1, r.z1 + 0.1), "ceiling", "ceiling", r.index)
         cx, cy, cz = r.light

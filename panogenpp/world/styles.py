@@ -90,6 +90,7 @@ MATERIAL_ID = {m: i for i, m in enumerate(MATERIALS)}
 # type shows in its walls and floor and not only in its furniture. A world option
 # (world.room_finishes); without it every room has the house's "wall" and wet rooms "floor_wet",
 # which is what the generic pre-training corpus (panogenpp.diffusion.corpus) is drawn with.
+WET_ROOMS = ("bathroom", "laundry room", "kitchen")  # floors in "floor_wet" without room finishes
 ROOM_FINISHES = {
     "living room": ("wall", "floor"),
     "dining room": ("wall_accent", "floor"),
