@@ -60,15 +60,8 @@ def caption_room(caption: str) -> int:
 
 
 def load_corpus(config: str) -> tuple[dict, dict]:
-    cfg = yaml.safe_load(Path(config).read_text())["corpus"]
-    common = {k: cfg[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")}
-    out = []
-    for part in ("generic", "heldout"):
-        p = cfg[part]
-        out.append(C.load_or_render(Path(cfg["cache_dir"]) / f"{part}.npz", workers=cfg["workers"], seed=p["seed"],
-                                    split=p["split"], n_images=p["n_images"], families=tuple(p["families"]),
-                                    views_per_house=p["views_per_house"], **common))
-    return out[0], out[1]
+    cc = yaml.safe_load(Path(config).read_text())["corpus"]
+    return C.corpus_from_config(cc, "generic"), C.corpus_from_config(cc, "heldout")
 
 
 def mse_by_timestep(train_sched, z: torch.Tensor, seed: int, predict) -> dict:

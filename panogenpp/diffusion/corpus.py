@@ -11,13 +11,16 @@ captioner (`panogenpp.captions.world.world_caption`).
 A separate held-out set of TARGET-domain views (the five workflow families, seeds disjoint from
 the workflow's) measures the VAE's reconstruction; it is never trained on.
 
-Everything is deterministic from (seed, "pretrain_corpus", split, house index).
+Everything is deterministic from (seed, "pretrain_corpus", split, house index). The cache (.npz) keeps
+the options it was rendered with, so a changed config re-renders instead of reusing another corpus.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import sys
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -37,8 +40,8 @@ META_FIELDS = ("captions", "families", "scans")
 
 
 def _render_house(args) -> tuple[list[np.ndarray], list[str], str, str]:
-    seed, split, k, family, n_views, width, height, vfov_deg, max_elev_deg, supersample = args
-    house = generate_house(seed, split, k, family, WORLD_CFG)
+    seed, split, k, family, n_views, width, height, vfov_deg, max_elev_deg, supersample, room_finishes = args
+    house = generate_house(seed, split, k, family, {**WORLD_CFG, "room_finishes": room_finishes})
     renderer = Renderer(house)
     style = house.style.to_json()
     rng = make_rng(seed, "pretrain_corpus", split, k)
@@ -60,11 +63,13 @@ def _render_house(args) -> tuple[list[np.ndarray], list[str], str, str]:
 
 def render_corpus(seed: int, split: str, n_images: int, families: tuple[str, ...], views_per_house: int = 8,
                   width: int = 128, height: int = 96, vfov_deg: float = 60.0, max_elev_deg: float = 35.0,
-                  supersample: int = 2, workers: int = 1, progress: bool = True) -> dict:
-    """Render n_images captioned views; house k uses families[k % len(families)]."""
+                  supersample: int = 2, room_finishes: bool = False, workers: int = 1,
+                  progress: bool = True) -> dict:
+    """Render n_images captioned views; house k uses families[k % len(families)]. room_finishes: walls and
+    floors by room type, as world.room_finishes does for the workflow's houses."""
     n_houses = -(-n_images // views_per_house)
     jobs = [(seed, split, k, families[k % len(families)], views_per_house, width, height, vfov_deg,
-             max_elev_deg, supersample) for k in range(n_houses)]
+             max_elev_deg, supersample, room_finishes) for k in range(n_houses)]
     out = {"images": [], "captions": [], "families": [], "scans": []}
     bar = tqdm(total=n_houses, desc=f"corpus {split}", disable=not progress)
 
@@ -107,16 +112,35 @@ def load_corpus(path: str | Path) -> dict:
     return corpus
 
 
+def _options(kwargs: dict) -> str:
+    return json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in kwargs.items()}, sort_keys=True)
+
+
 def load_or_render(path: str | Path, workers: int = 1, progress: bool = True, **kwargs) -> dict:
-    """The cached corpus at path, rendered (render_corpus(**kwargs)) and cached when absent."""
+    """The cached corpus at path, rendered (render_corpus(**kwargs)) and cached when absent or when it was
+    rendered with other options (the cache stores them; a cache without them is re-rendered)."""
     path = Path(path)
+    options = _options(kwargs)
     if path.is_file():
-        corpus = load_corpus(path)
-        if len(corpus["images"]) == kwargs["n_images"]:
-            return corpus
+        with np.load(path, allow_pickle=False) as z:
+            cached = str(z["options"]) if "options" in z.files else None
+        if cached == options:
+            return load_corpus(path)
+        print(f"{path}: rendered with other options ({cached}); re-rendering", file=sys.stderr, flush=True)
     corpus = render_corpus(workers=workers, progress=progress, **kwargs)
-    save_corpus(path, corpus)
+    save_corpus(path, {**corpus, "options": np.array(options)})
     return corpus
 
 
-__all__ = ["GENERIC_FAMILIES", "TARGET_FAMILIES", "render_corpus", "load_or_render", "load_corpus", "save_corpus"]
+def corpus_from_config(cc: dict, part: str, progress: bool = True) -> dict:
+    """The corpus of one part ("generic", "heldout") of a pre-training config's `corpus` section, cached at
+    {cache_dir}/{part}.npz."""
+    p = cc[part]
+    return load_or_render(Path(cc["cache_dir"]) / f"{part}.npz", workers=cc["workers"], progress=progress,
+                          seed=p["seed"], split=p["split"], n_images=p["n_images"], families=tuple(p["families"]),
+                          views_per_house=p["views_per_house"], room_finishes=bool(p.get("room_finishes", False)),
+                          **{k: cc[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")})
+
+
+__all__ = ["GENERIC_FAMILIES", "TARGET_FAMILIES", "render_corpus", "corpus_from_config", "load_or_render",
+           "load_corpus", "save_corpus"]

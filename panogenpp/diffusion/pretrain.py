@@ -410,17 +410,8 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     cc = cfg["corpus"]
-    common = {k: cc[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")}
-    cache = Path(cc["cache_dir"])
-
-    def corpus_for(part: str) -> dict:
-        p = cc[part]
-        return C.load_or_render(cache / f"{part}.npz", workers=cc["workers"], seed=p["seed"], split=p["split"],
-                                n_images=p["n_images"], families=tuple(p["families"]),
-                                views_per_house=p["views_per_house"], **common)
-
-    heldout = corpus_for("heldout")
-    generic = corpus_for("generic")
+    heldout = C.corpus_from_config(cc, "heldout")
+    generic = C.corpus_from_config(cc, "generic")
     images, captions = generic["images"], [str(c) for c in generic["captions"]]
     if args.smoke:
         images, captions = images[:64], captions[:64]

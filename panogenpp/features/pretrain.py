@@ -146,15 +146,7 @@ def main(argv=None) -> int:
     seed = cfg["seed"]
     work, out = Path(cfg["work_dir"]), Path(args.out)
     work.mkdir(parents=True, exist_ok=True)
-    common = {k: cc[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")}
-
-    def corpus_for(part: str) -> dict:
-        p = cc[part]
-        return C.load_or_render(Path(cc["cache_dir"]) / f"{part}.npz", workers=cc["workers"], seed=p["seed"],
-                                split=p["split"], n_images=p["n_images"], families=tuple(p["families"]),
-                                views_per_house=p["views_per_house"], **common)
-
-    generic, heldout = corpus_for("generic"), corpus_for("heldout")
+    generic, heldout = C.corpus_from_config(cc, "generic"), C.corpus_from_config(cc, "heldout")
     overlap = set(map(str, generic["scans"])) & set(map(str, heldout["scans"]))
     assert not overlap, f"held-out scans leak into the corpus: {sorted(overlap)[:3]}"
     images, captions = generic["images"], [str(c) for c in generic["captions"]]
