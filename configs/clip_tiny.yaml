@@ -2,25 +2,25 @@
 # CLIPModel trained contrastively (symmetric InfoNCE) on the generic image-caption corpus that the
 # tiny diffusion models use (never on the target houses).
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip
-# Everything that reproduces the committed weights is here. `minutes` is a wall-clock training
-# budget turned into a fixed step count after 20 steps (saved; a resumed run keeps it).
+# Everything that reproduces the committed weights is here: the run trains max_steps steps (`minutes`
+# is only a cap, turned into a step count after 20 steps, so a machine slower than 1.3 s/step trains fewer).
 seed: 11
-threads: 1                          # the machine is shared; OMP_WAIT_POLICY=PASSIVE is set by the script
+threads: 2
 work_dir: work/pretrain_clip        # checkpoints and the tokenizer (resumable)
 checkpoint_minutes: 2
 
-corpus:                             # the same generic corpus as configs/pretrain_tiny.yaml (cached .npz)
-  cache_dir: work/pretrain_corpus
+corpus:                             # configs/pretrain_tiny.yaml's generic corpus, drawn with room finishes
+  cache_dir: work/clip_corpus
   width: 128
   height: 96
   vfov_deg: 60
   max_elev_deg: 35
   supersample: 2
-  workers: 1
-  generic: {seed: 2000, split: pretrain, n_images: 8000, views_per_house: 6,
+  workers: 2
+  generic: {seed: 2000, split: pretrain, n_images: 8000, views_per_house: 6, room_finishes: true,
             families: [vivid, random, dark, monochrome, industrial]}
   heldout:                          # target-domain views, only measured (retrieval), never trained on
-    {seed: 1000, split: heldout_target, n_images: 250, views_per_house: 2,
+    {seed: 1000, split: heldout_target, n_images: 250, views_per_house: 2, room_finishes: true,
      families: [warm, classic, rustic, modern, pastel]}
 
 model:
@@ -33,8 +33,8 @@ model:
   max_length: 32
 
 train:
-  minutes: 29                       # 11 in the first run (probe 36.6%); extended in session 2
-  max_steps: 100000
+  minutes: 90                       # a cap; the 4,000 steps took 36.4 min on 2 threads
+  max_steps: 4000                   # 2,528 (a 29-min budget) for the model drawn without room finishes
   batch_size: 128
   lr: 1.0e-3
   weight_decay: 0.05
