@@ -7,8 +7,9 @@ the val_unseen scans (other houses, other style families). The label of a view i
 shows (`panogenpp.captions.world.view_room` of the world's per-view metadata). Compared side by
 side with: the majority class; random vectors of the same dimension; the same CLIP architecture
 with random weights; `panogenpp.quality.thumbnail_features` (8x6 RGB thumbnails); the encoder's
-zero-shot room logits (no training at all); and, as a ceiling for what a view shows, the true
-presence of each object class in the view. The same probe per viewpoint: the mean of its 36 view
+zero-shot room logits (no training at all); and what the objects alone tell: the true presence
+of each object class in the view (a ceiling for an encoder that sees only objects; with
+world.room_finishes the walls and floors tell the room too, so a good encoder can pass it). The same probe per viewpoint: the mean of its 36 view
 rows, labelled with the room the viewpoint is in; and the per-view probe's class probabilities averaged
 over the viewpoint's 36 views (a soft vote).
 
@@ -145,7 +146,7 @@ def main():
     # zero-shot: the room columns of the logits (region_classes starts with the room types)
     assert enc.classes[:len(ROOM_TYPES)] == list(ROOM_TYPES)
     results["tiny-clip zero-shot (no training)"] = float((fte[:, d:d + len(ROOM_TYPES)].argmax(1) == yte).mean())
-    results["ceiling: true object presence (35 classes)"] = probe(otr, ytr, ote, yte)
+    results["objects: true presence (35 classes)"] = probe(otr, ytr, ote, yte)
     print("room-type accuracy on val_unseen views (label: the room the view shows):")
     for k, v in results.items():
         print(f"  {k:45s} {100 * v:5.1f}%")
@@ -158,11 +159,11 @@ def main():
             f"random vectors ({d}-d)": probe(r.normal(size=(len(ptr), d)), ptr, r.normal(size=(len(pte), d)), pte),
             f"thumbnails ({ttr.shape[1]}-d)": probe(panorama_mean(ttr), ptr, panorama_mean(tte), pte),
             f"tiny-clip features ({d}-d)": probe(panorama_mean(ftr[:, :d]), ptr, panorama_mean(fte[:, :d]), pte),
-            "ceiling: true object presence (35 classes)": probe(panorama_mean(otr), ptr, panorama_mean(ote), pte),
+            "objects: true presence (35 classes)": probe(panorama_mean(otr), ptr, panorama_mean(ote), pte),
             # the per-view probe (5,688 training rows, not 158), its probabilities averaged over the 36 views
             "tiny-clip, per-view probe, mean of 36 views' probabilities": float(
                 (panorama_mean(fit_probe(ftr[:, :d], ytr)(fte[:, :d])).argmax(1) == pte).mean()),
-            "ceiling, per-view probe, mean of 36 views' probabilities": float(
+            "objects, per-view probe, mean of 36 views' probabilities": float(
                 (panorama_mean(fit_probe(otr, ytr)(ote)).argmax(1) == pte).mean())}
     print(f"room-type accuracy on val_unseen viewpoints ({len(pte)}; mean of the 36 view rows; label: the "
           "viewpoint's room):")
