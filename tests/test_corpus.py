@@ -37,6 +37,17 @@ def test_the_cache_is_reused_only_for_the_options_it_was_rendered_with(tmp_path,
     assert path.stat().st_mtime_ns != stamp
 
 
+def test_a_truncated_cache_is_rendered_again(tmp_path, capsys):
+    path = tmp_path / "generic.npz"
+    opts = {k: v for k, v in TINY.items() if k != "progress"}
+    first = C.load_or_render(path, progress=False, **opts)
+    path.write_bytes(path.read_bytes()[:200])  # an interrupted copy
+    again = C.load_or_render(path, progress=False, **opts)
+    assert "unreadable" in capsys.readouterr().err
+    assert np.array_equal(first["images"], again["images"])
+    assert np.array_equal(C.load_corpus(path)["images"], first["images"])
+
+
 def test_corpus_from_config_passes_each_parts_room_finishes(tmp_path):
     cc = {"cache_dir": str(tmp_path), "workers": 1, "width": 32, "height": 24, "vfov_deg": 60,
           "max_elev_deg": 35, "supersample": 1,

@@ -21,6 +21,7 @@ import json
 import math
 import os
 import sys
+import zipfile
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -118,15 +119,18 @@ def _options(kwargs: dict) -> str:
 
 def load_or_render(path: str | Path, workers: int = 1, progress: bool = True, **kwargs) -> dict:
     """The cached corpus at path, rendered (render_corpus(**kwargs)) and cached when absent or when it was
-    rendered with other options (the cache stores them; a cache without them is re-rendered)."""
+    rendered with other options (the cache stores them; a cache without them, or unreadable, is re-rendered)."""
     path = Path(path)
     options = _options(kwargs)
     if path.is_file():
-        with np.load(path, allow_pickle=False) as z:
-            cached = str(z["options"]) if "options" in z.files else None
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                cached = str(z["options"]) if "options" in z.files else "none stored"
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:  # a cache is derived data: redo it
+            cached = f"unreadable: {e}"
         if cached == options:
             return load_corpus(path)
-        print(f"{path}: rendered with other options ({cached}); re-rendering", file=sys.stderr, flush=True)
+        print(f"{path}: cache rendered with other options ({cached}); re-rendering", file=sys.stderr, flush=True)
     corpus = render_corpus(workers=workers, progress=progress, **kwargs)
     save_corpus(path, {**corpus, "options": np.array(options)})
     return corpus
