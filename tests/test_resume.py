@@ -6,16 +6,14 @@ import random
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from conftest import output_hashes, workflow_config
+from conftest import SNAKEMAKE, output_hashes, workflow_config
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
 def _command(targets: list[str], config: Path) -> list[str]:

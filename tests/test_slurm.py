@@ -7,17 +7,15 @@ import shutil
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
 
-from conftest import GENERATED_TARGETS, output_hashes, workflow_config
+from conftest import GENERATED_TARGETS, SNAKEMAKE, output_hashes, workflow_config
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 DAEMONS = ["munged", "slurmctld", "slurmd"]
 CLIENTS = ["sinfo", "sbatch", "srun", "squeue", "scancel"]
 TARGETS = GENERATED_TARGETS  # those of the local run it is compared with

@@ -7,8 +7,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from conftest import SNAKEMAKE
+
 ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
 def _config(tmp_path, test_config, **changes):
