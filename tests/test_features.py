@@ -251,3 +251,41 @@ def test_training_captions_lose_their_colour_words_only():
     assert (strip_colours("a photo of a purple sofa in a living room with dark grey walls and a blue tiled floor")
             == "a photo of a sofa in a living room with walls and a tiled floor")
     assert strip_colours("a photo of a kitchen with a stove") == "a photo of a kitchen with a stove"
+
+
+def test_encoder_pretraining_writes_a_loadable_folder_and_resumes(tmp_path):
+    """python -m panogenpp.features.pretrain on a micro config: the folder ClipEncoder loads, its
+    metrics, and a rerun that resumes the finished run (same bytes) instead of training again."""
+    import json
+    from pathlib import Path
+
+    import yaml
+
+    from panogenpp.features import pretrain
+    from panogenpp.features.encoders import ClipEncoder
+
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "clip_tiny.yaml").read_text())
+    cfg.update(threads=1, work_dir=str(tmp_path / "work"))
+    c = cfg["corpus"]
+    c.update(cache_dir=str(tmp_path / "corpus"), width=32, height=24, supersample=1, workers=1)
+    c["generic"].update(n_images=16, views_per_house=4)
+    c["heldout"].update(n_images=4, views_per_house=2)
+    cfg["model"].update(image_size=24, patch_size=8, projection_dim=8, vocab_size=300, max_length=16)
+    cfg["model"]["vision"].update(hidden_size=16, intermediate_size=32, num_hidden_layers=1, num_attention_heads=2)
+    cfg["model"]["text"].update(hidden_size=16, intermediate_size=32, num_hidden_layers=1, num_attention_heads=2)
+    cfg["train"].update(max_steps=3, warmup_steps=1, batch_size=8)
+    (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    args = ["--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path / "out")]
+    assert pretrain.main(args) == 0
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["train"]["steps"] == 3 and m["corpus"]["generic_images"] == 16 and m["heldout_distinct_captions"] >= 1
+    enc = ClipEncoder(str(tmp_path / "out"), logits="zero_shot")
+    rows = enc.encode(_views(0, 24, 32)[:4])
+    assert rows.shape == (4, 8 + enc.logits_dim) and np.isfinite(rows).all()
+    weights = (tmp_path / "out" / "model.safetensors").read_bytes()
+    assert pretrain.main(args) == 0  # done earlier: the same weights, nothing trained
+    assert (tmp_path / "out" / "model.safetensors").read_bytes() == weights
+    cfg["train"]["lr"] = 5e-4  # another run's checkpoint is not resumed
+    (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(PanogenError, match="phase.lr"):
+        pretrain.main(args)

@@ -11,6 +11,7 @@ import yaml
 
 from conftest import SMALL_DIFFUSION
 from panogenpp.diffusion import pretrain
+from panogenpp.errors import PanogenError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -104,3 +105,51 @@ def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
     assert moved_before > 0 and moved_now < moved_before / 10
     assert not (tmp / "work3" / "inpaint.pt").exists() and (tmp / "work3" / "inpaint_offset.pt").is_file()
     assert not (tmp / "work3" / "inpaint_offset2.pt").exists()  # --stop-after
+
+
+# ----------------------------------------------------------------------------- run_phase's checkpoints
+
+PHASE = {"minutes": 5, "max_steps": 4, "warmup_steps": 1, "lr": 0.1, "ema_decay": 0.9}
+CFG = {"seed": 3, "corpus": {"cache_dir": "a", "workers": 1, "n_images": 8}, "model": {"hidden": 2}}
+
+
+def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, torch.nn.Linear, list[int]]:
+    """run_phase on a 1-d least-squares fit; returns its summary, the model and the steps it ran."""
+    torch.manual_seed(0)
+    lin = torch.nn.Linear(1, 1)
+    ran = []
+
+    def step_fn(step):
+        ran.append(step)
+        x = torch.linspace(-1, 1, 8)[:, None]
+        return (lin(x) - 3 * x).pow(2).mean(), {}
+
+    s = pretrain.run_phase("line", pcfg, cfg, work, {"lin": lin}, [{"params": list(lin.parameters()), "lr": pcfg["lr"]}],
+                           step_fn)
+    return s, lin, ran
+
+
+def test_run_phase_resumes_only_its_own_settings(tmp_path):
+    s, _, ran = fit_line(tmp_path, PHASE)
+    assert s["steps"] == 4 and ran == [0, 1, 2, 3]
+    # the same settings, another cache folder and render workers: done, nothing trained
+    moved = {**CFG, "corpus": {**CFG["corpus"], "cache_dir": "b", "workers": 2}}
+    s2, _, ran = fit_line(tmp_path, PHASE, moved)
+    assert ran == [] and s2["resumed"] and s2["steps"] == 4
+    # another learning rate or corpus: one error naming the checkpoint, the keys and the fixes; kept
+    before = (tmp_path / "line.pt").read_bytes()
+    for pcfg, cfg, key in (({**PHASE, "lr": 0.2}, CFG, "phase.lr"),
+                           (PHASE, {**CFG, "corpus": {**CFG["corpus"], "n_images": 9}}, "corpus.n_images")):
+        with pytest.raises(PanogenError) as e:
+            fit_line(tmp_path, pcfg, cfg)
+        msg = str(e.value)
+        assert str(tmp_path / "line.pt") in msg and key in msg and "delete" in msg and "work_dir" in msg
+    assert (tmp_path / "line.pt").read_bytes() == before
+
+
+def test_run_phase_extends_a_finished_phase_when_max_steps_is_raised(tmp_path):
+    fit_line(tmp_path, PHASE)
+    s, _, ran = fit_line(tmp_path, {**PHASE, "max_steps": 7})
+    assert ran == [4, 5, 6] and s["steps"] == 7
+    s, _, ran = fit_line(tmp_path, {**PHASE, "max_steps": 7})  # and then it is done
+    assert ran == [] and s["steps"] == 7

@@ -56,6 +56,7 @@ import torch.nn.functional as F
 import yaml
 
 from ..adapt import draw_noise, loss_fn
+from ..errors import PanogenError
 from ..seeding import derive_seed
 from ..seeding import rng as make_rng
 from . import corpus as C
@@ -169,15 +170,40 @@ class EMA:
             m.load_state_dict(state[k])
 
 
+BUDGET_KEYS = ("minutes", "max_steps")
+
+
+def run_identity(cfg: dict, pcfg: dict) -> str:
+    """What a phase's checkpoint must have been trained with to be resumed, as canonical JSON: the
+    seed, the corpus, the model(s) and the phase's settings, except the budget (raising `minutes` or
+    `max_steps` extends a phase) and where or how fast things run (cache folder, render workers)."""
+    corpus = {k: v for k, v in cfg.get("corpus", {}).items() if k not in ("cache_dir", "workers")}
+    return json.dumps({"seed": cfg.get("seed"), "corpus": corpus, "model": cfg.get("models", cfg.get("model")),
+                       "phase": {k: v for k, v in pcfg.items() if k not in BUDGET_KEYS}}, sort_keys=True)
+
+
+def _differences(a, b, path: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [d for k in sorted(set(a) | set(b)) for d in _differences(a.get(k), b.get(k), f"{path}.{k}".lstrip("."))]
+    return [] if a == b else [path or "(all)"]
+
+
 def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, param_groups, step_fn,
               ema_modules: dict | None = None) -> dict:
-    """Generic resumable loop. step_fn(step) -> (loss tensor, dict of floats). Returns a summary."""
+    """Generic resumable loop. step_fn(step) -> (loss tensor, dict of floats). Returns a summary.
+    A checkpoint made with other settings (`run_identity`) is never resumed: that is an error."""
     ckpt = Checkpoint(work, name)
     opt = torch.optim.AdamW(param_groups, weight_decay=0.0)
     base_lrs = [g["lr"] for g in opt.param_groups]
     ema = EMA(ema_modules, pcfg["ema_decay"]) if ema_modules else None
+    identity = run_identity(cfg, pcfg)
     state = ckpt.load()
     step, elapsed, planned, history = 0, 0.0, None, []
+    if state is not None and state.get("identity", identity) != identity:  # (older checkpoints store none)
+        diff = _differences(json.loads(state["identity"]), json.loads(identity))
+        raise PanogenError(f"{ckpt.path}: a checkpoint of phase {name!r} made with other settings "
+                           f"({', '.join(diff[:6])}); restore them to resume it, or delete {ckpt.path} "
+                           "(or set work_dir to a new folder) to train anew")
     if state is not None:
         for k, m in trainables.items():
             m.load_state_dict(state["models"][k])
@@ -185,14 +211,17 @@ def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, pa
             ema.load_state_dict(state["ema"])
         # a finished phase trains on only when its budget was raised since (not when it just ran fast)
         # (checkpoints of older runs lack "minutes": their budget is taken as the time they ran)
+        # (and max_steps, which checkpoints of older runs lack: theirs is taken as unchanged)
         ran_for = state.get("minutes", state["elapsed"] / 60)
-        extend = (pcfg["minutes"] > ran_for and state["step"] < pcfg["max_steps"]
+        raised = pcfg["minutes"] > ran_for or state.get("max_steps", pcfg["max_steps"]) < pcfg["max_steps"]
+        extend = (raised and state["step"] < pcfg["max_steps"]
                   and state["elapsed"] < 0.98 * pcfg["minutes"] * 60)
         if state.get("done") and not extend:
             log(f"{name}: done earlier ({state['step']} steps, {state['elapsed'] / 60:.1f} min)")
             return {**state["summary"], "resumed": True}
         if state.get("done"):  # the budget was raised since: train on
-            log(f"{name}: extending a finished phase to the larger budget of {pcfg['minutes']} min")
+            log(f"{name}: extending a finished phase ({state['step']} steps) to the larger budget of "
+                f"{pcfg['max_steps']} steps, {pcfg['minutes']} min")
         opt.load_state_dict(state["opt"])
         step, elapsed, planned, history = state["step"], state["elapsed"], state["planned"], list(state["history"])
         log(f"{name}: resuming at step {step} ({elapsed / 60:.1f} min of {pcfg['minutes']})")
@@ -204,7 +233,7 @@ def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, pa
     def snapshot(done: bool, summary: dict | None = None) -> None:
         s = {"models": {k: m.state_dict() for k, m in trainables.items()}, "opt": opt.state_dict(),
              "step": step, "elapsed": elapsed, "planned": planned, "history": history[-2000:], "done": done,
-             "minutes": pcfg["minutes"]}
+             "minutes": pcfg["minutes"], "max_steps": pcfg["max_steps"], "identity": identity}
         if ema:
             s["ema"] = ema.state_dict()
         if summary is not None:

@@ -155,8 +155,8 @@ def main(argv=None) -> int:
 
     from transformers import CLIPTokenizer
 
-    tok_dir = work / "tokenizer"
-    if not (tok_dir / "tokenizer.json").is_file():
+    tok_dir = work / "tokenizer"  # learned anew with the run: a resumed run keeps the one its weights know
+    if not (tok_dir / "tokenizer.json").is_file() or not Checkpoint(work, "clip").path.is_file():
         tiny.train_tokenizer(captions, mc["vocab_size"], mc["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["max_length"])
     train_captions = [strip_colours(c) for c in captions] if tc["strip_colours"] else captions
