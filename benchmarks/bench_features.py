@@ -13,12 +13,22 @@ world.room_finishes the walls and floors tell the room too, so a good encoder ca
 rows, labelled with the room the viewpoint is in; and the per-view probe's class probabilities averaged
 over the viewpoint's 36 views (a soft vote).
 
+The probe's training set can come from a larger draw of the same world (`--probe-world`,
+`--probe-views`: config.yaml with more train houses, e.g. `world.houses.train: 40`; houses are
+drawn from (seed, split, index), so its first 8 train houses and its val_unseen houses are the
+default world's): with 8 train houses some rooms have a handful of training viewpoints (3 dining
+rooms), which limits the probe rather than the features. The test set stays the default world's
+val_unseen views.
+
 Speed: views encoded per second (batch 64, the features section's settings) against the
 thumbnail baseline; peak memory as the process's peak RSS (resource.getrusage) after the model
 load and after encoding, above the RSS before the model was loaded.
 
 Run: OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_features.py
      [--encoder models/tiny-clip --world data/world --views work/views]
+     [--probe-world DIR --probe-views DIR]   (a larger world, e.g. made by
+     snakemake --cores 2 world all_views --configfile config.yaml OVERLAY.yaml, where the overlay
+     sets data_dir, work_dir, results_dir and world.houses.train)
 (figures go to benchmarks/RESULTS.md by hand)
 """
 import argparse
@@ -96,15 +106,23 @@ def main():
     ap.add_argument("--encoder", default="models/tiny-clip")
     ap.add_argument("--world", default="data/world")
     ap.add_argument("--views", default="work/views")
+    ap.add_argument("--probe-world", help="train the probes on this world's train split (default: --world)")
+    ap.add_argument("--probe-views", help="its views folder (with --probe-world)")
     args = ap.parse_args()
+    if bool(args.probe_world) != bool(args.probe_views):
+        ap.error("--probe-world and --probe-views go together")
     torch.set_num_threads(1)
     world, views = Path(args.world), Path(args.views)
+    pworld, pviews = Path(args.probe_world or world), Path(args.probe_views or views)
     splits = json.loads((world / "annotations" / "splits.json").read_text())
-    xtr, ytr, otr, ptr = load_split(world, views, splits["train"])
+    ptrain = json.loads((pworld / "annotations" / "splits.json").read_text())["train"]
+    assert not set(ptrain) & set(splits["val_unseen"]), "the probe's training houses include val_unseen ones"
+    xtr, ytr, otr, ptr = load_split(pworld, pviews, ptrain)
     xte, yte, ote, pte = load_split(world, views, splits["val_unseen"])
     print(f"machine: {platform.processor() or platform.machine()}, torch threads 1, {platform.python_version()}")
-    print(f"views: train {len(xtr)} ({len(splits['train'])} scans), val_unseen {len(xte)} "
-          f"({len(splits['val_unseen'])} scans); classes {np.bincount(yte, minlength=9).tolist()} (val_unseen)")
+    print(f"views: train {len(xtr)} ({len(ptrain)} scans of {pworld}), val_unseen {len(xte)} "
+          f"({len(splits['val_unseen'])} scans); classes {np.bincount(yte, minlength=9).tolist()} (val_unseen), "
+          f"{np.bincount(ytr, minlength=9).tolist()} (train; {', '.join(ROOM_TYPES)})")
 
     rss0 = rss_mb()
     enc = ClipEncoder(args.encoder, logits="zero_shot", batch_size=64)
