@@ -6,18 +6,18 @@
 # is only a cap, turned into a step count after 20 steps, so a machine slower than 1.3 s/step trains fewer).
 seed: 11
 threads: 2
-work_dir: work/pretrain_clip        # checkpoints and the tokenizer (resumable)
+work_dir: work/pretrain_clip24k     # checkpoints and the tokenizer (resumable; a checkpoint of other settings is an error)
 checkpoint_minutes: 2
 
-corpus:                             # configs/pretrain_tiny.yaml's generic corpus, drawn with room finishes
-  cache_dir: work/clip_corpus
+corpus:                             # configs/pretrain_tiny.yaml's generic looks, 3x its houses, drawn with room finishes
+  cache_dir: work/clip_corpus24k
   width: 128
   height: 96
   vfov_deg: 60
   max_elev_deg: 35
   supersample: 2
   workers: 2
-  generic: {seed: 2000, split: pretrain, n_images: 8000, views_per_house: 6, room_finishes: true,
+  generic: {seed: 2000, split: pretrain, n_images: 24000, views_per_house: 6, room_finishes: true,
             families: [vivid, random, dark, monochrome, industrial]}
   heldout:                          # target-domain views, only measured (retrieval), never trained on
     {seed: 1000, split: heldout_target, n_images: 250, views_per_house: 2, room_finishes: true,
@@ -33,8 +33,8 @@ model:
   max_length: 32
 
 train:
-  minutes: 90                       # a cap; the 4,000 steps took 36.4 min on 2 threads
-  max_steps: 4000                   # 2,528 (a 29-min budget) for the model drawn without room finishes
+  minutes: 150                      # a cap; the 8,000 steps took 65.7 min on 2 threads
+  max_steps: 8000                   # session 10's model: 4,000 steps on 8,000 images (probe 67.6 % per view)
   batch_size: 128
   lr: 1.0e-3
   weight_decay: 0.05
