@@ -28,7 +28,7 @@ domain:
 Each phase trains for a wall-clock budget (`minutes`); after 20 steps the budget is turned into a
 fixed step count (`planned_steps`, saved), so the learning-rate schedule depends on the step only
 and `max_steps` reproduces a run exactly. A checkpoint is written every `checkpoint_minutes` to
-`work_dir`; a restarted run resumes from it. After every phase both pipeline folders
+`work_dir`; a restarted run resumes from it (one made with other settings is refused: `run_identity`). After every phase both pipeline folders
 (`{out}/text2img`, `{out}/inpaint`) are rewritten with what exists so far, and `{out}/metrics.json`
 records steps, wall time, losses and the VAE's PSNR on held-out target-domain views.
 """
