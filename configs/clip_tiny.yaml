@@ -3,7 +3,7 @@
 # tiny diffusion models use (never on the target houses).
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip
 # Everything that reproduces the committed weights is here: the run trains max_steps steps (`minutes`
-# is only a cap, turned into a step count after 20 steps, so a machine slower than 1.3 s/step trains fewer).
+# is only a cap, turned into a step count after 20 steps, so a machine slower than 1.1 s/step trains fewer).
 seed: 11
 threads: 2
 work_dir: work/pretrain_clip24k     # checkpoints and the tokenizer (resumable; a checkpoint of other settings is an error)

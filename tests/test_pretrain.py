@@ -113,8 +113,8 @@ PHASE = {"minutes": 5, "max_steps": 4, "warmup_steps": 1, "lr": 0.1, "ema_decay"
 CFG = {"seed": 3, "corpus": {"cache_dir": "a", "workers": 1, "n_images": 8}, "model": {"hidden": 2}}
 
 
-def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, torch.nn.Linear, list[int]]:
-    """run_phase on a 1-d least-squares fit; returns its summary, the model and the steps it ran."""
+def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, list[int]]:
+    """run_phase on a 1-d least-squares fit; returns its summary and the steps it ran."""
     torch.manual_seed(0)
     lin = torch.nn.Linear(1, 1)
     ran = []
@@ -126,15 +126,15 @@ def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, torch.nn.Li
 
     s = pretrain.run_phase("line", pcfg, cfg, work, {"lin": lin}, [{"params": list(lin.parameters()), "lr": pcfg["lr"]}],
                            step_fn)
-    return s, lin, ran
+    return s, ran
 
 
 def test_run_phase_resumes_only_its_own_settings(tmp_path):
-    s, _, ran = fit_line(tmp_path, PHASE)
+    s, ran = fit_line(tmp_path, PHASE)
     assert s["steps"] == 4 and ran == [0, 1, 2, 3]
     # the same settings, another cache folder and render workers: done, nothing trained
     moved = {**CFG, "corpus": {**CFG["corpus"], "cache_dir": "b", "workers": 2}}
-    s2, _, ran = fit_line(tmp_path, PHASE, moved)
+    s2, ran = fit_line(tmp_path, PHASE, moved)
     assert ran == [] and s2["resumed"] and s2["steps"] == 4
     # another learning rate or corpus: one error naming the checkpoint, the keys and the fixes; kept
     before = (tmp_path / "line.pt").read_bytes()
@@ -149,7 +149,7 @@ def test_run_phase_resumes_only_its_own_settings(tmp_path):
 
 def test_run_phase_extends_a_finished_phase_when_max_steps_is_raised(tmp_path):
     fit_line(tmp_path, PHASE)
-    s, _, ran = fit_line(tmp_path, {**PHASE, "max_steps": 7})
+    s, ran = fit_line(tmp_path, {**PHASE, "max_steps": 7})
     assert ran == [4, 5, 6] and s["steps"] == 7
-    s, _, ran = fit_line(tmp_path, {**PHASE, "max_steps": 7})  # and then it is done
+    s, ran = fit_line(tmp_path, {**PHASE, "max_steps": 7})  # and then it is done
     assert ran == [] and s["steps"] == 7
