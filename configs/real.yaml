@@ -61,6 +61,7 @@ adapt:                    # the paper: rank 64, constant lr 1e-7, batch 8, 40,00
 generate:
   splits: [train]
   max_per_scan: null
+  job_per: scan           # one job per (set, scan): the cluster's unit (profiles/slurm)
   steps: 50
   guidance_scale: 7.5
   batch_size: 16

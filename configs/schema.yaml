@@ -111,6 +111,7 @@ properties:
         minItems: 1
         items: {enum: [train, val_unseen, test]}
       max_per_scan: {type: [integer, "null"], minimum: 1}
+      job_per: {enum: [scan, set], default: scan, description: "scan: one job per (set, scan); set: one job per set"}
       steps: {type: integer, minimum: 1}
       guidance_scale: {type: number, minimum: 0}
       batch_size: {type: integer, minimum: 1}

@@ -72,10 +72,15 @@ def partial_dir(final: str | Path, fingerprint: str) -> Path:
     a kill (and Snakemake's clean-up of incomplete outputs) and the restarted job resumes. It holds
     the run's fingerprint (run_fingerprint); one left by a run with other settings or inputs is
     emptied first, so a job never resumes another run's items."""
-    final = Path(final)
-    stage = final.parent / f".{final.name}.partial"
+    stage = partial_path(final)
     claim_partial(stage, stage / STAGE_MARK, fingerprint)
     return stage
+
+
+def partial_path(final: str | Path) -> Path:
+    """The staging folder's name for `final` (partial_dir)."""
+    final = Path(final)
+    return final.parent / f".{final.name}.partial"
 
 
 def commit_dir(partial: str | Path, final: str | Path) -> None:

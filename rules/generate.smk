@@ -1,4 +1,6 @@
 # Generated environments: one folder per (set, scan) of 36 views per panorama, and a figure.
+# generate.job_per: "scan" makes one job per (set, scan) (a cluster's unit); "set" one job per set,
+# which loads the models once for all its scans (on a small machine the loading is most of a scan's time).
 
 import re
 
@@ -7,14 +9,21 @@ from panogenpp.experiments import generated_sets
 GEN_SETS = generated_sets(config)  # the configured sets, then the ablations' (panogenpp.experiments)
 MAIN_SETS = list(config["generate"]["sets"])
 GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]
+GEN_PER_SET = config["generate"]["job_per"] == "set"
+GEN_JOB = "{set}" if GEN_PER_SET else "{set}/{scan}"  # a job's wildcards, in its log and benchmark names
+
+
+def generate_scans(w):
+    return GEN_SCANS if GEN_PER_SET else [w.scan]
 
 
 def generate_inputs(w):
-    s = GEN_SETS[w.set]
-    inputs = {"captions": f"{WORK}/captions/{w.scan}.jsonl", "connectivity": f"{DATA}/connectivity/{w.scan}_connectivity.json"}
+    s, scans = GEN_SETS[w.set], generate_scans(w)
+    inputs = {"captions": [f"{WORK}/captions/{scan}.jsonl" for scan in scans],
+              "connectivity": [f"{DATA}/connectivity/{scan}_connectivity.json" for scan in scans]}
     inputs["base"] = base_weights("inpaint") + (base_weights("text2img") if s["setting"] == "outpaint" else [])
     if s["setting"] == "inpaint":
-        inputs["views"] = f"{WORK}/views/{w.scan}"
+        inputs["views"] = [f"{WORK}/views/{scan}" for scan in scans]
     if s["adapters"]:
         kinds = ["inpaint"] + (["text2img"] if s["setting"] == "outpaint" else [])
         variant = f"{s['adapter']}/" if "adapter" in s else ""
@@ -25,11 +34,13 @@ def generate_inputs(w):
 rule generate:
     input:
         unpack(generate_inputs),
-    output:
-        directory(f"{WORK}/generated/{{set}}/{{scan}}"),
+    output:  # one folder per scan, in generate_scans' order
+        [directory(f"{WORK}/generated/{{set}}/{scan}") for scan in GEN_SCANS] if GEN_PER_SET
+        else directory(f"{WORK}/generated/{{set}}/{{scan}}"),
     wildcard_constraints:
         set="|".join(map(re.escape, GEN_SETS)),
     params:
+        scans=generate_scans,
         spec=lambda w: GEN_SETS[w.set],
         generate=config["generate"],
         diffusion=config["diffusion"],
@@ -40,9 +51,9 @@ rule generate:
     resources:
         gpu=1 if config["diffusion"]["device"].startswith("cuda") else 0,
     log:
-        f"{LOGS}/generate/{{set}}/{{scan}}.log",
+        f"{LOGS}/generate/{GEN_JOB}.log",
     benchmark:
-        f"{LOGS}/benchmarks/generate/{{set}}/{{scan}}.tsv"
+        f"{LOGS}/benchmarks/generate/{GEN_JOB}.tsv"
     script:
         "../workflow_scripts/generate.py"
 

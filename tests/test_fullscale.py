@@ -7,6 +7,7 @@ from pathlib import Path
 
 import networkx as nx
 import pytest
+import yaml
 
 from panogenpp.fullscale import VIEWPOINTS, viewpoint_counts, write_dataset
 from panogenpp.mp3d import load_connectivity, load_graph, load_r2r, split_scans
@@ -91,3 +92,18 @@ def _job_counts(target: str, config: Path) -> dict[str, int]:
 ])
 def test_real_config_dag_job_counts(small, target, expected):
     assert _job_counts(target, small) == expected
+
+
+def test_real_config_one_generate_job_per_set(small, tmp_path):
+    """generate.job_per: set: one job per set, whose outputs are the folders of all its scans."""
+    cfg = yaml.safe_load(small.read_text())
+    cfg["generate"]["job_per"] = "set"
+    per_set = tmp_path / "config.yaml"
+    per_set.write_text(yaml.safe_dump(cfg))
+    counts = _job_counts("all_generated", per_set)
+    assert counts["generate"] == 3 and counts["panoramas"] == 4 * 3 and counts["captions"] == 3
+    run = subprocess.run([sys.executable, "-m", "snakemake", "-n", "all_generated", "--configfile", str(per_set)],
+                         cwd=ROOT, capture_output=True, text=True)
+    outputs = [line.split(":", 1)[1].split(", ") for line in run.stdout.splitlines()
+               if line.strip().startswith("output:") and "/generated/" in line]
+    assert len(outputs) == 3 and all(len(o) == 3 for o in outputs)  # 3 train scans in each set's job

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from panogenpp import geometry as G
-from panogenpp.generation import (FIRST_VIEW, EnvironmentGenerator, Panorama, generate_scan, outpaint_canvas,
-                                  outpaint_order, reproject, select_viewpoints)
+from panogenpp.generation import (FIRST_VIEW, EnvironmentGenerator, Panorama, commit_scan, generate_scan,
+                                  outpaint_canvas, outpaint_order, reproject, select_viewpoints)
 from panogenpp.masks import COVERAGE, centre_crop, make_mask
 
 W, H = 64, 48
@@ -172,6 +172,20 @@ def test_generate_scan_resumes_to_identical_bytes(gens, panos, tmp_path):
     for f in full.rglob("*"):
         if f.is_file():
             assert (part / f.relative_to(full)).read_bytes() == f.read_bytes(), f
+
+
+def test_an_uncommitted_scan_stays_staged_until_commit_scan(gens, panos, tmp_path):
+    """A job of several scans (generate.job_per: set) commits them together at its end."""
+    views_dir, caps, vps = _scan_inputs(panos, tmp_path)
+    gen, out = gens["inpaint"], tmp_path / "scanA"
+    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", out, progress=False, commit=False) == 3
+    stage = out.parent / f".{out.name}.partial"
+    assert not out.exists() and len(list(stage.rglob("*.png"))) == 3 * 36
+    # a restarted job finds the scan finished in its staging folder and generates nothing
+    assert generate_scan(gen, "scanA", vps, caps, views_dir, "png", out, progress=False, commit=False) == 0
+    commit_scan(out)
+    assert not stage.exists() and sorted(p.name for p in out.iterdir()) == vps
+    assert len(list(out.rglob("*.png"))) == 3 * 36 and not list(out.rglob(".fingerprint"))
 
 
 def test_a_staging_folder_of_other_settings_or_inputs_is_not_resumed(gens, panos, tiny_bases, tmp_path):

@@ -36,7 +36,7 @@ from PIL import Image
 from .. import geometry
 from ..diffusion.pipelines import load_pipeline
 from ..errors import PanogenError
-from ..io import atomic_dir, commit_dir, partial_dir, run_fingerprint
+from ..io import atomic_dir, commit_dir, partial_dir, partial_path, run_fingerprint
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
 from ..views import bilinear, read_views
@@ -230,10 +230,14 @@ def select_viewpoints(viewpoints: list[str], limit: int | None, seed: int, scan:
 
 
 def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], captions: dict,
-                  views_dir: str | Path | None, views_fmt: str, out_dir: str | Path, progress: bool = True) -> int:
+                  views_dir: str | Path | None, views_fmt: str, out_dir: str | Path, progress: bool = True,
+                  commit: bool = True) -> int:
     """Write {out_dir}/{viewpoint}/{ix}.png and generation.json for each viewpoint; resumable.
 
-    captions: {(viewpoint, view): caption}. Returns the number of panoramas generated now."""
+    captions: {(viewpoint, view): caption}. Returns the number of panoramas generated now.
+    commit=False leaves the finished scan in its staging folder (commit_scan moves it): a job of
+    several scans commits them together, so a failed job (whose declared outputs Snakemake
+    deletes) keeps every finished panorama staged for the restart."""
     from tqdm import tqdm
 
     inpaint = gen.setting == "inpaint"
@@ -261,5 +265,11 @@ def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], c
                 (tmp / "generation.json").write_text(json.dumps({**gen.describe(), "scan": scan,
                                                                  "viewpoint": p.viewpoint}, indent=1) + "\n")
             done += 1
-    commit_dir(stage, out_dir)
+    if commit:
+        commit_scan(out_dir)
     return done
+
+
+def commit_scan(out_dir: str | Path) -> None:
+    """Move a scan staged by generate_scan(commit=False) onto out_dir."""
+    commit_dir(partial_path(out_dir), out_dir)
