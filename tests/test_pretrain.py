@@ -107,6 +107,22 @@ def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
     assert not (tmp / "work3" / "inpaint_offset2.pt").exists()  # --stop-after
 
 
+def test_a_tokenizer_left_without_checkpoints_is_learned_anew(first_run):
+    """A work_dir whose checkpoints were deleted keeps no stale vocabulary (e.g. of another corpus)."""
+    from panogenpp.diffusion.tiny import train_tokenizer
+
+    tmp, cfg = first_run
+    cfg = copy.deepcopy(cfg)
+    cfg["work_dir"] = str(tmp / "work4")
+    stale = train_tokenizer(["zebra xylophone quartz"] * 8, vocab_size=300, max_length=16)
+    stale.save_pretrained(tmp / "work4" / "tokenizer")
+    (tmp / "cfg4.yaml").write_text(yaml.safe_dump(cfg))
+    assert pretrain.main(["--config", str(tmp / "cfg4.yaml"), "--out", str(tmp / "out4"), "--no-samples",
+                          "--stop-after", "vae"]) == 0
+    learned = (tmp / "work4" / "tokenizer" / "tokenizer.json").read_text()
+    assert "zebra" not in learned and learned == (tmp / "work" / "tokenizer" / "tokenizer.json").read_text()
+
+
 # ----------------------------------------------------------------------------- run_phase's checkpoints
 
 PHASE = {"minutes": 5, "max_steps": 4, "warmup_steps": 1, "lr": 0.1, "ema_decay": 0.9}

@@ -453,7 +453,9 @@ def main(argv=None) -> int:
     from transformers import CLIPTokenizer
     if args.init_from:  # the token ids must stay those the loaded text encoder was trained with
         tok_dir = args.init_from / "text2img" / "tokenizer"
-    elif not (tok_dir / "tokenizer.json").is_file():
+    elif not (tok_dir / "tokenizer.json").is_file() or not any(Checkpoint(work, p).path.is_file()
+                                                              for p in cfg["phases"]):
+        # learned anew with the run: a resumed run keeps the one its weights know
         tiny.train_tokenizer(captions, mc["text"]["vocab_size"], mc["text"]["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["text"]["max_length"])
     ids_all = tokenizer(captions, padding="max_length", max_length=tokenizer.model_max_length, truncation=True,

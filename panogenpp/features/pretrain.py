@@ -136,6 +136,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default="configs/clip_tiny.yaml")
     ap.add_argument("--out", default="models/tiny-clip")
     ap.add_argument("--smoke", action="store_true", help="a few steps on a corpus slice, in a scratch work dir")
+    ap.add_argument("--device", default="cpu", help="cpu, cuda, ... (batches are drawn and augmented on the CPU)")
     args = ap.parse_args(argv)
     cfg = yaml.safe_load(Path(args.config).read_text())
     tc, mc, cc = cfg["train"], cfg["model"], cfg["corpus"]
@@ -167,7 +168,9 @@ def main(argv=None) -> int:
     log(f"corpus: {len(images)} images {tuple(pixels.shape[1:])}, {len(heldout['images'])} held-out; "
         f"preprocessed in {time.time() - t0:.0f} s")
     torch.manual_seed(derive_seed(seed, "clip_init") % (2**63))
-    model = build_model(mc, tokenizer)
+    dev = torch.device(args.device)
+    model = build_model(mc, tokenizer).to(dev)
+    ids, att = enc.input_ids.to(dev), enc.attention_mask.to(dev)
     S, (h, w) = mc["image_size"], pixels.shape[2:]
     N = len(images)
 
@@ -187,7 +190,7 @@ def main(argv=None) -> int:
             x[i] = x[i, torch.from_numpy(r.permutation(3))]
         x = normalise(processor, x)
         model.train()
-        loss = clip_loss(model, x, enc.input_ids[idx], enc.attention_mask[idx])
+        loss = clip_loss(model, x.to(dev), ids[idx], att[idx])
         return loss, {}
 
     decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "embedding" not in n]
@@ -196,7 +199,7 @@ def main(argv=None) -> int:
               {"params": no_decay, "lr": tc["lr"], "weight_decay": 0.0}]
     summary = run_phase("clip", tc, cfg, work, {"clip": model}, groups, step_fn, ema_modules={"clip": model})
     model.load_state_dict(Checkpoint(work, "clip").load()["ema"]["clip"])
-    model.eval().requires_grad_(False)
+    model.eval().requires_grad_(False).cpu()  # saved and measured on the CPU, where ClipEncoder loads it
 
     save_dtype = torch_dtype(tc["save_dtype"])
     saved = model.to(save_dtype)
