@@ -1,6 +1,6 @@
 # Generated environments: one folder per (set, scan) of 36 views per panorama, and a figure.
 # generate.job_per: "scan" makes one job per (set, scan) (a cluster's unit); "set" one job per set,
-# which loads the models once for all its scans (on a small machine the loading is most of a scan's time).
+# which loads the libraries and models once for all its scans (on 2 CPU cores that is a third of a scan's time).
 
 import re
 
