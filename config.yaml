@@ -68,7 +68,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
 generate:                 # new environments (Section 3.3); each set is a rule output per scan
   splits: [train]         # scans of these splits get generated panoramas
   max_per_scan: 2         # viewpoints per scan (a seeded sample); null: all. 2 and 6 steps keep the whole pipeline in 15 min on 2 cores
-  job_per: set            # one job per set: libraries and models load once (389 core-s for the 24 scans, not 571); scan: one job per (set, scan)
+  job_per: set            # one job per set: libraries and models load once (375 core-s for the 24 scans, not 546); scan: one job per (set, scan)
   steps: 6                # denoising steps (real: 50)
   guidance_scale: 4.0
   batch_size: 16          # views per pipeline call
