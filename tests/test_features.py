@@ -289,3 +289,29 @@ def test_encoder_pretraining_writes_a_loadable_folder_and_resumes(tmp_path):
     (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
     with pytest.raises(PanogenError, match="phase.lr"):
         pretrain.main(args)
+
+
+@pytest.mark.parametrize("center_crop", [True, False])
+def test_the_whole_view_reaches_the_encoder_only_without_the_centre_crop(tmp_path, center_crop):
+    """build_processor(center_crop=False) squashes the 4:3 view to the square input, so a change at its
+    left edge changes the features; CLIP's centre crop cuts that edge off. Saved and reloaded as
+    ClipEncoder loads a model folder."""
+    from transformers import AutoTokenizer, CLIPModel
+
+    from panogenpp.features.encoders import ClipEncoder
+    from panogenpp.features.pretrain import build_processor, save_folder
+
+    clip = save_tiny_clip(tmp_path / "a")
+    save_folder(tmp_path / "b", CLIPModel.from_pretrained(clip), build_processor(32, center_crop=center_crop),
+                AutoTokenizer.from_pretrained(clip))
+    enc = ClipEncoder(str(tmp_path / "b"))
+    views = _views(3)  # 48x64: resized to 32x43 and cropped to 32x32 (5 columns cut each side), or squashed
+    px = enc.processor(images=list(views[:1]), return_tensors="pt")["pixel_values"]
+    assert tuple(px.shape) == (1, 3, 32, 32)
+    edged = views.copy()
+    edged[:, :, :4] = 255 - edged[:, :, :4]  # the outer 4 of 64 columns
+    moved = np.abs(enc.encode(edged) - enc.encode(views)).max()
+    if center_crop:
+        assert moved < 1e-6
+    else:
+        assert moved > 1e-4

@@ -5,9 +5,11 @@
 A transformers `CLIPModel` (the class of openai/clip-vit-base-patch16, so `ClipEncoder` loads both
 through the same code) with a byte-level BPE `CLIPTokenizer` learned from the captions, trained
 with CLIP's symmetric InfoNCE loss on the generic corpus of `panogenpp.diffusion.corpus` (other
-looks than the target houses). Images go through the saved `CLIPImageProcessor` (shortest edge
-resize, centre crop, CLIP's mean/std) except that training takes a random crop along the long
-side, random flips, random colour gains and channel permutations, and the colour words are removed
+looks than the target houses). Images go through the saved `CLIPImageProcessor`: with
+`model.center_crop` (CLIP's own preprocessing) a shortest-edge resize and centre crop, where training
+takes a random crop along the long side instead; without it the whole view resized to the square
+input (the 4:3 view squashed, nothing cut off). Then CLIP's mean/std; training adds random flips,
+random colour gains and channel permutations, and the colour words are removed
 from the training captions (`strip_colours`), so that the features carry objects and rooms rather
 than the corpus' colours; pairs with the same caption are all positives.
 
@@ -59,11 +61,15 @@ def build_model(mcfg: dict, tokenizer):
     return CLIPModel(cfg)
 
 
-def build_processor(image_size: int):
+def build_processor(image_size: int, center_crop: bool = True):
+    """CLIP's preprocessing (shortest edge to image_size, centre crop), or without center_crop the whole
+    image resized to image_size x image_size: the centre crop of a 4:3 view cuts its outer eighths
+    off, where objects beside the centre are (room-type probe: 72.4 % per view with the crop)."""
     from transformers import CLIPImageProcessorPil
 
-    return CLIPImageProcessorPil(size={"shortest_edge": image_size},
-                                 crop_size={"height": image_size, "width": image_size})
+    square = {"height": image_size, "width": image_size}
+    return CLIPImageProcessorPil(size=square if not center_crop else {"shortest_edge": image_size},
+                                 crop_size=square, do_center_crop=center_crop)
 
 
 def save_folder(out: str | Path, model, processor, tokenizer) -> None:
@@ -74,7 +80,8 @@ def save_folder(out: str | Path, model, processor, tokenizer) -> None:
 
 
 def uncropped(processor, images: np.ndarray, batch: int = 500) -> torch.Tensor:
-    """Images resized like the processor does, not cropped nor normalised: float16 (N, 3, S, L) in [0, 1]."""
+    """Images resized like the processor does, not cropped nor normalised: float16 (N, 3, S, L) in [0, 1]
+    (L = S without centre crop)."""
     out = []
     for i in range(0, len(images), batch):
         px = processor(images=list(images[i:i + batch]), do_center_crop=False, do_normalize=False,
@@ -162,9 +169,9 @@ def main(argv=None) -> int:
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["max_length"])
     train_captions = [strip_colours(c) for c in captions] if tc["strip_colours"] else captions
     enc = tokenizer(train_captions, padding="max_length", max_length=mc["max_length"], truncation=True, return_tensors="pt")
-    processor = build_processor(mc["image_size"])
+    processor = build_processor(mc["image_size"], mc.get("center_crop", True))
     t0 = time.time()
-    pixels = uncropped(processor, images)  # (N, 3, S, L): random crops along L at train time
+    pixels = uncropped(processor, images)  # (N, 3, S, L): random crops along L at train time (none if L = S)
     log(f"corpus: {len(images)} images {tuple(pixels.shape[1:])}, {len(heldout['images'])} held-out; "
         f"preprocessed in {time.time() - t0:.0f} s")
     torch.manual_seed(derive_seed(seed, "clip_init") % (2**63))
