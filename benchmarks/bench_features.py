@@ -9,7 +9,13 @@ side with: the majority class; random vectors of the same dimension; the same CL
 with random weights; `panogenpp.quality.thumbnail_features` (8x6 RGB thumbnails); the encoder's
 zero-shot room logits (no training at all); and what the objects alone tell: the true presence
 of each object class in the view (a ceiling for an encoder that sees only objects; with
-world.room_finishes the walls and floors tell the room too, so a good encoder can pass it). The same probe per viewpoint: the mean of its 36 view
+world.room_finishes the walls and floors tell the room too, so a good encoder can pass it); and
+what a colour-blind view shows: the fractions of the view in each wall and floor finish of the
+room it shows (wall_accent counted as wall: dining rooms differ from living rooms by the accent's
+colour only) and in each object class, the probe's rough ceiling for an encoder trained to ignore
+colour (the same with the accent kept apart beside it). For a centre-cropping processor also two
+read-outs of the whole 4:3 view by the same weights: the mean embedding of its left, centre and
+right crops, and the view squashed to the square input. The same probe per viewpoint: the mean of its 36 view
 rows, labelled with the room the viewpoint is in; and the per-view probe's class probabilities averaged
 over the viewpoint's 36 views (a soft vote).
 
@@ -45,25 +51,66 @@ from panogenpp.captions.world import view_room
 from panogenpp.features.encoders import ClipEncoder
 from panogenpp.features.extract import read_panorama, viewpoint_folders
 from panogenpp.quality import thumbnail_features
-from panogenpp.world.layout import CLASSES, ROOM_TYPES
+from panogenpp.features.encoders import image_embeds
+from panogenpp.world.layout import CLASSES, ROOM_TYPES, STRUCTURE
+from panogenpp.world.styles import ROOM_FINISHES
+
+FINISHES = sorted({m for pair in ROOM_FINISHES.values() for m in pair})
+OBJECTS = [c for c in CLASSES if c not in STRUCTURE]
 
 
 def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def contents(view: dict, accent: bool) -> list[float]:
+    """The fractions of a view in each finish (walls, floors) of the room it shows and in each object
+    class; without accent, wall_accent counts as wall (colour-blind)."""
+    frac = view["objects"]
+    wall, floor = ROOM_FINISHES[view_room(view)]
+    row = dict.fromkeys(FINISHES, 0.0)
+    row["wall" if wall == "wall_accent" and not accent else wall] += frac.get("wall", 0.0)
+    row[floor] += frac.get("floor", 0.0)
+    return list(row.values()) + [frac.get(c, 0.0) for c in OBJECTS]
+
+
 def load_split(world: Path, views: Path, scans: list[str]):
-    """All 36 views of every viewpoint; per view: the room it shows and the object classes in it
-    (world metadata); per viewpoint: the room the viewpoint is in."""
-    images, labels, present, pano_rooms = [], [], [], []
+    """All 36 views of every viewpoint; per view: the room it shows, the object classes in it and
+    its contents (colour-blind, with the accent apart; world metadata); per viewpoint: the room the
+    viewpoint is in."""
+    images, labels, present, pano_rooms, blind, seen = [], [], [], [], [], []
     for scan in scans:
         meta = json.loads((world / "v1" / "scans" / scan / "world_metadata.json").read_text())["views"]
         for vp in viewpoint_folders(views / scan):
             images.extend(read_panorama(views / scan, vp, "png", 128, 96, "rerun the views rule"))
             labels.extend(ROOM_TYPES.index(view_room(v)) for v in meta[vp])
             present.extend([v["objects"].get(c, 0) > 0.002 for c in CLASSES] for v in meta[vp])
+            blind.extend(contents(v, False) for v in meta[vp])
+            seen.extend(contents(v, True) for v in meta[vp])
             pano_rooms.append(ROOM_TYPES.index(meta[vp][0]["room"]))
-    return np.stack(images), np.array(labels), np.array(present, float), np.array(pano_rooms)
+    return (np.stack(images), np.array(labels), np.array(present, float), np.array(pano_rooms),
+            (np.array(blind), np.array(seen)))
+
+
+def whole_view_readouts(enc: ClipEncoder, images: np.ndarray) -> dict:
+    """Embeddings of the whole view by a centre-cropping encoder: the mean over its left, centre and
+    right crops, and the view squashed to the square input (bicubic, as the processor resizes)."""
+    proc = enc.processor
+    s = proc.crop_size["height"]
+    mean = torch.tensor(proc.image_mean).view(1, 3, 1, 1)
+    std = torch.tensor(proc.image_std).view(1, 3, 1, 1)
+    crops, squashed = [], []
+    with torch.no_grad():
+        for i in range(0, len(images), 256):
+            px = proc(images=list(images[i:i + 256]), do_center_crop=False, do_normalize=False,
+                      return_tensors="pt")["pixel_values"].float()  # (n, 3, s, L), L >= s
+            w = px.shape[-1]
+            crops.append(np.mean([image_embeds(enc.model, (px[..., o:o + s] - mean) / std).numpy()
+                                  for o in (0, (w - s) // 2, w - s)], 0))
+            sq = proc(images=list(images[i:i + 256]), size={"height": s, "width": s}, do_center_crop=False,
+                      return_tensors="pt")["pixel_values"].float()
+            squashed.append(image_embeds(enc.model, sq).numpy())
+    return {"mean of 3 crops": np.concatenate(crops), "squashed": np.concatenate(squashed)}
 
 
 def panorama_mean(f: np.ndarray) -> np.ndarray:
@@ -117,8 +164,8 @@ def main():
     splits = json.loads((world / "annotations" / "splits.json").read_text())
     ptrain = json.loads((pworld / "annotations" / "splits.json").read_text())["train"]
     assert not set(ptrain) & set(splits["val_unseen"]), "the probe's training houses include val_unseen ones"
-    xtr, ytr, otr, ptr = load_split(pworld, pviews, ptrain)
-    xte, yte, ote, pte = load_split(world, views, splits["val_unseen"])
+    xtr, ytr, otr, ptr, ctr = load_split(pworld, pviews, ptrain)
+    xte, yte, ote, pte, cte = load_split(world, views, splits["val_unseen"])
     print(f"machine: {platform.processor() or platform.machine()}, torch threads 1, {platform.python_version()}")
     print(f"views: train {len(xtr)} ({len(ptrain)} scans of {pworld}), val_unseen {len(xte)} "
           f"({len(splits['val_unseen'])} scans); classes {np.bincount(yte, minlength=9).tolist()} (val_unseen), "
@@ -165,6 +212,12 @@ def main():
     assert enc.classes[:len(ROOM_TYPES)] == list(ROOM_TYPES)
     results["tiny-clip zero-shot (no training)"] = float((fte[:, d:d + len(ROOM_TYPES)].argmax(1) == yte).mean())
     results["objects: true presence (35 classes)"] = probe(otr, ytr, ote, yte)
+    results["contents: finishes + objects, colour-blind"] = probe(ctr[0], ytr, cte[0], yte)
+    results["contents: the same, accent apart"] = probe(ctr[1], ytr, cte[1], yte)
+    if enc.processor.do_center_crop:
+        wtr, wte = whole_view_readouts(enc, xtr), whole_view_readouts(enc, xte)
+        for k in wtr:
+            results[f"tiny-clip, whole view: {k}"] = probe(wtr[k], ytr, wte[k], yte)
     print("room-type accuracy on val_unseen views (label: the room the view shows):")
     for k, v in results.items():
         print(f"  {k:45s} {100 * v:5.1f}%")
