@@ -13,7 +13,8 @@ world.room_finishes the walls and floors tell the room too, so a good encoder ca
 what a colour-blind view shows: the fractions of the view in each wall and floor finish of the
 room it shows (wall_accent counted as wall: dining rooms differ from living rooms by the accent's
 colour only) and in each object class, the probe's rough ceiling for an encoder trained to ignore
-colour (the same with the accent kept apart beside it). For a centre-cropping processor also two
+colour (the same with the accent kept apart beside it), and each half of those contents beside the
+encoder's features (what the features miss). For a centre-cropping processor also two
 read-outs of the whole 4:3 view by the same weights: the mean embedding of its left, centre and
 right crops, and the view squashed to the square input. The same probe per viewpoint: the mean of its 36 view
 rows, labelled with the room the viewpoint is in; and the per-view probe's class probabilities averaged
@@ -214,6 +215,11 @@ def main():
     results["objects: true presence (35 classes)"] = probe(otr, ytr, ote, yte)
     results["contents: finishes + objects, colour-blind"] = probe(ctr[0], ytr, cte[0], yte)
     results["contents: the same, accent apart"] = probe(ctr[1], ytr, cte[1], yte)
+    nf = len(FINISHES)  # what the features miss: each half of the contents beside them
+    results["tiny-clip features + true finish fractions"] = probe(np.c_[ftr[:, :d], ctr[0][:, :nf]], ytr,
+                                                                 np.c_[fte[:, :d], cte[0][:, :nf]], yte)
+    results["tiny-clip features + true object fractions"] = probe(np.c_[ftr[:, :d], ctr[0][:, nf:]], ytr,
+                                                                 np.c_[fte[:, :d], cte[0][:, nf:]], yte)
     if enc.processor.do_center_crop:
         wtr, wte = whole_view_readouts(enc, xtr), whole_view_readouts(enc, xte)
         for k in wtr:
