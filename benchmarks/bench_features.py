@@ -49,10 +49,9 @@ import numpy as np
 import torch
 
 from panogenpp.captions.world import view_room
-from panogenpp.features.encoders import ClipEncoder
+from panogenpp.features.encoders import ClipEncoder, image_embeds
 from panogenpp.features.extract import read_panorama, viewpoint_folders
 from panogenpp.quality import thumbnail_features
-from panogenpp.features.encoders import image_embeds
 from panogenpp.world.layout import CLASSES, ROOM_TYPES, STRUCTURE
 from panogenpp.world.styles import ROOM_FINISHES
 

@@ -64,7 +64,7 @@ def build_model(mcfg: dict, tokenizer):
 def build_processor(image_size: int, center_crop: bool = True):
     """CLIP's preprocessing (shortest edge to image_size, centre crop), or without center_crop the whole
     image resized to image_size x image_size: the centre crop of a 4:3 view cuts its outer eighths
-    off, where objects beside the centre are (room-type probe: 72.4 % per view with the crop)."""
+    off, where objects beside the centre are (the room-type probe in benchmarks/RESULTS.md)."""
     from transformers import CLIPImageProcessorPil
 
     square = {"height": image_size, "width": image_size}
