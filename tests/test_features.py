@@ -290,6 +290,61 @@ def test_encoder_pretraining_writes_a_loadable_folder_and_resumes(tmp_path):
     with pytest.raises(PanogenError, match="phase.lr"):
         pretrain.main(args)
 
+    # a fine-tune of that folder at patch 4: its tokenizer, the other settings checked against the folder
+    cfg["train"]["lr"] = 1e-3
+    cfg["model"].update(init_from=str(tmp_path / "out"), patch_size=4)
+    cfg["work_dir"] = str(tmp_path / "work4")
+    (tmp_path / "cfg4.yaml").write_text(yaml.safe_dump(cfg))
+    assert pretrain.main(["--config", str(tmp_path / "cfg4.yaml"), "--out", str(tmp_path / "out4")]) == 0
+    enc4 = ClipEncoder(str(tmp_path / "out4"), logits="zero_shot")
+    assert enc4.model.config.vision_config.patch_size == 4 and enc4.encode(_views(0, 24, 32)[:4]).shape == rows.shape
+    assert (tmp_path / "out4" / "tokenizer.json").read_bytes() == (tmp_path / "out" / "tokenizer.json").read_bytes()
+    assert json.loads((tmp_path / "out4" / "metrics.json").read_text())["train"]["steps"] == 3
+    cfg["model"]["vision"]["hidden_size"] = 32
+    (tmp_path / "cfg4.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(PanogenError, match=r"model.vision.hidden_size: 32 \(the folder's: 16\)"):
+        pretrain.main(["--config", str(tmp_path / "cfg4.yaml"), "--out", str(tmp_path / "out5")])
+
+
+def test_re_cut_patches_embed_a_shrunk_patch_as_the_old_patch(tmp_path):
+    """resize_patches (FlexiViT's PI-resize), patch 8 -> 4 on a 32-px input: for a patch x in the range of
+    the shrinking map's adjoint (x = B^T z), the new kernel on the shrunk patch B x gives exactly the old
+    kernel's embedding of x; the position grid goes from 4x4 to 8x8 with the class position kept, a
+    constant grid stays constant, and every other weight is the old model's."""
+    import torch
+    import torch.nn.functional as F
+    from transformers import CLIPModel
+
+    from panogenpp.features.pretrain import resize_patches
+
+    old = CLIPModel.from_pretrained(save_tiny_clip(tmp_path / "c"))
+    emb = old.vision_model.embeddings
+    with torch.no_grad():
+        emb.position_embedding.weight[1:] = emb.position_embedding.weight[1]  # one value per channel
+    new = resize_patches(old, 4)
+    assert new.config.vision_config.patch_size == 4 and old.config.vision_config.patch_size == 8
+
+    def shrink(v):
+        return F.interpolate(v, size=(4, 4), mode="bilinear", antialias=True, align_corners=False)
+
+    z = torch.randn(5, 3, 4, 4, dtype=torch.float64)
+    v = torch.zeros(5, 3, 8, 8, dtype=torch.float64, requires_grad=True)
+    (x,) = torch.autograd.grad((shrink(v) * z).sum(), v)  # x = B^T z, the adjoint of shrinking
+    w_old = emb.patch_embedding.weight.double()
+    w_new = new.vision_model.embeddings.patch_embedding.weight.double()
+    e_old = F.conv2d(x, w_old, stride=8).flatten(1)
+    e_new = F.conv2d(shrink(x), w_new, stride=4).flatten(1)
+    assert torch.allclose(e_new, e_old, atol=1e-4 * e_old.abs().max().item()), (e_new - e_old).abs().max()
+    r = torch.randn(5, 3, 8, 8, dtype=torch.float64)  # a generic patch is only approximately kept
+    assert not torch.allclose(F.conv2d(shrink(r), w_new, stride=4), F.conv2d(r, w_old, stride=8), atol=1e-4)
+
+    pos_old, pos_new = emb.position_embedding.weight, new.vision_model.embeddings.position_embedding.weight
+    assert pos_new.shape == (1 + 8 * 8, pos_old.shape[1])
+    assert torch.equal(pos_new[0], pos_old[0]) and torch.allclose(pos_new[1:], pos_old[1].expand(64, -1), atol=1e-6)
+    sd_old, sd_new = old.state_dict(), new.state_dict()
+    same = [k for k in sd_old if "patch_embedding" not in k and "position_" not in k]
+    assert len(same) > 20 and all(torch.equal(sd_old[k], sd_new[k]) for k in same)
+
 
 @pytest.mark.parametrize("center_crop", [True, False])
 def test_the_whole_view_reaches_the_encoder_only_without_the_centre_crop(tmp_path, center_crop):

@@ -13,6 +13,10 @@ random colour gains and channel permutations, and the colour words are removed
 from the training captions (`strip_colours`), so that the features carry objects and rooms rather
 than the corpus' colours; pairs with the same caption are all positives.
 
+With `model.init_from` (a model folder) the run fine-tunes that model instead of a new one, with its
+tokenizer; its patches may be re-cut to another `model.patch_size` (`resize_patches`), every other
+model setting must be the folder's.
+
 The loop is `panogenpp.diffusion.pretrain.run_phase`: a wall-clock budget turned into a fixed step
 count, checkpoints in `work_dir`, resume on restart, EMA weights. The output folder holds the
 model (`save_dtype` safetensors), processor, tokenizer, `metrics.json` (steps, loss, held-out
@@ -41,6 +45,7 @@ from ..diffusion import corpus as C
 from ..diffusion import tiny
 from ..diffusion.pretrain import Checkpoint, log, run_phase
 from ..diffusion.pipelines import torch_dtype
+from ..errors import PanogenError
 from ..io import write_json
 from ..seeding import derive_seed
 from ..seeding import rng as make_rng
@@ -59,6 +64,53 @@ def build_model(mcfg: dict, tokenizer):
                        "hidden_act": "gelu"},
         projection_dim=mcfg["projection_dim"])
     return CLIPModel(cfg)
+
+
+def resize_patches(model, patch_size: int):
+    """The same CLIPModel with its vision tower cut into patch_size patches (FlexiViT's PI-resize): the
+    new patch kernel w' solves B^T w' = w in the least-squares sense, where B resizes an old patch to
+    the new size (bilinear, antialiased), so a patch shrunk to the new size embeds as the old patch
+    did; the position embeddings' grid is resized bicubically (the class position kept)."""
+    import copy
+
+    from transformers import CLIPModel
+
+    cfg = copy.deepcopy(model.config)
+    old = cfg.vision_config.patch_size
+    cfg.vision_config.patch_size = patch_size
+    out = CLIPModel(cfg)
+    sd = {k: v.float() for k, v in model.state_dict().items() if not k.endswith("position_ids")}
+    key = "vision_model.embeddings.patch_embedding.weight"
+    w = sd[key]
+    eye = torch.eye(old * old).view(-1, 1, old, old)
+    B = F.interpolate(eye, size=(patch_size, patch_size), mode="bilinear", antialias=True,
+                      align_corners=False).view(old * old, -1).T  # (new^2, old^2)
+    sd[key] = (torch.linalg.pinv(B.T) @ w.reshape(-1, old * old).T).T.reshape(*w.shape[:2], patch_size, patch_size)
+    key = "vision_model.embeddings.position_embedding.weight"
+    pos, g, G = sd[key], model.config.vision_config.image_size // old, cfg.vision_config.image_size // patch_size
+    grid = F.interpolate(pos[1:].T.reshape(1, -1, g, g), size=(G, G), mode="bicubic", align_corners=False)
+    sd[key] = torch.cat([pos[:1], grid.reshape(-1, G * G).T])
+    out.load_state_dict(sd, strict=False)  # strict but for the position_ids buffer
+    return out
+
+
+def init_model(mcfg: dict, init_from: str):
+    """The CLIPModel folder init_from, re-cut into mcfg's patch size; every other setting of the model
+    section must be the folder's (a fine-tune changes the patches only)."""
+    from transformers import CLIPModel
+
+    model = CLIPModel.from_pretrained(init_from, dtype=torch.float32)
+    v, t = model.config.vision_config, model.config.text_config
+    have = {"image_size": v.image_size, "projection_dim": model.config.projection_dim,
+            "max_length": t.max_position_embeddings,
+            **{f"vision.{k}": getattr(v, k) for k in mcfg["vision"]}, **{f"text.{k}": getattr(t, k) for k in mcfg["text"]}}
+    want = {"image_size": mcfg["image_size"], "projection_dim": mcfg["projection_dim"], "max_length": mcfg["max_length"],
+            **{f"vision.{k}": x for k, x in mcfg["vision"].items()}, **{f"text.{k}": x for k, x in mcfg["text"].items()}}
+    bad = [f"{k}: {want[k]} (the folder's: {have[k]})" for k in want if want[k] != have[k]]
+    if bad:
+        raise PanogenError(f"model.init_from {init_from}: model.{'; model.'.join(bad)}; "
+                           "set them as the folder has them (only patch_size may differ)")
+    return resize_patches(model, mcfg["patch_size"]) if v.patch_size != mcfg["patch_size"] else model
 
 
 def build_processor(image_size: int, center_crop: bool = True):
@@ -163,8 +215,10 @@ def main(argv=None) -> int:
 
     from transformers import CLIPTokenizer
 
-    tok_dir = work / "tokenizer"  # learned anew with the run: a resumed run keeps the one its weights know
-    if not (tok_dir / "tokenizer.json").is_file() or not Checkpoint(work, "clip").path.is_file():
+    init = mc.get("init_from")
+    tok_dir = Path(init) if init else work / "tokenizer"  # a fine-tune keeps its model's tokenizer
+    if not init and (not (tok_dir / "tokenizer.json").is_file() or not Checkpoint(work, "clip").path.is_file()):
+        # learned anew with the run: a resumed run keeps the one its weights know
         tiny.train_tokenizer(captions, mc["vocab_size"], mc["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["max_length"])
     train_captions = [strip_colours(c) for c in captions] if tc["strip_colours"] else captions
@@ -176,7 +230,7 @@ def main(argv=None) -> int:
         f"preprocessed in {time.time() - t0:.0f} s")
     torch.manual_seed(derive_seed(seed, "clip_init") % (2**63))
     dev = torch.device(args.device)
-    model = build_model(mc, tokenizer).to(dev)
+    model = (init_model(mc, init) if init else build_model(mc, tokenizer)).to(dev)
     ids, att = enc.input_ids.to(dev), enc.attention_mask.to(dev)
     S, (h, w) = mc["image_size"], pixels.shape[2:]
     N = len(images)
