@@ -94,23 +94,16 @@ def load_split(world: Path, views: Path, scans: list[str]):
 
 def whole_view_readouts(enc: ClipEncoder, images: np.ndarray) -> dict:
     """Embeddings of the whole view by a centre-cropping encoder: the mean over its left, centre and
-    right crops, and the view squashed to the square input (bicubic, as the processor resizes)."""
+    right crops (`crops: 3`), and the view squashed to the square input (bicubic, as the processor resizes)."""
     proc = enc.processor
     s = proc.crop_size["height"]
-    mean = torch.tensor(proc.image_mean).view(1, 3, 1, 1)
-    std = torch.tensor(proc.image_std).view(1, 3, 1, 1)
-    crops, squashed = [], []
+    squashed = []
     with torch.no_grad():
         for i in range(0, len(images), 256):
-            px = proc(images=list(images[i:i + 256]), do_center_crop=False, do_normalize=False,
-                      return_tensors="pt")["pixel_values"].float()  # (n, 3, s, L), L >= s
-            w = px.shape[-1]
-            crops.append(np.mean([image_embeds(enc.model, (px[..., o:o + s] - mean) / std).numpy()
-                                  for o in (0, (w - s) // 2, w - s)], 0))
             sq = proc(images=list(images[i:i + 256]), size={"height": s, "width": s}, do_center_crop=False,
                       return_tensors="pt")["pixel_values"].float()
             squashed.append(image_embeds(enc.model, sq).numpy())
-    return {"mean of 3 crops": np.concatenate(crops), "squashed": np.concatenate(squashed)}
+    return {"mean of 3 crops": ClipEncoder(enc.name, crops=3).embed_images(images), "squashed": np.concatenate(squashed)}
 
 
 def panorama_mean(f: np.ndarray) -> np.ndarray:

@@ -79,6 +79,7 @@ generate:
 features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout
   encoder: openai/clip-vit-base-patch16   # 512-d projected embeddings (PanoGen's file: 512 + 1000)
   pre_projection: false   # true: the vision tower's pooled features (768-d on ViT-B/16), not the projection
+  crops: 1                # 1: CLIP's centre crop of each view | 3: mean over left/centre/right crops (whole view, 3x)
   logits: imagenet        # DUET's masked region modelling targets: 1,000 ImageNet logits
   logits_model: google/vit-base-patch16-224   # or a local folder of an ImageNet ViT-B/16 classifier
   prompt: "a photo of"    # zero-shot class prompts: "a photo of a kitchen"

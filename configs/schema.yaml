@@ -209,6 +209,7 @@ properties:
     properties:
       encoder: {type: string, description: "transformers CLIPModel folder or id (real: openai/clip-vit-base-patch16)"}
       pre_projection: {type: boolean, description: "true: pooled vision features instead of the projected embedding"}
+      crops: {enum: [1, 3], default: 1, description: "1: CLIP's centre crop; 3: the mean over left, centre and right crops (the whole view, 3x the encoding)"}
       logits: {enum: [zero_shot, imagenet, none], description: "zero_shot, imagenet or none"}
       logits_model: {type: [string, "null"], description: "ImageNet classifier folder or id (needed by logits: imagenet)"}
       prompt: {type: string}

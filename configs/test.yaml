@@ -76,6 +76,7 @@ generate:                 # new environments (Section 3.3); each set is a rule o
 features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout
   encoder: models/tiny-clip   # a transformers CLIPModel folder or id (real: openai/clip-vit-base-patch16)
   pre_projection: false   # true: the vision tower's pooled features (768-d on ViT-B/16), not the projection
+  crops: 1                # 1: CLIP's centre crop of each view | 3: mean over left/centre/right crops (whole view, 3x)
   logits: zero_shot       # columns appended after the features: zero_shot (world rooms + objects) | imagenet | none
   logits_model: null      # logits imagenet: an ImageNet classifier folder or id (DUET: ViT-B/16)
   prompt: "a photo of"    # zero-shot class prompts: "a photo of a kitchen"

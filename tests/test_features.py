@@ -346,11 +346,11 @@ def test_re_cut_patches_embed_a_shrunk_patch_as_the_old_patch(tmp_path):
     assert len(same) > 20 and all(torch.equal(sd_old[k], sd_new[k]) for k in same)
 
 
-@pytest.mark.parametrize("center_crop", [True, False])
-def test_the_whole_view_reaches_the_encoder_only_without_the_centre_crop(tmp_path, center_crop):
-    """build_processor(center_crop=False) squashes the 4:3 view to the square input, so a change at its
-    left edge changes the features; CLIP's centre crop cuts that edge off. Saved and reloaded as
-    ClipEncoder loads a model folder."""
+@pytest.mark.parametrize("center_crop,crops", [(True, 1), (False, 1), (True, 3)])
+def test_the_whole_view_reaches_the_encoder_only_without_the_centre_crop(tmp_path, center_crop, crops):
+    """build_processor(center_crop=False) squashes the 4:3 view to the square input, and crops 3 reads
+    the left, centre and right crops, so a change at its left edge changes the features; CLIP's centre
+    crop alone cuts that edge off. Saved and reloaded as ClipEncoder loads a model folder."""
     from transformers import AutoTokenizer, CLIPModel
 
     from panogenpp.features.encoders import ClipEncoder
@@ -359,14 +359,49 @@ def test_the_whole_view_reaches_the_encoder_only_without_the_centre_crop(tmp_pat
     clip = save_tiny_clip(tmp_path / "a")
     save_folder(tmp_path / "b", CLIPModel.from_pretrained(clip), build_processor(32, center_crop=center_crop),
                 AutoTokenizer.from_pretrained(clip))
-    enc = ClipEncoder(str(tmp_path / "b"))
+    enc = ClipEncoder(str(tmp_path / "b"), crops=crops)
     views = _views(3)  # 48x64: resized to 32x43 and cropped to 32x32 (5 columns cut each side), or squashed
     px = enc.processor(images=list(views[:1]), return_tensors="pt")["pixel_values"]
     assert tuple(px.shape) == (1, 3, 32, 32)
     edged = views.copy()
     edged[:, :, :4] = 255 - edged[:, :, :4]  # the outer 4 of 64 columns
     moved = np.abs(enc.encode(edged) - enc.encode(views)).max()
-    if center_crop:
+    if center_crop and crops == 1:
         assert moved < 1e-6
     else:
         assert moved > 1e-4
+
+
+def test_three_crops_average_the_left_centre_and_right_windows(tiny_clip):
+    """crops 3 on a 32x48 view (already at the 32-px shortest edge, so no resampling): the mean of the
+    embeddings of its windows at columns 0, 8 and 16, each encoded on its own as a square view; the
+    pre-projection features likewise (the projection is linear). A square view has one window."""
+    from panogenpp.features.encoders import ClipEncoder
+
+    folder = str(tiny_clip / "clip")
+    views = _views(5, 32, 48)[:6]
+    windows = [ClipEncoder(folder).encode(np.ascontiguousarray(views[:, :, o:o + 32])) for o in (0, 8, 16)]
+    three = ClipEncoder(folder, crops=3)
+    assert three.attrs()["crops"] == 3 and three.dim == 12
+    assert np.allclose(three.encode(views), np.mean(windows, 0), atol=1e-5)
+    pre = [ClipEncoder(folder, pre_projection=True).encode(np.ascontiguousarray(views[:, :, o:o + 32]))
+           for o in (0, 8, 16)]
+    assert np.allclose(ClipEncoder(folder, pre_projection=True, crops=3).encode(views), np.mean(pre, 0), atol=1e-5)
+    assert not np.allclose(windows[0], windows[2], atol=1e-3)  # the windows do differ
+    square = _views(6, 32, 32)[:4]
+    assert np.allclose(three.encode(square), ClipEncoder(folder).encode(square), atol=1e-6)
+
+
+def test_three_crops_need_a_centre_cropping_processor(tmp_path):
+    from transformers import AutoTokenizer, CLIPModel
+
+    from panogenpp.features.encoders import ClipEncoder
+    from panogenpp.features.pretrain import build_processor, save_folder
+
+    clip = save_tiny_clip(tmp_path / "a")
+    with pytest.raises(PanogenError, match="features.crops: 2"):
+        ClipEncoder(str(clip), crops=2)
+    save_folder(tmp_path / "b", CLIPModel.from_pretrained(clip), build_processor(32, center_crop=False),
+                AutoTokenizer.from_pretrained(clip))
+    with pytest.raises(PanogenError, match="features.crops: 3 needs .* set features.crops to 1"):
+        ClipEncoder(str(tmp_path / "b"), crops=3)

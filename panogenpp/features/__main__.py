@@ -28,6 +28,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--dtype", default="float32")
+    ap.add_argument("--crops", type=int, default=1, choices=[1, 3],
+                    help="1: CLIP's centre crop; 3: the mean over left, centre and right crops (the whole view)")
     a = ap.parse_args(argv)
     if bool(a.views) == bool(a.merge):
         ap.error("give exactly one of --views and --merge")
@@ -42,7 +44,7 @@ def main(argv: list[str] | None = None) -> None:
 
         enc = encoder_from_config({"encoder": a.encoder, "pre_projection": a.pre_projection, "logits": a.logits,
                                    "logits_model": a.logits_model, "device": a.device, "dtype": a.dtype,
-                                   "batch_size": a.batch_size, "prompt": "a photo of"})
+                                   "batch_size": a.batch_size, "prompt": "a photo of", "crops": a.crops})
         views = Path(a.views)
         n = encode_scan(enc, views, views.name, a.out, {"format": a.format, "width": a.width, "height": a.height,
                                                         "vfov": a.vfov})

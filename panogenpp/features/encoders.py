@@ -13,8 +13,13 @@ features, the region-class targets of DUET's masked region modelling, as the con
   logit_scale * cos(image embedding, text embedding of "a photo of a kitchen", ...);
 - `logits: none`: features only.
 
+`crops: 3` reads the whole view at the model's resolution: the mean embedding of three square crops
+(left, centre, right along the long side of the shortest-edge-resized view) where CLIP's own
+preprocessing (`crops: 1`) keeps only the centre crop and so cuts a 4:3 view's outer eighths off;
+3x the encoding.
+
 `attrs()` gives the HDF5 file attributes (`encoder`, `feature_dim`, `logits_dim`, `logits`,
-`logits_classes`) so that readers know where the logits start.
+`logits_classes`, `crops`) so that readers know where the logits start.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from ..diffusion.pipelines import torch_dtype
 from ..errors import PanogenError
 
 LOGITS = ("none", "zero_shot", "imagenet")
+CROPS = (1, 3)
 
 
 def region_classes() -> list[str]:
@@ -61,7 +67,7 @@ def text_embeds(model, input_ids: torch.Tensor, attention_mask: torch.Tensor) ->
 class ClipEncoder:
     def __init__(self, model: str, pre_projection: bool = False, logits: str = "none",
                  logits_model: str | None = None, device: str = "cpu", dtype: str = "float32",
-                 batch_size: int = 64, prompt: str = "a photo of"):
+                 batch_size: int = 64, prompt: str = "a photo of", crops: int = 1):
         from transformers import AutoModelForImageClassification, CLIPModel
 
         if logits not in LOGITS:
@@ -69,10 +75,15 @@ class ClipEncoder:
         if logits == "imagenet" and not logits_model:
             raise PanogenError("features.logits_model: logits 'imagenet' needs the path or id of an ImageNet "
                                "classifier (e.g. google/vit-base-patch16-224); or set features.logits to zero_shot/none")
-        self.name, self.logits = str(model), logits
+        if crops not in CROPS:
+            raise PanogenError(f"features.crops: {crops!r}, expected 1 (CLIP's centre crop) or 3 (the whole view)")
+        self.name, self.logits, self.crops = str(model), logits, crops
         self.device, self.dtype, self.batch_size = device, torch_dtype(dtype), batch_size
         self.pre_projection = pre_projection
         self.model, self.processor = _load(CLIPModel, model, self.dtype, device)
+        if crops == 3 and not (self.processor.do_center_crop and "shortest_edge" in self.processor.size):
+            raise PanogenError(f"features.crops: 3 needs a processor that resizes the shortest edge and centre-crops; "
+                               f"{self.name}'s does not (it already sees the whole view): set features.crops to 1")
         self.tokenizer = None
         self.classifier = self.cls_processor = None
         self.classes: list[str] = []
@@ -103,7 +114,7 @@ class ClipEncoder:
         made them (`encoder_weights`: see `weights_fingerprint`)."""
         attrs = {"encoder": self.name, "encoder_weights": weights_fingerprint(self.name, self.model),
                  "feature_dim": self.feature_dim, "logits_dim": self.logits_dim, "logits": self.logits,
-                 "pre_projection": bool(self.pre_projection)}
+                 "pre_projection": bool(self.pre_projection), "crops": self.crops}
         return {**attrs, "logits_classes": list(self.classes)} if self.classes else attrs
 
     # ------------------------------------------------------------------ encoding
@@ -140,10 +151,9 @@ class ClipEncoder:
             raise PanogenError(f"features: images must be uint8 (N, H, W, 3), got {images.dtype} {images.shape}")
         for s in range(0, len(images), self.batch_size):
             batch = list(images[s:s + self.batch_size])
-            px = self.processor(images=batch, return_tensors="pt")["pixel_values"].to(self.device, self.dtype)
-            vis = self.model.vision_model(pixel_values=px)
-            proj = self.model.visual_projection(vis.pooler_output).float()
-            feat = vis.pooler_output.float() if self.pre_projection else proj
+            pooled = self._pooled(batch)
+            proj = self.model.visual_projection(pooled).float()
+            feat = pooled.float() if self.pre_projection else proj
             logits = None
             if self.logits == "imagenet":
                 cpx = self.cls_processor(images=batch, return_tensors="pt")["pixel_values"].to(self.device, self.dtype)
@@ -152,6 +162,20 @@ class ClipEncoder:
                 scale = self.model.logit_scale.exp().float()
                 logits = scale * F.normalize(proj, dim=-1) @ self._class_emb.to(proj.device).T
             yield proj.cpu(), feat.cpu(), None if logits is None else logits.cpu()
+
+    def _pooled(self, batch: list[np.ndarray]) -> torch.Tensor:
+        """The vision tower's pooled output; with crops 3 its mean over the three crops (the projection
+        is linear, so the projected embedding is the mean of the crops' embeddings too)."""
+        if self.crops == 1:
+            px = self.processor(images=batch, return_tensors="pt")["pixel_values"].to(self.device, self.dtype)
+            return self.model.vision_model(pixel_values=px).pooler_output
+        px = self.processor(images=batch, do_center_crop=False, return_tensors="pt")["pixel_values"]
+        s = self.processor.crop_size["height"]
+        axis = -1 if px.shape[-1] >= px.shape[-2] else -2  # the long side
+        n = px.shape[axis]
+        crops = [px.narrow(axis, o, s) for o in (0, (n - s) // 2, n - s)]
+        return torch.stack([self.model.vision_model(pixel_values=c.to(self.device, self.dtype)).pooler_output
+                            for c in crops]).mean(0)
 
     def encode(self, images: np.ndarray) -> np.ndarray:
         """Rows [features, logits] (N, dim) float32."""
