@@ -3,7 +3,10 @@ encoding speed and memory.
 
 Probe: multinomial logistic regression (L2, full-batch L-BFGS, features standardised on the
 training set) trained on the views of the train scans of data/world and tested on the views of
-the val_unseen scans (other houses, other style families). The label of a view is the room it
+the val_unseen scans (other houses, other style families). L2 is 1e-3 throughout (the figures of
+earlier sessions); for the encoder's features also the L2 chosen by cross-validation over the
+train houses alone (`cv_l2`: 4 folds of whole scans, grid 1e-4 ... 1e-1), as CLIP's linear probes
+choose it on a validation split, never on the test views. The label of a view is the room it
 shows (`panogenpp.captions.world.view_room` of the world's per-view metadata). Compared side by
 side with: the majority class; random vectors of the same dimension; the same CLIP architecture
 with random weights; `panogenpp.quality.thumbnail_features` (8x6 RGB thumbnails); the encoder's
@@ -77,8 +80,8 @@ def contents(view: dict, accent: bool) -> list[float]:
 def load_split(world: Path, views: Path, scans: list[str]):
     """All 36 views of every viewpoint; per view: the room it shows, the object classes in it and
     its contents (colour-blind, with the accent apart; world metadata); per viewpoint: the room the
-    viewpoint is in."""
-    images, labels, present, pano_rooms, blind, seen = [], [], [], [], [], []
+    viewpoint is in; and each view's scan."""
+    images, labels, present, pano_rooms, blind, seen, scan_of = [], [], [], [], [], [], []
     for scan in scans:
         meta = json.loads((world / "v1" / "scans" / scan / "world_metadata.json").read_text())["views"]
         for vp in viewpoint_folders(views / scan):
@@ -88,8 +91,9 @@ def load_split(world: Path, views: Path, scans: list[str]):
             blind.extend(contents(v, False) for v in meta[vp])
             seen.extend(contents(v, True) for v in meta[vp])
             pano_rooms.append(ROOM_TYPES.index(meta[vp][0]["room"]))
+            scan_of.extend([scan] * len(meta[vp]))
     return (np.stack(images), np.array(labels), np.array(present, float), np.array(pano_rooms),
-            (np.array(blind), np.array(seen)))
+            (np.array(blind), np.array(seen)), np.array(scan_of))
 
 
 def whole_view_readouts(enc: ClipEncoder, images: np.ndarray) -> dict:
@@ -141,6 +145,19 @@ def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:
     return float((fit_probe(xtr, ytr, l2, steps)(xte).argmax(1) == yte).mean())
 
 
+L2_GRID = (1e-4, 1e-3, 1e-2, 1e-1)
+
+
+def cv_l2(xtr, ytr, groups, folds=4) -> float:
+    """The probe's L2 chosen on the training houses alone: folds of whole scans (a house is never on
+    both sides), the grid value with the best mean held-out accuracy (ties: the stronger L2)."""
+    scans = np.unique(groups)
+    parts = [scans[i::folds] for i in range(folds)]
+    acc = {l2: np.mean([probe(xtr[~np.isin(groups, p)], ytr[~np.isin(groups, p)], xtr[np.isin(groups, p)],
+                              ytr[np.isin(groups, p)], l2) for p in parts]) for l2 in L2_GRID}
+    return max(L2_GRID, key=lambda l2: (round(acc[l2], 6), l2))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--encoder", default="models/tiny-clip")
@@ -157,8 +174,8 @@ def main():
     splits = json.loads((world / "annotations" / "splits.json").read_text())
     ptrain = json.loads((pworld / "annotations" / "splits.json").read_text())["train"]
     assert not set(ptrain) & set(splits["val_unseen"]), "the probe's training houses include val_unseen ones"
-    xtr, ytr, otr, ptr, ctr = load_split(pworld, pviews, ptrain)
-    xte, yte, ote, pte, cte = load_split(world, views, splits["val_unseen"])
+    xtr, ytr, otr, ptr, ctr, gtr = load_split(pworld, pviews, ptrain)
+    xte, yte, ote, pte, cte, _ = load_split(world, views, splits["val_unseen"])
     print(f"machine: {platform.processor() or platform.machine()}, torch threads 1, {platform.python_version()}")
     print(f"views: train {len(xtr)} ({len(ptrain)} scans of {pworld}), val_unseen {len(xte)} "
           f"({len(splits['val_unseen'])} scans); classes {np.bincount(yte, minlength=9).tolist()} (val_unseen), "
@@ -200,6 +217,8 @@ def main():
     results[f"random-weight CLIP ({d}-d)"] = probe(rnd.encode(xtr), ytr, rnd.encode(xte), yte)
     results[f"thumbnails ({ttr.shape[1]}-d)"] = probe(ttr, ytr, tte, yte)
     results[f"tiny-clip features ({d}-d)"] = probe(ftr[:, :d], ytr, fte[:, :d], yte)
+    l2 = cv_l2(ftr[:, :d], ytr, gtr)
+    results[f"tiny-clip features, L2 {l2:g} chosen on the train houses"] = probe(ftr[:, :d], ytr, fte[:, :d], yte, l2)
     results[f"tiny-clip features + logits ({enc.dim}-d)"] = probe(ftr, ytr, fte, yte)
     # zero-shot: the room columns of the logits (region_classes starts with the room types)
     assert enc.classes[:len(ROOM_TYPES)] == list(ROOM_TYPES)
@@ -216,6 +235,9 @@ def main():
         wtr, wte = whole_view_readouts(enc, xtr), whole_view_readouts(enc, xte)
         for k in wtr:
             results[f"tiny-clip, whole view: {k}"] = probe(wtr[k], ytr, wte[k], yte)
+        l2 = cv_l2(wtr["mean of 3 crops"], ytr, gtr)
+        results[f"tiny-clip, whole view: mean of 3 crops, L2 {l2:g} chosen on the train houses"] = probe(
+            wtr["mean of 3 crops"], ytr, wte["mean of 3 crops"], yte, l2)
     print("room-type accuracy on val_unseen views (label: the room the view shows):")
     for k, v in results.items():
         print(f"  {k:45s} {100 * v:5.1f}%")
