@@ -300,6 +300,11 @@ def test_encoder_pretraining_writes_a_loadable_folder_and_resumes(tmp_path):
     assert enc4.model.config.vision_config.patch_size == 4 and enc4.encode(_views(0, 24, 32)[:4]).shape == rows.shape
     assert (tmp_path / "out4" / "tokenizer.json").read_bytes() == (tmp_path / "out" / "tokenizer.json").read_bytes()
     assert json.loads((tmp_path / "out4" / "metrics.json").read_text())["train"]["steps"] == 3
+    cfg["model"]["init_from"] = str(tmp_path / "nowhere")
+    (tmp_path / "cfg4.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(PanogenError, match="init_from .*nowhere is not a model folder"):
+        pretrain.main(["--config", str(tmp_path / "cfg4.yaml"), "--out", str(tmp_path / "out5")])
+    cfg["model"]["init_from"] = str(tmp_path / "out")
     cfg["model"]["vision"]["hidden_size"] = 32
     (tmp_path / "cfg4.yaml").write_text(yaml.safe_dump(cfg))
     with pytest.raises(PanogenError, match=r"model.vision.hidden_size: 32 \(the folder's: 16\)"):

@@ -91,7 +91,8 @@ def resize_patches(model, patch_size: int):
     pos, g, G = sd[key], model.config.vision_config.image_size // old, cfg.vision_config.image_size // patch_size
     grid = F.interpolate(pos[1:].T.reshape(1, -1, g, g), size=(G, G), mode="bicubic", align_corners=False)
     sd[key] = torch.cat([pos[:1], grid.reshape(-1, G * G).T])
-    out.load_state_dict(sd, strict=False)  # strict but for the position_ids buffer
+    missing, unexpected = out.load_state_dict(sd, strict=False)  # strict but for the position_ids buffer
+    assert not unexpected and all(k.endswith("position_ids") for k in missing), (missing, unexpected)
     return out
 
 
@@ -217,6 +218,9 @@ def main(argv=None) -> int:
     from transformers import CLIPTokenizer
 
     init = mc.get("init_from")
+    if init and not (Path(init) / "config.json").is_file():
+        raise PanogenError(f"{args.config}: model.init_from {init} is not a model folder; make it first "
+                           "(python -m panogenpp.features.pretrain --config <its config> --out " + init + ")")
     tok_dir = Path(init) if init else work / "tokenizer"  # a fine-tune keeps its model's tokenizer
     if not init and (not (tok_dir / "tokenizer.json").is_file() or not Checkpoint(work, "clip").path.is_file()):
         # learned anew with the run: a resumed run keeps the one its weights know
