@@ -7,7 +7,7 @@
 # `minutes` is only a cap, turned into a step count after 20 steps.
 seed: 11
 threads: 2
-work_dir: work/pretrain_clip_p8     # checkpoints and the tokenizer (resumable; a checkpoint of other settings is an error)
+work_dir: work/pretrain_clip_p8     # checkpoints (resumable; a checkpoint of other settings is an error)
 checkpoint_minutes: 2
 
 corpus:                             # configs/pretrain_tiny.yaml's generic looks, 3x its houses, drawn with room finishes
@@ -31,7 +31,7 @@ model:
   vision: {hidden_size: 128, intermediate_size: 384, num_hidden_layers: 4, num_attention_heads: 4}
   text: {hidden_size: 96, intermediate_size: 288, num_hidden_layers: 2, num_attention_heads: 4}
   projection_dim: 128
-  vocab_size: 1024                  # byte-level BPE trained on the corpus captions
+  vocab_size: 1024                  # (with init_from the folder's tokenizer is kept: 510 tokens)
   max_length: 32
 
 train:
