@@ -5,6 +5,7 @@
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
 # Everything that reproduces the committed weights is here: the run trains max_steps steps (`minutes`
 # is only a cap, turned into a step count after 20 steps, so a machine slower than 1.1 s/step trains fewer).
+# (Trained on the corpus as drawn before LAYOUT_VERSION 2, the compact furniture: commit f8f1830.)
 seed: 11
 threads: 2
 work_dir: work/pretrain_clip24k     # checkpoints and the tokenizer (resumable; a checkpoint of other settings is an error)

@@ -5,6 +5,7 @@
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip
 # `minutes` is only a cap, turned into a step count after 20 steps.
+# (Trained on the corpus as drawn before LAYOUT_VERSION 2, the compact furniture: commit f8f1830.)
 seed: 11
 threads: 2
 work_dir: work/pretrain_clip_p8     # checkpoints (resumable; a checkpoint of other settings is an error)

@@ -37,6 +37,18 @@ def test_the_cache_is_reused_only_for_the_options_it_was_rendered_with(tmp_path,
     assert path.stat().st_mtime_ns != stamp
 
 
+def test_a_cache_of_an_older_house_drawing_is_rendered_again(tmp_path, capsys, monkeypatch):
+    """Houses drawn by an earlier LAYOUT_VERSION are other houses for the same seeds: the cache is stale."""
+    path = tmp_path / "generic.npz"
+    opts = {k: v for k, v in TINY.items() if k != "progress"}
+    monkeypatch.setattr(C, "LAYOUT_VERSION", C.LAYOUT_VERSION - 1)
+    C.load_or_render(path, progress=False, **opts)
+    stamp = path.stat().st_mtime_ns
+    monkeypatch.undo()
+    C.load_or_render(path, progress=False, **opts)
+    assert "rendered with other options" in capsys.readouterr().err and path.stat().st_mtime_ns != stamp
+
+
 def test_a_truncated_cache_is_rendered_again(tmp_path, capsys):
     path = tmp_path / "generic.npz"
     opts = {k: v for k, v in TINY.items() if k != "progress"}

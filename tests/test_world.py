@@ -53,6 +53,32 @@ def test_each_room_type_has_its_own_furniture(houses):
     assert "bed" not in by_type["kitchen"] and "toilet" not in by_type.get("living room", set())
 
 
+@pytest.mark.parametrize("room_type, room, main, compact", [
+    ("dining room", (2.6, 4.2), "dining table", (1.0, 1.2)), ("bedroom", (2.2, 2.2), "bed", (0.9, 0.9))])
+def test_a_room_too_small_for_its_furniture_gets_the_compact_one(room_type, room, main, compact):
+    """A 2.6 m wide dining room has no place for the full set (1.9 m deep with 0.6 m kept round it:
+    3.1 m), a 2.2 m bedroom none for a double bed with two nightstands (2.0 m along the wall at
+    least): each gets its compact version (a 1.0-1.2 m table, a 0.9 m single bed) inside its walls.
+    A 5 m room keeps the full ones (tables 1.4-1.9 m, beds 1.0-1.8 m wide)."""
+    from panogenpp.world.layout import WALL_T, Room, _Boxes, _furnish
+
+    def furnish(w, h, seed):
+        room = Room(0, room_type, 0, (0.0, 0.0, w, h), 0.0, 2.7)
+        boxes = _Boxes()
+        objects, _ = _furnish(np.random.default_rng(seed), boxes, [room], [])
+        lo, hi, _, cls, _ = boxes.arrays()
+        lo, hi = lo[cls == CLASS_ID[main]], hi[cls == CLASS_ID[main]]
+        assert main in {o["class"] for o in objects}, seed
+        assert lo[:, :2].min() >= WALL_T / 2 - 1e-9 and hi[:, 0].max() <= w - WALL_T / 2 + 1e-9
+        size = hi[:, :2].max(0) - lo[:, :2].min(0)
+        return size.max() if main == "dining table" else size.min()  # table length, bed width
+
+    narrow = [furnish(*room, seed) for seed in range(8)]
+    assert all(compact[0] - 1e-9 <= v <= compact[1] + 1e-9 for v in narrow), narrow
+    wide = [furnish(5.0, 5.0, seed) for seed in range(8)]
+    assert all(v >= compact[1] + 0.1 - 1e-9 for v in wide), wide
+
+
 def test_graphs_connected_symmetric_and_spaced(houses):
     for h in houses:
         u = h.unobstructed

@@ -31,7 +31,7 @@ from tqdm import tqdm
 from ..captions.world import world_caption
 from ..errors import PanogenError
 from ..seeding import rng as make_rng
-from ..world.layout import generate_house
+from ..world.layout import LAYOUT_VERSION, generate_house
 from ..world.render import Renderer, class_fractions
 
 GENERIC_FAMILIES = ("vivid", "random", "dark", "monochrome", "industrial")
@@ -114,7 +114,9 @@ def load_corpus(path: str | Path) -> dict:
 
 
 def _options(kwargs: dict) -> str:
-    return json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in kwargs.items()}, sort_keys=True)
+    """The cache key: the render options and the version of the house drawing."""
+    return json.dumps({"layout_version": LAYOUT_VERSION, **{k: list(v) if isinstance(v, tuple) else v
+                                                             for k, v in kwargs.items()}}, sort_keys=True)
 
 
 def load_or_render(path: str | Path, workers: int = 1, progress: bool = True, **kwargs) -> dict:

@@ -43,6 +43,20 @@ def bed(r):
     return Template(W, d, tuple(parts))
 
 
+def single_bed(r):
+    """A bedroom's bed where the double bed with two nightstands does not fit: 0.9 m, one nightstand."""
+    w, n, d = 0.9, 0.45, 2.0
+    b0 = n + 0.05
+    return Template(w + n + 0.05, d, (
+        ("bed", "wood", (b0, 0.0, 0.0, b0 + w, d, 0.3)),
+        ("bed", "bedding", (b0 + 0.02, 0.02, 0.3, b0 + w - 0.02, d - 0.1, 0.52)),
+        ("bed", "bedding", (b0 + 0.1, d - 0.5, 0.52, b0 + w - 0.1, d - 0.12, 0.62)),
+        ("bed", "wood_dark", (b0, d - 0.08, 0.0, b0 + w, d, 1.05)),
+        ("nightstand", "wood", (0.0, d - 0.45, 0.0, n, d, 0.55)),
+        ("lamp", "light", (0.12, d - 0.3, 0.55, 0.33, d - 0.1, 0.8)),
+    ))
+
+
 def wardrobe(r):
     w = float(r.uniform(1.0, 1.6))
     return Template(w, 0.6, (
@@ -99,19 +113,29 @@ def plant(r):
     ))
 
 
-def dining_set(r):
-    w, d = float(r.uniform(1.4, 1.9)), 0.9
-    W, D = w + 1.0, d + 1.0  # chairs on both long sides and the ends
-    x0, y0 = 0.5, 0.5
+def _table_and_chairs(w, d, x0, y0, W, D, inset):
+    """A table at (x0, y0) in a W x D footprint, two chairs on each long side `inset` from its ends."""
     parts = [("dining table", "wood", (x0, y0, 0.71, x0 + w, y0 + d, 0.76)),
              *[(c, m, (b[0] + x0, b[1] + y0, b[2], b[3] + x0, b[4] + y0, b[5]))
                for c, m, b in _legs("dining table", "wood_dark", w, d, 0.71)]]
-    for cx in np.linspace(x0 + 0.35, x0 + w - 0.35, 2):
+    for cx in np.linspace(x0 + inset, x0 + w - inset, 2):
         parts += [("chair", "wood", (cx - 0.22, 0.02, 0.0, cx + 0.22, 0.46, 0.46)),
                   ("chair", "wood", (cx - 0.22, 0.02, 0.46, cx + 0.22, 0.07, 0.95)),
                   ("chair", "wood", (cx - 0.22, D - 0.46, 0.0, cx + 0.22, D - 0.02, 0.46)),
                   ("chair", "wood", (cx - 0.22, D - 0.07, 0.46, cx + 0.22, D - 0.02, 0.95))]
     return Template(W, D, tuple(parts))
+
+
+def dining_set(r):
+    w, d = float(r.uniform(1.4, 1.9)), 0.9
+    return _table_and_chairs(w, d, 0.5, 0.5, w + 1.0, d + 1.0, 0.35)  # room to walk round the ends
+
+
+def small_dining_set(r):
+    """A dining room's table where the full set does not fit (most dining rooms are under 3 m wide):
+    four seats, no room kept at the ends."""
+    w, d = float(r.uniform(1.0, 1.2)), 0.8
+    return _table_and_chairs(w, d, 0.025, 0.5, w + 0.05, d + 1.0, 0.25)
 
 
 def sideboard(r):
@@ -238,3 +262,7 @@ ROOM_FURNITURE = {
     "stairs": [],
     "closet": [],
 }
+
+# What a room's defining furniture shrinks to when it does not fit (tried only then, so the houses
+# where the first one fits draw exactly as before).
+COMPACT = {dining_set: small_dining_set, bed: single_bed}

@@ -23,6 +23,9 @@ from .styles import MATERIAL_ID, ROOM_FINISHES, WET_ROOMS, Style, draw_style
 FLOOR_HEIGHT = 3.0  # floor-to-floor
 CEILING = 2.8  # floor surface to ceiling
 WALL_T = 0.12
+# The drawing's version: bumped whenever a change draws other houses from the same seeds, so that
+# caches of rendered houses (the pre-training corpora) know they are stale. 2: compact furniture.
+LAYOUT_VERSION = 2
 DOOR_W, DOOR_H = 0.9, 2.1
 CAMERA_H = 1.5
 KNEE_H = 0.5
@@ -432,18 +435,14 @@ def _furnish(rng, boxes, rooms, doors):
         for placement, make, prob in F.ROOM_FURNITURE[r.type]:
             if rng.uniform() >= prob:
                 continue
-            t = make(rng)
-            for _ in range(25):
-                placed = _place(t, r.rect, placement, rng)
+            for maker in (make, F.COMPACT.get(make)):
+                if maker is None:
+                    break
+                t = maker(rng)
+                placed = _fit(t, r, placement, rng, clear[r.index], taken_floor, taken_wall)
                 if placed is None:
                     continue
                 parts, fp = placed
-                if t.mount != "flat":
-                    # wall items avoid each other and what stands in front of them
-                    taken = taken_floor if t.mount == "floor" else taken_floor + taken_wall
-                    if any(_overlap(fp, z) for z in clear[r.index]) or any(_overlap(fp, z, 0.1) for z in taken):
-                        continue
-                    (taken_floor if t.mount == "floor" else taken_wall).append(fp)
                 if t.mount == "floor":
                     blocked[r.index].append(fp)
                 for cls, mat, lo, hi in parts:
@@ -455,6 +454,24 @@ def _furnish(rng, boxes, rooms, doors):
                     objects.append({"class": cls, "room": r.index, "centre": objects[-1]["centre"]})
                 break
     return objects, blocked
+
+
+def _fit(t, room, placement, rng, clear, taken_floor, taken_wall, tries=25):
+    """Up to `tries` random placements of template t in the room; the first that keeps the doors clear
+    and (for standing and wall items) avoids what is already placed, else None."""
+    for _ in range(tries):
+        placed = _place(t, room.rect, placement, rng)
+        if placed is None:
+            continue
+        fp = placed[1]
+        if t.mount != "flat":
+            # wall items avoid each other and what stands in front of them
+            taken = taken_floor if t.mount == "floor" else taken_floor + taken_wall
+            if any(_overlap(fp, z) for z in clear) or any(_overlap(fp, z, 0.1) for z in taken):
+                continue
+            (taken_floor if t.mount == "floor" else taken_wall).append(fp)
+        return placed
+    return None
 
 
 # ----------------------------------------------------------------------------- viewpoints
