@@ -113,12 +113,14 @@ def plant(r):
     ))
 
 
-def _table_and_chairs(w, d, x0, y0, W, D, inset):
-    """A table at (x0, y0) in a W x D footprint, two chairs on each long side `inset` from its ends."""
+def dining_set(r):
+    w, d = float(r.uniform(1.4, 1.9)), 0.9
+    W, D = w + 1.0, d + 1.0  # chairs on both long sides and the ends
+    x0, y0 = 0.5, 0.5
     parts = [("dining table", "wood", (x0, y0, 0.71, x0 + w, y0 + d, 0.76)),
              *[(c, m, (b[0] + x0, b[1] + y0, b[2], b[3] + x0, b[4] + y0, b[5]))
                for c, m, b in _legs("dining table", "wood_dark", w, d, 0.71)]]
-    for cx in np.linspace(x0 + inset, x0 + w - inset, 2):
+    for cx in np.linspace(x0 + 0.35, x0 + w - 0.35, 2):
         parts += [("chair", "wood", (cx - 0.22, 0.02, 0.0, cx + 0.22, 0.46, 0.46)),
                   ("chair", "wood", (cx - 0.22, 0.02, 0.46, cx + 0.22, 0.07, 0.95)),
                   ("chair", "wood", (cx - 0.22, D - 0.46, 0.0, cx + 0.22, D - 0.02, 0.46)),
@@ -126,16 +128,18 @@ def _table_and_chairs(w, d, x0, y0, W, D, inset):
     return Template(W, D, tuple(parts))
 
 
-def dining_set(r):
-    w, d = float(r.uniform(1.4, 1.9)), 0.9
-    return _table_and_chairs(w, d, 0.5, 0.5, w + 1.0, d + 1.0, 0.35)  # room to walk round the ends
-
-
 def small_dining_set(r):
     """A dining room's table where the full set does not fit (most dining rooms are under 3 m wide):
-    four seats, no room kept at the ends."""
-    w, d = float(r.uniform(1.0, 1.2)), 0.8
-    return _table_and_chairs(w, d, 0.025, 0.5, w + 0.05, d + 1.0, 0.25)
+    a small table against a wall, two chairs on its free side."""
+    w, d = float(r.uniform(1.0, 1.2)), 0.75
+    D = d + 0.5
+    parts = [("dining table", "wood", (0.0, 0.5, 0.71, w, D, 0.76)),
+             *[(c, m, (b[0], b[1] + 0.5, b[2], b[3], b[4] + 0.5, b[5]))
+               for c, m, b in _legs("dining table", "wood_dark", w, d, 0.71)]]
+    for cx in (0.27, w - 0.27):
+        parts += [("chair", "wood", (cx - 0.2, 0.02, 0.0, cx + 0.2, 0.46, 0.46)),
+                  ("chair", "wood", (cx - 0.2, 0.02, 0.46, cx + 0.2, 0.07, 0.95))]
+    return Template(w, D, tuple(parts))
 
 
 def sideboard(r):
@@ -263,6 +267,6 @@ ROOM_FURNITURE = {
     "closet": [],
 }
 
-# What a room's defining furniture shrinks to when it does not fit (tried only then, so the houses
-# where the first one fits draw exactly as before).
-COMPACT = {dining_set: small_dining_set, bed: single_bed}
+# What a room's defining furniture shrinks to, and where it goes, when the full piece does not fit
+# (tried only then, so the houses where it fits draw exactly as before).
+COMPACT = {dining_set: ("wall", small_dining_set), bed: ("wall", single_bed)}

@@ -435,11 +435,11 @@ def _furnish(rng, boxes, rooms, doors):
         for placement, make, prob in F.ROOM_FURNITURE[r.type]:
             if rng.uniform() >= prob:
                 continue
-            for maker in (make, F.COMPACT.get(make)):
+            for where, maker in ((placement, make), F.COMPACT.get(make, (None, None))):
                 if maker is None:
                     break
                 t = maker(rng)
-                placed = _fit(t, r, placement, rng, clear[r.index], taken_floor, taken_wall)
+                placed = _fit(t, r, where, rng, clear[r.index], taken_floor, taken_wall)
                 if placed is None:
                     continue
                 parts, fp = placed
