@@ -3,7 +3,7 @@
 # on the 96-px crop; `pretrain.resize_patches`) and trained further on the same corpus, so that the
 # features resolve the finishes' textures (grout, wallpaper, planks: a few pixels at 128x96).
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
-#   python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip
+#   python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip-p8
 # `minutes` is only a cap, turned into a step count after 20 steps.
 # (Trained on the corpus as drawn before LAYOUT_VERSION 2, the compact furniture: commit f8f1830.)
 seed: 11

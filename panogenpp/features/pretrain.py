@@ -1,7 +1,8 @@
 """Resumable contrastive pre-training of the embedded default's image encoder (a tiny CLIP).
 
     python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
-    python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip
+    python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip-p8
+    python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip
 
 A transformers `CLIPModel` (the class of openai/clip-vit-base-patch16, so `ClipEncoder` loads both
 through the same code) with a byte-level BPE `CLIPTokenizer` learned from the captions, trained
