@@ -59,8 +59,7 @@ def test_a_room_too_small_for_its_furniture_gets_the_compact_one(room_type, room
     """A 2.6 m wide dining room has no place for the full set (1.9 m deep with 0.6 m kept round it:
     3.1 m), a 2.2 m bedroom none for a double bed with two nightstands (2.0 m along the wall at
     least): each gets its compact version against a wall (a 1.0-1.2 m table for two, a 0.9 m single
-    bed) inside its walls.
-    A 5 m room keeps the full ones (tables 1.4-1.9 m, beds 1.0-1.8 m wide)."""
+    bed) inside its walls. A 5 m room keeps the full ones (tables 1.4-1.9 m, beds 1.0-1.8 m wide)."""
     from panogenpp.world.layout import WALL_T, Room, _Boxes, _furnish
 
     def furnish(w, h, seed):
