@@ -1,7 +1,7 @@
 # Pre-training of the embedded default's image encoder, patch 12 (models/tiny-clip-p12/; the workflow's
-# models/tiny-clip descends from it: configs/clip_tiny_p8.yaml, then clip_tiny_furnished.yaml): a tiny
-# transformers CLIPModel trained contrastively (symmetric InfoNCE) on the generic image-caption corpus
-# that the tiny diffusion models use (never on the target houses).
+# models/tiny-clip descends from it: configs/clip_tiny_p8.yaml, clip_tiny_furnished.yaml, then
+# clip_tiny_rooms.yaml): a tiny transformers CLIPModel trained contrastively (symmetric InfoNCE) on
+# the generic image-caption corpus that the tiny diffusion models use (never on the target houses).
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
 # Everything that reproduces the committed weights is here: the run trains max_steps steps (`minutes`
 # is only a cap, turned into a step count after 20 steps, so a machine slower than 1.1 s/step trains fewer).

@@ -1,11 +1,12 @@
-# The embedded default's image encoder (models/tiny-clip): the patch-8 model (models/tiny-clip-p8,
+# models/tiny-clip-furnished (the embedded default's encoder before the room term,
+# configs/clip_tiny_rooms.yaml, which starts from it): the patch-8 model (models/tiny-clip-p8,
 # configs/clip_tiny_p8.yaml) trained further on the generic corpus drawn with the compact furniture
 # (LAYOUT_VERSION 2: a table for two against a wall where a dining room is too small for the full
 # set, a single bed where a bedroom is too small for a double; before it two of three dining rooms
 # had no table).
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
 #   python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip-p8
-#   python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip
+#   python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip-furnished
 # `minutes` is only a cap, turned into a step count after 20 steps.
 seed: 11
 threads: 2

@@ -1,4 +1,4 @@
-# Fine-tuning of the embedded default's image encoder at patch 8 (models/tiny-clip): the patch-12
+# Fine-tuning of the embedded default's image encoder at patch 8 (models/tiny-clip-p8): the patch-12
 # model of configs/clip_tiny.yaml (models/tiny-clip-p12), its patches re-cut to 8 px (12x12 = 144 tokens
 # on the 96-px crop; `pretrain.resize_patches`) and trained further on the same corpus, so that the
 # features resolve the finishes' textures (grout, wallpaper, planks: a few pixels at 128x96).

@@ -253,6 +253,39 @@ def test_training_captions_lose_their_colour_words_only():
     assert strip_colours("a photo of a kitchen with a stove") == "a photo of a kitchen with a stove"
 
 
+def test_the_room_term_is_the_zero_shot_cross_entropy_at_the_room_each_caption_names(tiny_clip):
+    """caption_rooms reads the one room a caption names ("a staircase" is the stairs; none or two: -1);
+    clip_loss's room term is room_weight times the cross-entropy of ClipEncoder's zero-shot room logits
+    (the first len(ROOM_TYPES) columns) at those rooms, over the captions that name one."""
+    import torch
+    import torch.nn.functional as F
+
+    from panogenpp.features.encoders import ClipEncoder, class_prompts
+    from panogenpp.features.pretrain import caption_rooms, clip_loss
+    from panogenpp.world.layout import ROOM_TYPES
+
+    caps = ["a photo of a stove in a kitchen", "a photo of a corner of a staircase", "a photo of a bedroom",
+            "a photo of a corner", "a photo of a bathroom door in a hallway", "a photo of a dining room"]
+    rooms = caption_rooms(caps)
+    assert rooms.tolist() == [1, 8, 2, -1, -1, 4]
+    enc = ClipEncoder(str(tiny_clip / "clip"), logits="zero_shot")
+    views = _views(3, 32, 32)[:6]
+    px = enc.processor(images=list(views), return_tensors="pt")["pixel_values"]
+    tok = enc._tokenizer()(caps, padding=True, truncation=True, return_tensors="pt")
+    prompts = enc._tokenizer()(class_prompts(list(ROOM_TYPES)), padding=True, return_tensors="pt")
+    args = (enc.model, px, tok.input_ids, tok.attention_mask, torch.from_numpy(rooms),
+            (prompts.input_ids, prompts.attention_mask))
+    with torch.no_grad():
+        base = float(clip_loss(*args[:4]))
+        assert float(clip_loss(*args, room_weight=0.0)) == base
+        assert float(clip_loss(*args[:4], torch.full((6,), -1), args[5], room_weight=2.0)) == pytest.approx(base)
+        logits = torch.from_numpy(enc.encode(views)[:, enc.feature_dim:enc.feature_dim + len(ROOM_TYPES)])
+        keep = rooms >= 0
+        ce = float(F.cross_entropy(logits[keep], torch.from_numpy(rooms[keep])))
+        assert float(clip_loss(*args, room_weight=1.0)) - base == pytest.approx(ce, rel=1e-4)
+        assert float(clip_loss(*args, room_weight=2.5)) - base == pytest.approx(2.5 * ce, rel=1e-4)
+
+
 def test_encoder_pretraining_writes_a_loadable_folder_and_resumes(tmp_path):
     """python -m panogenpp.features.pretrain on a micro config: the folder ClipEncoder loads, its
     metrics, and a rerun that resumes the finished run (same bytes) instead of training again."""
@@ -273,7 +306,7 @@ def test_encoder_pretraining_writes_a_loadable_folder_and_resumes(tmp_path):
     cfg["model"].update(image_size=24, patch_size=8, projection_dim=8, vocab_size=300, max_length=16)
     cfg["model"]["vision"].update(hidden_size=16, intermediate_size=32, num_hidden_layers=1, num_attention_heads=2)
     cfg["model"]["text"].update(hidden_size=16, intermediate_size=32, num_hidden_layers=1, num_attention_heads=2)
-    cfg["train"].update(max_steps=3, warmup_steps=1, batch_size=8)
+    cfg["train"].update(max_steps=3, warmup_steps=1, batch_size=8, room_weight=0.5)
     (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
     args = ["--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path / "out")]
     assert pretrain.main(args) == 0

@@ -2,17 +2,19 @@
 
     python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
     python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip-p8
-    python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip
+    python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip-furnished
+    python -m panogenpp.features.pretrain --config configs/clip_tiny_rooms.yaml --out models/tiny-clip
 
 A transformers `CLIPModel` (the class of openai/clip-vit-base-patch16, so `ClipEncoder` loads both
 through the same code) with a byte-level BPE `CLIPTokenizer` learned from the captions, trained
 with CLIP's symmetric InfoNCE loss on the generic corpus of `panogenpp.diffusion.corpus` (other
-looks than the target houses). Images go through the saved `CLIPImageProcessor`: with
-`model.center_crop` (CLIP's own preprocessing) a shortest-edge resize and centre crop, where training
-takes a random crop along the long side instead; without it the whole view resized to the square
-input (the 4:3 view squashed, nothing cut off). Then CLIP's mean/std; training adds random flips,
-random colour gains and channel permutations, and the colour words are removed
-from the training captions (`strip_colours`), so that the features carry objects and rooms rather
+looks than the target houses), plus, with `train.room_weight`, the zero-shot room read-out's
+cross-entropy at the room each caption names (`clip_loss`). Images go through the saved
+`CLIPImageProcessor`: with `model.center_crop` (CLIP's own preprocessing) a shortest-edge resize and
+centre crop, where training takes a random crop along the long side instead; without it the whole
+view resized to the square input (the 4:3 view squashed, nothing cut off). Then CLIP's mean/std;
+training adds random flips, random colour gains and channel permutations, and the colour words are
+removed from the training captions (`strip_colours`), so that the features carry objects and rooms rather
 than the corpus' colours; pairs with the same caption are all positives.
 
 With `model.init_from` (a model folder) the run fine-tunes that model instead of a new one, with its
@@ -43,6 +45,7 @@ import torch
 import torch.nn.functional as F
 import yaml
 
+from ..captions.world import ROOM_NOUN
 from ..diffusion import corpus as C
 from ..diffusion import tiny
 from ..diffusion.pretrain import Checkpoint, log, run_phase
@@ -51,7 +54,8 @@ from ..errors import PanogenError
 from ..io import write_json
 from ..seeding import derive_seed
 from ..seeding import rng as make_rng
-from .encoders import image_embeds, text_embeds
+from ..world.layout import ROOM_TYPES
+from .encoders import class_prompts, image_embeds, text_embeds
 
 
 def build_model(mcfg: dict, tokenizer):
@@ -151,16 +155,34 @@ def normalise(processor, x: torch.Tensor) -> torch.Tensor:
     return (x - mean) / std
 
 
-def clip_loss(model, pixel_values, input_ids, attention_mask) -> torch.Tensor:
+def clip_loss(model, pixel_values, input_ids, attention_mask, rooms=None, room_prompts=None,
+              room_weight: float = 0.0) -> torch.Tensor:
     """CLIP's symmetric cross-entropy over the batch's image-text similarity matrix. Captions repeat
     in this corpus ("a photo of a corner of a bathroom"), so every pair with the same caption is a
-    positive (the target spreads evenly over them) instead of a false negative."""
+    positive (the target spreads evenly over them) instead of a false negative.
+
+    With `room_weight` > 0, plus that weight times the cross-entropy of each image against the room
+    prompts (`room_prompts`: tokenised "a photo of a kitchen", ... in `ROOM_TYPES` order) at the room
+    its caption names (`rooms`, -1 for none): the zero-shot read-out trained as it is used. In-batch
+    negatives mostly differ in objects, so without it the room is one cue among many."""
     img = F.normalize(image_embeds(model, pixel_values), dim=-1)
     txt = F.normalize(text_embeds(model, input_ids, attention_mask), dim=-1)
-    logits = model.logit_scale.exp().clamp(max=100) * img @ txt.T
+    scale = model.logit_scale.exp().clamp(max=100)
+    logits = scale * img @ txt.T
     same = (input_ids[:, None] == input_ids[None]).all(-1).float()
     target = same / same.sum(1, keepdim=True)
-    return (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)) / 2
+    loss = (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)) / 2
+    if room_weight <= 0 or not (keep := rooms >= 0).any():
+        return loss
+    room_txt = F.normalize(text_embeds(model, *room_prompts), dim=-1)
+    return loss + room_weight * F.cross_entropy(scale * img[keep] @ room_txt.T, rooms[keep])
+
+
+def caption_rooms(captions: list[str]) -> np.ndarray:
+    """Index into `ROOM_TYPES` of the one room each caption names, -1 where it names none or several."""
+    nouns = [re.compile(rf"\b{ROOM_NOUN.get(r, r)}\b") for r in ROOM_TYPES]
+    hits = [[i for i, n in enumerate(nouns) if n.search(c)] for c in captions]
+    return np.array([h[0] if len(h) == 1 else -1 for h in hits], dtype=np.int64)
 
 
 COLOUR_WORDS = re.compile(r"\b(dark grey|dark red|black|white|grey|brown|beige|orange|yellow|pink|red|green|blue|"
@@ -238,6 +260,10 @@ def main(argv=None) -> int:
     dev = torch.device(args.device)
     model = (init_model(mc, init) if init else build_model(mc, tokenizer)).to(dev)
     ids, att = enc.input_ids.to(dev), enc.attention_mask.to(dev)
+    room_weight = float(tc.get("room_weight", 0.0))
+    rooms = torch.from_numpy(caption_rooms(captions)).to(dev)
+    prompts = tokenizer(class_prompts(list(ROOM_TYPES)), padding=True, return_tensors="pt")
+    room_prompts = (prompts.input_ids.to(dev), prompts.attention_mask.to(dev))
     S, (h, w) = mc["image_size"], pixels.shape[2:]
     N = len(images)
 
@@ -257,7 +283,7 @@ def main(argv=None) -> int:
             x[i] = x[i, torch.from_numpy(r.permutation(3))]
         x = normalise(processor, x)
         model.train()
-        loss = clip_loss(model, x.to(dev), ids[idx], att[idx])
+        loss = clip_loss(model, x.to(dev), ids[idx], att[idx], rooms[idx], room_prompts, room_weight)
         return loss, {}
 
     decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "embedding" not in n]
