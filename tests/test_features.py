@@ -66,6 +66,8 @@ def test_zero_shot_logits_are_scaled_cosines_with_the_class_prompts(tiny_clip):
 
     classes = region_classes()
     assert classes[:2] == ["living room", "kitchen"] and "stairs" in classes and "wall" not in classes
+    assert len(classes) == 9 + 35 - 4 - 1  # rooms, objects less structure, "stairs" once
+    assert len(set(class_prompts(classes))) == len(classes)  # no two columns with the same prompt
     prompts = class_prompts(["stairs", "kitchen", "armchair"])
     assert prompts == ["a photo of a staircase", "a photo of a kitchen", "a photo of an armchair"]
     enc = ClipEncoder(str(tiny_clip / "clip"), logits="zero_shot")

@@ -36,10 +36,12 @@ CROPS = (1, 3)
 
 
 def region_classes() -> list[str]:
-    """The world's room types, then its non-structural object classes (the zero-shot vocabulary)."""
+    """The world's room types, then its non-structural object classes (the zero-shot vocabulary).
+    "stairs" is both; one column, since the same prompt would give two identical ones (and DUET's
+    masked region modelling a target with the staircase counted twice)."""
     from ..world.layout import CLASSES, ROOM_TYPES, STRUCTURE
 
-    return list(ROOM_TYPES) + [c for c in CLASSES if c not in STRUCTURE]
+    return list(ROOM_TYPES) + [c for c in CLASSES if c not in STRUCTURE and c not in ROOM_TYPES]
 
 
 def class_prompts(classes: list[str], prompt: str = "a photo of") -> list[str]:
