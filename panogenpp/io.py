@@ -95,7 +95,9 @@ def commit_dir(partial: str | Path, final: str | Path) -> None:
 def run_fingerprint(settings: dict, **inputs) -> str:
     """A hash of a run's settings and its input files (for every path in `inputs`, nested in dicts
     or lists, each file's path, size and mtime; folders recursively): equal for the same run,
-    different once an input was rewritten. Other values in `inputs` count as settings."""
+    different once an input was rewritten. Other values in `inputs` count as settings. In folders,
+    names starting with "." are skipped: the temp files and staging folders of writes in progress
+    (atomic_path, atomic_dir, partial_dir), which another job may rename while this one looks."""
     def ident(v):
         if isinstance(v, dict):
             return {str(k): ident(x) for k, x in v.items()}
@@ -103,7 +105,8 @@ def run_fingerprint(settings: dict, **inputs) -> str:
             return [ident(x) for x in v]
         if isinstance(v, (str, Path)) and Path(v).exists():
             p = Path(v)
-            files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+            files = sorted(f for f in p.rglob("*") if f.is_file() and not any(
+                part.startswith(".") for part in f.relative_to(p).parts)) if p.is_dir() else [p]
             return [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files]
         return v
     return hashlib.sha256(json.dumps([settings, ident(inputs)], sort_keys=True, default=str).encode()).hexdigest()

@@ -301,8 +301,8 @@ def test_a_partial_file_of_other_settings_is_not_resumed(world_setup, tmp_path):
         refs[seed] = tmp_path / f"ref{seed}" / f"{SCAN}.jsonl"
         caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
     assert refs[7].read_bytes() != refs[8].read_bytes()
-    fp = {seed: captioner_fingerprint({"backend": "world", "batch_size": 8}, seed, str(data)) for seed in (7, 8)}
-    assert fp[7] == captioner_fingerprint({"backend": "world", "batch_size": 32}, 7, str(data))  # batch size: same run
+    fp = {seed: captioner_fingerprint({"backend": "world", "batch_size": 8}, seed, str(data), SCAN) for seed in (7, 8)}
+    assert fp[7] == captioner_fingerprint({"backend": "world", "batch_size": 32}, 7, str(data), SCAN)  # batch size: same run
     out = tmp_path / "out" / f"{SCAN}.jsonl"
     out.parent.mkdir()
     mark = partial_path(out).with_name(partial_path(out).name + ".fingerprint")
@@ -317,11 +317,39 @@ def test_a_partial_file_of_other_settings_is_not_resumed(world_setup, tmp_path):
         assert not partial_path(out).exists() and not mark.exists()
 
 
+def test_a_scans_fingerprint_reads_its_own_metadata_only(world_setup, tmp_path):
+    """The world backend's fingerprint is the scan's world metadata: another scan's files, and the
+    temp folder of another scan's world job renaming its skyboxes into place, leave it as it is (the
+    README's run once failed on such a file vanishing mid-walk); rewriting this scan's metadata changes it."""
+    import os
+
+    from panogenpp.captions import captioner_fingerprint
+    from panogenpp.io import run_fingerprint
+
+    views, data = world_setup
+    fp = captioner_fingerprint({"backend": "world"}, 7, str(data), SCAN)
+    other = data / "v1" / "scans" / "otherScan"
+    (other / ".matterport_skybox_images.ab12.tmp").mkdir(parents=True)
+    (other / ".matterport_skybox_images.ab12.tmp" / "x_skybox0_sami.jpg").write_bytes(b"jpg")
+    write_metadata(data, "otherScan", ["vpC"])
+    assert captioner_fingerprint({"backend": "world"}, 7, str(data), SCAN) == fp
+    assert captioner_fingerprint({"backend": "world"}, 7, str(data), "otherScan") != fp
+    meta = data / "v1" / "scans" / SCAN / "world_metadata.json"
+    os.utime(meta, ns=(meta.stat().st_atime_ns, meta.stat().st_mtime_ns + 10**9))
+    assert captioner_fingerprint({"backend": "world"}, 7, str(data), SCAN) != fp
+    # folders: writes in progress (dot names) are not inputs yet; committed files are
+    folder = run_fingerprint({}, d=other)
+    (other / ".world_metadata.json.x1.tmp").write_text("{}")
+    assert run_fingerprint({}, d=other) == folder
+    (other / "extra.json").write_text("{}")
+    assert run_fingerprint({}, d=other) != folder
+
+
 def test_a_finished_file_is_kept_only_by_the_run_that_wrote_it(world_setup, tmp_path):
     from panogenpp.captions import captioner_fingerprint
 
     views, data = world_setup
-    fp = {seed: captioner_fingerprint({"backend": "world"}, seed, str(data)) for seed in (7, 8)}
+    fp = {seed: captioner_fingerprint({"backend": "world"}, seed, str(data), SCAN) for seed in (7, 8)}
     refs = {}
     for seed in (7, 8):
         refs[seed] = tmp_path / f"ref{seed}" / f"{SCAN}.jsonl"

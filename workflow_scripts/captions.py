@@ -10,7 +10,7 @@ def main():
     views = Path(snakemake.input.views)  # noqa: F821
     captioner = make_captioner(p.captions, p.seed, p.data_dir)
     caption_scan(captioner, views.name, views.parent, snakemake.output[0], p.captions["batch_size"],  # noqa: F821
-                 fingerprint=captioner_fingerprint(p.captions, p.seed, p.data_dir))
+                 fingerprint=captioner_fingerprint(p.captions, p.seed, p.data_dir, views.name))
 
 
 run(snakemake, main)  # noqa: F821

@@ -117,12 +117,15 @@ def make_captioner(cfg: dict, seed: int, data_dir: str | None) -> Captioner:
     raise PanogenError(f"captions.backend: {backend!r} is not one of world, blip2")
 
 
-def captioner_fingerprint(cfg: dict, seed: int, data_dir: str | None) -> str:
-    """What makes the captions (not batch size or device): a partial file resumes only under the same."""
+def captioner_fingerprint(cfg: dict, seed: int, data_dir: str | None, scan: str) -> str:
+    """What makes one scan's captions (not batch size or device): a partial file resumes only under
+    the same."""
     c = {**DEFAULTS, **(cfg or {})}
     settings = {"seed": seed, **{k: v for k, v in c.items() if k not in ("batch_size", "device", "splits")}}
-    # the world backend reads its captions from the world's files; BLIP-2 reads only the views
-    return run_fingerprint(settings, data_dir=data_dir if c["backend"] == "world" else None)
+    # the world backend reads the scan's world metadata (not the other scans', which other jobs may
+    # be writing); BLIP-2 reads only the views
+    meta = Path(data_dir) / "v1" / "scans" / scan / "world_metadata.json" if c["backend"] == "world" else None
+    return run_fingerprint(settings, world_metadata=meta)
 
 
 def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jsonl: str | Path,

@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> None:
         for scan in scans:
             path = out / f"{scan}.jsonl"
             counts = caption_scan(captioner, scan, args.views, path, args.batch_size, progress=not args.no_progress,
-                                  fingerprint=captioner_fingerprint(cfg, args.seed, args.data_dir))
+                                  fingerprint=captioner_fingerprint(cfg, args.seed, args.data_dir, scan))
             print(json.dumps(counts), flush=True)
             paths.append(path)
         if args.export:
