@@ -124,8 +124,11 @@ def captioner_fingerprint(cfg: dict, seed: int, data_dir: str | None, scan: str)
     settings = {"seed": seed, **{k: v for k, v in c.items() if k not in ("batch_size", "device", "splits")}}
     # the world backend reads the scan's world metadata (not the other scans', which other jobs may
     # be writing); BLIP-2 reads only the views
-    meta = Path(data_dir) / "v1" / "scans" / scan / "world_metadata.json" if c["backend"] == "world" else None
-    return run_fingerprint(settings, world_metadata=meta)
+    if c["backend"] != "world":
+        return run_fingerprint(settings, data_dir=None)  # as before: a BLIP-2 partial file still resumes
+    from ..world.build import scan_paths
+
+    return run_fingerprint(settings, world_metadata=scan_paths(data_dir, scan)["metadata"])
 
 
 def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jsonl: str | Path,

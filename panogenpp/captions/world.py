@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..errors import PanogenError
 from ..seeding import rng as make_rng
+from ..world.build import scan_paths
 from ..world.styles import WET_ROOMS
 
 STRUCTURE = {"wall", "floor", "ceiling", "light"}  # not "objects" when describing a scene
@@ -164,7 +165,7 @@ class WorldCaptioner:
 
     def metadata(self, scan: str) -> tuple[Path, dict]:
         if scan not in self._meta:
-            path = self.data_dir / "v1" / "scans" / scan / "world_metadata.json"
+            path = scan_paths(self.data_dir, scan)["metadata"]
             if not path.is_file():
                 raise PanogenError(f"{path}: world metadata not found; run the world rule "
                                    "(python -m panogenpp.world) or pass the right --data-dir")
