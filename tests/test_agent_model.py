@@ -12,6 +12,7 @@ from panogenpp.agent import build_tokenizer, load_tokenizer
 from panogenpp.agent.env import Features
 from panogenpp.agent.pretrain import mask_tokens, sap_targets, task_loss, view_mask
 from panogenpp.agent.training import build_agent, load_episodes
+from panogenpp.errors import PanogenError
 from panogenpp.features import write_shard
 from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
 from panogenpp.seeding import rng
@@ -174,3 +175,13 @@ def test_tokenizer_same_bytes_in_every_process(tmp_path):
     for name in ("a", "b"):
         subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], check=True)
     assert (tmp_path / "a" / "tokenizer.json").read_bytes() == (tmp_path / "b" / "tokenizer.json").read_bytes()
+
+
+def test_rollouts_longer_than_the_step_embeddings_are_refused(agent_world):
+    # a node first visited at step 17 would index row 17 of the 17 rows (0..max_steps + 1)
+    cfg = {**TINY, "model": {**TINY["model"], "max_steps": 15}, "finetune": {"max_steps": 20}}
+    with pytest.raises(PanogenError, match=r"agent.finetune.max_steps is 20 but agent.model.max_steps is 15.*"
+                                           r"at least 20"):
+        make_agent(agent_world, cfg)
+    agent, _ = make_agent(agent_world, {**cfg, "finetune": {"max_steps": 15}})
+    assert agent.max_steps == 15 and agent.model.step.num_embeddings == 17

@@ -53,8 +53,13 @@ def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed
     torch.manual_seed(derive_seed(seed, "init") % 2**63)
     device = cfg.get("device", "cpu")
     model = DUET(model_config(cfg, tokenizer, features)).to(device)
-    return Agent(model, tokenizer, features, graphs, model.cfg["max_text"],
-                 int(cfg.get("finetune", {}).get("max_steps", model.cfg["max_steps"])), device)
+    steps = int(cfg.get("finetune", {}).get("max_steps", model.cfg["max_steps"]))
+    if steps > model.cfg["max_steps"]:  # the step embeddings would be indexed past their end
+        raise PanogenError(f"agent.finetune.max_steps is {steps} but agent.model.max_steps is "
+                           f"{model.cfg['max_steps']}: the model has step embeddings for that many steps; "
+                           f"raise agent.model.max_steps to at least {steps} (pre-training reruns) or lower "
+                           f"agent.finetune.max_steps")
+    return Agent(model, tokenizer, features, graphs, model.cfg["max_text"], steps, device)
 
 
 def load_weights(model: torch.nn.Module, path) -> None:
