@@ -117,8 +117,9 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
 agent:                    # the DUET agent (panogenpp/agent); real sizes and schedules in configs/real.yaml
   threads: 1
   device: cpu
-  tokenizer: {name: null, vocab_size: 1000, max_length: 80}   # name null: a WordPiece trained on R2R_train
-  model: {hidden: 64, heads: 4, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 80,
+  tokenizer: {name: null, vocab_size: 1000, max_length: 128}  # name null: a WordPiece trained on R2R_train
+  # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
+  model: {hidden: 64, heads: 4, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
           max_steps: 15, bert_init: null}
   pretrain: {iterations: 600, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
              tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR

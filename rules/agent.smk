@@ -128,6 +128,8 @@ rule agent_eval:
 
 
 use rule agent_eval as sanity_eval with:
+    params:
+        agent=None,  # the random walk and the oracle read no agent settings: changing them reruns neither
     input:
         annotations=lambda w: [f"{DATA}/annotations/{w.task}_{s}.json" for s in eval_splits(w.task)],
         connectivity=f"{DATA}/connectivity/scans.txt",

@@ -3,10 +3,13 @@ tiny test world with random per-viewpoint features."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from panogenpp.agent import build_tokenizer, load_tokenizer
 from panogenpp.agent.env import Features
@@ -185,3 +188,15 @@ def test_rollouts_longer_than_the_step_embeddings_are_refused(agent_world):
         make_agent(agent_world, cfg)
     agent, _ = make_agent(agent_world, {**cfg, "finetune": {"max_steps": 15}})
     assert agent.max_steps == 15 and agent.model.step.num_embeddings == 17
+
+
+def test_the_default_text_length_reads_every_instruction_whole(world_dir, tmp_path):
+    # R4R joins two R2R instructions; a shorter max_text silently cuts off the part that leads to the goal
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config.yaml").read_text())["agent"]
+    build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(world_dir / "annotations" / "R2R_train.json"))],
+                    cfg, tmp_path / "tok")
+    tok = load_tokenizer(tmp_path / "tok", 10_000)
+    lengths = {task: max(len(tok(e["instruction"])["input_ids"]) for split in ("train", "val_seen", "val_unseen")
+                         for e in expand_episodes(load_r2r(world_dir / "annotations" / f"{task}_{split}.json")))
+               for task in ("R2R", "R4R")}
+    assert lengths["R4R"] > lengths["R2R"] and lengths["R4R"] <= cfg["model"]["max_text"] == cfg["tokenizer"]["max_length"], lengths
