@@ -99,6 +99,15 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     again = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg), "-n")
     assert again.returncode == 0
     assert "Nothing to be done" in again.stdout + again.stderr
+    # a new agent setting retrains the agents and leaves the random walk and the oracle as they are
+    changed = yaml.safe_load(cfg.read_text())
+    changed["agent"]["finetune"]["lr"] *= 2
+    (tmp_path / "config_lr.yaml").write_text(yaml.safe_dump(changed, sort_keys=False))
+    plan = _snakemake(str(tmp_path / "results" / "r2r_table.csv"), "--cores", "2", "-n",
+                      "--configfile", str(tmp_path / "config_lr.yaml"))
+    assert plan.returncode == 0, plan.stderr[-3000:]
+    jobs = plan.stdout + plan.stderr
+    assert "rule agent_finetune:" in jobs and "rule sanity_eval:" not in jobs, jobs[-3000:]
 
 
 @pytest.mark.parametrize("change, words", [
