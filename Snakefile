@@ -10,25 +10,20 @@
 #   results/ablation_{replace,mask,panoramas,rank}.csv   Tables 3-5 and Figure 6
 #   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
-# Run: snakemake --cores 2 world    (config.yaml; another config with --configfile)
+# Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
 from snakemake.exceptions import WorkflowError
-from snakemake.utils import validate
 
-from panogenpp.config import check_config
+from panogenpp.config import check_config, dump_config
 from panogenpp.errors import PanogenError
 
-# A --configfile is a complete config, not a patch on config.yaml. Not loading config.yaml then
-# (rather than profiles/default's replace-workflow-config alone) also holds in the jobs a cluster
-# executor spawns: they get --configfiles but not replace-workflow-config (issue 8).
-if not workflow.overwrite_configfiles:
-    configfile: "config.yaml"
+# config.yaml holds every key; a --configfile is an overlay of what differs, merged onto it by
+# Snakemake (mappings key by key, lists and values replaced), in the cluster jobs as here.
+configfile: "config.yaml"
 
-try:  # one clear line naming the key; then snakemake's own validation (which sets defaults)
-    check_config(config, " + ".join(map(str, reversed(workflow.configfiles))) or "config")
+try:  # one clear line naming the key; the schema requires every key, so nothing is filled in silently
+    check_config(config, " + ".join(["config.yaml", *map(str, workflow.overwrite_configfiles)]))
 except PanogenError as exc:
     raise WorkflowError(str(exc)) from None
-validate(config, "configs/schema.yaml")
-
 report: "report/workflow.rst"  # `snakemake --report results/report.html`; report/ holds the captions
 
 DATA = config["data_dir"]
@@ -36,10 +31,18 @@ RESULTS = config["results_dir"]
 WORK = config["work_dir"]
 LOGS = f"{RESULTS}/logs"
 
+
+onstart:  # the resolved config of every run that does something, beside its results
+    from panogenpp.io import write_text
+
+    write_text(f"{RESULTS}/config.yaml", dump_config(config))
+
 wildcard_constraints:
     scan="[A-Za-z0-9]+",
 
-if "world" in config:  # the embedded default: scans and splits come from the world's plan
+include: "rules/common.smk"
+
+if config["world"] is not None:  # the embedded default: scans and splits come from the world's plan
     include: "rules/world.smk"
     SPLIT_OF = {scan: e["split"] for scan, e in WORLD.items()}
 else:  # real data: scans.txt and the R2R annotation files under data_dir
@@ -58,6 +61,7 @@ include: "rules/generate.smk"
 include: "rules/features.smk"  # after generate.smk: it uses GEN_SETS and GEN_SCANS
 include: "rules/quality.smk"
 include: "rules/agent.smk"
+include: "rules/tables.smk"
 
 
 rule all_views:

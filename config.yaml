@@ -34,6 +34,7 @@ captions:
   dtype: float32          # float32 | bfloat16 | float16
   device: cpu
   max_new_tokens: 30
+  prepend_prompt: true    # blip2: a caption starts with the prompt ("a photo of a kitchen"); false: BLIP-2's words alone
   splits: [train]         # scans of these splits are captioned
 
 diffusion:                # base models: a diffusers folder or model id each
@@ -90,6 +91,16 @@ features:                 # view features for the agent: {work}/features/{set}.h
   logits: zero_shot       # columns appended after the features: zero_shot (world rooms + objects) | imagenet | none
   logits_model: null      # logits imagenet: an ImageNet classifier folder or id (DUET: ViT-B/16)
   prompt: "a photo of"    # zero-shot class prompts: "a photo of a kitchen"
+  zero_shot_classes:      # logits zero_shot: each column's class (the file's logits_classes) and what its prompt
+                          # names after `prompt`: the embedded world's room types, then its other objects
+    {living room: a living room, kitchen: a kitchen, bedroom: a bedroom, bathroom: a bathroom,
+     dining room: a dining room, office: an office, laundry room: a laundry room, hallway: a hallway,
+     stairs: a staircase, door: a door, window: a window, bed: a bed, nightstand: a nightstand, lamp: a lamp,
+     wardrobe: a wardrobe, sofa: a sofa, armchair: an armchair, coffee table: a coffee table, tv: a tv,
+     cabinet: a cabinet, rug: a rug, plant: a plant, dining table: a dining table, chair: a chair,
+     counter: a counter, sink: a sink, refrigerator: a refrigerator, stove: a stove, toilet: a toilet,
+     mirror: a mirror, bathtub: a bathtub, desk: a desk, computer: a computer, bookshelf: a bookshelf,
+     washing machine: a washing machine, dryer: a dryer, shelves: a shelf, bench: a bench, picture: a picture}
   batch_size: 64
   device: cpu
   dtype: float32          # float32 | bfloat16 | float16
@@ -117,9 +128,9 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
 agent:                    # the DUET agent (panogenpp/agent); real sizes and schedules in configs/real.yaml
   threads: 1
   device: cpu
-  tokenizer: {name: null, vocab_size: 1000, max_length: 128}  # name null: a WordPiece trained on R2R_train
+  tokenizer: {name: null, vocab_size: 1000, min_frequency: 1, max_length: 128}  # name null: a WordPiece trained on R2R_train
   # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
-  model: {hidden: 64, heads: 4, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
+  model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
           max_steps: 15, bert_init: null}
   pretrain: {iterations: 600, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
              tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR

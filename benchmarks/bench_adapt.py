@@ -70,7 +70,8 @@ def main():
                             for i in g.choice(len(unseen_views), args.samples, replace=False)])
     real = {m: (f(train_imgs), f(unseen_imgs)) for m, f in measures.items()}
     w, h = cfg["views"]["width"], cfg["views"]["height"]
-    pipe = load_pipeline(cfg["diffusion"]["text2img"], False)
+    d = cfg["diffusion"]
+    pipe = load_pipeline(d["text2img"], False, d["device"], d["dtype"], d["attention"], d["vae_slicing"])
     for name, scale in (("base", None), ("adapted", 1.0)):
         if name == "adapted":
             pipe.load_lora_weights(work / "adapters" / "text2img")

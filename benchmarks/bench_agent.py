@@ -60,23 +60,22 @@ def memory(args, tmp):
 
 
 def throughput(args, tmp):
-    import yaml
-
     from panogenpp.agent import build_tokenizer, finetune, pretrain
+    from panogenpp.config import load_config
     from panogenpp.features import write_shard
     from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
 
     world = Path(args.world)
     conn, ann = world / "connectivity", world / "annotations"
-    cfg = copy.deepcopy((yaml.safe_load(Path(args.config).read_text()).get("agent") or {})) if args.config else {}
+    cfg = copy.deepcopy(load_config(*args.config)["agent"])
     feats = Path(tmp) / "orig.h5"
     rng = np.random.default_rng(0)
     write_shard(feats, [(s, vp, rng.standard_normal((36, args.feature_dim)))
                         for s in load_scans(conn / "scans.txt") for vp in load_graph(conn, s).nodes], 128, 96, 60)
     build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(ann / "R2R_train.json"))], cfg, Path(tmp) / "tok")
     n = args.iterations
-    cfg.setdefault("pretrain", {}).update(iterations=n, checkpoint_every=n)
-    cfg.setdefault("finetune", {}).update(iterations=n, eval_every=n)
+    cfg["pretrain"].update(iterations=n, checkpoint_every=n)
+    cfg["finetune"].update(iterations=n, eval_every=n)
     common = dict(connectivity_dir=conn, features={"original": feats}, generated=[], tokenizer_dir=Path(tmp) / "tok", seed=0)
     t, c = time.perf_counter(), time.process_time()
     pretrain(cfg, annotations=[ann / "R2R_train.json"], out_dir=Path(tmp) / "pre", **common)
@@ -88,15 +87,15 @@ def throughput(args, tmp):
     print(f"\nagent on {world} (features 36 x {args.feature_dim}), {n} iterations each, set-up included "
           "(wall; CPU time of this process, which contention inflates less):")
     print(f"  pretrain: {pre[0]:.1f} s wall, {pre[1]:.1f} s CPU, {n / pre[1]:.2f} it/s per CPU second "
-          f"(batch {cfg['pretrain'].get('batch_size', 64)})")
+          f"(batch {cfg['pretrain']['batch_size']})")
     print(f"  finetune: {ft[0]:.1f} s wall, {ft[1]:.1f} s CPU, {n / ft[1]:.2f} it/s per CPU second "
-          f"(batch {cfg['finetune'].get('batch_size', 8)}, teacher + sampled rollout)")
+          f"(batch {cfg['finetune']['batch_size']}, teacher + sampled rollout)")
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--world", default="data/world")
-    ap.add_argument("--config", default="config.yaml", help="YAML with an `agent:` section ('' = library defaults)")
+    ap.add_argument("--config", nargs="*", default=[], help="config overlays whose agent section is timed (default: config.yaml's)")
     ap.add_argument("--iterations", type=int, default=20)
     ap.add_argument("--feature-dim", type=int, default=144)
     ap.add_argument("--viewpoints", type=int, default=1500)

@@ -30,7 +30,7 @@ samples show recognisable indoor scenes").
 Run: OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_base_models.py \
         --models models/tiny-sd/text2img work/tiny-sd-new/text2img [--seeds 8 --steps 20] \
         --inpaint models/tiny-sd/inpaint work/tiny-sd-new/inpaint
-The corpus comes from configs/pretrain_tiny.yaml's cache (rendered there when absent, ~4 min).
+The corpus comes from tools/configs/pretrain_sd.yaml's cache (rendered there when absent, ~4 min).
 (figures go to benchmarks/RESULTS.md by hand)
 """
 import argparse
@@ -38,14 +38,18 @@ import platform
 import time
 from pathlib import Path
 
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tools/
+
 import numpy as np
 import torch
 import torch.nn.functional as F
 import yaml
 from bench_features import fit_probe
 
-from panogenpp.diffusion import corpus as C
-from panogenpp.diffusion.pretrain import random_masks, to_tensor
+from tools import corpus as C
+from tools.pretrain_sd import random_masks, to_tensor
 from panogenpp.features.encoders import ClipEncoder
 from panogenpp.quality import EncoderExtractor, frechet_distance
 from panogenpp.world.layout import ROOM_TYPES
@@ -119,7 +123,7 @@ def main():
     ap.add_argument("--models", nargs="*", default=["models/tiny-sd/text2img"])
     ap.add_argument("--inpaint", nargs="*", default=[])
     ap.add_argument("--encoder", default="models/tiny-clip")
-    ap.add_argument("--config", default="configs/pretrain_tiny.yaml")
+    ap.add_argument("--config", default="tools/configs/pretrain_sd.yaml")
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--guidance", type=float, nargs="+", default=[4.0, 7.5])

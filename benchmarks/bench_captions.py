@@ -16,13 +16,18 @@ import tempfile
 import time
 from pathlib import Path
 
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tools/
+
 import numpy as np
 import torch
 import transformers
 from PIL import Image
 
 from panogenpp.captions import ViewItem, make_captioner
-from panogenpp.captions.tiny import build_tiny_blip2
+from panogenpp.config import load_config
+from tools.tiny_blip2 import build_tiny_blip2
 
 
 def main() -> None:
@@ -47,7 +52,7 @@ def main() -> None:
 
         results, captions = {}, {}
         for bs in (1, 32):
-            cap = make_captioner({"backend": "blip2", "model": str(model), "prompt": "a photo of",
+            cap = make_captioner({**load_config()["captions"], "backend": "blip2", "model": str(model),
                                   "batch_size": bs, "dtype": "float32", "device": "cpu",
                                   "max_new_tokens": args.max_new_tokens}, 0, None)
             cap.caption(items[:bs])  # warm-up

@@ -48,6 +48,10 @@ import resource
 import time
 from pathlib import Path
 
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tools/
+
 import numpy as np
 import torch
 
@@ -210,7 +214,7 @@ def main():
 
         torch.manual_seed(0)
         m = CLIPModel(enc.model.config)
-        from panogenpp.features.pretrain import save_folder
+        from tools.pretrain_clip import save_folder
 
         save_folder(rand_dir, m, enc.processor, enc._tokenizer())
     rnd = ClipEncoder(str(rand_dir), batch_size=64)

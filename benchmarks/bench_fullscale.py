@@ -1,5 +1,5 @@
 """Full-scale DAG (issue 8): `snakemake -n TARGET` on a Matterport3D-shaped dataset (90 scans,
-10,567 viewpoints, R2R's splits and path counts; panogenpp.fullscale), against the same on a
+10,567 viewpoints, R2R's splits and path counts; tools.fullscale), against the same on a
 tenth of it (9 scans, 1,057 viewpoints) as the baseline.
 
     python benchmarks/bench_fullscale.py r2r_table [more targets] [--out /tmp/fullscale] [--repeat 3]
@@ -17,7 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from panogenpp.fullscale import PATHS, write_dataset  # noqa: E402
+from tools.fullscale import PATHS, write_dataset  # noqa: E402
 
 SHAPES = {"full": ((61, 11, 18), 10_567, 1), "tenth": ((6, 1, 2), 1_057, 10)}  # scans, viewpoints, R2R paths / k
 

@@ -24,11 +24,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tools/
+
 import torch
 
 from panogenpp import adapt as A
-from panogenpp.diffusion import tiny
-from panogenpp.diffusion.pipelines import torch_dtype
+from tools import tiny_sd as tiny
+from panogenpp.devices import torch_dtype
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: panogenpp workflow configuration
 type: object
 additionalProperties: false
-required: [seed, data_dir, results_dir, work_dir, views, panoramas, captions, diffusion, adapt, generate, features, quality, agent, experiments]
+required: [seed, data_dir, results_dir, work_dir, world, views, panoramas, captions, diffusion, adapt, generate, features, quality, agent, experiments]
 properties:
   seed:
     type: integer
@@ -39,7 +39,7 @@ properties:
   captions:
     type: object
     additionalProperties: false
-    required: [backend, model, prompt, batch_size, dtype, device, max_new_tokens, splits]
+    required: [backend, model, prompt, batch_size, dtype, device, max_new_tokens, prepend_prompt, splits]
     properties:
       backend: {enum: [world, blip2], description: world or blip2}
       model: {type: string, description: "model id or local folder for blip2 (e.g. Salesforce/blip2-flan-t5-xxl)"}
@@ -48,6 +48,7 @@ properties:
       dtype: {enum: [float32, bfloat16, float16]}
       device: {type: string, description: "cpu, cuda, cuda:0, ..."}
       max_new_tokens: {type: integer, minimum: 1}
+      prepend_prompt: {type: boolean, description: "blip2: captions start with the prompt"}
       splits:
         type: array
         minItems: 1
@@ -102,7 +103,7 @@ properties:
   generate:
     type: object
     additionalProperties: false
-    required: [splits, max_per_scan, steps, guidance_scale, batch_size, group_size, keep, loop_closure, paste_back,
+    required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, keep, loop_closure, paste_back,
                mask_strategy, sets]
     description: environment generation (inpainting and outpainting settings)
     properties:
@@ -111,7 +112,7 @@ properties:
         minItems: 1
         items: {enum: [train, val_unseen, test]}
       max_per_scan: {type: [integer, "null"], minimum: 1}
-      job_per: {enum: [scan, set], default: scan, description: "scan: one job per (set, scan); set: one job per set"}
+      job_per: {enum: [scan, set], description: "scan: one job per (set, scan); set: one job per set"}
       steps: {type: integer, minimum: 1}
       guidance_scale: {type: number, minimum: 0}
       batch_size: {type: integer, minimum: 1}
@@ -135,10 +136,10 @@ properties:
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
             label: {type: string, description: "its row name in the tables, e.g. PanoGen++ inpainting"}
   world:
-    type: object
-    description: the procedural Matterport3D-format world of the embedded default (absent for real data)
+    type: [object, "null"]
+    description: the procedural Matterport3D-format world of the embedded default (null for real data under data_dir)
     additionalProperties: false
-    required: [houses, viewpoints, two_floor_prob, families, skybox, episodes, r4r]
+    required: [houses, viewpoints, two_floor_prob, room_finishes, families, skybox, episodes, r4r]
     properties:
       houses:
         type: object
@@ -162,7 +163,7 @@ properties:
         description: probability that a house has two floors joined by stairs (number in [0, 1])
       room_finishes:
         type: boolean
-        description: "walls and floors finished by room type (tiled kitchens and bathrooms, carpeted bedrooms...); default false: the house's walls everywhere"
+        description: "walls and floors finished by room type (tiled kitchens and bathrooms, carpeted bedrooms...); false: the house's walls everywhere"
       families:
         type: object
         additionalProperties: false
@@ -204,15 +205,19 @@ properties:
   features:
     type: object
     additionalProperties: false
-    required: [encoder, pre_projection, logits, logits_model, prompt, batch_size, device, dtype]
+    required: [encoder, pre_projection, crops, logits, logits_model, prompt, zero_shot_classes, batch_size, device, dtype]
     description: view features for the agent (rules/features.smk)
     properties:
       encoder: {type: string, description: "transformers CLIPModel folder or id (real: openai/clip-vit-base-patch16)"}
       pre_projection: {type: boolean, description: "true: pooled vision features instead of the projected embedding"}
-      crops: {enum: [1, 3], default: 1, description: "1: CLIP's centre crop; 3: the mean over left, centre and right crops (the whole view, 3x the encoding)"}
+      crops: {enum: [1, 3], description: "1: CLIP's centre crop; 3: the mean over left, centre and right crops (the whole view, 3x the encoding)"}
       logits: {enum: [zero_shot, imagenet, none], description: "zero_shot, imagenet or none"}
       logits_model: {type: [string, "null"], description: "ImageNet classifier folder or id (needed by logits: imagenet)"}
       prompt: {type: string}
+      zero_shot_classes:
+        type: object
+        additionalProperties: {type: string}
+        description: "logits zero_shot: class -> what its prompt names after `prompt` (e.g. stairs: a staircase)"
       batch_size: {type: integer, minimum: 1}
       device: {type: string, description: "cpu, cuda, cuda:0, ..."}
       dtype: {enum: [float32, bfloat16, float16]}
@@ -259,18 +264,20 @@ properties:
       tokenizer:
         type: object
         additionalProperties: false
-        required: [name, vocab_size, max_length]
+        required: [name, vocab_size, min_frequency, max_length]
         properties:
           name: {type: [string, "null"], description: "tokenizer id or folder (real: bert-base-uncased); null: WordPiece trained on R2R_train"}
           vocab_size: {type: integer, minimum: 10}
+          min_frequency: {type: integer, minimum: 1, description: "a word enters the trained vocabulary from this many occurrences"}
           max_length: {type: integer, minimum: 8}
       model:
         type: object
         additionalProperties: false
-        required: [hidden, heads, text_layers, pano_layers, cross_layers, dropout, max_text, max_steps, bert_init]
+        required: [hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, max_text, max_steps, bert_init]
         properties:
           hidden: {type: integer, minimum: 8}
           heads: {type: integer, minimum: 1}
+          ffn: {type: integer, minimum: 1, description: "feed-forward width of the panorama and cross-modal layers (DUET: 4 x hidden)"}
           text_layers: {type: integer, minimum: 1}
           pano_layers: {type: integer, minimum: 1}
           cross_layers: {type: integer, minimum: 1}

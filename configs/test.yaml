@@ -1,118 +1,36 @@
-# Tiny config for the end-to-end tests: three houses, small skyboxes.
+# The tiny world and schedules of the end-to-end tests: an overlay of config.yaml (what differs).
+#   snakemake --cores 2 world --configfile configs/test.yaml
 seed: 7
 data_dir: data/test_world
 results_dir: results/test
 work_dir: work/test
 
-world:
+world:                    # three houses, small skyboxes
   houses: {train: 1, val_unseen: 1, test: 1}
-  viewpoints: [12, 24]
   two_floor_prob: 0.5
-  room_finishes: true
-  families:
-    train: [warm]
-    heldout: [modern]
-  skybox: {size: 64, supersample: 1, jpeg_quality: 90, small: true}
+  families: {train: [warm], heldout: [modern]}
+  skybox: {size: 64, jpeg_quality: 90}
   episodes: {train: 6, val_seen: 2, val_unseen: 4, test: 4}
-  r4r: {threshold: 3.0, max_paths: 40}
+  r4r: {max_paths: 40}
 
-views: {source: skybox, width: 64, height: 48, vfov: 60, format: png}
+views: {width: 64, height: 48}
 panoramas: {width: 128, height: 64}
-captions:
-  backend: world
-  model: Salesforce/blip2-flan-t5-xxl
-  prompt: "a photo of"
-  batch_size: 16
-  dtype: float32
-  device: cpu
-  max_new_tokens: 20
-  splits: [train]
+captions: {max_new_tokens: 20}
 
-diffusion:                # base models: a diffusers folder or model id each
-  text2img: models/tiny-sd/text2img     # real: stabilityai/stable-diffusion-2-1-base
-  inpaint: models/tiny-sd/inpaint       # real: stabilityai/stable-diffusion-2-inpainting
-  device: cpu
-  dtype: float32          # float32 | bfloat16 | float16
-  attention: sdpa         # sdpa | slicing | xformers
-  vae_slicing: true       # the VAE one image at a time: less memory; as fast with 1 thread
-  threads: 1
+adapt: {batch_size: 2, steps: 6, resolution: [64, 48], noise_offset: 0.0, mask_strategy: PRM, checkpoint_every: 3}
 
-adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64, lr 1e-7, batch 8, 40000 steps
-  rank: 8
-  alpha: 8
-  dropout: 0.0
-  text_encoder: true      # also adapt the CLIP text encoder's attention
-  lr: 1.0e-4              # constant
-  weight_decay: 0.0
-  batch_size: 2
-  grad_accum: 1
-  steps: 6
-  resolution: [64, 48]   # width, height the views are trained at
-  mixed_precision: "no"   # no | bf16
-  gradient_checkpointing: false
-  min_snr_gamma: null     # e.g. 5.0 for min-SNR weighting
-  noise_offset: 0.0
-  mask_strategy: PRM      # masks of the inpainting adapter: PRM | SRM | ERM | HIM
-  checkpoint_every: 3
-  max_panoramas: null     # null: every training panorama (Table 5 sweeps this)
+generate:
+  job_per: scan           # one job per (set, scan): the unit the resume and Slurm tests kill and compare
+  steps: 2
+  group_size: 2
 
-generate:                 # new environments (Section 3.3); each set is a rule output per scan
-  splits: [train]         # scans of these splits get generated panoramas
-  max_per_scan: 2         # viewpoints per scan (a seeded sample); null: all
-  steps: 2               # denoising steps
-  guidance_scale: 4.0
-  batch_size: 16          # views per pipeline call
-  group_size: 2           # panoramas generated together (their views batched)
-  keep: 0.5               # outpainting: share of each canvas kept from its source view
-  loop_closure: true      # outpainting: the last horizon view sees both neighbours
-  paste_back: true        # inpainting: kept pixels pasted back exactly
-  mask_strategy: PRM      # inpainting masks: PRM | SRM | ERM | HIM (Table 4)
-  sets:                   # name: setting, with or without the LoRA adapters
-    panogen: {setting: outpaint, adapters: false, label: "PanoGen"}      # the PanoGen baseline
-    inpaint: {setting: inpaint, adapters: true, label: "PanoGen++ inpainting"}        # PanoGen++, inpainting setting
-    outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}      # PanoGen++, outpainting setting
+features: {batch_size: 36}
+quality: {kid_subsets: 10, kid_subset_size: 100, fid_bootstrap: 5}
 
-# ---- features and quality (issue 6): rules/features.smk, rules/quality.smk
-features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout
-  encoder: models/tiny-clip   # a transformers CLIPModel folder or id (real: openai/clip-vit-base-patch16)
-  pre_projection: false   # true: the vision tower's pooled features (768-d on ViT-B/16), not the projection
-  crops: 1                # 1: CLIP's centre crop of each view | 3: mean over left/centre/right crops (whole view, 3x)
-  logits: zero_shot       # columns appended after the features: zero_shot (world rooms + objects) | imagenet | none
-  logits_model: null      # logits imagenet: an ImageNet classifier folder or id (DUET: ViT-B/16)
-  prompt: "a photo of"    # zero-shot class prompts: "a photo of a kitchen"
-  batch_size: 36
-  device: cpu
-  dtype: float32          # float32 | bfloat16 | float16
+experiments:
+  seeds: [0]
+  ablations: {max_panoramas: [1], rank: [4]}
 
-quality:                  # Table 6: {results}/fid_table.csv, generated sets against the original views
-  n_views: null           # views sampled per set (the paper: 10,000); null: all available
-  extractor: auto         # auto (inception when inception_weights exists, else encoder) | inception | encoder
-  inception_weights: null # pytorch-fid's pt_inception-2015-12-05-6726825d.pth (offline; needs pytorch-fid)
-  kid_subsets: 10         # KID: mean of the unbiased MMD^2 over random subsets
-  kid_subset_size: 100    # (capped at the smaller set's size)
-  fid_bootstrap: 5        # FID_std: bootstrap resamples of the panoramas; 0: none
-
-experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
-  seeds: [0]           # agent seeds; the tables show mean ± std over them
-  replace_prob: 0.5       # p: each visited viewpoint's features replaced by the generated set's (paper's best)
-  pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
-  ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
-    set: outpaint         # the adapted set the replace-ratio, panorama-count and rank ablations vary
-    mask_set: inpaint     # the inpainting set the mask ablation varies
-    replace_prob: [0.0, 0.1, 0.3, 0.5, 0.7]    # Table 3
-    mask_strategy: [PRM, SRM, ERM, HIM]        # Table 4
-    max_panoramas: [1]   # Table 5 (paper: 1000, 2500, 4500, 6500, 7705)
-    rank: [4]           # Figure 6 (paper's best: 64)
-
-agent:                    # the DUET agent (panogenpp/agent); real sizes and schedules in configs/real.yaml
-  threads: 1
-  device: cpu
-  tokenizer: {name: null, vocab_size: 1000, max_length: 128}  # name null: a WordPiece trained on R2R_train
-  model: {hidden: 64, heads: 4, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
-          max_steps: 15, bert_init: null}
-  pretrain: {iterations: 20, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
-             tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR
-             generated_prob: 0.5, replace_candidates: true, checkpoint_every: 10, stop_after: null}
-  finetune: {iterations: 4, batch_size: 16, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2,
-             max_steps: 10, eval_every: 2, eval_batch_size: 64, keep_per_episode: false,
-             replace_candidates: true, stop_after: null}
+agent:
+  pretrain: {iterations: 20, checkpoint_every: 10}
+  finetune: {iterations: 4, eval_every: 2}

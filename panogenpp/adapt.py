@@ -352,8 +352,7 @@ def _write_history(out_dir: Path, history) -> None:
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
-    import yaml
-
+    from .config import add_config_argument, load_config
     from .errors import exit_on_error
 
     ap = argparse.ArgumentParser(prog="python -m panogenpp.adapt",
@@ -364,14 +363,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--views", required=True, help="views folder {views}/{scan}/{viewpoint}/{ix}.png")
     ap.add_argument("--captions", nargs="+", required=True, help="caption JSONL files (one per scan)")
     ap.add_argument("--out", required=True, help="adapter folder (pytorch_lora_weights.safetensors, loss.csv, ...)")
-    ap.add_argument("--config", required=True, help="workflow config; its adapt and diffusion sections are used")
     ap.add_argument("--seed", type=int, help="default: the config's seed")
+    add_config_argument(ap)  # its adapt and diffusion sections are used
     args = ap.parse_args(argv)
 
     def run():
-        from .config import load_config
-
-        cfg = load_config(args.config)
+        cfg = load_config(*args.config)
         acfg = {**cfg["adapt"], "device": cfg["diffusion"]["device"], "dtype": cfg["diffusion"]["dtype"]}
         seed = cfg["seed"] if args.seed is None else args.seed
         pairs = training_pairs(args.views, args.captions, acfg["max_panoramas"], seed)

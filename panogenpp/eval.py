@@ -1,8 +1,8 @@
 """Navigation metrics (R2R / R4R / CVDN), the leaderboard submission format, sanity agents and a
 stand-alone evaluator.
 
-The metrics follow /work/shared/FORMATS.md ("Metrics (the official definitions)"), i.e. the
-official R2R eval (Matterport3DSimulator tasks/R2R/eval.py), google-research's nDTW/SDTW/CLS and
+The metrics follow docs/FORMATS.md ("Metrics"), i.e. the official R2R eval (Matterport3DSimulator
+tasks/R2R/eval.py), google-research's nDTW/SDTW/CLS and
 the CVDN/NDH goal progress, as DUET also computes them:
 
 * d(u, v): shortest-path distance over the scan's navigation graph (`ScanGraph.distance`).
@@ -123,9 +123,9 @@ def dtw(graph: ScanGraph, prediction: Sequence[str], reference: Sequence[str]) -
     return float(prev[m])
 
 
-def ndtw(graph: ScanGraph, prediction: Sequence[str], reference: Sequence[str],
-         threshold: float = ERROR_MARGIN) -> float:
-    return math.exp(-dtw(graph, prediction, reference) / (threshold * len(reference)))
+def ndtw(dtw_distance: float, reference_nodes: int, threshold: float = ERROR_MARGIN) -> float:
+    """Normalised DTW of a path whose DTW against a reference of `reference_nodes` nodes is given."""
+    return math.exp(-dtw_distance / (threshold * reference_nodes))
 
 
 def cls(graph: ScanGraph, prediction: Sequence[str], reference: Sequence[str],
@@ -168,7 +168,7 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
     shortest = d(start, goal)
     ends = list(episode.get("end_panos") or [goal])
     dist = dtw(graph, path, reference)
-    nd = math.exp(-dist / (threshold * len(reference)))
+    nd = ndtw(dist, len(reference), threshold)
     return {
         "TL": tl,
         "NE": ne,

@@ -1,4 +1,4 @@
-"""Camera and skybox conventions of Matterport3D and its simulator (see FORMATS.md).
+"""Camera and skybox conventions of Matterport3D and its simulator (see docs/FORMATS.md).
 
 World frame: z up, metres. Heading 0 looks along world +y and increases turning right
 (toward +x); positive elevation looks up. The skybox frame is x right, y down, z forward

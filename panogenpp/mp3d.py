@@ -1,6 +1,6 @@
 """Matterport3D connectivity graphs, scan lists and R2R-family annotations.
 
-Formats follow /work/shared/FORMATS.md exactly, so files written here plug into the upstream
+Formats follow docs/FORMATS.md exactly, so files written here plug into the upstream
 tools (Matterport3DSimulator, DUET, PanoGen) and the real data loads unchanged.  Every reader
 validates strictly and raises a one-line `PanogenError` naming the file, the entry and the field,
 because a bad entry would otherwise surface much later as a wrong distance or a KeyError.

@@ -86,6 +86,7 @@ def stitch_scan(views_dir, out_dir, width: int, height: int, vfov_deg: float, fm
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
+    from .config import add_config_argument, load_config, with_options
     from .errors import exit_on_error
 
     ap = argparse.ArgumentParser(prog="python -m panogenpp.panoramas",
@@ -93,12 +94,20 @@ def main(argv: list[str] | None = None) -> None:
                                              "(RGBA; alpha 0 above and below the views' coverage).")
     ap.add_argument("--views", required=True, help="folder {views}/{viewpoint}/{ix}.{format}")
     ap.add_argument("--out", required=True, help="output folder: {out}/{viewpoint}.png")
-    ap.add_argument("--width", type=int, default=1024)
-    ap.add_argument("--height", type=int, default=512)
-    ap.add_argument("--vfov", type=float, default=60.0, help="the views' vertical field of view, degrees")
-    ap.add_argument("--format", choices=("png", "jpg"), default="jpg", help="the views' image format")
+    ap.add_argument("--width", type=int, help="panorama width (default: the config's panoramas.width)")
+    ap.add_argument("--height", type=int, help="panorama height")
+    ap.add_argument("--vfov", type=float, help="the views' vertical field of view, degrees (default: views.vfov)")
+    ap.add_argument("--format", choices=("png", "jpg"), help="the views' image format (default: views.format)")
+    add_config_argument(ap)
     args = ap.parse_args(argv)
-    exit_on_error(lambda: stitch_scan(args.views, args.out, args.width, args.height, args.vfov, args.format))
+
+    def run():
+        cfg = load_config(*args.config)
+        p = with_options(cfg["panoramas"], width=args.width, height=args.height)
+        v = with_options(cfg["views"], vfov=args.vfov, format=args.format)
+        stitch_scan(args.views, args.out, p["width"], p["height"], v["vfov"], v["format"])
+
+    exit_on_error(run)
 
 
 if __name__ == "__main__":

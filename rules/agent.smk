@@ -1,15 +1,14 @@
 # The VLN agent (DUET): tokenizer, pre-training (MLM, MRM, SAP) and fine-tuning (SAP + PID with p%
-# environment replacement) per experiment and seed, evaluation, and the result tables.
+# environment replacement) per experiment and seed, and its evaluation beside the random walk and the
+# shortest-path oracle (the tables that gather them: rules/tables.smk).
 import re
 
-from panogenpp.experiments import TABLES, experiments, table_rows
+from panogenpp.experiments import experiments
 
 EXPERIMENTS = experiments(config)
 SEEDS = config["experiments"]["seeds"]
 PRETRAIN_WITH_GENERATED = config["experiments"]["pretrain_with_generated"]
 AGENT_TASKS = {"R2R": ["val_seen", "val_unseen"], "R4R": ["val_seen", "val_unseen"]}
-TABLE_TASK = {"r2r": "R2R", "r4r": "R4R", **{t: "R2R" for t in TABLES if t != "r2r"}}
-TABLE_FILE = {"r2r": "r2r_table", "r4r": "r4r_table", **{t: f"ablation_{t}" for t in TABLES if t != "r2r"}}
 
 
 def _alternatives(names):
@@ -42,9 +41,9 @@ rule agent_tokenizer:
     params:
         agent=config["agent"],
     log:
-        f"{LOGS}/agent_tokenizer.log",
+        log_file("agent_tokenizer"),
     benchmark:
-        f"{LOGS}/benchmarks/agent_tokenizer.tsv"
+        benchmark_file("agent_tokenizer")
     script:
         "../workflow_scripts/agent_tokenizer.py"
 
@@ -62,11 +61,11 @@ rule agent_pretrain:
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
     resources:
-        gpu=1 if config["agent"]["device"].startswith("cuda") else 0,
+        gpu=gpus("agent"),
     log:
-        f"{LOGS}/agent_pretrain/{{pset}}/seed{{seed}}.log",
+        log_file("agent_pretrain/{pset}/seed{seed}"),
     benchmark:
-        f"{LOGS}/benchmarks/agent_pretrain/{{pset}}/seed{{seed}}.tsv"
+        benchmark_file("agent_pretrain/{pset}/seed{seed}")
     script:
         "../workflow_scripts/agent_pretrain.py"
 
@@ -88,11 +87,11 @@ rule agent_finetune:
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
     resources:
-        gpu=1 if config["agent"]["device"].startswith("cuda") else 0,
+        gpu=gpus("agent"),
     log:
-        f"{LOGS}/agent_finetune/{{task}}/{{exp}}/seed{{seed}}.log",
+        log_file("agent_finetune/{task}/{exp}/seed{seed}"),
     benchmark:
-        f"{LOGS}/benchmarks/agent_finetune/{{task}}/{{exp}}/seed{{seed}}.tsv"
+        benchmark_file("agent_finetune/{task}/{exp}/seed{seed}")
     script:
         "../workflow_scripts/agent_finetune.py"
 
@@ -118,18 +117,16 @@ rule agent_eval:
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
     resources:
-        gpu=1 if config["agent"]["device"].startswith("cuda") else 0,
+        gpu=gpus("agent"),
     log:
-        f"{LOGS}/agent_eval/{{task}}/{{exp}}/seed{{seed}}.log",
+        log_file("agent_eval/{task}/{exp}/seed{seed}"),
     benchmark:
-        f"{LOGS}/benchmarks/agent_eval/{{task}}/{{exp}}/seed{{seed}}.tsv"
+        benchmark_file("agent_eval/{task}/{exp}/seed{seed}")
     script:
         "../workflow_scripts/agent_eval.py"
 
 
-use rule agent_eval as sanity_eval with:
-    params:
-        agent=None,  # the random walk and the oracle read no agent settings: changing them reruns neither
+rule sanity_eval:  # the random walk and the shortest-path oracle: no agent settings, so they rerun on their inputs only
     input:
         annotations=lambda w: [f"{DATA}/annotations/{w.task}_{s}.json" for s in eval_splits(w.task)],
         connectivity=f"{DATA}/connectivity/scans.txt",
@@ -137,38 +134,12 @@ use rule agent_eval as sanity_eval with:
         scores=f"{RESULTS}/agent/{{task}}/{{sanity}}/seed{{seed}}/scores.csv",
         episodes=f"{RESULTS}/agent/{{task}}/{{sanity}}/seed{{seed}}/episodes.csv",
         submission=f"{RESULTS}/agent/{{task}}/{{sanity}}/seed{{seed}}/submission.json",
+    params:
+        splits=lambda w: eval_splits(w.task),
+        connectivity_dir=f"{DATA}/connectivity",
     log:
-        f"{LOGS}/sanity_eval/{{task}}/{{sanity}}/seed{{seed}}.log",
+        log_file("sanity_eval/{task}/{sanity}/seed{seed}"),
     benchmark:
-        f"{LOGS}/benchmarks/sanity_eval/{{task}}/{{sanity}}/seed{{seed}}.tsv"
-
-
-def table_inputs(table, with_sanity):
-    task = TABLE_TASK[table]
-    exps = [e for _, e in table_rows(config, "r2r" if table == "r4r" else table)]
-    sanity = ["random", "oracle"] if with_sanity else []
-    return expand(f"{RESULTS}/agent/{task}/{{name}}/seed{{seed}}/scores.csv", name=[*exps, *sanity], seed=SEEDS)
-
-
-for _table in ["r2r", "r4r", *[t for t in TABLES if t != "r2r"]]:
-
-    rule:
-        name:
-            f"{TABLE_FILE[_table]}"
-        input:
-            table_inputs(_table, _table in ("r2r", "r4r")),
-        output:
-            table=report(f"{RESULTS}/{TABLE_FILE[_table]}.csv", caption="../report/agent_table.rst", category="Tables"),
-            scores=f"{RESULTS}/{TABLE_FILE[_table]}_scores.csv",
-        params:
-            rows=table_rows(config, "r2r" if _table == "r4r" else _table),
-            sanity=_table in ("r2r", "r4r"),
-            seeds=SEEDS,
-            task=TABLE_TASK[_table],
-            results_dir=RESULTS,
-        log:
-            f"{LOGS}/tables/{TABLE_FILE[_table]}.log",
-        benchmark:
-            f"{LOGS}/benchmarks/tables/{TABLE_FILE[_table]}.tsv"
-        script:
-            "../workflow_scripts/tables.py"
+        benchmark_file("sanity_eval/{task}/{sanity}/seed{seed}")
+    script:
+        "../workflow_scripts/sanity_eval.py"

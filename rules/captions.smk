@@ -21,11 +21,11 @@ rule captions:
         seed=config["seed"],
         data_dir=DATA,
     resources:
-        gpu=1 if config["captions"]["device"].startswith("cuda") else 0,
+        gpu=gpus("captions"),
     log:
-        f"{LOGS}/captions/{{scan}}.log",
+        log_file("captions/{scan}"),
     benchmark:
-        f"{LOGS}/benchmarks/captions/{{scan}}.tsv"
+        benchmark_file("captions/{scan}")
     script:
         "../workflow_scripts/captions.py"
 
@@ -36,8 +36,8 @@ rule captions_json:
     output:
         f"{WORK}/captions/captions.json",
     log:
-        f"{LOGS}/captions/captions_json.log",
+        log_file("captions/captions_json"),
     benchmark:
-        f"{LOGS}/benchmarks/captions/captions_json.tsv"
+        benchmark_file("captions/captions_json")
     script:
         "../workflow_scripts/captions_json.py"

@@ -14,7 +14,7 @@ def encoder_input(w):  # a local encoder folder is an input: new weights, new fe
 
 rule features:
     input:
-        views=lambda w: [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]],  # rules/panoramas.smk
+        views=lambda w: [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]],  # rules/common.smk
         encoder=encoder_input,
     output:
         f"{WORK}/features/{{set}}.hdf5",
@@ -26,10 +26,10 @@ rule features:
         views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
     threads: 1
     resources:
-        gpu=1 if config["features"]["device"].startswith("cuda") else 0,
+        gpu=gpus("features"),
     log:
-        f"{LOGS}/features/{{set}}.log",
+        log_file("features/{set}"),
     benchmark:
-        f"{LOGS}/benchmarks/features/{{set}}.tsv"
+        benchmark_file("features/{set}")
     script:
         "../workflow_scripts/features.py"

@@ -49,11 +49,11 @@ rule generate:
         views_dir=f"{WORK}/views",
     threads: config["diffusion"]["threads"]
     resources:
-        gpu=1 if config["diffusion"]["device"].startswith("cuda") else 0,
+        gpu=gpus("diffusion"),
     log:
-        f"{LOGS}/generate/{GEN_JOB}.log",
+        log_file(f"generate/{GEN_JOB}"),
     benchmark:
-        f"{LOGS}/benchmarks/generate/{GEN_JOB}.tsv"
+        benchmark_file(f"generate/{GEN_JOB}")
     script:
         "../workflow_scripts/generate.py"
 
@@ -70,8 +70,8 @@ rule generation_figure:
         panoramas_dir=f"{WORK}/panoramas",
         rows=3,
     log:
-        f"{LOGS}/generation_figure.log",
+        log_file("generation_figure"),
     benchmark:
-        f"{LOGS}/benchmarks/generation_figure.tsv"
+        benchmark_file("generation_figure")
     script:
         "../workflow_scripts/generation_figure.py"

@@ -24,10 +24,10 @@ rule fid_table:
         seed=config["seed"],
     threads: 1
     resources:
-        gpu=1 if config["features"]["device"].startswith("cuda") else 0,
+        gpu=gpus("features"),
     log:
-        f"{LOGS}/fid_table.log",
+        log_file("fid_table"),
     benchmark:
-        f"{LOGS}/benchmarks/fid_table.tsv"
+        benchmark_file("fid_table")
     script:
-        "../workflow_scripts/quality.py"
+        "../workflow_scripts/fid_table.py"

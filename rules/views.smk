@@ -14,8 +14,8 @@ rule views:
     params:
         views=config["views"],
     log:
-        f"{LOGS}/views/{{scan}}.log",
+        log_file("views/{scan}"),
     benchmark:
-        f"{LOGS}/benchmarks/views/{{scan}}.tsv"
+        benchmark_file("views/{scan}")
     script:
         "../workflow_scripts/views.py"

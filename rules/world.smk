@@ -17,9 +17,9 @@ rule world_scan:
         world=config["world"],
         data_dir=DATA,
     log:
-        f"{LOGS}/world_scan/{{scan}}.log",
+        log_file("world_scan/{scan}"),
     benchmark:
-        f"{LOGS}/benchmarks/world_scan/{{scan}}.tsv"
+        benchmark_file("world_scan/{scan}")
     script:
         "../workflow_scripts/world_scan.py"
 
@@ -38,9 +38,9 @@ rule world_annotations:
         world=config["world"],
         data_dir=DATA,
     log:
-        f"{LOGS}/world_annotations.log",
+        log_file("world_annotations"),
     benchmark:
-        f"{LOGS}/benchmarks/world_annotations.tsv"
+        benchmark_file("world_annotations")
     script:
         "../workflow_scripts/world_annotations.py"
 

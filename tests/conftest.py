@@ -13,7 +13,10 @@ SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 @pytest.fixture(scope="session")
 def test_config():
-    return yaml.safe_load((ROOT / "configs" / "test.yaml").read_text())
+    """configs/test.yaml resolved: config.yaml with the test overlay merged on."""
+    from panogenpp.config import load_config
+
+    return load_config(ROOT / "configs" / "test.yaml")
 
 
 @pytest.fixture(scope="session")
@@ -43,7 +46,7 @@ SMALL_DIFFUSION = {
 def tiny_bases(tmp_path_factory):
     import torch
 
-    from panogenpp.diffusion.tiny import build_tiny_components, inpaint_unet_from, save_pipeline
+    from tools.tiny_sd import build_tiny_components, inpaint_unet_from, save_pipeline
 
     out = tmp_path_factory.mktemp("bases")
     torch.manual_seed(0)

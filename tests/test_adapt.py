@@ -207,8 +207,8 @@ def _adapt_cli(bases, data, out, config):
                             env={**os.environ, "OMP_NUM_THREADS": "1"}, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
-def test_killed_training_resumes_to_the_same_weights(bases, data, tmp_path):
-    conf = yaml.safe_load((ROOT / "configs" / "test.yaml").read_text())
+def test_killed_training_resumes_to_the_same_weights(bases, data, tmp_path, test_config):
+    conf = copy.deepcopy(test_config)
     conf["adapt"].update(steps=8, checkpoint_every=2, batch_size=2, resolution=[64, 48], mask_strategy="SRM")
     config = tmp_path / "c.yaml"
     config.write_text(yaml.safe_dump(conf))
@@ -295,11 +295,11 @@ def test_training_masks_one_strategy_or_a_mixture():
     assert int(is_him.sum()) == 400 - int(is_prm.sum())
 
 
-def test_mask_strategy_list_is_validated():
+def test_mask_strategy_list_is_validated(test_config):
     from panogenpp.config import check_config
     from panogenpp.errors import PanogenError
 
-    conf = yaml.safe_load((ROOT / "configs" / "test.yaml").read_text())
+    conf = copy.deepcopy(test_config)
     conf["adapt"]["mask_strategy"] = ["PRM", "HIM"]
     check_config(conf)
     conf["adapt"]["mask_strategy"] = ["PRM", "XYZ"]

@@ -14,14 +14,18 @@ import yaml
 from panogenpp.agent import build_tokenizer, load_tokenizer
 from panogenpp.agent.env import Features
 from panogenpp.agent.pretrain import mask_tokens, sap_targets, task_loss, view_mask
-from panogenpp.agent.training import build_agent, load_episodes
+from panogenpp.agent.training import build_agent, episodes_and_graphs
+from panogenpp.config import load_config, merge
 from panogenpp.errors import PanogenError
 from panogenpp.features import write_shard
 from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
 from panogenpp.seeding import rng
 
-TINY = {"model": {"hidden": 32, "heads": 2, "text_layers": 1, "pano_layers": 1, "cross_layers": 1},
-        "tokenizer": {"vocab_size": 300}, "finetune": {"max_steps": 6}}
+# config.yaml's agent section, smaller (every key the library reads is in it)
+TINY = merge(load_config()["agent"], {
+    "model": {"hidden": 32, "heads": 2, "ffn": 128, "text_layers": 1, "pano_layers": 1, "cross_layers": 1,
+              "max_text": 80},
+    "tokenizer": {"vocab_size": 300, "max_length": 80}, "finetune": {"max_steps": 6}})
 FEATURE_DIM, LOGITS_DIM = 8, 5
 
 
@@ -49,7 +53,7 @@ def agent_world(world_dir, tmp_path_factory):
 
 
 def make_agent(agent_world, cfg=TINY):
-    episodes, graphs = load_episodes([agent_world["world"] / "annotations" / "R2R_train.json"],
+    episodes, graphs = episodes_and_graphs([agent_world["world"] / "annotations" / "R2R_train.json"],
                                      agent_world["world"] / "connectivity")
     return build_agent(cfg, Features(agent_world["features"]), graphs, agent_world["tok"]), episodes
 
@@ -154,17 +158,20 @@ def test_tokenizer_vocabulary_by_hand(tmp_path):
     from panogenpp.agent.text import SPECIAL
     from panogenpp.errors import PanogenError
 
-    build_tokenizer(["Go left. go", "Turn LEFT"], {"tokenizer": {"vocab_size": 100}}, tmp_path / "t")
+    def cfg(size):
+        return merge(TINY, {"tokenizer": {"vocab_size": size}})
+
+    build_tokenizer(["Go left. go", "Turn LEFT"], cfg(100), tmp_path / "t")
     tok = load_tokenizer(tmp_path / "t", 20)
     chars = list(".efglnortu")
     expected = SPECIAL + chars + ["##" + c for c in chars] + ["go", "left", "turn"]  # count 2, 2, then 1
     assert sorted(tok.get_vocab(), key=tok.get_vocab().get) == expected
     assert tok.tokenize("go often") == ["go", "o", "##f", "##t", "##e", "##n"]  # unseen word: characters
-    build_tokenizer(["Go left. go", "Turn LEFT"], {"tokenizer": {"vocab_size": 27}}, tmp_path / "cap")
+    build_tokenizer(["Go left. go", "Turn LEFT"], cfg(27), tmp_path / "cap")
     capped = load_tokenizer(tmp_path / "cap", 20).get_vocab()
     assert sorted(capped, key=capped.get) == expected[:27]  # go, left kept; turn cut
     with pytest.raises(PanogenError, match="vocab_size 15"):  # 5 special + 7 characters x 2
-        build_tokenizer(["Go left. go"], {"tokenizer": {"vocab_size": 15}}, tmp_path / "small")
+        build_tokenizer(["Go left. go"], cfg(15), tmp_path / "small")
 
 
 def test_tokenizer_same_bytes_in_every_process(tmp_path):
@@ -172,9 +179,9 @@ def test_tokenizer_same_bytes_in_every_process(tmp_path):
     import subprocess
     import sys
 
-    code = ("import sys; from panogenpp.agent import build_tokenizer; "
+    code = ("import sys; from panogenpp.agent import build_tokenizer; from panogenpp.config import load_config; "
             "build_tokenizer([f'walk past the {w} and stop at door {i}' for i, w in enumerate("
-            "'bed sofa sink stove table lamp rug chair desk tub'.split() * 7)], {}, sys.argv[1])")
+            "'bed sofa sink stove table lamp rug chair desk tub'.split() * 7)], load_config()['agent'], sys.argv[1])")
     for name in ("a", "b"):
         subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], check=True)
     assert (tmp_path / "a" / "tokenizer.json").read_bytes() == (tmp_path / "b" / "tokenizer.json").read_bytes()
@@ -192,7 +199,7 @@ def test_rollouts_longer_than_the_step_embeddings_are_refused(agent_world):
 
 def test_the_default_text_length_reads_every_instruction_whole(world_dir, tmp_path):
     # R4R joins two R2R instructions; a shorter max_text silently cuts off the part that leads to the goal
-    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config.yaml").read_text())["agent"]
+    cfg = load_config()["agent"]
     build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(world_dir / "annotations" / "R2R_train.json"))],
                     cfg, tmp_path / "tok")
     tok = load_tokenizer(tmp_path / "tok", 10_000)

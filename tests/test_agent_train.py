@@ -10,15 +10,15 @@ import pytest
 import torch
 
 from panogenpp.agent import finetune, predict, pretrain
+from panogenpp.config import merge
 from panogenpp.eval import score_predictions
 from panogenpp.mp3d import expand_episodes, load_r2r
 from test_agent_model import TINY, agent_world  # noqa: F401  (agent_world: the shared fixture)
 
-CFG = {**TINY,
-       "pretrain": {"iterations": 4, "batch_size": 4, "lr": 1e-3, "checkpoint_every": 2,
-                    "tasks": {"mlm": 1, "mrm": 1, "sap": 1}, "generated_prob": 0.5},
-       "finetune": {"iterations": 4, "batch_size": 2, "lr": 1e-3, "lambda_tf": 0.2, "max_steps": 4,
-                    "eval_every": 2}}
+CFG = merge(TINY, {
+    "pretrain": {"iterations": 4, "batch_size": 4, "lr": 1e-3, "checkpoint_every": 2,
+                 "tasks": {"mlm": 1, "mrm": 1, "sap": 1}, "generated_prob": 0.5},
+    "finetune": {"iterations": 4, "batch_size": 2, "lr": 1e-3, "lambda_tf": 0.2, "max_steps": 4, "eval_every": 2}})
 
 
 def run_pretrain(world, out, seed=0, tok=None, **over):
@@ -73,7 +73,7 @@ def test_a_rerun_with_a_new_input_starts_again(agent_world, tmp_path):
     run_pretrain(agent_world, tmp_path / "out")  # finished: ckpt/last.pt at the last iteration
     before = weights(tmp_path / "out" / "model.pt")
     texts = [e["instruction"] for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
-    build_tokenizer(texts, {"tokenizer": {"vocab_size": 60}}, tmp_path / "tok2")  # another vocabulary size
+    build_tokenizer(texts, merge(CFG, {"tokenizer": {"vocab_size": 60}}), tmp_path / "tok2")  # another vocabulary size
     run_pretrain(agent_world, tmp_path / "out", tok=tmp_path / "tok2")
     run_pretrain(agent_world, tmp_path / "fresh", tok=tmp_path / "tok2")
     after = weights(tmp_path / "out" / "model.pt")

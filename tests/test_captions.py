@@ -19,14 +19,17 @@ from panogenpp.captions import (
 )
 from panogenpp.captions.blip2 import compose, strip_prompt
 from panogenpp.captions.jsonl import partial_path
-from panogenpp.captions.tiny import build_tiny_blip2
+from tools.tiny_blip2 import build_tiny_blip2
 from panogenpp.captions.world import colour_name, view_objects, view_room, world_caption
+from panogenpp.config import load_config
 from panogenpp.errors import PanogenError
 from panogenpp.seeding import rng as make_rng
 
 ROOT = Path(__file__).resolve().parents[1]
 SCAN = "scanA"
 PROMPT = "a photo of"
+CAPTIONS = load_config()["captions"]  # config.yaml's captions section: every key the library reads
+WORLD = {**CAPTIONS, "backend": "world"}
 
 
 # ---------------------------------------------------------------- fixtures
@@ -121,7 +124,7 @@ def tiny_t5(tmp_path_factory):
 
 
 def blip_cfg(model, batch_size=4, **kw):
-    return {"backend": "blip2", "model": str(model), "prompt": PROMPT, "batch_size": batch_size,
+    return {**CAPTIONS, "backend": "blip2", "model": str(model), "prompt": PROMPT, "batch_size": batch_size,
             "dtype": "float32", "device": "cpu", "max_new_tokens": 8, **kw}
 
 
@@ -194,9 +197,9 @@ def test_world_caption_materials_follow_room_finishes():
 def test_world_captions_deterministic_and_varied(world_setup):
     views, data = world_setup
     items = list_views(views, SCAN)
-    a = make_captioner({"backend": "world"}, 7, str(data)).caption(items)
-    b = make_captioner({"backend": "world"}, 7, str(data)).caption(items)
-    c = make_captioner({"backend": "world"}, 8, str(data)).caption(items)
+    a = make_captioner(WORLD, 7, str(data)).caption(items)
+    b = make_captioner(WORLD, 7, str(data)).caption(items)
+    c = make_captioner(WORLD, 8, str(data)).caption(items)
     assert a == b
     assert a != c
     assert all(x.startswith("a photo of ") for x in a)
@@ -205,7 +208,7 @@ def test_world_captions_deterministic_and_varied(world_setup):
     templates = {x.split(" ")[4] for x in first}  # "a photo of a kitchen ..." vs "a photo of a sink ..."
     assert len(templates) >= 3
     # seeded per view: captioning one view alone gives the same words as in the full list
-    assert make_captioner({"backend": "world"}, 7, str(data)).caption([items[40]]) == [a[40]]
+    assert make_captioner(WORLD, 7, str(data)).caption([items[40]]) == [a[40]]
 
 
 def test_world_captions_real_world_metadata(tmp_path):
@@ -213,13 +216,13 @@ def test_world_captions_real_world_metadata(tmp_path):
     from panogenpp.config import load_config
     from panogenpp.world.build import plan, scan_paths, write_scan
 
-    cfg = load_config(ROOT / "configs" / "test.yaml")
+    cfg = load_config(ROOT / "configs" / "test.yaml")  # resolved: config.yaml + the test overlay
     entry = plan(cfg["seed"], cfg["world"])[0]
     write_scan(cfg["seed"], cfg["world"], entry, tmp_path / "data", progress=False)
     meta = json.loads(scan_paths(tmp_path / "data", entry["scan"])["metadata"].read_text())
     vps = sorted(meta["views"])[:2]
     views = make_views(tmp_path / "views", entry["scan"], vps, size=(8, 6))
-    captioner = make_captioner({"backend": "world"}, cfg["seed"], str(tmp_path / "data"))
+    captioner = make_captioner(WORLD, cfg["seed"], str(tmp_path / "data"))
     items = list_views(views, entry["scan"])
     caps = captioner.caption(items)
     for it, cap in zip(items, caps):
@@ -236,7 +239,7 @@ def test_world_captions_real_world_metadata(tmp_path):
 
 def test_world_missing_metadata(tmp_path):
     views = make_views(tmp_path / "views", SCAN, ["vp1"])
-    captioner = make_captioner({"backend": "world"}, 0, str(tmp_path / "nowhere"))
+    captioner = make_captioner(WORLD, 0, str(tmp_path / "nowhere"))
     with pytest.raises(PanogenError) as e:
         caption_scan(captioner, SCAN, views, tmp_path / "out" / f"{SCAN}.jsonl", 8, progress=False)
     assert str(tmp_path / "nowhere" / "v1" / "scans" / SCAN / "world_metadata.json") in str(e.value)
@@ -249,7 +252,7 @@ def test_world_missing_metadata(tmp_path):
 def test_jsonl_layout_and_export(world_setup, tmp_path):
     views, data = world_setup
     out = tmp_path / "out" / f"{SCAN}.jsonl"
-    captioner = Counting(make_captioner({"backend": "world"}, 7, str(data)))
+    captioner = Counting(make_captioner(WORLD, 7, str(data)))
     counts = caption_scan(captioner, SCAN, views, out, batch_size=8, progress=False)
     assert counts == {"scan": SCAN, "views": 72, "done_before": 0, "captioned": 72}
     assert not partial_path(out).exists()
@@ -271,7 +274,7 @@ def test_jsonl_layout_and_export(world_setup, tmp_path):
 
     # a finished scan is not captioned again and its file is not rewritten
     before = (out.read_bytes(), out.stat().st_mtime_ns)
-    again = Counting(make_captioner({"backend": "world"}, 7, str(data)))
+    again = Counting(make_captioner(WORLD, 7, str(data)))
     assert caption_scan(again, SCAN, views, out, 8, progress=False)["captioned"] == 0
     assert again.n == 0 and (out.read_bytes(), out.stat().st_mtime_ns) == before
 
@@ -279,13 +282,13 @@ def test_jsonl_layout_and_export(world_setup, tmp_path):
 def test_truncated_last_line_is_dropped_and_recaptioned(world_setup, tmp_path):
     views, data = world_setup
     ref = tmp_path / "ref" / f"{SCAN}.jsonl"
-    caption_scan(make_captioner({"backend": "world"}, 7, str(data)), SCAN, views, ref, 8, progress=False)
+    caption_scan(make_captioner(WORLD, 7, str(data)), SCAN, views, ref, 8, progress=False)
     lines = ref.read_bytes().splitlines(keepends=True)
 
     out = tmp_path / "out" / f"{SCAN}.jsonl"
     out.parent.mkdir()
     partial_path(out).write_bytes(b"".join(lines[:10]) + lines[10][:17])  # killed mid-write
-    captioner = Counting(make_captioner({"backend": "world"}, 7, str(data)))
+    captioner = Counting(make_captioner(WORLD, 7, str(data)))
     counts = caption_scan(captioner, SCAN, views, out, 8, progress=False)
     assert counts["done_before"] == 10 and counts["captioned"] == 62 and captioner.n == 62
     assert out.read_bytes() == ref.read_bytes()
@@ -299,10 +302,10 @@ def test_a_partial_file_of_other_settings_is_not_resumed(world_setup, tmp_path):
     refs = {}
     for seed in (7, 8):
         refs[seed] = tmp_path / f"ref{seed}" / f"{SCAN}.jsonl"
-        caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
+        caption_scan(make_captioner(WORLD, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
     assert refs[7].read_bytes() != refs[8].read_bytes()
-    fp = {seed: captioner_fingerprint({"backend": "world", "batch_size": 8}, seed, str(data), SCAN) for seed in (7, 8)}
-    assert fp[7] == captioner_fingerprint({"backend": "world", "batch_size": 32}, 7, str(data), SCAN)  # batch size: same run
+    fp = {seed: captioner_fingerprint({**WORLD, "batch_size": 8}, seed, str(data), SCAN) for seed in (7, 8)}
+    assert fp[7] == captioner_fingerprint({**WORLD, "batch_size": 32}, 7, str(data), SCAN)  # batch size: same run
     out = tmp_path / "out" / f"{SCAN}.jsonl"
     out.parent.mkdir()
     mark = partial_path(out).with_name(partial_path(out).name + ".fingerprint")
@@ -310,7 +313,7 @@ def test_a_partial_file_of_other_settings_is_not_resumed(world_setup, tmp_path):
         partial_path(out).write_bytes(b"".join(refs[7].read_bytes().splitlines(keepends=True)[:10]))
         mark.write_text(fp[7])
         out.unlink(missing_ok=True)
-        counts = caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, out, 8,
+        counts = caption_scan(make_captioner(WORLD, seed, str(data)), SCAN, views, out, 8,
                               progress=False, fingerprint=fp[seed])
         assert counts["done_before"] == done_before
         assert out.read_bytes() == refs[seed].read_bytes()
@@ -327,16 +330,16 @@ def test_a_scans_fingerprint_reads_its_own_metadata_only(world_setup, tmp_path):
     from panogenpp.io import run_fingerprint
 
     views, data = world_setup
-    fp = captioner_fingerprint({"backend": "world"}, 7, str(data), SCAN)
+    fp = captioner_fingerprint(WORLD, 7, str(data), SCAN)
     other = data / "v1" / "scans" / "otherScan"
     (other / ".matterport_skybox_images.ab12.tmp").mkdir(parents=True)
     (other / ".matterport_skybox_images.ab12.tmp" / "x_skybox0_sami.jpg").write_bytes(b"jpg")
     write_metadata(data, "otherScan", ["vpC"])
-    assert captioner_fingerprint({"backend": "world"}, 7, str(data), SCAN) == fp
-    assert captioner_fingerprint({"backend": "world"}, 7, str(data), "otherScan") != fp
+    assert captioner_fingerprint(WORLD, 7, str(data), SCAN) == fp
+    assert captioner_fingerprint(WORLD, 7, str(data), "otherScan") != fp
     meta = data / "v1" / "scans" / SCAN / "world_metadata.json"
     os.utime(meta, ns=(meta.stat().st_atime_ns, meta.stat().st_mtime_ns + 10**9))
-    assert captioner_fingerprint({"backend": "world"}, 7, str(data), SCAN) != fp
+    assert captioner_fingerprint(WORLD, 7, str(data), SCAN) != fp
     # folders: writes in progress (dot names) are not inputs yet; committed files are
     folder = run_fingerprint({}, d=other)
     (other / ".world_metadata.json.x1.tmp").write_text("{}")
@@ -349,16 +352,16 @@ def test_a_finished_file_is_kept_only_by_the_run_that_wrote_it(world_setup, tmp_
     from panogenpp.captions import captioner_fingerprint
 
     views, data = world_setup
-    fp = {seed: captioner_fingerprint({"backend": "world"}, seed, str(data), SCAN) for seed in (7, 8)}
+    fp = {seed: captioner_fingerprint(WORLD, seed, str(data), SCAN) for seed in (7, 8)}
     refs = {}
     for seed in (7, 8):
         refs[seed] = tmp_path / f"ref{seed}" / f"{SCAN}.jsonl"
-        caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
+        caption_scan(make_captioner(WORLD, seed, str(data)), SCAN, views, refs[seed], 8, progress=False)
     out = tmp_path / "out" / f"{SCAN}.jsonl"
     mark = out.with_name(out.name + ".fingerprint")
 
     def run(seed):
-        return caption_scan(make_captioner({"backend": "world"}, seed, str(data)), SCAN, views, out, 8,
+        return caption_scan(make_captioner(WORLD, seed, str(data)), SCAN, views, out, 8,
                             progress=False, fingerprint=fp[seed])
 
     assert run(7)["captioned"] == 72 and mark.read_text() == fp[7]
@@ -373,14 +376,14 @@ def test_a_finished_file_is_kept_only_by_the_run_that_wrote_it(world_setup, tmp_
 def test_corrupt_middle_line_is_an_error_and_file_kept(world_setup, tmp_path, which):
     views, data = world_setup
     ref = tmp_path / "ref" / f"{SCAN}.jsonl"
-    caption_scan(make_captioner({"backend": "world"}, 7, str(data)), SCAN, views, ref, 8, progress=False)
+    caption_scan(make_captioner(WORLD, 7, str(data)), SCAN, views, ref, 8, progress=False)
     lines = ref.read_bytes().splitlines(keepends=True)
     out = tmp_path / "out" / f"{SCAN}.jsonl"
     out.parent.mkdir()
     target = partial_path(out) if which == "partial" else out
     body = b"".join(lines[:5]) + b'{"scan": "scanA", "viewp\n' + b"".join(lines[6:12])
     target.write_bytes(body)
-    captioner = Counting(make_captioner({"backend": "world"}, 7, str(data)))
+    captioner = Counting(make_captioner(WORLD, 7, str(data)))
     with pytest.raises(PanogenError) as e:
         caption_scan(captioner, SCAN, views, out, 8, progress=False)
     msg = str(e.value)
@@ -397,7 +400,7 @@ def test_corrupt_middle_line_is_an_error_and_file_kept(world_setup, tmp_path, wh
 def test_missing_and_corrupt_images(world_setup, tmp_path):
     views, data = world_setup
     out = tmp_path / "out" / f"{SCAN}.jsonl"
-    captioner = make_captioner({"backend": "world"}, 7, str(data))
+    captioner = make_captioner(WORLD, 7, str(data))
     missing = views / SCAN / "vpA" / "5.png"
     missing.unlink()
     with pytest.raises(PanogenError) as e:
@@ -444,9 +447,9 @@ def test_strip_prompt_echoing_and_not():
     assert strip_prompt("  A Photo of   a  kitchen \n", PROMPT) == "a kitchen"
     assert strip_prompt("a photo of", PROMPT) == ""
     assert strip_prompt("a photographer's studio", "a photo") == "a photographer's studio"  # word boundary
-    assert compose("a kitchen", PROMPT) == "a photo of a kitchen"
-    assert compose("", PROMPT) == "a photo of"
-    assert compose(strip_prompt("a photo of a bed", PROMPT), PROMPT) == "a photo of a bed"
+    assert compose("a kitchen", PROMPT, True) == "a photo of a kitchen"
+    assert compose("", PROMPT, True) == "a photo of"
+    assert compose(strip_prompt("a photo of a bed", PROMPT), PROMPT, True) == "a photo of a bed"
 
 
 def test_tiny_blip2_loads_like_the_real_checkpoint(tiny_t5):
@@ -504,14 +507,14 @@ def test_blip2_decoder_only_echo_is_stripped(tmp_path):
                                                        text=[PROMPT], return_tensors="pt"),
                                  generation_config=captioner._generation_config), skip_special_tokens=True)[0]
     assert raw.startswith(PROMPT)  # the decoder really echoes the prompt
-    assert caps[0] == compose(strip_prompt(raw, PROMPT), PROMPT)
+    assert caps[0] == compose(strip_prompt(raw, PROMPT), PROMPT, True)
 
 
 def test_blip2_bad_config(tiny_t5):
     with pytest.raises(PanogenError, match="captions.dtype"):
         make_captioner(blip_cfg(tiny_t5, dtype="float8"), 0, None)
     with pytest.raises(PanogenError, match="captions.backend"):
-        make_captioner({"backend": "llava"}, 0, None)
+        make_captioner({**CAPTIONS, "backend": "llava"}, 0, None)
     with pytest.raises(PanogenError, match="cannot load BLIP-2"):
         make_captioner(blip_cfg(tiny_t5.parent / "no-such-model"), 0, None)
 

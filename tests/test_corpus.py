@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from panogenpp.diffusion import corpus as C
+from tools import corpus as C
 
 TINY = dict(seed=5, split="pretrain", n_images=6, families=("vivid", "dark"), views_per_house=3, width=32,
             height=24, supersample=1, progress=False)

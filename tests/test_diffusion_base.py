@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from panogenpp.diffusion import tiny
-from panogenpp.diffusion.pretrain import lr_factor, psnr, random_masks
+from tools import tiny_sd as tiny
+from tools.pretrain_sd import psnr, random_masks
+from tools.training import lr_factor
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models" / "tiny-sd"
@@ -75,7 +76,7 @@ def test_bpe_merges_by_hand_and_same_bytes_in_every_process(tmp_path):
     import subprocess
     import sys
 
-    from panogenpp.diffusion.tiny import BOS, EOS, train_tokenizer
+    from tools.tiny_sd import BOS, EOS, train_tokenizer
 
     tok = train_tokenizer(["aab", "AB"], vocab_size=1000, max_length=8)  # CLIP's normaliser lower-cases
     vocab = tok.get_vocab()
@@ -85,7 +86,7 @@ def test_bpe_merges_by_hand_and_same_bytes_in_every_process(tmp_path):
     assert tok.convert_ids_to_tokens(tok("bab").input_ids) == [BOS, "b", "ab</w>", EOS]  # an unseen word
     assert len(train_tokenizer(["aab", "ab"], vocab_size=260).get_vocab()) == 260  # stops at the size
     # tokenizers' BpeTrainer broke ties in hash-map order: another vocabulary in every process
-    code = ("import sys; from panogenpp.diffusion.tiny import train_tokenizer; "
+    code = ("import sys; from tools.tiny_sd import train_tokenizer; "
             "train_tokenizer([f'a photo of a {w} with a {v}' for w in 'kitchen bedroom hall office'.split() "
             "for v in 'bed sofa sink stove lamp rug'.split()], 400).save_pretrained(sys.argv[1])")
     for name in ("a", "b"):
@@ -163,8 +164,8 @@ def test_psnr_and_lr_schedule_by_hand():
 def test_vae_slicing_decodes_the_same_images():
     from panogenpp.diffusion.pipelines import load_pipeline
 
-    sliced = load_pipeline(str(MODELS / "inpaint"), True, vae_slicing=True)
-    whole = load_pipeline(str(MODELS / "inpaint"), True, vae_slicing=False)
+    sliced = load_pipeline(str(MODELS / "inpaint"), True, "cpu", "float32", "sdpa", vae_slicing=True)
+    whole = load_pipeline(str(MODELS / "inpaint"), True, "cpu", "float32", "sdpa", vae_slicing=False)
     assert sliced.vae.use_slicing and not whole.vae.use_slicing
     z = torch.randn(3, 4, 24, 32, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():

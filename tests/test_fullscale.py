@@ -1,4 +1,4 @@
-"""The Matterport3D-shaped dataset (panogenpp.fullscale) and the real config's DAG on a small one:
+"""The Matterport3D-shaped dataset (tools.fullscale) and the real config's DAG on a small one:
 job counts per rule of `snakemake -n` against counts worked out by hand."""
 import hashlib
 import subprocess
@@ -9,7 +9,7 @@ import networkx as nx
 import pytest
 import yaml
 
-from panogenpp.fullscale import VIEWPOINTS, viewpoint_counts, write_dataset
+from tools.fullscale import VIEWPOINTS, viewpoint_counts, write_dataset
 from panogenpp.mp3d import load_connectivity, load_graph, load_r2r, split_scans
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -117,11 +117,10 @@ def _write(folder, vp, views):
 
 
 def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
-    from test_features import save_tiny_clip
+    from test_features import clip_encoder, save_tiny_clip
 
-    from panogenpp.features.encoders import ClipEncoder
 
-    enc = ClipEncoder(str(save_tiny_clip(tmp_path / "clip")))
+    enc = clip_encoder(save_tiny_clip(tmp_path / "clip"))
     g = np.random.default_rng(4)
     real = {vp: _analytic_panorama() for vp in ("vp1", "vp2")}
     for vp, v in real.items():

@@ -21,7 +21,7 @@ SKY = 256  # the embedded default's skybox face size
 
 @pytest.fixture(scope="module")
 def house():
-    return generate_house(0, "train", 0, "warm", {"viewpoints": [12, 24], "two_floor_prob": 0.0})
+    return generate_house(0, "train", 0, "warm", {"viewpoints": [12, 24], "two_floor_prob": 0.0, "room_finishes": False})
 
 
 def _jpeg(a, q=95):
@@ -35,7 +35,7 @@ def psnr(a, b):
 
 
 def _with_marker(house, vp, heading, elevation, dist=0.3, size=0.012):
-    """The house plus a small box at a known heading/elevation from viewpoint vp (FORMATS.md)."""
+    """The house plus a small box at a known heading/elevation from viewpoint vp (docs/FORMATS.md)."""
     d = np.array([math.sin(heading) * math.cos(elevation), math.cos(heading) * math.cos(elevation), math.sin(elevation)])
     c = house.viewpoints[vp].position + dist * d
     import copy

@@ -22,10 +22,7 @@ def _config(tmp_path, test_config, **changes):
         *parents, last = key.split(".")
         for p in parents:
             node = node[p]
-        if value is None:
-            del node[last]
-        else:
-            node[last] = value
+        node[last] = value
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(cfg, sort_keys=False))  # the sets keep their order (the tables' rows)
     return path
@@ -51,6 +48,10 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     for split in ("train", "val_seen", "val_unseen", "test"):
         assert (data / "annotations" / f"R2R_{split}.json").stat().st_size > 100
     assert (tmp_path / "results" / "logs" / "world_annotations.log").exists()
+    from panogenpp.config import load_config
+
+    # the resolved config of the run, beside its results: config.yaml with the run's overlay merged on
+    assert yaml.safe_load((tmp_path / "results" / "config.yaml").read_text()) == load_config(cfg)
     assert list((tmp_path / "results" / "logs" / "benchmarks" / "world_scan").glob("*.tsv"))
     work = tmp_path / "work"
     train = [s for s in scans if (work / "captions" / f"{s}.jsonl").exists()]
@@ -112,7 +113,7 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
 
 @pytest.mark.parametrize("change, words", [
     ({"world.houses.train": "eight"}, ["world.houses.train", "integer"]),
-    ({"world.skybox.size": None}, ["missing key", "world.skybox.size"]),
+    ({"world.skybox.size": None}, ["world.skybox.size", "None is not of type 'integer'"]),
     ({"world.colour": 3}, ["unknown key", "world.colour"]),
     ({"world.two_floor_prob": 2}, ["world.two_floor_prob", "[0, 1]"]),
 ])
@@ -128,6 +129,40 @@ def test_bad_config_stops_with_the_key_named(tmp_path, test_config, change, word
     assert cli.returncode == 1 and "Traceback" not in cli.stderr
     lines = [ln for ln in cli.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and all(w in lines[0] for w in words), cli.stderr
+
+
+def test_a_key_missing_from_the_merge_is_named(test_config):
+    """config.yaml holds every key, so only a base without one can miss it: the schema names it."""
+    import copy
+
+    from panogenpp.config import check_config
+    from panogenpp.errors import PanogenError
+
+    cfg = copy.deepcopy(test_config)
+    del cfg["world"]["skybox"]["size"]
+    with pytest.raises(PanogenError, match=r"missing key world\.skybox\.size \(face size in pixels"):
+        check_config(cfg)
+
+
+def test_an_overlay_changes_only_what_it_names(tmp_path):
+    """configs/test.yaml onto config.yaml: the overlay's keys replaced (lists whole), mappings merged
+    key by key, and every other key config.yaml's; the resolved config is written beside the results."""
+    from panogenpp.config import load_config
+
+    base, test = load_config(), load_config(ROOT / "configs" / "test.yaml")
+    assert test["world"]["houses"] == {"train": 1, "val_unseen": 1, "test": 1}
+    assert test["world"]["families"]["train"] == ["warm"] and test["world"]["viewpoints"] == base["world"]["viewpoints"]
+    assert test["world"]["skybox"]["size"] == 64 and test["world"]["skybox"]["small"] == base["world"]["skybox"]["small"]
+    assert test["generate"]["sets"] == base["generate"]["sets"] and test["agent"]["model"] == base["agent"]["model"]
+    overlay = tmp_path / "seeds.yaml"
+    overlay.write_text("experiments: {seeds: [3, 4, 5]}\nresults_dir: " + str(tmp_path / "results") + "\n")
+    both = load_config(ROOT / "configs" / "test.yaml", overlay)
+    assert both["experiments"]["seeds"] == [3, 4, 5] and both["experiments"]["ablations"] == test["experiments"]["ablations"]
+    assert {k: v for k, v in both.items() if k not in ("experiments", "results_dir")} == \
+        {k: v for k, v in test.items() if k not in ("experiments", "results_dir")}
+    run = _snakemake("world_annotations", "--cores", "1", "-n", "--configfile", str(ROOT / "configs" / "test.yaml"),
+                     str(overlay))
+    assert run.returncode == 0, run.stderr[-2000:]
 
 
 def test_unknown_scan_on_the_command_line(tmp_path, test_config):

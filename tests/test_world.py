@@ -19,7 +19,7 @@ from panogenpp.world.layout import CAMERA_H, CLASS_ID, MAX_EDGE, MIN_SPACING, RO
 from panogenpp.world.render import Renderer
 
 ROOT = Path(__file__).resolve().parents[1]
-HOUSE_CFG = {"viewpoints": [12, 24], "two_floor_prob": 0.3}
+HOUSE_CFG = {"viewpoints": [12, 24], "two_floor_prob": 0.3, "room_finishes": False}
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Rule adapt: train one LoRA adapter (text2img or inpaint) on the training scans' (view, caption) pairs."""
+"""Rule adapt: train one LoRA adapter (text2img or inpaint, main or an ablation's) on the training scans' (view, caption) pairs."""
 from pathlib import Path
 
 from panogenpp.adapt import train_adapter, training_pairs
@@ -12,7 +12,7 @@ def main():
     p = snakemake.params  # noqa: F821
     pairs = training_pairs(p.views_dir, list(snakemake.input.captions), p.adapt["max_panoramas"], p.seed)  # noqa: F821
     out_dir = Path(snakemake.output[0]).parent  # noqa: F821
-    train_adapter(p.base, snakemake.wildcards.kind, pairs, p.adapt, out_dir, p.seed)  # noqa: F821
+    train_adapter(p.base, p.kind, pairs, p.adapt, out_dir, p.seed)
 
 
 run(snakemake, main)  # noqa: F821

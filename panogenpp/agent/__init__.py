@@ -8,7 +8,7 @@ walk (the agent loop), training (resumable optimisation), pretrain (MLM/MRM/SAP)
 Public API (the workflow calls exactly these):
 
 build_tokenizer(instructions, cfg, out_dir) -> None
-    Train the embedded default's WordPiece vocabulary (cfg["tokenizer"]: vocab_size, max_length)
+    Train the embedded default's WordPiece vocabulary (cfg["tokenizer"]: vocab_size, min_frequency, max_length)
     on the training instructions; writes a BertTokenizerFast folder.
 load_tokenizer(name_or_dir, max_length)
     A transformers tokenizer from a folder or a model id (e.g. bert-base-uncased).
@@ -25,8 +25,8 @@ predict(cfg, *, checkpoint, connectivity_dir, annotations, features_path, tokeni
     Greedy predictions in the leaderboard format [{instr_id, trajectory: [[vp, heading, elevation]]}];
     score them with panogenpp.eval.score_predictions / write them with write_submission.
 
-cfg is the `agent:` config section: threads, device (cpu | cuda), tokenizer (vocab_size,
-max_length), model (hidden, heads, text_layers, pano_layers, cross_layers, dropout, max_text,
+cfg is the `agent:` config section, every key present (config.yaml's, overlaid): threads, device
+(cpu | cuda), tokenizer (vocab_size, min_frequency, max_length), model (hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, max_text,
 max_steps, bert_init), pretrain (iterations, batch_size, lr, weight_decay, grad_clip, tasks
 {mlm, mrm, sap} (ratios; one task per batch), generated_prob, replace_candidates,
 checkpoint_every, stop_after), finetune (iterations, batch_size, lr, weight_decay, grad_clip,

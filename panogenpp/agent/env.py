@@ -1,7 +1,7 @@
 """Navigation environment without the simulator (DUET's graph navigation on R2R).
 
 From the connectivity graphs: each viewpoint's navigable candidates (every unobstructed included
-neighbour, all around) with the relative heading/elevation of FORMATS.md and the view index DUET
+neighbour, all around) with the relative heading/elevation of docs/FORMATS.md and the view index DUET
 gives them (the nearest of the 36 view centres by sqrt(dh^2 + de^2), the lower index on a tie, as
 DUET's loop over the views keeps the first minimum).  The agent moves to any node of its map along
 the shortest path it knows (edges seen from visited nodes); every intermediate node is recorded.

@@ -19,7 +19,7 @@ from ..eval import aggregate, score_predictions
 from ..seeding import derive_seed, rng
 from .env import Features
 from ..io import run_fingerprint
-from .training import build_agent, load_episodes, load_weights, save_state, train
+from .training import build_agent, episodes_and_graphs, load_weights, save_state, train
 
 
 @torch.no_grad()
@@ -36,23 +36,23 @@ def greedy(agent, episodes: list[dict], batch_size: int) -> list[dict]:
 def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations: dict, features: dict,
              generated: list, replace_prob: float, tokenizer_dir, init, out_dir, seed: int) -> dict:
     """See panogenpp.agent.  Returns {"best_iteration", "best_sr", "val": {split: SR at best}}."""
-    fcfg = cfg.get("finetune", {})
-    episodes, graphs = load_episodes(train_annotations, connectivity_dir)
-    val = {split: load_episodes([p], connectivity_dir) for split, p in val_annotations.items()}
+    fcfg = cfg["finetune"]
+    episodes, graphs = episodes_and_graphs(train_annotations, connectivity_dir)
+    val = {split: episodes_and_graphs([p], connectivity_dir) for split, p in val_annotations.items()}
     for eps, g in val.values():
         graphs.update(g)
     feats = Features(features, generated, replace_prob if generated else 0.0,
-                     keep_per_episode=bool(fcfg.get("keep_per_episode", False)),
-                     replace_candidates=bool(fcfg.get("replace_candidates", True)), seed=seed, stage="finetune")
+                     keep_per_episode=bool(fcfg["keep_per_episode"]),
+                     replace_candidates=bool(fcfg["replace_candidates"]), seed=seed, stage="finetune")
     agent = build_agent(cfg, feats, graphs, tokenizer_dir, seed)
     if init:
         load_weights(agent.model, init)
     # validation always sees the original environments
     val_agent = type(agent)(agent.model, agent.tokenizer, Features({"original": features["original"]}),
                             graphs, agent.max_text, agent.max_steps, agent.device)
-    batch_size = min(int(fcfg.get("batch_size", 8)), len(episodes))
-    lam = float(fcfg.get("lambda_tf", 0.2))
-    eval_batch = int(fcfg.get("eval_batch_size", 64))
+    batch_size = min(int(fcfg["batch_size"]), len(episodes))
+    lam = float(fcfg["lambda_tf"])
+    eval_batch = int(fcfg["eval_batch_size"])
     out_dir = Path(out_dir)
     split_key = "val_unseen" if "val_unseen" in val else next(iter(val), None)
 
@@ -65,30 +65,30 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         return {"loss": lam * tf + pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
 
     def after(it, row, extra):
-        if it % int(fcfg.get("eval_every", fcfg["iterations"])) and it != int(fcfg["iterations"]):
+        if it % int(fcfg["eval_every"]) and it != int(fcfg["iterations"]):
             return
         for split, (eps, _) in val.items():
             preds = greedy(val_agent, eps, eval_batch)
             row[f"sr_{split}"] = aggregate(score_predictions(preds, eps, graphs))["SR"]
-        score = row.get(f"sr_{split_key}", 0.0)
+        score = row.get(f"sr_{split_key}", 0.0)  # no validation split: the first checkpoint is kept
         if "best_sr" not in extra or score > extra["best_sr"]:
             extra.update(best_sr=score, best_iteration=it, best_val={k: v for k, v in row.items() if k.startswith("sr_")})
             save_state(out_dir / "best.pt", agent.model.state_dict())
 
-    cfg_run = {**fcfg, "checkpoint_every": fcfg.get("eval_every")}  # a checkpoint at each validation
+    cfg_run = {**fcfg, "checkpoint_every": fcfg["eval_every"]}  # a checkpoint at each validation
     fp = run_fingerprint({"agent": cfg, "seed": seed, "replace_prob": replace_prob}, connectivity=connectivity_dir,
                          train=train_annotations, val=val_annotations, features=features, generated=generated,
                          tokenizer=tokenizer_dir, init=init)
     extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp)
     if extra is None:
         return {"stopped": True}
-    return {"stopped": False, "best_iteration": extra.get("best_iteration"), "best_sr": extra.get("best_sr"),
-            "val": extra.get("best_val", {})}
+    return {"stopped": False, "best_iteration": extra["best_iteration"], "best_sr": extra["best_sr"],
+            "val": extra["best_val"]}
 
 
 def predict(cfg: dict, *, checkpoint, connectivity_dir, annotations, features_path, tokenizer_dir) -> list[dict]:
     """Greedy predictions of the agent at `checkpoint` for every episode of `annotations`."""
-    episodes, graphs = load_episodes([annotations], connectivity_dir)
+    episodes, graphs = episodes_and_graphs([annotations], connectivity_dir)
     agent = build_agent(cfg, Features({"original": features_path}), graphs, tokenizer_dir)
     load_weights(agent.model, checkpoint)
-    return greedy(agent, episodes, int(cfg.get("finetune", {}).get("eval_batch_size", 64)))
+    return greedy(agent, episodes, int(cfg["finetune"]["eval_batch_size"]))

@@ -58,7 +58,7 @@ class CrossLayer(nn.Module):
 
 
 class DUET(nn.Module):
-    """cfg: hidden, heads, text_layers, pano_layers, cross_layers, dropout, vocab_size, feature_dim,
+    """cfg: hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, vocab_size, feature_dim,
     logits_dim (0: MRM regresses features), max_text, max_steps, bert_init (path or None)."""
 
     def __init__(self, cfg: dict):
@@ -66,9 +66,8 @@ class DUET(nn.Module):
         from transformers import BertConfig, BertModel
 
         self.cfg = dict(cfg)
-        h, heads, drop = cfg["hidden"], cfg["heads"], cfg.get("dropout", 0.0)
-        ffn = cfg.get("ffn", 4 * h)
-        if cfg.get("bert_init"):
+        h, heads, drop, ffn = cfg["hidden"], cfg["heads"], cfg["dropout"], cfg["ffn"]
+        if cfg["bert_init"]:
             try:
                 self.text = BertModel.from_pretrained(cfg["bert_init"], num_hidden_layers=cfg["text_layers"],
                                                       add_pooling_layer=False)

@@ -23,7 +23,7 @@ from ..errors import PanogenError
 from ..seeding import rng
 from .env import Features, token_count
 from ..io import run_fingerprint
-from .training import build_agent, load_episodes, save_state, train
+from .training import build_agent, episodes_and_graphs, save_state, train
 
 TASKS = ("mlm", "mrm", "sap")
 
@@ -96,18 +96,18 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
 def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, generated: list, tokenizer_dir,
              out_dir, seed: int) -> dict:
     """See panogenpp.agent.  Returns {"iterations", "stopped"} (stopped: ended by stop_after)."""
-    pcfg = cfg.get("pretrain", {})
-    weights = {k: float(v) for k, v in pcfg.get("tasks", {"mlm": 1, "mrm": 1, "sap": 1}).items()}
+    pcfg = cfg["pretrain"]
+    weights = {k: float(v) for k, v in pcfg["tasks"].items()}
     if not weights or set(weights) - set(TASKS) or sum(weights.values()) <= 0:
         raise PanogenError(f"agent.pretrain.tasks: {weights}: give positive ratios for some of {', '.join(TASKS)}")
     names = sorted(weights)
     probs = np.array([weights[k] for k in names]) / sum(weights.values())
-    episodes, graphs = load_episodes(annotations, connectivity_dir)
-    feats = Features(features, generated, float(pcfg.get("generated_prob", 0.5)) if generated else 0.0,
-                     replace_candidates=bool(pcfg.get("replace_candidates", True)), seed=seed,
+    episodes, graphs = episodes_and_graphs(annotations, connectivity_dir)
+    feats = Features(features, generated, float(pcfg["generated_prob"]) if generated else 0.0,
+                     replace_candidates=bool(pcfg["replace_candidates"]), seed=seed,
                      stage="pretrain", per_batch=True)
     agent = build_agent(cfg, feats, graphs, tokenizer_dir, seed)
-    batch_size = min(int(pcfg.get("batch_size", 64)), len(episodes))
+    batch_size = min(int(pcfg["batch_size"]), len(episodes))
 
     def step(it):
         r = rng(seed, "pretrain", it)

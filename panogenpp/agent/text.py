@@ -29,8 +29,8 @@ def build_tokenizer(instructions: list[str], cfg: dict, out_dir) -> None:
 
     if not instructions:
         raise PanogenError("build_tokenizer: no instructions to train the vocabulary on; check the train annotations")
-    tcfg = cfg.get("tokenizer", {})
-    size, min_freq = int(tcfg.get("vocab_size", 1000)), int(tcfg.get("min_frequency", 1))
+    tcfg = cfg["tokenizer"]
+    size, min_freq = int(tcfg["vocab_size"]), int(tcfg["min_frequency"])
     normalizer, pre = normalizers.BertNormalizer(lowercase=True), pre_tokenizers.BertPreTokenizer()
     counts = Counter(w for text in instructions for w, _ in pre.pre_tokenize_str(normalizer.normalize_str(text)))
     chars = sorted({c for w in counts for c in w})
@@ -47,7 +47,7 @@ def build_tokenizer(instructions: list[str], cfg: dict, out_dir) -> None:
     tok.post_processor = processors.TemplateProcessing(single="[CLS] $A [SEP]", pair="[CLS] $A [SEP] $B [SEP]",
                                                        special_tokens=[("[CLS]", cls), ("[SEP]", sep)])
     fast = BertTokenizerFast(tokenizer_object=tok, do_lower_case=True,
-                             model_max_length=int(tcfg.get("max_length", 80)))
+                             model_max_length=int(tcfg["max_length"]))
     with atomic_dir(out_dir) as tmp:
         fast.save_pretrained(tmp)
 

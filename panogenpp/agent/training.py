@@ -19,7 +19,7 @@ import torch
 
 from ..errors import PanogenError
 from ..io import atomic_path
-from ..eval import load_episodes as eval_episodes
+from ..eval import load_episodes
 from ..mp3d import load_graph
 from ..seeding import derive_seed
 from .env import Features
@@ -27,19 +27,15 @@ from .model import DUET
 from .text import load_tokenizer
 from .walk import Agent
 
-MODEL_DEFAULTS = {"hidden": 64, "heads": 4, "text_layers": 1, "pano_layers": 1, "cross_layers": 1,
-                  "dropout": 0.0, "max_text": 80, "max_steps": 15, "bert_init": None}
-
-
 def model_config(cfg: dict, tokenizer, features: Features) -> dict:
-    m = {**MODEL_DEFAULTS, **cfg.get("model", {})}
-    m.update(vocab_size=len(tokenizer), feature_dim=features.feature_dim, logits_dim=features.logits_dim)
-    return m
+    """The `agent.model` section with the sizes the files decide (vocabulary, feature widths)."""
+    return {**cfg["model"], "vocab_size": len(tokenizer), "feature_dim": features.feature_dim,
+            "logits_dim": features.logits_dim}
 
 
-def load_episodes(paths, connectivity_dir) -> tuple[list[dict], dict]:
+def episodes_and_graphs(paths, connectivity_dir) -> tuple[list[dict], dict]:
     """Episodes of R2R-family files (validated by panogenpp.eval) and their scans' graphs."""
-    episodes = [e for p in paths for e in eval_episodes(p, connectivity_dir)]
+    episodes = [e for p in paths for e in load_episodes(p, connectivity_dir)]
     if not episodes:
         raise PanogenError(f"{', '.join(map(str, paths))}: no episodes; check the annotation files")
     return episodes, {s: load_graph(connectivity_dir, s) for s in sorted({e["scan"] for e in episodes})}
@@ -47,13 +43,12 @@ def load_episodes(paths, connectivity_dir) -> tuple[list[dict], dict]:
 
 def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed: int = 0) -> Agent:
     """The agent with a freshly initialised DUET, its initial weights seeded from (seed, "init")."""
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    m = cfg.get("model", {})
-    tokenizer = load_tokenizer(tokenizer_dir, m.get("max_text", MODEL_DEFAULTS["max_text"]))
+    torch.set_num_threads(int(cfg["threads"]))
+    tokenizer = load_tokenizer(tokenizer_dir, cfg["model"]["max_text"])
     torch.manual_seed(derive_seed(seed, "init") % 2**63)
-    device = cfg.get("device", "cpu")
+    device = cfg["device"]
     model = DUET(model_config(cfg, tokenizer, features)).to(device)
-    steps = int(cfg.get("finetune", {}).get("max_steps", model.cfg["max_steps"]))
+    steps = int(cfg["finetune"]["max_steps"])
     if steps > model.cfg["max_steps"]:  # the step embeddings would be indexed past their end
         raise PanogenError(f"agent.finetune.max_steps is {steps} but agent.model.max_steps is "
                            f"{model.cfg['max_steps']}: the model has step embeddings for that many steps; "
@@ -90,18 +85,16 @@ def write_log(path, rows: list[dict]) -> None:
 
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
           log_name: str = "loss.csv", fingerprint: str | None = None) -> dict | None:
-    """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming.
+    """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming, a
+    checkpoint every `scfg['checkpoint_every']` iterations.
 
     `after(it, row, extra)` runs at each checkpoint (before it is written) and may add columns to
     the row and keys to `extra` (kept in the checkpoint).  Returns the final `extra`, or None
     when `stop_after` ended this run early (as a kill would; the next run resumes)."""
-    for key in ("iterations", "lr"):
-        if key not in scfg:
-            raise PanogenError(f"agent.{stage}.{key} is not set; add it to the agent section of the config")
     out_dir = Path(out_dir)
     ckpt = out_dir / "ckpt" / "last.pt"
     opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=(0.9, 0.98),
-                            weight_decay=float(scfg.get("weight_decay", 0.0)))
+                            weight_decay=float(scfg["weight_decay"]))
     start, rows, extra = 0, [], {}
     state = torch.load(ckpt, map_location="cpu", weights_only=True) if ckpt.exists() else None
     if state is not None and state.get("fingerprint") != fingerprint:
@@ -111,9 +104,9 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         start, rows, extra = state["iteration"], state["rows"], state["extra"]
-    total, every = int(scfg["iterations"]), int(scfg.get("checkpoint_every") or scfg["iterations"])
-    stop_after = scfg.get("stop_after")
-    clip = float(scfg.get("grad_clip", 5.0))
+    total, every = int(scfg["iterations"]), int(scfg["checkpoint_every"])
+    stop_after = scfg["stop_after"]
+    clip = float(scfg["grad_clip"])
     for it in range(start, total):
         torch.manual_seed(derive_seed(seed, stage, it) % 2**63)
         model.train()

@@ -26,15 +26,6 @@ from ..io import claim_partial, run_fingerprint, write_json, write_text
 from .jsonl import N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, write_final
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
-DEFAULTS = {
-    "backend": "world",
-    "model": "Salesforce/blip2-flan-t5-xxl",
-    "prompt": "a photo of",
-    "batch_size": 8,
-    "dtype": "float32",
-    "device": "cpu",
-    "max_new_tokens": 30,
-}
 
 
 @dataclass(frozen=True)
@@ -100,9 +91,8 @@ def list_views(views_dir: str | Path, scan: str) -> list[ViewItem]:
     return items
 
 
-def make_captioner(cfg: dict, seed: int, data_dir: str | None) -> Captioner:
-    """A captioner from the `captions` config section (missing keys take DEFAULTS)."""
-    c = {**DEFAULTS, **(cfg or {})}
+def make_captioner(c: dict, seed: int, data_dir: str | None) -> Captioner:
+    """A captioner from the `captions` config section."""
     backend = c["backend"]
     if backend == "world":
         from .world import WorldCaptioner
@@ -113,14 +103,13 @@ def make_captioner(cfg: dict, seed: int, data_dir: str | None) -> Captioner:
 
         return Blip2Captioner(c["model"], prompt=c["prompt"], batch_size=c["batch_size"], dtype=c["dtype"],
                               device=c["device"], max_new_tokens=c["max_new_tokens"],
-                              prepend_prompt=c.get("prepend_prompt", True))
+                              prepend_prompt=c["prepend_prompt"])
     raise PanogenError(f"captions.backend: {backend!r} is not one of world, blip2")
 
 
-def captioner_fingerprint(cfg: dict, seed: int, data_dir: str | None, scan: str) -> str:
+def captioner_fingerprint(c: dict, seed: int, data_dir: str | None, scan: str) -> str:
     """What makes one scan's captions (not batch size or device): a partial file resumes only under
     the same."""
-    c = {**DEFAULTS, **(cfg or {})}
     settings = {"seed": seed, **{k: v for k, v in c.items() if k not in ("batch_size", "device", "splits")}}
     # the world backend reads the scan's world metadata (not the other scans', which other jobs may
     # be writing); BLIP-2 reads only the views
@@ -218,5 +207,5 @@ def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
 __all__ = [
     "ViewItem", "Captioner", "make_captioner", "caption_scan", "captioner_fingerprint", "export_captions_json",
     "read_captions",
-    "list_views", "list_scans", "load_image", "DEFAULTS",
+    "list_views", "list_scans", "load_image",
 ]

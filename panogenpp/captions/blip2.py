@@ -15,9 +15,8 @@ from __future__ import annotations
 
 import copy
 
+from ..devices import torch_device, torch_dtype
 from ..errors import PanogenError
-
-DTYPES = ("float32", "bfloat16", "float16")
 
 
 def strip_prompt(text: str, prompt: str) -> str:
@@ -29,38 +28,16 @@ def strip_prompt(text: str, prompt: str) -> str:
     return t.strip()
 
 
-def compose(continuation: str, prompt: str, prepend_prompt: bool = True) -> str:
+def compose(continuation: str, prompt: str, prepend_prompt: bool) -> str:
     p = " ".join(prompt.split())
     if not prepend_prompt or not p:
         return continuation
     return f"{p} {continuation}" if continuation else p
 
 
-def _torch_dtype(name: str):
-    import torch
-
-    if name not in DTYPES:
-        raise PanogenError(f"captions.dtype: {name!r} is not one of {', '.join(DTYPES)}")
-    return getattr(torch, name)
-
-
-def _device(name: str):
-    import torch
-
-    name = name or "cpu"
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise PanogenError(f"captions.device: {name!r} but no CUDA device is available; use device: cpu")
-    try:
-        return torch.device(name)
-    except RuntimeError:
-        raise PanogenError(f"captions.device: {name!r} is not a torch device (cpu, cuda, cuda:0, auto)") from None
-
-
 class Blip2Captioner:
-    def __init__(self, model: str, prompt: str = "a photo of", batch_size: int = 8, dtype: str = "float32",
-                 device: str = "cpu", max_new_tokens: int = 30, prepend_prompt: bool = True):
+    def __init__(self, model: str, *, prompt: str, batch_size: int, dtype: str, device: str, max_new_tokens: int,
+                 prepend_prompt: bool):
         import torch
         from transformers import Blip2ForConditionalGeneration, Blip2Processor
 
@@ -70,8 +47,8 @@ class Blip2Captioner:
         self.batch_size = int(batch_size)
         self.max_new_tokens = int(max_new_tokens)
         self.prepend_prompt = prepend_prompt
-        self.dtype = _torch_dtype(dtype)
-        self.device = _device(device)
+        self.dtype = torch_dtype(dtype, "captions.dtype")
+        self.device = torch_device(device, "captions.device")
         try:
             self.processor = Blip2Processor.from_pretrained(model)
             self.model = Blip2ForConditionalGeneration.from_pretrained(model, dtype=self.dtype)
@@ -112,4 +89,4 @@ class Blip2Captioner:
         return out
 
 
-__all__ = ["Blip2Captioner", "strip_prompt", "compose", "DTYPES"]
+__all__ = ["Blip2Captioner", "strip_prompt", "compose"]

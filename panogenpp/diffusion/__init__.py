@@ -1,1 +1,1 @@
-"""Tiny offline stand-ins for the Stable Diffusion base models (see tiny.py, pretrain.py)."""
+"""The base diffusion models of adaptation and generation, loaded from a model id or a local folder."""

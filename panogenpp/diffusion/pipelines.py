@@ -9,20 +9,11 @@ from __future__ import annotations
 
 import torch
 
+from ..devices import torch_device, torch_dtype
 from ..errors import PanogenError
 
-DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
 
-
-def torch_dtype(name: str) -> torch.dtype:
-    try:
-        return DTYPES[name]
-    except KeyError:
-        raise PanogenError(f"dtype {name!r}: expected one of {', '.join(DTYPES)}") from None
-
-
-def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str = "float32",
-                  attention: str = "sdpa", vae_slicing: bool = False):
+def load_pipeline(model: str, inpainting: bool, device: str, dtype: str, attention: str, vae_slicing: bool):
     """StableDiffusion(Inpaint)Pipeline on `device` in `dtype`; attention: sdpa | slicing | xformers.
 
     vae_slicing runs the VAE one image at a time: less memory (SD decodes 36 views of 512x512 at
@@ -33,7 +24,7 @@ def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str 
 
     cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
     try:
-        pipe = cls.from_pretrained(model, dtype=torch_dtype(dtype), safety_checker=None,
+        pipe = cls.from_pretrained(model, dtype=torch_dtype(dtype, "diffusion.dtype"), safety_checker=None,
                                    requires_safety_checker=False)
     except (OSError, ValueError) as exc:
         raise PanogenError(f"model {model!r}: cannot load a {cls.__name__} ({str(exc).splitlines()[0]}); "
@@ -44,7 +35,7 @@ def load_pipeline(model: str, inpainting: bool, device: str = "cpu", dtype: str 
     elif attention == "xformers":
         pipe.enable_xformers_memory_efficient_attention()
     elif attention != "sdpa":
-        raise PanogenError(f"attention {attention!r}: expected sdpa, slicing or xformers")
+        raise PanogenError(f"diffusion.attention: {attention!r}, expected sdpa, slicing or xformers")
     if vae_slicing:
         pipe.vae.enable_slicing()
-    return pipe.to(device)
+    return pipe.to(torch_device(device, "diffusion.device"))

@@ -3,13 +3,13 @@
 One class, `ClipEncoder`, loads any transformers `CLIPModel` folder or id: the real CLIP ViT-B/16
 (`openai/clip-vit-base-patch16`, 512-d projected image embeddings or the 768-d pre-projection
 pooled features) and the embedded default's tiny CLIP (`models/tiny-clip`, made by
-`python -m panogenpp.features.pretrain`). The row is [features, logits] with, after the
+`python -m tools.pretrain_clip`). The row is [features, logits] with, after the
 features, the region-class targets of DUET's masked region modelling, as the config decides:
 
 - `logits: imagenet`: the 1,000 ImageNet logits of a ViT-B/16 classifier at `logits_model`
   (DUET's and PanoGen's files: 768 + 1000, 512 + 1000);
-- `logits: zero_shot`: CLIP's zero-shot logits over the world's vocabulary (`region_classes()`:
-  the room types, then the non-structural object classes of `panogenpp.world.layout`), i.e.
+- `logits: zero_shot`: CLIP's zero-shot logits over the classes of `features.zero_shot_classes`
+  (config.yaml's: the embedded world's room types, then its other objects), i.e.
   logit_scale * cos(image embedding, text embedding of "a photo of a kitchen", ...);
 - `logits: none`: features only.
 
@@ -28,27 +28,16 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..diffusion.pipelines import torch_dtype
+from ..devices import torch_device, torch_dtype
 from ..errors import PanogenError
 
 LOGITS = ("none", "zero_shot", "imagenet")
 CROPS = (1, 3)
 
 
-def region_classes() -> list[str]:
-    """The world's room types, then its non-structural object classes (the zero-shot vocabulary).
-    "stairs" is both; one column, since the same prompt would give two identical ones (and DUET's
-    masked region modelling a target with the staircase counted twice)."""
-    from ..world.layout import CLASSES, ROOM_TYPES, STRUCTURE
-
-    return list(ROOM_TYPES) + [c for c in CLASSES if c not in STRUCTURE and c not in ROOM_TYPES]
-
-
-def class_prompts(classes: list[str], prompt: str = "a photo of") -> list[str]:
-    """"a photo of a kitchen", with the nouns the world's captions use ("stairs" -> "a staircase")."""
-    from ..captions.world import OBJECT_NOUN, ROOM_NOUN, article
-
-    return [f"{prompt} {article(ROOM_NOUN.get(c, OBJECT_NOUN.get(c, c)))}" for c in classes]
+def class_prompts(phrases, prompt: str) -> list[str]:
+    """"a photo of a kitchen": the prompt, then what each class's column names."""
+    return [f"{prompt} {p}" for p in phrases]
 
 
 def _pooled(out) -> torch.Tensor:
@@ -67,9 +56,11 @@ def text_embeds(model, input_ids: torch.Tensor, attention_mask: torch.Tensor) ->
 
 
 class ClipEncoder:
-    def __init__(self, model: str, pre_projection: bool = False, logits: str = "none",
-                 logits_model: str | None = None, device: str = "cpu", dtype: str = "float32",
-                 batch_size: int = 64, prompt: str = "a photo of", crops: int = 1):
+    """The settings are those of the config's `features` section (`extract.encoder_from_config`); `zero_shot_classes`
+    maps each zero-shot column's class to what its prompt names ("stairs": "a staircase")."""
+
+    def __init__(self, model: str, *, pre_projection: bool, logits: str, logits_model: str | None, device: str,
+                 dtype: str, batch_size: int, prompt: str, crops: int, zero_shot_classes: dict[str, str]):
         from transformers import AutoModelForImageClassification, CLIPModel
 
         if logits not in LOGITS:
@@ -80,7 +71,8 @@ class ClipEncoder:
         if crops not in CROPS:
             raise PanogenError(f"features.crops: {crops!r}, expected 1 (CLIP's centre crop) or 3 (the whole view)")
         self.name, self.logits, self.crops = str(model), logits, crops
-        self.device, self.dtype, self.batch_size = device, torch_dtype(dtype), batch_size
+        self.device, self.batch_size = torch_device(device, "features.device"), batch_size
+        self.dtype = torch_dtype(dtype, "features.dtype")
         self.pre_projection = pre_projection
         self.model, self.processor = _load(CLIPModel, model, self.dtype, device)
         if crops == 3 and not (self.processor.do_center_crop and "shortest_edge" in self.processor.size):
@@ -94,8 +86,12 @@ class ClipEncoder:
             labels = self.classifier.config.id2label
             self.classes = [labels[i] for i in range(self.classifier.config.num_labels)]
         elif logits == "zero_shot":
-            self.classes = region_classes()
-            self._class_emb = F.normalize(self.encode_text(class_prompts(self.classes, prompt)), dim=-1)
+            if not zero_shot_classes:
+                raise PanogenError("features.zero_shot_classes: logits 'zero_shot' needs the classes and their "
+                                   "prompt phrases (config.yaml's); or set features.logits to imagenet/none")
+            self.classes = list(zero_shot_classes)
+            self._class_emb = F.normalize(self.encode_text(class_prompts(zero_shot_classes.values(), prompt)), dim=-1)
+
 
     # ------------------------------------------------------------------ dimensions and attributes
     @property

@@ -26,7 +26,8 @@ def encoder_from_config(fcfg: dict) -> ClipEncoder:
     """The encoder of the config's `features` section."""
     return ClipEncoder(fcfg["encoder"], pre_projection=fcfg["pre_projection"], logits=fcfg["logits"],
                        logits_model=fcfg["logits_model"], device=fcfg["device"], dtype=fcfg["dtype"],
-                       batch_size=fcfg["batch_size"], prompt=fcfg["prompt"], crops=fcfg.get("crops", 1))
+                       batch_size=fcfg["batch_size"], prompt=fcfg["prompt"], crops=fcfg["crops"],
+                       zero_shot_classes=fcfg["zero_shot_classes"])
 
 
 def viewpoint_folders(folder: str | Path) -> list[str]:

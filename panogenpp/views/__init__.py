@@ -1,6 +1,6 @@
 """Slicing: skybox faces (or an equirect panorama) -> the 36 discretised views of a viewpoint.
 
-The simulator's camera (FORMATS.md): 12 headings x 3 elevations, 30 degrees apart, heading 0
+The simulator's camera (docs/FORMATS.md): 12 headings x 3 elevations, 30 degrees apart, heading 0
 along world +y turning right. The 36 views' world ray directions depend only on the view size,
 so they are computed once; a viewpoint only rotates them into its skybox frame (R^T d) before
 the cube (or equirect) lookup. Sampling is bilinear within a face.
@@ -219,6 +219,7 @@ def _equirect_file(folder: str | Path, pano: str) -> Path:
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
+    from ..config import add_config_argument, load_config, with_options
     from ..errors import exit_on_error
     from ..mp3d import load_connectivity
 
@@ -228,11 +229,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--images", required=True, help="folder with {pano}_skybox{0..5}_sami.jpg, "
                     "{pano}_skybox_small.jpg or {pano}.jpg equirects")
     ap.add_argument("--out", required=True, help="output folder: {out}/{viewpoint}/{ix}.{format}")
-    ap.add_argument("--source", choices=SOURCES, default="skybox")
-    ap.add_argument("--width", type=int, default=640)
-    ap.add_argument("--height", type=int, default=480)
-    ap.add_argument("--vfov", type=float, default=60.0, help="vertical field of view, degrees")
-    ap.add_argument("--format", choices=("png", "jpg"), default="jpg")
+    ap.add_argument("--source", choices=SOURCES)
+    ap.add_argument("--width", type=int)
+    ap.add_argument("--height", type=int)
+    ap.add_argument("--vfov", type=float, help="vertical field of view, degrees")
+    ap.add_argument("--format", choices=("png", "jpg"))
+    add_config_argument(ap)  # its views section (R2R's real views: configs/real.yaml, 640x480 jpg)
     args = ap.parse_args(argv)
-    exit_on_error(lambda: slice_scan(load_connectivity(args.connectivity), args.images, args.out, args.source,
-                                     args.width, args.height, args.vfov, args.format))
+
+    def run():
+        v = with_options(load_config(*args.config)["views"], source=args.source, width=args.width,
+                         height=args.height, vfov=args.vfov, format=args.format)
+        slice_scan(load_connectivity(args.connectivity), args.images, args.out, v["source"], v["width"], v["height"],
+                   v["vfov"], v["format"])
+
+    exit_on_error(run)

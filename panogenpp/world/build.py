@@ -164,23 +164,25 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from ..config import load_config
+    from ..config import add_config_argument, load_config
 
     ap = argparse.ArgumentParser(prog="python -m panogenpp.world",
                                  description="Write the procedural world in Matterport3D/R2R formats.")
-    ap.add_argument("--config", default="config.yaml", help="workflow config (its seed and world section)")
     ap.add_argument("--out", help="data folder (default: the config's data_dir)")
     ap.add_argument("--scan", action="append", help="only this scan (repeatable); default all, then annotations")
+    add_config_argument(ap)
     args = ap.parse_args(argv)
 
     def run():
-        cfg = load_config(args.config)
+        cfg = load_config(*args.config)
+        if cfg["world"] is None:
+            raise PanogenError(f"{' + '.join(args.config)}: world is null (real data): no procedural world to write")
         out = args.out or cfg["data_dir"]
         entries = plan(cfg["seed"], cfg["world"])
         known = {e["scan"]: e for e in entries}
         for scan in args.scan or list(known):
             if scan not in known:
-                raise PanogenError(f"--scan {scan}: not a scan of this world ({args.config}); known: {', '.join(known)}")
+                raise PanogenError(f"--scan {scan}: not a scan of this world; known: {', '.join(known)}")
             write_scan(cfg["seed"], cfg["world"], known[scan], out)
         if not args.scan:
             write_annotations(cfg["seed"], cfg["world"], out)

@@ -571,7 +571,7 @@ def generate_house(seed: int, split: str, k: int, family: str, cfg: dict) -> Hou
         if doors is None:
             continue
         boxes = _Boxes()
-        finishes = bool(cfg.get("room_finishes", False))
+        finishes = bool(cfg["room_finishes"])
         _build_slabs_and_stairs(boxes, rooms, stairs, finishes)
         _build_walls(rng, boxes, rooms, doors, footprint, finishes)
         objects, blocked = _furnish(rng, boxes, rooms, doors)

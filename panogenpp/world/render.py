@@ -204,7 +204,7 @@ class Renderer:
 
     # ------------------------------------------------------------------ cameras
     def skybox(self, vp: int, size: int, supersample: int = 1) -> list[np.ndarray]:
-        """The six skybox faces of viewpoint vp, Matterport3D orientation (FORMATS.md)."""
+        """The six skybox faces of viewpoint vp, Matterport3D orientation (docs/FORMATS.md)."""
         v = self.house.viewpoints[vp]
         faces = []
         for f in range(6):

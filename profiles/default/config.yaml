@@ -3,4 +3,3 @@ cores: 2
 printshellcmds: true
 rerun-incomplete: true
 show-failed-logs: true
-replace-workflow-config: true  # a --configfile is a complete config, not a patch on config.yaml

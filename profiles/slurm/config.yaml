@@ -22,7 +22,6 @@ set-resources:
   panoramas: {mem_mb: 8000, runtime: 60}
   captions: {mem_mb: 64000, runtime: 240}     # BLIP-2 FlanT5-xxl in bf16: ~25 GB of weights
   adapt: {mem_mb: 64000, runtime: 720}        # 40,000 steps; a job that runs out of time resumes from its checkpoint
-  adapt_variant: {mem_mb: 64000, runtime: 720}
   generate: {mem_mb: 48000, runtime: 720}     # one (set, scan): up to ~130 panoramas of 36 views
   features: {mem_mb: 16000, runtime: 240}     # CLIP ViT-B/16 over one set's views (original: ~380k); resumes by scan
   fid_table: {mem_mb: 32000, runtime: 240}

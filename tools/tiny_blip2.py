@@ -6,7 +6,7 @@ a Blip2Processor with `num_query_tokens`), saved with `save_pretrained`, so the 
 real checkpoint loads this one. Weights are random (seeded): it exercises the code path, not
 caption quality.
 
-    python -m panogenpp.captions.tiny OUT_DIR [--seed 0] [--text-model t5|opt]
+    python -m tools.tiny_blip2 OUT_DIR [--seed 0] [--text-model t5|opt]
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def build_tiny_blip2(out_dir: str | Path, seed: int = 0, text_model: str = "t5")
     )
     from transformers.models.blip.image_processing_pil_blip import BlipImageProcessorPil
 
-    from ..io import atomic_dir
+    from panogenpp.io import atomic_dir
 
     if text_model == "t5":
         tok = build_tokenizer()
@@ -131,7 +131,7 @@ def build_tiny_blip2(out_dir: str | Path, seed: int = 0, text_model: str = "t5")
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m panogenpp.captions.tiny",
+    ap = argparse.ArgumentParser(prog="python -m tools.tiny_blip2",
                                  description="Write a tiny offline BLIP-2 (T5 text model).")
     ap.add_argument("out_dir")
     ap.add_argument("--seed", type=int, default=0)

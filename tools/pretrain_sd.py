@@ -1,36 +1,24 @@
 """Resumable pre-training of the tiny base diffusion models (the embedded default's SD 2.1 stand-in).
 
-    python -m panogenpp.diffusion.pretrain --config configs/pretrain_tiny.yaml --out models/tiny-sd
+    python -m tools.pretrain_sd --config tools/configs/pretrain_sd.yaml --out models/tiny-sd
 
-Phases, in order, each on the generic corpus (panogenpp.diffusion.corpus), never on the target
-domain:
-  1. vae       AutoencoderKL: L1 + L2 + small KL on random crops (fully convolutional).
-  2. text2img  UNet (4 input channels) + CLIPTextModel jointly, frozen VAE, epsilon prediction,
-               caption dropout for classifier-free guidance, EMA weights.
-  2b. text2img_mean  (optional) the same, continued from the text2img EMA weights on posterior
-               means instead of posterior samples: the tiny VAE's posterior std is 0.26x the
-               latents' std, noise that the UNet cannot predict at low t and that sampling turned
-               into tiled textures (SD's posterior is far tighter, so SD trains on samples).
-  2c. text2img_snr  (optional) continued from 2b with min-SNR loss weighting (`snr_gamma`): the plain
-               epsilon loss is dominated by low-noise steps (fine texture), where the caption barely
-               matters; the weighting moves the training signal to the steps that set the layout.
-  2d. text2img_offset  (optional) continued with offset noise (`offset_noise`: a per-image,
-               per-channel constant of that std added to the noise). The UNets' epsilon does not
-               carry the noise's channel means (regression slope 0.002 at t = 999), so in sampling
-               the initial noise's means became the colour, whatever the prompt or kept context.
-  2e. text2img_offset2  (optional) the same with a larger offset: at 32x24 latents the initial
-               noise's channel means have std 0.18, and 0.1 barely moved the slope (0.010).
-  3. inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
-               StableDiffusionInpaintPipeline order) initialised from the text-to-image UNet
-               (the 5 new conv_in channels zero), mask-conditioned, text encoder frozen.
-  3b. inpaint_offset, 3c. inpaint_offset2  (optional) the inpainting UNet continued with offset noise.
-
-Each phase trains for a wall-clock budget (`minutes`); after 20 steps the budget is turned into a
-fixed step count (`planned_steps`, saved), so the learning-rate schedule depends on the step only
-and `max_steps` reproduces a run exactly. A checkpoint is written every `checkpoint_minutes` to
-`work_dir`; a restarted run resumes from it (one made with other settings is refused: `run_identity`). After every phase both pipeline folders
-(`{out}/text2img`, `{out}/inpaint`) are rewritten with what exists so far, and `{out}/metrics.json`
-records steps, wall time, losses and the VAE's PSNR on held-out target-domain views.
+The config's `phases` (a list) run in order, each on the generic corpus (tools.corpus), never on the target
+domain. A phase is data: its `kind` says what it trains, the rest how.
+  vae       AutoencoderKL: L1 + L2 + small KL on random crops (fully convolutional).
+  text2img  UNet (4 input channels) + CLIPTextModel jointly, frozen VAE, epsilon prediction, caption
+            dropout for classifier-free guidance, EMA weights; continues from the phase before.
+            Options: `latents: mean` (posterior means instead of samples), `snr_gamma` (min-SNR
+            weighting), `offset_noise`, `text_lr: 0` (the text encoder kept).
+  inpaint   UNet with 9 input channels (noisy latents 4 + mask 1 + masked-image latents 4, the
+            StableDiffusionInpaintPipeline order); the first inpaint phase starts from the last
+            text-to-image UNet (the 5 new conv_in channels zero), later ones continue it; text
+            encoder frozen.
+The order is the vae phase, the text2img phases, the inpaint phases. Each phase trains for a
+wall-clock budget with tools.training.run_phase (checkpoints in `work_dir`, resume on restart).
+After the VAE and after the last text-to-image phase both pipeline folders (`{out}/text2img`,
+`{out}/inpaint`) are rewritten with what exists so far, and `{out}/metrics.json` records steps,
+wall time, losses and the VAE's PSNR on held-out target-domain views. `--init-from` a previous
+`--out` folder with `--start-phase` trains only the later phases.
 """
 
 from __future__ import annotations
@@ -45,7 +33,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import argparse
 import copy
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -55,23 +42,16 @@ import torch
 import torch.nn.functional as F
 import yaml
 
-from ..adapt import draw_noise, loss_fn
-from ..errors import PanogenError
-from ..seeding import derive_seed
-from ..seeding import rng as make_rng
+from panogenpp.adapt import draw_noise, loss_fn
+from panogenpp.errors import PanogenError, exit_on_error
+from panogenpp.seeding import derive_seed
+from panogenpp.seeding import rng as make_rng
+
 from . import corpus as C
-from . import tiny
+from . import tiny_sd as tiny
+from .training import ema_weights, log, run_phase, torch_gen
 
-PHASES = ("vae", "text2img", "text2img_mean", "text2img_snr", "text2img_offset", "text2img_offset2", "inpaint",
-          "inpaint_offset", "inpaint_offset2")
-
-
-def log(msg: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
-
-
-def torch_gen(seed: int, *keys) -> torch.Generator:
-    return torch.Generator().manual_seed(derive_seed(seed, *keys) % (2**63))
+KINDS = ("vae", "text2img", "inpaint")
 
 
 def to_tensor(images: np.ndarray) -> torch.Tensor:
@@ -85,14 +65,6 @@ def psnr(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     b = ((b.clamp(-1, 1) + 1) * 127.5).round()
     mse = (a - b).pow(2).flatten(1).mean(1).clamp_min(1e-10)
     return 10 * torch.log10(255.0**2 / mse)
-
-
-def lr_factor(step: int, warmup: int, planned: int) -> float:
-    """Linear warm-up, then cosine decay to 10% over the planned steps."""
-    if step < warmup:
-        return (step + 1) / warmup
-    frac = min(1.0, (step - warmup) / max(1, planned - warmup))
-    return 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * frac))
 
 
 # ----------------------------------------------------------------------------- masks
@@ -131,161 +103,6 @@ def random_masks(rng: np.random.Generator, n: int, height: int, width: int, full
             else:
                 out[i, 0, height // 2:] = 1
     return out
-
-
-# ----------------------------------------------------------------------------- checkpoints
-
-class Checkpoint:
-    def __init__(self, work: Path, phase: str):
-        self.path = work / f"{phase}.pt"
-
-    def load(self) -> dict | None:
-        if not self.path.is_file():
-            return None
-        return torch.load(self.path, map_location="cpu", weights_only=True)
-
-    def save(self, state: dict) -> None:
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.path)
-
-
-class EMA:
-    def __init__(self, modules: dict, decay: float):
-        self.decay = decay
-        self.shadow = {k: copy.deepcopy(m).requires_grad_(False) for k, m in modules.items()}
-
-    @torch.no_grad()
-    def update(self, modules: dict, step: int) -> None:
-        d = min(self.decay, (1 + step) / (10 + step))
-        for k, m in modules.items():
-            ps = [p for p in self.shadow[k].parameters()]
-            torch._foreach_lerp_(ps, [p.detach() for p in m.parameters()], 1 - d)
-
-    def state_dict(self) -> dict:
-        return {k: m.state_dict() for k, m in self.shadow.items()}
-
-    def load_state_dict(self, state: dict) -> None:
-        for k, m in self.shadow.items():
-            m.load_state_dict(state[k])
-
-
-BUDGET_KEYS = ("minutes", "max_steps")
-
-
-def run_identity(cfg: dict, pcfg: dict) -> str:
-    """What a phase's checkpoint must have been trained with to be resumed, as canonical JSON: the
-    seed, the corpus, the model(s) and the phase's settings, except the budget (raising `minutes` or
-    `max_steps` extends a phase) and where or how fast things run (cache folder, render workers)."""
-    corpus = {k: v for k, v in cfg.get("corpus", {}).items() if k not in ("cache_dir", "workers")}
-    return json.dumps({"seed": cfg.get("seed"), "corpus": corpus, "model": cfg.get("models", cfg.get("model")),
-                       "phase": {k: v for k, v in pcfg.items() if k not in BUDGET_KEYS}}, sort_keys=True)
-
-
-def _differences(a, b, path: str = "") -> list[str]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        return [d for k in sorted(set(a) | set(b)) for d in _differences(a.get(k), b.get(k), f"{path}.{k}".lstrip("."))]
-    return [] if a == b else [path or "(all)"]
-
-
-def run_phase(name: str, pcfg: dict, cfg: dict, work: Path, trainables: dict, param_groups, step_fn,
-              ema_modules: dict | None = None) -> dict:
-    """Generic resumable loop. step_fn(step) -> (loss tensor, dict of floats). Returns a summary.
-    A checkpoint made with other settings (`run_identity`) is never resumed: that is an error."""
-    ckpt = Checkpoint(work, name)
-    opt = torch.optim.AdamW(param_groups, weight_decay=0.0)
-    base_lrs = [g["lr"] for g in opt.param_groups]
-    ema = EMA(ema_modules, pcfg["ema_decay"]) if ema_modules else None
-    identity = run_identity(cfg, pcfg)
-    state = ckpt.load()
-    step, elapsed, planned, history = 0, 0.0, None, []
-    if state is not None and state.get("identity", identity) != identity:  # (older checkpoints store none)
-        diff = _differences(json.loads(state["identity"]), json.loads(identity))
-        raise PanogenError(f"{ckpt.path}: a checkpoint of phase {name!r} made with other settings "
-                           f"({', '.join(diff[:6])}); restore them to resume it, or delete {ckpt.path} "
-                           "(or set work_dir to a new folder) to train anew")
-    if state is not None:
-        for k, m in trainables.items():
-            m.load_state_dict(state["models"][k])
-        if ema and "ema" in state:
-            ema.load_state_dict(state["ema"])
-        # a finished phase trains on only when its budget was raised since (not when it just ran fast)
-        # (checkpoints of older runs lack "minutes": their budget is taken as the time they ran)
-        # (and max_steps, which checkpoints of older runs lack: theirs is taken as unchanged)
-        ran_for = state.get("minutes", state["elapsed"] / 60)
-        raised = pcfg["minutes"] > ran_for or state.get("max_steps", pcfg["max_steps"]) < pcfg["max_steps"]
-        extend = (raised and state["step"] < pcfg["max_steps"]
-                  and state["elapsed"] < 0.98 * pcfg["minutes"] * 60)
-        if state.get("done") and not extend:
-            log(f"{name}: done earlier ({state['step']} steps, {state['elapsed'] / 60:.1f} min)")
-            return {**state["summary"], "resumed": True}
-        if state.get("done"):  # the budget was raised since: train on
-            log(f"{name}: extending a finished phase ({state['step']} steps) to the larger budget of "
-                f"{pcfg['max_steps']} steps, {pcfg['minutes']} min")
-        opt.load_state_dict(state["opt"])
-        step, elapsed, planned, history = state["step"], state["elapsed"], state["planned"], list(state["history"])
-        log(f"{name}: resuming at step {step} ({elapsed / 60:.1f} min of {pcfg['minutes']})")
-    # the step plan is (re)made from the speed of the first 20 steps of this process
-    plan_from, plan_elapsed = step, elapsed
-    budget = pcfg["minutes"] * 60.0
-    every = cfg.get("checkpoint_minutes", 4) * 60.0
-
-    def snapshot(done: bool, summary: dict | None = None) -> None:
-        s = {"models": {k: m.state_dict() for k, m in trainables.items()}, "opt": opt.state_dict(),
-             "step": step, "elapsed": elapsed, "planned": planned, "history": history[-2000:], "done": done,
-             "minutes": pcfg["minutes"], "max_steps": pcfg["max_steps"], "identity": identity}
-        if ema:
-            s["ema"] = ema.state_dict()
-        if summary is not None:
-            s["summary"] = summary
-        ckpt.save(s)
-
-    for m in trainables.values():
-        m.train()
-    last_ckpt = time.time()
-    t_log, n_log = time.time(), 0
-    while True:
-        if plan_from is not None and step >= plan_from + 20:
-            rate = (elapsed - plan_elapsed) / (step - plan_from)
-            planned = int(min(pcfg["max_steps"], step + max(0.0, budget - elapsed) / rate))
-            plan_from = None
-            log(f"{name}: {rate:.2f} s/step -> planned_steps = {planned}")
-        limit = planned if plan_from is None else pcfg["max_steps"]  # the plan is being (re)made
-        if step >= limit or elapsed > 1.15 * budget:
-            break
-        t0 = time.time()
-        f = lr_factor(step, pcfg["warmup_steps"], planned or pcfg["max_steps"])
-        for g, lr in zip(opt.param_groups, base_lrs):
-            g["lr"] = lr * f
-        loss, parts = step_fn(step)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], 1.0)
-        opt.step()
-        if ema:
-            ema.update(ema_modules, step)
-        step += 1
-        elapsed += time.time() - t0
-        history.append({"step": step, "loss": loss.item(), **parts})
-        n_log += 1
-        if step % 25 == 0 or step == 1:
-            recent = history[-25:]
-            keys = [k for k in recent[-1] if k != "step"]
-            avg = ", ".join(f"{k} {np.mean([h[k] for h in recent]):.4f}" for k in keys)
-            log(f"{name} step {step}/{planned or '?'} {avg} | {(time.time() - t_log) / n_log:.2f} s/step, "
-                f"{elapsed / 60:.1f} min")
-            t_log, n_log = time.time(), 0
-        if time.time() - last_ckpt > every:
-            snapshot(False)
-            last_ckpt = time.time()
-            log(f"{name}: checkpoint at step {step}")
-    tail = history[-100:]
-    summary = {"steps": step, "planned_steps": planned, "train_minutes": round(elapsed / 60, 2),
-               "final_losses": {k: round(float(np.mean([h[k] for h in tail])), 5) for k in tail[-1] if k != "step"}
-               if tail else {}}
-    snapshot(True, summary)
-    log(f"{name}: finished {summary}")
-    return summary
 
 
 # ----------------------------------------------------------------------------- phases
@@ -409,31 +226,59 @@ def sample_grids(out: Path, cfg: dict, heldout: dict, which: tuple[str, ...] = (
         log(f"wrote {out / 'inpaint_samples.png'}")
 
 
+def phase_plan(phases: list[dict]) -> dict[str, dict]:
+    """The phases by name, in order, checked: one vae phase first, then the text2img, then the inpaint phases."""
+    names = [p["name"] for p in phases]
+    if len(set(names)) != len(names):
+        raise PanogenError(f"phases: {', '.join(names)}: every phase needs its own name")
+    kinds = [p["kind"] for p in phases]
+    bad = [n for n, k in zip(names, kinds) if k not in KINDS]
+    if bad:
+        raise PanogenError(f"phases.{bad[0]}.kind: {kinds[names.index(bad[0])]!r}, expected one of {', '.join(KINDS)}")
+    order = [KINDS.index(k) for k in kinds]
+    if kinds[:1] != ["vae"] or kinds.count("vae") != 1 or order != sorted(order) or "inpaint" not in kinds:
+        raise PanogenError(f"phases: {', '.join(f'{n} ({k})' for n, k in zip(names, kinds))}: expected one vae "
+                           "phase first, then the text2img phases, then at least one inpaint phase")
+    return {p["name"]: p for p in phases}
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--config", default="configs/pretrain_tiny.yaml")
+    ap = argparse.ArgumentParser(prog="python -m tools.pretrain_sd", description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="tools/configs/pretrain_sd.yaml")
     ap.add_argument("--out", default="models/tiny-sd")
     ap.add_argument("--smoke", action="store_true", help="a few steps per phase in a scratch work dir")
     ap.add_argument("--no-samples", action="store_true")
     ap.add_argument("--device", default="cpu", help="cpu, cuda, ... (noise is drawn on the CPU either way)")
     ap.add_argument("--init-from", type=Path, help="a previous run's --out folder (e.g. models/tiny-sd): start from "
                     "its weights and tokenizer instead of the phases before --start-phase")
-    ap.add_argument("--start-phase", choices=PHASES[1:], help="with --init-from: the first phase to train")
-    ap.add_argument("--stop-after", choices=PHASES, default=PHASES[-1], help="the last phase to train")
+    ap.add_argument("--start-phase", help="with --init-from: the first phase to train (a name in the config's phases)")
+    ap.add_argument("--stop-after", help="the last phase to train (default: the last one)")
     args = ap.parse_args(argv)
     if (args.init_from is None) != (args.start_phase is None):
         ap.error("--init-from and --start-phase go together")
-    start = PHASES.index(args.start_phase) if args.start_phase else 0
-    stop = PHASES.index(args.stop_after)
     if args.init_from and not (args.init_from / "text2img" / "model_index.json").is_file():
         ap.error(f"--init-from {args.init_from}: no text2img/model_index.json there (expected a pretrain --out folder)")
+    return train(args)
+
+
+def train(args) -> int:
     cfg = yaml.safe_load(Path(args.config).read_text())
+    phases = phase_plan(cfg["phases"])
+    names = list(phases)
+    for flag, name in (("--start-phase", args.start_phase), ("--stop-after", args.stop_after)):
+        if name is not None and (name not in names or (flag == "--start-phase" and name == names[0])):
+            raise PanogenError(f"{flag} {name}: not a phase after the first of {args.config} ({', '.join(names[1:])})")
+    start = names.index(args.start_phase) if args.start_phase else 0
+    stop = names.index(args.stop_after) if args.stop_after else len(names) - 1
+    selected = names[start:stop + 1]
+    kind = {n: phases[n]["kind"] for n in names}
+    first_inpaint = next(i for i, n in enumerate(names) if kind[n] == "inpaint")
     if args.smoke:
         cfg["work_dir"] = str(Path(cfg["work_dir"]) / "smoke")
-        for p in set(PHASES) & set(cfg["phases"]):
-            cfg["phases"][p].update(max_steps=3, minutes=0.5, warmup_steps=2)
+        for pc in phases.values():
+            pc.update(max_steps=3, minutes=0.5, warmup_steps=2)
         cfg["samples"].update(steps=2, seeds=[0])
-    torch.set_num_threads(int(cfg.get("threads", 2)))
+    torch.set_num_threads(int(cfg["threads"]))
     torch.manual_seed(cfg["seed"])
     work, out = Path(cfg["work_dir"]), Path(args.out)
     work.mkdir(parents=True, exist_ok=True)
@@ -448,13 +293,12 @@ def main(argv=None) -> int:
     overlap = set(map(str, generic["scans"])) & set(map(str, heldout["scans"]))
     assert not overlap, f"held-out scans leak into the corpus: {sorted(overlap)[:3]}"
 
-    mc = tiny.merged(cfg["models"])
+    mc = cfg["models"]
     tok_dir = work / "tokenizer"
     from transformers import CLIPTokenizer
     if args.init_from:  # the token ids must stay those the loaded text encoder was trained with
         tok_dir = args.init_from / "text2img" / "tokenizer"
-    elif not (tok_dir / "tokenizer.json").is_file() or not any(Checkpoint(work, p).path.is_file()
-                                                              for p in cfg["phases"]):
+    elif not (tok_dir / "tokenizer.json").is_file() or not any((work / f"{n}.pt").is_file() for n in names):
         # learned anew with the run: a resumed run keeps the one its weights know
         tiny.train_tokenizer(captions, mc["text"]["vocab_size"], mc["text"]["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["text"]["max_length"])
@@ -463,7 +307,7 @@ def main(argv=None) -> int:
     uncond = tokenizer([""], padding="max_length", max_length=tokenizer.model_max_length,
                        return_tensors="pt").input_ids
     torch.manual_seed(derive_seed(cfg["seed"], "init") % (2**63))
-    comps = tiny.build_tiny_components(cfg["models"], tokenizer=tokenizer)
+    comps = tiny.build_tiny_components(mc, tokenizer=tokenizer)
     if args.init_from:
         from diffusers import AutoencoderKL, UNet2DConditionModel
         from transformers import CLIPTextModel
@@ -490,8 +334,13 @@ def main(argv=None) -> int:
         metrics["sizes_mb"] = folder_sizes(out)
         metrics_path.write_text(json.dumps(metrics, indent=2))
 
-    # ---- phase 1: VAE
-    pc = cfg["phases"]["vae"]
+    def phase(name, models, groups, step_fn, ema=True):
+        return run_phase(name, phases[name], cfg, "models", work, models, groups, step_fn,
+                         ema_modules=models if ema else None)
+
+    # ---- the VAE
+    vae_name = names[0]
+    pc = phases[vae_name]
     ch, cw = pc["crop"]
 
     def vae_step(step):
@@ -501,7 +350,7 @@ def main(argv=None) -> int:
         flip = r.uniform(size=len(idx)) < 0.5
         batch = np.stack([(images[i, y:y + ch, x:x + cw][:, ::-1] if f else images[i, y:y + ch, x:x + cw])  # h-flip
                           for i, y, x, f in zip(idx, ys, xs, flip)])
-        if pc.get("color_gain", 0) > 0:  # per-channel gains (tinted light): the VAE must keep any colour cast
+        if pc["color_gain"] > 0:  # per-channel gains (tinted light): the VAE must keep any colour cast
             g = 1 + r.uniform(-pc["color_gain"], pc["color_gain"], size=(len(idx), 1, 1, 3))
             batch = np.clip(batch * g + 0.5, 0, 255).astype(np.uint8)
         x = to_tensor(batch).to(dev)
@@ -513,10 +362,9 @@ def main(argv=None) -> int:
     unet.requires_grad_(False)
     te.requires_grad_(False)
     if start == 0:
-        s = run_phase("vae", pc, cfg, work, {"vae": vae}, [{"params": list(vae.parameters()), "lr": pc["lr"]}],
-                      vae_step)
+        s = phase(vae_name, {"vae": vae}, [{"params": list(vae.parameters()), "lr": pc["lr"]}], vae_step, ema=False)
     else:
-        s = metrics["vae"]
+        s = metrics[vae_name]
     vae.eval().requires_grad_(False)
     lat_path = work / "latents.pt"
     lat = torch.load(lat_path, weights_only=True) if lat_path.is_file() and not args.smoke else {}
@@ -531,23 +379,22 @@ def main(argv=None) -> int:
         sub = mean[:1000].float() + std[:1000].float() * torch.randn(mean[:1000].shape, generator=torch_gen(seed, "sf"))
         sf = float(1.0 / sub.std())
         vae.register_to_config(scaling_factor=sf)
-        metrics["vae"] = {**s, "scaling_factor": round(sf, 5), **vae_report(vae, heldout["images"], images)}
-        log(f"vae: {metrics['vae']}")
+        metrics[vae_name] = {**s, "scaling_factor": round(sf, 5), **vae_report(vae, heldout["images"], images)}
+        log(f"{vae_name}: {metrics[vae_name]}")
         unet.eval()
         save_folders(out, comps, tiny.inpaint_unet_from(unet))
         write_metrics()
     else:  # the loaded VAE keeps the scaling factor its UNets were trained with
         sf = float(vae.config.scaling_factor)
 
-    # ---- phase 2: text-to-image UNet + text encoder
     def latents_for(idx, gen, pc):
         m, sd = mean[idx].float(), std[idx].float()
-        if pc.get("latents", "sample") == "mean":
+        if pc["latents"] == "mean":
             return (m * sf).to(dev)
         return ((m + sd * torch.randn(m.shape, generator=gen)) * sf).to(dev)
 
     def noise_like(z, gen, pc):
-        return draw_noise(tuple(z.shape), gen, pc.get("offset_noise", 0.0)).to(dev)
+        return draw_noise(tuple(z.shape), gen, pc["offset_noise"]).to(dev)
 
     def cond_ids(idx, r, p_drop):
         ids = ids_all[idx].clone()
@@ -555,8 +402,9 @@ def main(argv=None) -> int:
         ids[drop] = uncond[0]
         return ids.to(dev)
 
+    # ---- text-to-image phases: the UNet and the text encoder, each phase from the EMA weights of the one before
     def t2i_phase(name):
-        pc = cfg["phases"][name]
+        pc = phases[name]
 
         def t2i_step(step):
             r = make_rng(seed, name, step)
@@ -567,7 +415,7 @@ def main(argv=None) -> int:
             t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
             h = te(cond_ids(idx, r, pc["caption_dropout"]))[0]
             pred = unet(train_sched.add_noise(z, noise, t), t, h).sample
-            return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
+            return loss_fn(train_sched, pred, z, noise, t, pc["snr_gamma"]), {}
 
         # text_lr 0 keeps the text encoder, so that an inpainting UNet trained with it stays valid
         models = {"unet": unet, "text_encoder": te} if pc["text_lr"] > 0 else {"unet": unet}
@@ -576,41 +424,28 @@ def main(argv=None) -> int:
             groups.append({"params": list(te.parameters()), "lr": pc["text_lr"]})
         for m in models.values():
             m.train().requires_grad_(True)
-        s = run_phase(name, pc, cfg, work, models, groups, t2i_step, ema_modules=models)
-        ema = Checkpoint(work, name).load()["ema"]
+        metrics[name] = phase(name, models, groups, t2i_step)
+        ema = ema_weights(work, name)
         for k, m in models.items():
             m.load_state_dict(ema[k])
         unet.eval().requires_grad_(False)
         te.eval().requires_grad_(False)
-        metrics[name] = s
 
-    if start <= PHASES.index("text2img") <= stop:
-        t2i_phase("text2img")
-    # each continues from the EMA weights of the phase before (or from --init-from)
-    for name in ("text2img_mean", "text2img_snr", "text2img_offset", "text2img_offset2"):
-        if name in cfg["phases"] and start <= PHASES.index(name) <= stop:
+    for name in selected:
+        if kind[name] == "text2img":
             t2i_phase(name)
-    if start <= PHASES.index("inpaint"):  # the inpainting UNet starts from the text-to-image one
+    if start <= first_inpaint:  # the inpainting UNet starts from the text-to-image one
         iunet = tiny.inpaint_unet_from(unet)
         save_folders(out, comps, iunet)
         write_metrics()
         if not args.no_samples:
             sample_grids(out, cfg, heldout, ("text2img",))
-    else:  # 3b alone continues the inpainting UNet of --init-from
+    else:  # a later inpaint phase continues the inpainting UNet of --init-from
         from diffusers import UNet2DConditionModel
         iunet = UNet2DConditionModel.from_pretrained(args.init_from / "inpaint", subfolder="unet", dtype=torch.float32)
     vae_factor = 2 ** (len(vae.config.block_out_channels) - 1)
 
-    # ---- phase 3: inpainting UNet (3b continues it)
-    def inp_phase(name, iunet):
-        pc = cfg["phases"][name]
-        iunet = iunet.to(dev).train().requires_grad_(True)
-        s = run_phase(name, pc, cfg, work, {"unet": iunet}, [{"params": list(iunet.parameters()), "lr": pc["lr"]}],
-                      lambda step: inp_step(step, name, pc, iunet), ema_modules={"unet": iunet})
-        iunet.load_state_dict(Checkpoint(work, name).load()["ema"]["unet"])
-        metrics[name] = s
-        return iunet.eval().requires_grad_(False)
-
+    # ---- inpainting phases
     def inp_step(step, name, pc, iunet):
         r = make_rng(seed, name, step)
         g = torch_gen(seed, f"{name}_noise", step)
@@ -628,11 +463,16 @@ def main(argv=None) -> int:
         t = torch.randint(0, train_sched.config.num_train_timesteps, (len(idx),), generator=g).to(dev)
         inp = torch.cat([train_sched.add_noise(z, noise, t), ml, mz], dim=1)
         pred = iunet(inp, t, h).sample
-        return loss_fn(train_sched, pred, z, noise, t, pc.get("snr_gamma")), {}
+        return loss_fn(train_sched, pred, z, noise, t, pc["snr_gamma"]), {}
 
-    for name in ("inpaint", "inpaint_offset", "inpaint_offset2"):
-        if name in cfg["phases"] and start <= PHASES.index(name) <= stop:
-            iunet = inp_phase(name, iunet)
+    for name in selected:
+        if kind[name] == "inpaint":
+            pc = phases[name]
+            iunet = iunet.to(dev).train().requires_grad_(True)
+            metrics[name] = phase(name, {"unet": iunet}, [{"params": list(iunet.parameters()), "lr": pc["lr"]}],
+                                  lambda step, name=name, pc=pc: inp_step(step, name, pc, iunet))
+            iunet.load_state_dict(ema_weights(work, name)["unet"])
+            iunet = iunet.eval().requires_grad_(False)
     save_folders(out, comps, iunet)
     write_metrics()
     if not args.no_samples:
@@ -642,4 +482,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_on_error(main))

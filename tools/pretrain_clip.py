@@ -1,29 +1,27 @@
 """Resumable contrastive pre-training of the embedded default's image encoder (a tiny CLIP).
 
-    python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
-    python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip-p8
-    python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip-furnished
-    python -m panogenpp.features.pretrain --config configs/clip_tiny_rooms.yaml --out models/tiny-clip
+    python -m tools.pretrain_clip --config tools/configs/pretrain_clip.yaml --out models/tiny-clip
 
 A transformers `CLIPModel` (the class of openai/clip-vit-base-patch16, so `ClipEncoder` loads both
 through the same code) with a byte-level BPE `CLIPTokenizer` learned from the captions, trained
-with CLIP's symmetric InfoNCE loss on the generic corpus of `panogenpp.diffusion.corpus` (other
-looks than the target houses), plus, with `train.room_weight`, the zero-shot room read-out's
-cross-entropy at the room each caption names (`clip_loss`). Images go through the saved
-`CLIPImageProcessor`: with `model.center_crop` (CLIP's own preprocessing) a shortest-edge resize and
-centre crop, where training takes a random crop along the long side instead; without it the whole
-view resized to the square input (the 4:3 view squashed, nothing cut off). Then CLIP's mean/std;
-training adds random flips, random colour gains and channel permutations, and the colour words are
-removed from the training captions (`strip_colours`), so that the features carry objects and rooms rather
-than the corpus' colours; pairs with the same caption are all positives.
+with CLIP's symmetric InfoNCE loss on the generic corpus of `tools.corpus` (other looks than the
+target houses), plus, with `train.room_weight`, the zero-shot room read-out's cross-entropy at the
+room each caption names (`clip_loss`; the room prompts are config.yaml's `features.zero_shot_classes`
+for the world's room types, so training reads the rooms as the workflow does). Images go through
+the saved `CLIPImageProcessor`: with `model.center_crop` (CLIP's own preprocessing) a shortest-edge
+resize and centre crop, where training takes a random crop along the long side instead; without it
+the whole view resized to the square input (the 4:3 view squashed, nothing cut off). Then CLIP's
+mean/std; training adds random flips, random colour gains and channel permutations, and the colour
+words are removed from the training captions (`strip_colours`), so that the features carry objects
+and rooms rather than the corpus' colours; pairs with the same caption are all positives.
 
 With `model.init_from` (a model folder) the run fine-tunes that model instead of a new one, with its
 tokenizer; its patches may be re-cut to another `model.patch_size` (`resize_patches`), every other
-model setting must be the folder's.
+model setting must be the folder's (models/tiny-clip/README.md: the chain of runs that made it).
 
-The loop is `panogenpp.diffusion.pretrain.run_phase`: a wall-clock budget turned into a fixed step
-count, checkpoints in `work_dir`, resume on restart, EMA weights. The output folder holds the
-model (`save_dtype` safetensors), processor, tokenizer, `metrics.json` (steps, loss, held-out
+The loop is `tools.training.run_phase`: a wall-clock budget turned into a fixed step count,
+checkpoints in `work_dir`, resume on restart, EMA weights. The output folder holds the model
+(`save_dtype` safetensors), processor, tokenizer, `metrics.json` (steps, loss, held-out
 target-domain retrieval accuracy) and is loadable by `CLIPModel.from_pretrained(out)`.
 """
 
@@ -31,7 +29,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see panogenpp.diffusion.pretrain
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see tools/pretrain_sd.py
 
 import argparse
 import json
@@ -45,17 +43,19 @@ import torch
 import torch.nn.functional as F
 import yaml
 
-from ..captions.world import ROOM_NOUN
-from ..diffusion import corpus as C
-from ..diffusion import tiny
-from ..diffusion.pretrain import Checkpoint, log, run_phase
-from ..diffusion.pipelines import torch_dtype
-from ..errors import PanogenError
-from ..io import write_json
-from ..seeding import derive_seed
-from ..seeding import rng as make_rng
-from ..world.layout import ROOM_TYPES
-from .encoders import class_prompts, image_embeds, text_embeds
+from panogenpp.captions.world import ROOM_NOUN
+from panogenpp.config import load_config
+from panogenpp.devices import torch_dtype
+from panogenpp.errors import PanogenError, exit_on_error
+from panogenpp.features.encoders import class_prompts, image_embeds, text_embeds
+from panogenpp.io import write_json
+from panogenpp.seeding import derive_seed
+from panogenpp.seeding import rng as make_rng
+from panogenpp.world.layout import ROOM_TYPES
+
+from . import corpus as C
+from . import tiny_sd as tiny
+from .training import ema_weights, log, run_phase
 
 
 def build_model(mcfg: dict, tokenizer):
@@ -215,9 +215,15 @@ def n_params(m) -> int:
     return sum(p.numel() for p in m.parameters())
 
 
+def room_prompts() -> list[str]:
+    """The zero-shot prompts of the world's room types, as the workflow reads them (config.yaml's features)."""
+    features = load_config()["features"]
+    return class_prompts([features["zero_shot_classes"][r] for r in ROOM_TYPES], features["prompt"])
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--config", default="configs/clip_tiny.yaml")
+    ap = argparse.ArgumentParser(prog="python -m tools.pretrain_clip", description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="tools/configs/pretrain_clip.yaml")
     ap.add_argument("--out", default="models/tiny-clip")
     ap.add_argument("--smoke", action="store_true", help="a few steps on a corpus slice, in a scratch work dir")
     ap.add_argument("--device", default="cpu", help="cpu, cuda, ... (batches are drawn and augmented on the CPU)")
@@ -227,7 +233,7 @@ def main(argv=None) -> int:
     if args.smoke:
         cfg["work_dir"] = str(Path(cfg["work_dir"]) / "smoke")
         tc.update(max_steps=3, minutes=0.3, warmup_steps=2)
-    torch.set_num_threads(int(cfg.get("threads", 1)))
+    torch.set_num_threads(int(cfg["threads"]))
     seed = cfg["seed"]
     work, out = Path(cfg["work_dir"]), Path(args.out)
     work.mkdir(parents=True, exist_ok=True)
@@ -240,18 +246,19 @@ def main(argv=None) -> int:
 
     from transformers import CLIPTokenizer
 
-    init = mc.get("init_from")
+    init = mc["init_from"]
     if init and not (Path(init) / "config.json").is_file():
         raise PanogenError(f"{args.config}: model.init_from {init} is not a model folder; make it first "
-                           "(python -m panogenpp.features.pretrain --config <its config> --out " + init + ")")
+                           "(python -m tools.pretrain_clip --config <its config> --out " + init + "; "
+                           "models/tiny-clip/README.md names the commits that hold the committed chain)")
     tok_dir = Path(init) if init else work / "tokenizer"  # a fine-tune keeps its model's tokenizer
-    if not init and (not (tok_dir / "tokenizer.json").is_file() or not Checkpoint(work, "clip").path.is_file()):
+    if not init and (not (tok_dir / "tokenizer.json").is_file() or not (work / "clip.pt").is_file()):
         # learned anew with the run: a resumed run keeps the one its weights know
         tiny.train_tokenizer(captions, mc["vocab_size"], mc["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["max_length"])
     train_captions = [strip_colours(c) for c in captions] if tc["strip_colours"] else captions
     enc = tokenizer(train_captions, padding="max_length", max_length=mc["max_length"], truncation=True, return_tensors="pt")
-    processor = build_processor(mc["image_size"], mc.get("center_crop", True))
+    processor = build_processor(mc["image_size"], mc["center_crop"])
     t0 = time.time()
     pixels = uncropped(processor, images)  # (N, 3, S, L): random crops along L at train time (none if L = S)
     log(f"corpus: {len(images)} images {tuple(pixels.shape[1:])}, {len(heldout['images'])} held-out; "
@@ -260,10 +267,10 @@ def main(argv=None) -> int:
     dev = torch.device(args.device)
     model = (init_model(mc, init) if init else build_model(mc, tokenizer)).to(dev)
     ids, att = enc.input_ids.to(dev), enc.attention_mask.to(dev)
-    room_weight = float(tc.get("room_weight", 0.0))
+    room_weight = float(tc["room_weight"])
     rooms = torch.from_numpy(caption_rooms(captions)).to(dev)
-    prompts = tokenizer(class_prompts(list(ROOM_TYPES)), padding=True, return_tensors="pt")
-    room_prompts = (prompts.input_ids.to(dev), prompts.attention_mask.to(dev))
+    prompts = tokenizer(room_prompts(), padding=True, return_tensors="pt")
+    room_tokens = (prompts.input_ids.to(dev), prompts.attention_mask.to(dev))
     S, (h, w) = mc["image_size"], pixels.shape[2:]
     N = len(images)
 
@@ -283,15 +290,15 @@ def main(argv=None) -> int:
             x[i] = x[i, torch.from_numpy(r.permutation(3))]
         x = normalise(processor, x)
         model.train()
-        loss = clip_loss(model, x.to(dev), ids[idx], att[idx], rooms[idx], room_prompts, room_weight)
+        loss = clip_loss(model, x.to(dev), ids[idx], att[idx], rooms[idx], room_tokens, room_weight)
         return loss, {}
 
     decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "embedding" not in n]
     no_decay = [p for n, p in model.named_parameters() if not (p.ndim >= 2 and "embedding" not in n)]
     groups = [{"params": decay, "lr": tc["lr"], "weight_decay": tc["weight_decay"]},
               {"params": no_decay, "lr": tc["lr"], "weight_decay": 0.0}]
-    summary = run_phase("clip", tc, cfg, work, {"clip": model}, groups, step_fn, ema_modules={"clip": model})
-    model.load_state_dict(Checkpoint(work, "clip").load()["ema"]["clip"])
+    summary = run_phase("clip", tc, cfg, "model", work, {"clip": model}, groups, step_fn, ema_modules={"clip": model})
+    model.load_state_dict(ema_weights(work, "clip")["clip"])
     model.eval().requires_grad_(False).cpu()  # saved and measured on the CPU, where ClipEncoder loads it
 
     save_dtype = torch_dtype(tc["save_dtype"])
@@ -312,7 +319,7 @@ def main(argv=None) -> int:
                           "total": n_params(reloaded)},
                "corpus": {"generic_images": int(N), "generic_families": cc["generic"]["families"],
                           "heldout_target_views": int(len(hx)), "vocab_size": len(tokenizer)},
-               "train": {**summary, "batch_size": tc["batch_size"], "threads": cfg.get("threads", 1)},
+               "train": {**summary, "batch_size": tc["batch_size"], "threads": cfg["threads"]},
                "logit_scale": round(float(reloaded.logit_scale.detach().exp()), 3),
                f"{tc['save_dtype']}_vs_fp32_min_cosine": round(float((a * b).sum(1).min()), 6),
                **retrieval(reloaded, processor, tokenizer, hx, [str(c) for c in heldout["captions"]]),
@@ -323,4 +330,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_on_error(main))

@@ -1,9 +1,10 @@
 # Pre-training of the embedded default's tiny base diffusion models (models/tiny-sd/).
-# python -m panogenpp.diffusion.pretrain --config configs/pretrain_tiny.yaml --out models/tiny-sd
-# Everything that reproduces the committed weights is here. Phase budgets are wall-clock minutes
-# of training (resumed runs continue the remaining budget); max_steps caps them as well.
+#   python -m tools.pretrain_sd --config tools/configs/pretrain_sd.yaml --out models/tiny-sd
+# The phases run in order (tools/pretrain_sd.py); a phase's budget is wall-clock minutes of training
+# (a resumed run continues the rest), capped by max_steps. models/tiny-sd/README.md says how the
+# committed weights were made (phase by phase, with --init-from) and what each phase changed.
 seed: 7
-threads: 2                         # with OMP_WAIT_POLICY=PASSIVE (set by pretrain.py)
+threads: 2                         # with OMP_WAIT_POLICY=PASSIVE (set by tools/pretrain_sd.py)
 work_dir: work/pretrain            # checkpoints, latents cache, state.json (resumable)
 checkpoint_minutes: 4
 
@@ -20,12 +21,14 @@ corpus:
     split: pretrain
     n_images: 8000
     views_per_house: 6
+    room_finishes: false           # the houses' walls everywhere (the workflow's world finishes rooms by type)
     families: [vivid, random, dark, monochrome, industrial]
   heldout:                         # TARGET-domain views, only for measuring the VAE; never trained on
     seed: 1000
     split: heldout_target
     n_images: 250
     views_per_house: 2
+    room_finishes: false
     families: [warm, classic, rustic, modern, pastel]
 
 models:
@@ -57,8 +60,9 @@ models:
     beta_schedule: scaled_linear
     prediction_type: epsilon
 
-phases:
-  vae:
+phases:                            # in order: the vae phase, the text2img phases, the inpaint phases
+  - name: vae
+    kind: vae
     minutes: 39
     max_steps: 100000
     batch_size: 16
@@ -67,9 +71,13 @@ phases:
     warmup_steps: 50
     kl_weight: 1.0e-6
     l2_weight: 1.0                   # loss = L1 + l2_weight * L2 + kl_weight * KL
-    color_gain: 0.25                 # per-channel gains 1 +- 0.25 (added at step 2036 of the committed run)
-  text2img:
-    minutes: 85                      # 19 in the first run (blobs); extended in session 2
+    color_gain: 0.25                 # per-channel gains 1 +- 0.25: the VAE must keep any colour cast
+  - name: text2img
+    kind: text2img
+    latents: sample                  # posterior samples, as SD trains
+    snr_gamma: null
+    offset_noise: 0.0
+    minutes: 85
     max_steps: 100000
     batch_size: 32
     lr: 1.0e-3
@@ -77,10 +85,12 @@ phases:
     warmup_steps: 100
     caption_dropout: 0.1             # classifier-free guidance
     ema_decay: 0.995
-  text2img_mean:                     # continued from the text2img EMA weights on posterior means (the
-    latents: mean                    # tiny VAE's posterior std is 0.26x the latents' std: noise the UNet
-    minutes: 45                      # cannot predict at low t; sampling made tiles of it). Session 4 ran
-                                     # it and inpaint with --init-from models/tiny-sd --start-phase text2img_mean
+  - name: text2img_mean
+    kind: text2img
+    latents: mean                    # the tiny VAE's posterior std is 0.26x the latents' std: noise the UNet
+    snr_gamma: null                  # cannot predict at low t (sampling made tiles of it); SD's is far tighter
+    offset_noise: 0.0
+    minutes: 45
     max_steps: 100000
     batch_size: 32
     lr: 5.0e-4
@@ -88,9 +98,11 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.995
-  text2img_snr:                      # continued from text2img_mean with min-SNR-5 weighting (session 5:
-    latents: mean                    # text changed the epsilon loss by only 1-4 %; see pretrain.py)
-    snr_gamma: 5.0                   # --init-from models/tiny-sd --start-phase text2img_snr
+  - name: text2img_snr
+    kind: text2img
+    latents: mean
+    snr_gamma: 5.0                   # min-SNR weighting: the training signal moves to the steps that set the layout
+    offset_noise: 0.0
     minutes: 55
     max_steps: 100000
     batch_size: 32
@@ -99,22 +111,24 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.995
-  text2img_offset:                   # continued from text2img_snr with offset noise (session 5: the initial
-    latents: mean                    # noise's channel means set a sample's colour, correlation 0.90-0.97)
-    offset_noise: 0.1                # --init-from models/tiny-sd --start-phase text2img_offset
-    snr_gamma: 5.0                   #   --stop-after text2img_offset
+  - name: text2img_offset
+    kind: text2img
+    latents: mean
+    snr_gamma: 5.0
+    offset_noise: 0.1                # without it the initial noise's channel means set a sample's colour
     minutes: 18
     max_steps: 100000
     batch_size: 32
     lr: 3.0e-4
-    text_lr: 0.0                     # the text encoder stays that of inpaint's training
+    text_lr: 0.0                     # the text encoder stays the one the inpainting UNet trains with
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.99
-  text2img_offset2:                  # session 6: offset 0.1 moved the slope of the predicted epsilon on the
-    latents: mean                    # noise's channel means only to 0.010; a 6-min probe at 0.3 reached 0.35
-    offset_noise: 0.3                # --init-from models/tiny-sd --start-phase text2img_offset2
-    snr_gamma: 5.0                   #   --stop-after text2img_offset2 (run beside inpaint_offset2, 1 thread each)
+  - name: text2img_offset2
+    kind: text2img
+    latents: mean
+    snr_gamma: 5.0
+    offset_noise: 0.3                # at 32x24 latents 0.1 barely moved the epsilon's slope on the noise's means
     minutes: 70
     max_steps: 100000
     batch_size: 32
@@ -123,9 +137,11 @@ phases:
     warmup_steps: 50
     caption_dropout: 0.1
     ema_decay: 0.995
-  inpaint:
-    latents: mean                    # retrained from the text2img_snr UNet (session 4: from text2img_mean,
-    snr_gamma: 5.0                   # 24 min, no weighting)
+  - name: inpaint
+    kind: inpaint                    # starts from the text-to-image UNet of the phase before it
+    latents: mean
+    snr_gamma: 5.0
+    offset_noise: 0.0
     minutes: 25
     max_steps: 100000
     batch_size: 16                   # each step also VAE-encodes the masked images
@@ -134,10 +150,11 @@ phases:
     caption_dropout: 0.1
     ema_decay: 0.99
     full_mask_prob: 0.15             # as SD-inpainting, some samples are masked everywhere
-  inpaint_offset:                    # the inpaint UNet continued with offset noise (session 5, run beside
-    latents: mean                    # text2img_offset: --init-from models/tiny-sd --start-phase inpaint_offset)
-    offset_noise: 0.1
+  - name: inpaint_offset
+    kind: inpaint
+    latents: mean
     snr_gamma: 5.0
+    offset_noise: 0.1
     minutes: 18
     max_steps: 100000
     batch_size: 16
@@ -146,10 +163,11 @@ phases:
     caption_dropout: 0.1
     ema_decay: 0.99
     full_mask_prob: 0.15
-  inpaint_offset2:                   # --init-from models/tiny-sd --start-phase inpaint_offset2
+  - name: inpaint_offset2
+    kind: inpaint
     latents: mean
-    offset_noise: 0.3
     snr_gamma: 5.0
+    offset_noise: 0.3
     minutes: 70
     max_steps: 100000
     batch_size: 16

@@ -1,4 +1,5 @@
-"""The base-model pre-training script (panogenpp.diffusion.pretrain) end to end on a micro config."""
+"""The base-model pre-training tool (tools.pretrain_sd) end to end on a micro config, and the shared
+resumable loop of the pre-training tools (tools.training)."""
 
 from __future__ import annotations
 
@@ -10,14 +11,15 @@ import torch
 import yaml
 
 from conftest import SMALL_DIFFUSION
-from panogenpp.diffusion import pretrain
 from panogenpp.errors import PanogenError
+from tools import pretrain_sd as pretrain
+from tools.training import run_phase
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def micro_config(tmp: Path) -> dict:
-    cfg = yaml.safe_load((ROOT / "configs" / "pretrain_tiny.yaml").read_text())
+    cfg = yaml.safe_load((ROOT / "tools" / "configs" / "pretrain_sd.yaml").read_text())
     cfg.update(threads=1, work_dir=str(tmp / "work"), checkpoint_minutes=100)
     c = cfg["corpus"]
     c.update(cache_dir=str(tmp / "corpus"), width=32, height=24, supersample=1, workers=1)
@@ -25,11 +27,15 @@ def micro_config(tmp: Path) -> dict:
     c["heldout"].update(n_images=4, views_per_house=2)
     for part, over in SMALL_DIFFUSION.items():
         cfg["models"][part].update(over)
-    for p in cfg["phases"].values():
+    for p in cfg["phases"]:
         p.update(max_steps=3, warmup_steps=1, minutes=5, batch_size=4)
-    cfg["phases"]["vae"]["crop"] = [16, 16]
+    phase(cfg, "vae")["crop"] = [16, 16]
     cfg["samples"].update(steps=1, seeds=[0], prompts=cfg["samples"]["prompts"][:1])
     return cfg
+
+
+def phase(cfg: dict, name: str) -> dict:
+    return next(p for p in cfg["phases"] if p["name"] == name)
 
 
 def unet_weights(folder: Path) -> dict:
@@ -55,8 +61,8 @@ def test_all_phases_write_loadable_folders_and_metrics(first_run):
     tmp, cfg = first_run
     out = tmp / "out"
     m = json.loads((out / "metrics.json").read_text())
-    for phase in pretrain.PHASES:
-        assert m[phase]["steps"] == 3, phase
+    for p in cfg["phases"]:
+        assert m[p["name"]]["steps"] == 3, p["name"]
     assert (out / "samples.png").is_file() and (out / "inpaint_samples.png").is_file()
     t2i = StableDiffusionPipeline.from_pretrained(out / "text2img", torch_dtype=torch.float32)
     inp = StableDiffusionInpaintPipeline.from_pretrained(out / "inpaint", torch_dtype=torch.float32)
@@ -68,7 +74,7 @@ def test_init_from_trains_only_the_later_phases(first_run):
     tmp, cfg = first_run
     cfg = copy.deepcopy(cfg)
     cfg["work_dir"] = str(tmp / "work2")  # no checkpoints: only --init-from can supply the earlier phases
-    cfg["phases"]["inpaint"]["lr"] = 1e-2
+    phase(cfg, "inpaint")["lr"] = 1e-2
     (tmp / "cfg2.yaml").write_text(yaml.safe_dump(cfg))
     first = tmp / "out"
     assert pretrain.main(["--config", str(tmp / "cfg2.yaml"), "--out", str(tmp / "out2"), "--no-samples",
@@ -91,7 +97,7 @@ def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
     tmp, cfg = first_run
     cfg = copy.deepcopy(cfg)
     cfg["work_dir"] = str(tmp / "work3")
-    cfg["phases"]["inpaint_offset"]["lr"] = 1e-7  # so that the result stays next to where it started
+    phase(cfg, "inpaint_offset")["lr"] = 1e-7  # so that the result stays next to where it started
     (tmp / "cfg3.yaml").write_text(yaml.safe_dump(cfg))
     first = tmp / "out"
     assert pretrain.main(["--config", str(tmp / "cfg3.yaml"), "--out", str(tmp / "out3"), "--no-samples",
@@ -109,7 +115,7 @@ def test_inpaint_offset_continues_the_loaded_inpainting_unet(first_run):
 
 def test_a_tokenizer_left_without_checkpoints_is_learned_anew(first_run):
     """A work_dir whose checkpoints were deleted keeps no stale vocabulary (e.g. of another corpus)."""
-    from panogenpp.diffusion.tiny import train_tokenizer
+    from tools.tiny_sd import train_tokenizer
 
     tmp, cfg = first_run
     cfg = copy.deepcopy(cfg)
@@ -126,7 +132,8 @@ def test_a_tokenizer_left_without_checkpoints_is_learned_anew(first_run):
 # ----------------------------------------------------------------------------- run_phase's checkpoints
 
 PHASE = {"minutes": 5, "max_steps": 4, "warmup_steps": 1, "lr": 0.1, "ema_decay": 0.9}
-CFG = {"seed": 3, "corpus": {"cache_dir": "a", "workers": 1, "n_images": 8}, "model": {"hidden": 2}}
+CFG = {"seed": 3, "corpus": {"cache_dir": "a", "workers": 1, "n_images": 8}, "model": {"hidden": 2},
+       "checkpoint_minutes": 100}
 
 
 def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, list[int]]:
@@ -140,8 +147,8 @@ def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, list[int]]:
         x = torch.linspace(-1, 1, 8)[:, None]
         return (lin(x) - 3 * x).pow(2).mean(), {}
 
-    s = pretrain.run_phase("line", pcfg, cfg, work, {"lin": lin}, [{"params": list(lin.parameters()), "lr": pcfg["lr"]}],
-                           step_fn)
+    s = run_phase("line", pcfg, cfg, "model", work, {"lin": lin}, [{"params": list(lin.parameters()), "lr": pcfg["lr"]}],
+                  step_fn)
     return s, ran
 
 

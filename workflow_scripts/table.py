@@ -1,4 +1,4 @@
-"""Rules r2r_table, r4r_table and ablation_*: one result table from the agents' score files."""
+"""Rule table: one result table (r2r_table, r4r_table, ablation_*) from the agents' score files."""
 from panogenpp.tables import build_table, write_csv
 from panogenpp.workflow import run
 

@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..captions.world import world_caption
-from ..errors import PanogenError
-from ..seeding import rng as make_rng
-from ..world.layout import LAYOUT_VERSION, generate_house
-from ..world.render import Renderer, class_fractions
+from panogenpp.captions.world import world_caption
+from panogenpp.errors import PanogenError
+from panogenpp.seeding import rng as make_rng
+from panogenpp.world.layout import LAYOUT_VERSION, generate_house
+from panogenpp.world.render import Renderer, class_fractions
 
 GENERIC_FAMILIES = ("vivid", "random", "dark", "monochrome", "industrial")
 TARGET_FAMILIES = ("warm", "classic", "rustic", "modern", "pastel")
@@ -144,7 +144,7 @@ def corpus_from_config(cc: dict, part: str, progress: bool = True) -> dict:
     p = cc[part]
     return load_or_render(Path(cc["cache_dir"]) / f"{part}.npz", workers=cc["workers"], progress=progress,
                           seed=p["seed"], split=p["split"], n_images=p["n_images"], families=tuple(p["families"]),
-                          views_per_house=p["views_per_house"], room_finishes=bool(p.get("room_finishes", False)),
+                          views_per_house=p["views_per_house"], room_finishes=bool(p["room_finishes"]),
                           **{k: cc[k] for k in ("width", "height", "vfov_deg", "max_elev_deg", "supersample")})
 
 

@@ -8,7 +8,7 @@ with SD's scaled-linear betas and epsilon prediction. `save_pipeline` writes a f
 `StableDiffusionPipeline.from_pretrained(dir)` / `StableDiffusionInpaintPipeline.from_pretrained(dir)`
 load exactly as they load a downloaded stabilityai folder.
 
-Sizes come from the `models` section of configs/pretrain_tiny.yaml; `DEFAULTS` mirrors it.
+Sizes come from the `models` section of tools/configs/pretrain_sd.yaml (`merged`).
 """
 
 from __future__ import annotations
@@ -23,24 +23,17 @@ import torch
 
 BOS, EOS = "<|startoftext|>", "<|endoftext|>"
 
-DEFAULTS = {
-    "vae": {"block_out_channels": [32, 64, 64], "layers_per_block": 1, "latent_channels": 4,
-            "norm_num_groups": 16, "mid_block_add_attention": False},
-    "unet": {"block_out_channels": [32, 64, 128], "layers_per_block": 1,
-             "down_block_types": ["DownBlock2D", "CrossAttnDownBlock2D", "CrossAttnDownBlock2D"],
-             "up_block_types": ["CrossAttnUpBlock2D", "CrossAttnUpBlock2D", "UpBlock2D"],
-             "attention_head_dim": 4, "norm_num_groups": 32, "sample_size": 32},
-    "text": {"hidden_size": 128, "intermediate_size": 512, "num_hidden_layers": 3,
-             "num_attention_heads": 4, "max_length": 32, "vocab_size": 1024},
-    "scheduler": {"num_train_timesteps": 1000, "beta_start": 0.00085, "beta_end": 0.012,
-                  "beta_schedule": "scaled_linear", "prediction_type": "epsilon"},
-}
+CONFIG = Path(__file__).resolve().parent / "configs" / "pretrain_sd.yaml"
 
 
 def merged(cfg: dict | None) -> dict:
-    out = copy.deepcopy(DEFAULTS)
+    """The `models` section of tools/configs/pretrain_sd.yaml (models/tiny-sd's sizes), updated part
+    by part with cfg (e.g. the tests' smaller sizes)."""
+    import yaml
+
+    out = yaml.safe_load(CONFIG.read_text())["models"]
     for k, v in (cfg or {}).items():
-        out[k] = {**out.get(k, {}), **v}
+        out[k] = {**out[k], **v}
     return out
 
 
@@ -220,5 +213,5 @@ def save_pipeline(out_dir: str | Path, components: dict, inpainting: bool, dtype
     return out_dir
 
 
-__all__ = ["DEFAULTS", "merged", "train_tokenizer", "build_vae", "build_text_encoder", "build_unet", "inpaint_unet_from",
+__all__ = ["merged", "train_tokenizer", "build_vae", "build_text_encoder", "build_unet", "inpaint_unet_from",
            "build_scheduler", "build_tiny_components", "save_pipeline", "n_params"]

@@ -1,18 +1,16 @@
-# The embedded default's image encoder (models/tiny-clip): models/tiny-clip-furnished
-# (configs/clip_tiny_furnished.yaml) trained 500 steps more with the room term (train.room_weight):
-# each image is also classified against the zero-shot room prompts ("a photo of a kitchen", ...) at
-# the room its caption names, the read-out ClipEncoder's zero_shot logits use.
-#   python -m panogenpp.features.pretrain --config configs/clip_tiny.yaml --out models/tiny-clip-p12
-#   python -m panogenpp.features.pretrain --config configs/clip_tiny_p8.yaml --out models/tiny-clip-p8
-#   python -m panogenpp.features.pretrain --config configs/clip_tiny_furnished.yaml --out models/tiny-clip-furnished
-#   python -m panogenpp.features.pretrain --config configs/clip_tiny_rooms.yaml --out models/tiny-clip
-# `minutes` is only a cap, turned into a step count after 20 steps.
+# The last run of the embedded default's image encoder (models/tiny-clip): the room term
+# (train.room_weight) on top of its init model, each image also classified against the zero-shot
+# room prompts ("a photo of a kitchen", ...) at the room its caption names.
+#   python -m tools.pretrain_clip --config tools/configs/pretrain_clip.yaml --out models/tiny-clip
+# model.init_from is the run before it; models/tiny-clip/README.md gives the whole chain and the
+# commit that still holds each earlier model. `minutes` is only a cap, turned into a step count
+# after 20 steps.
 seed: 11
 threads: 1
 work_dir: work/pretrain_clip_rooms          # checkpoints (resumable; a checkpoint of other settings is an error)
 checkpoint_minutes: 2
 
-corpus:                             # configs/pretrain_tiny.yaml's generic looks, 3x its houses, drawn with room finishes
+corpus:                             # tools/configs/pretrain_sd.yaml's generic looks, 3x its houses, with room finishes
   cache_dir: work/clip_corpus24k
   width: 128
   height: 96
@@ -29,6 +27,7 @@ corpus:                             # configs/pretrain_tiny.yaml's generic looks
 model:
   init_from: models/tiny-clip-furnished  # every setting below but patch_size must be the folder's
   image_size: 96                    # views are resized (shortest edge) and centre-cropped to this, as CLIP does
+  center_crop: true                 # CLIP's preprocessing (false: the whole view squashed to the square)
   patch_size: 8                     # 12x12 = 144 patches, as the init model
   vision: {hidden_size: 128, intermediate_size: 384, num_hidden_layers: 4, num_attention_heads: 4}
   text: {hidden_size: 96, intermediate_size: 288, num_hidden_layers: 2, num_attention_heads: 4}

@@ -1,12 +1,12 @@
 """A Matterport3D-shaped dataset without images, to build the workflow's full-scale DAG.
 
-`python -m panogenpp.fullscale OUT_DIR` writes, under OUT_DIR/data, what a real run reads before
+`python -m tools.fullscale OUT_DIR` writes, under OUT_DIR/data, what a real run reads before
 any job starts: connectivity/{scan}_connectivity.json for 90 scans and 10,567 viewpoints (the
 Matterport3D simulator's counts), scans.txt, R2R_{train,val_seen,val_unseen,test}.json over 61
 train / 11 val_unseen / 18 test scans with R2R's path counts, R4R_{train,val_seen,val_unseen}.json
 joined from them, and an empty
 v1/scans/{scan}/matterport_skybox_images/ per scan (the views rule's input). OUT_DIR/config.yaml
-is configs/real.yaml pointed at it, so `snakemake -n --configfile OUT_DIR/config.yaml TARGET`
+is configs/real.yaml (resolved onto config.yaml) pointed at it, so `snakemake -n --configfile OUT_DIR/config.yaml TARGET`
 plans the whole real run. `--scans 61,11,18` and `--viewpoints` give smaller shaped datasets.
 
 Viewpoints lie on a jittered 1.5-2.5 m grid per floor; edges join neighbours closer than 2.6 m
@@ -19,12 +19,12 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
-import yaml
 
-from .errors import PanogenError, exit_on_error
-from .io import write_text
-from .mp3d import Viewpoint, write_connectivity, write_r2r, write_scans
-from .seeding import rng
+from panogenpp.config import dump_config, load_config
+from panogenpp.errors import PanogenError, exit_on_error
+from panogenpp.io import write_text
+from panogenpp.mp3d import Viewpoint, write_connectivity, write_r2r, write_scans
+from panogenpp.seeding import rng
 
 ROOT = Path(__file__).resolve().parents[1]
 SPLITS = ("train", "val_unseen", "test")
@@ -159,14 +159,14 @@ def write_dataset(out: str | Path, seed: int = 0, scans: tuple[int, int, int] = 
         if split != "test":
             write_r2r(data / "annotations" / f"R4R_{split}.json", _joined(items, graphs))
         start += count
-    cfg = yaml.safe_load((ROOT / "configs" / "real.yaml").read_text())
+    cfg = load_config(ROOT / "configs" / "real.yaml")
     cfg.update(data_dir=str(data), results_dir=str(out / "results"), work_dir=str(out / "work"))
-    write_text(out / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
+    write_text(out / "config.yaml", dump_config(cfg))
     return out / "config.yaml"
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m tools.fullscale", description=__doc__.split("\n\n")[0])
     ap.add_argument("out", help="folder for data/ and config.yaml")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scans", default=",".join(map(str, SCANS)), help="train,val_unseen,test scan counts")

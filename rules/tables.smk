@@ -1,0 +1,35 @@
+# The result tables from the agents' scores: Table 1 (R2R) and Table 2 (R4R) with the random-walk
+# and shortest-path-oracle rows, and the ablations' Tables 3-5 and Figure 6 (panogenpp.experiments).
+from panogenpp.experiments import TABLES, table_rows
+
+# file name -> (task, rows of panogenpp.experiments.table_rows, with the sanity rows)
+RESULT_TABLES = {"r2r_table": ("R2R", "r2r", True), "r4r_table": ("R4R", "r2r", True),
+                 **{f"ablation_{t}": ("R2R", t, False) for t in TABLES if t != "r2r"}}
+
+
+def table_inputs(w):
+    task, rows, sanity = RESULT_TABLES[w.table]
+    names = [e for _, e in table_rows(config, rows)] + (["random", "oracle"] if sanity else [])
+    return expand(f"{RESULTS}/agent/{task}/{{name}}/seed{{seed}}/scores.csv", name=names, seed=SEEDS)
+
+
+rule table:
+    input:
+        table_inputs,
+    output:
+        table=report(f"{RESULTS}/{{table}}.csv", caption="../report/agent_table.rst", category="Tables"),
+        scores=f"{RESULTS}/{{table}}_scores.csv",
+    wildcard_constraints:
+        table="|".join(RESULT_TABLES),
+    params:
+        rows=lambda w: table_rows(config, RESULT_TABLES[w.table][1]),
+        sanity=lambda w: RESULT_TABLES[w.table][2],
+        seeds=SEEDS,
+        task=lambda w: RESULT_TABLES[w.table][0],
+        results_dir=RESULTS,
+    log:
+        log_file("tables/{table}"),
+    benchmark:
+        benchmark_file("tables/{table}")
+    script:
+        "../workflow_scripts/table.py"
