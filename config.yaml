@@ -117,6 +117,7 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
   seeds: [0, 1]           # agent seeds; the tables show mean ± std over them
   replace_prob: 0.5       # p: each visited viewpoint's features replaced by the generated set's (paper's best)
   pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
+  bootstrap: {resamples: 2000, level: 0.95}   # the tables' paired comparisons: seeds and episodes resampled
   ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
     set: outpaint         # the adapted set the replace-ratio, panorama-count and rank ablations vary
     mask_set: inpaint     # the inpainting set the mask ablation varies

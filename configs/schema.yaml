@@ -236,12 +236,20 @@ properties:
   experiments:
     type: object
     additionalProperties: false
-    required: [seeds, replace_prob, pretrain_with_generated, ablations]
+    required: [seeds, replace_prob, pretrain_with_generated, bootstrap, ablations]
     description: the result tables (panogenpp/experiments.py, rules/agent.smk)
     properties:
       seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0}, description: "agent seeds; tables show mean ± std over them"}
       replace_prob: {type: number, minimum: 0, maximum: 1, description: "p of the main rows: a viewpoint's features replaced by the generated set's"}
       pretrain_with_generated: {type: boolean, description: "pre-train on the generated set too (Algorithm 2), not only fine-tune"}
+      bootstrap:
+        type: object
+        additionalProperties: false
+        required: [resamples, level]
+        description: the paired bootstrap of the tables' differences between rows
+        properties:
+          resamples: {type: integer, minimum: 100, description: "bootstrap draws (seeds and episodes resampled)"}
+          level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: "interval level, e.g. 0.95"}
       ablations:
         type: object
         additionalProperties: false

@@ -85,6 +85,26 @@ def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
     raise PanogenError(f"table {table!r} is unknown; use one of {', '.join(TABLES)}")
 
 
+def table_comparisons(cfg: dict, table: str) -> list[tuple[str, str, str]]:
+    """(experiment, reference experiment, reference label) of the paired comparisons of one table:
+    Table 1/2 ("r2r") compare every generated set's row with DUET's (no augmentation) and every
+    adapted set's row with every baseline set's (adapters: false, i.e. PanoGen); an ablation table
+    compares each row with its first."""
+    rows = table_rows(cfg, table)
+    if table != "r2r":
+        (label0, exp0), *rest = rows
+        return [(exp, exp0, label0) for _, exp in rest]
+    sets = cfg["generate"]["sets"]
+    (duet_label, duet), *set_rows = rows
+    pairs = [(exp, duet, duet_label) for _, exp in set_rows]
+    by_set = dict(zip(sets, set_rows))
+    for name, (_, exp) in by_set.items():
+        if sets[name]["adapters"]:
+            pairs += [(exp, base_exp, base_label) for base, (base_label, base_exp) in by_set.items()
+                      if not sets[base]["adapters"]]
+    return pairs
+
+
 def experiments(cfg: dict) -> dict[str, dict]:
     """Experiment id -> {"set": generated set or None, "replace_prob": p} for every table's rows."""
     out = {}

@@ -1,8 +1,16 @@
 """Result tables in the paper's layout: one row per method, for each split the columns TL, NE, SR
-and SPL as mean ± std over the seeds (sample std, n - 1; a single seed shows the value alone).
+and SPL as mean ± std over the seeds (sample std, n - 1; a single seed shows the value alone), and
+the paired comparisons of rows with their 95 % intervals.
 
 Inputs are the per-split score files of `agent_eval` (one row per split: the `panogenpp.eval`
-aggregate). SPL is the official R2R definition (SR * d(s, g) / max(TL, d(s, g))); the header says so.
+aggregate) and its per-episode files. SPL is the official R2R definition (SR * d(s, g) /
+max(TL, d(s, g))); the header says so.
+
+Comparisons are paired: two rows ran on the same episodes with the same seeds, so the difference
+of a metric is taken episode by episode and seed by seed, and its interval comes from a paired
+bootstrap (`paired_bootstrap`): the seeds and the episodes are resampled with replacement, one draw
+for both rows, and the interval is the percentile interval of the resampled mean differences. Rows
+whose seeds or episodes differ are not paired: comparing them is an error.
 """
 
 from __future__ import annotations
@@ -15,9 +23,11 @@ import pandas as pd
 
 from .errors import PanogenError
 from .io import atomic_path
+from .seeding import rng
 
 COLUMNS = ("TL", "NE", "SR", "SPL")
 SPLITS = ("val_seen", "val_unseen")
+COMPARED = ("SR", "SPL")  # per-episode fractions in episodes.csv, percent in the tables
 
 
 def read_scores(path: str | Path) -> pd.DataFrame:
@@ -69,3 +79,120 @@ def build_table(rows: Sequence[tuple[str, str]], score_path, seeds: Sequence[int
 def write_csv(path: str | Path, frame: pd.DataFrame) -> None:
     with atomic_path(path) as tmp:
         frame.to_csv(tmp, index=False)
+
+
+# --------------------------------------------------------------------------- paired comparisons
+
+
+def paired_bootstrap(diff: np.ndarray, resamples: int, level: float, rng: np.random.Generator) -> tuple[float, float]:
+    """Percentile interval of the mean of `diff` (seeds x episodes of paired differences, the same
+    episodes for every seed: a crossed design). Each draw resamples the episodes and the seeds with
+    replacement: the mean of the drawn episodes' seed-averaged differences, plus the drawn seeds'
+    deviation from the mean scaled to the seed level's own variance (the seed means' spread less
+    what the episode-by-seed noise puts into it, the method-of-moments estimate). Resampling both
+    levels as they are counts that noise twice, and more with few seeds (2-3): 99.7 % coverage of a
+    95 % interval on independent draws (tests/test_tables.py). One seed: the episodes alone."""
+    diff = np.asarray(diff, dtype=float)
+    seeds, episodes = diff.shape
+    mean, by_seed, by_episode = diff.mean(), diff.mean(1), diff.mean(0)
+    scale = 0.0
+    if seeds > 1 and by_seed.var() > 0:
+        noise = diff - by_seed[:, None] - by_episode[None, :] + mean
+        error_ms = (noise ** 2).sum() / ((seeds - 1) * max(episodes - 1, 1))
+        scale = np.sqrt(max(0.0, (by_seed.var(ddof=1) - error_ms / episodes) / by_seed.var()))
+    draws = np.empty(resamples)
+    for i in range(resamples):
+        e = by_episode[rng.integers(episodes, size=episodes)].mean()
+        s = by_seed[rng.integers(seeds, size=seeds)].mean() - mean if scale else 0.0
+        draws[i] = e + scale * s
+    low, high = np.quantile(draws, [(1 - level) / 2, (1 + level) / 2])
+    return float(low), float(high)
+
+
+def read_episodes(path: str | Path) -> pd.DataFrame:
+    path = Path(path)
+    try:
+        frame = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise PanogenError(f"{path}: cannot be read as an episode table ({exc}); rerun its agent_eval job") from None
+    missing = [c for c in ("split", "instr_id", *COMPARED) if c not in frame.columns]
+    if missing:
+        raise PanogenError(f"{path}: columns {missing} are missing; rerun its agent_eval job")
+    return frame
+
+
+def _paired(frames: dict, exp: str, ref: str, seeds: Sequence[int], split: str) -> tuple[list, list]:
+    """The two rows' episodes of a split, seed by seed, in one episode order; an error if they differ."""
+    a, b = [], []
+    for seed in seeds:
+        fa, fb = (frames[(e, seed)] for e in (exp, ref))
+        ea, eb = (f[f["split"] == split].set_index("instr_id") for f in (fa, fb))
+        if sorted(ea.index) != sorted(eb.index) or ea.index.duplicated().any():
+            only = sorted(set(ea.index) ^ set(eb.index))
+            raise PanogenError(f"{exp} and {ref} (seed {seed}, {split}) were scored on other episodes "
+                               f"({len(ea)} and {len(eb)}; e.g. {only[:1] or 'a repeated instr_id'}): a paired "
+                               "comparison needs the same episodes; rerun both with the same annotations")
+        order = sorted(ea.index)
+        a.append(ea.loc[order])
+        b.append(eb.loc[order])
+    return a, b
+
+
+def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_path, seeds: Sequence[int],
+            splits: Sequence[str], resamples: int, level: float, seed: int, table: str) -> pd.DataFrame:
+    """One row per (compared experiment, reference, split, metric): the mean paired difference in
+    percent points, its interval and whether the interval excludes 0. comparisons: (experiment,
+    reference experiment, reference label); episode_path(experiment, seed) -> its episodes.csv."""
+    needed = {e for c in comparisons for e in c[:2]}
+    frames = {(e, s): read_episodes(episode_path(e, s)) for e in needed for s in seeds}
+    rows = []
+    for exp, ref, ref_label in comparisons:
+        for split in splits:
+            a, b = _paired(frames, exp, ref, seeds, split)
+            for metric in COMPARED:
+                diff = 100.0 * (np.stack([x[metric].to_numpy(float) for x in a])
+                                - np.stack([x[metric].to_numpy(float) for x in b]))
+                low, high = paired_bootstrap(diff, resamples, level,
+                                             rng(seed, "bootstrap", table, exp, ref, split, metric))
+                rows.append({"method": labels[exp], "experiment": exp, "reference": ref_label,
+                             "reference_experiment": ref, "split": split, "metric": metric,
+                             "difference": float(diff.mean()), "low": low, "high": high, "level": level,
+                             "excludes_zero": bool(low > 0 or high < 0), "seeds": len(seeds),
+                             "episodes": diff.shape[1]})
+    return pd.DataFrame(rows)
+
+
+def with_differences(table: pd.DataFrame, diffs: pd.DataFrame) -> pd.DataFrame:
+    """The table with a column per (split, metric, reference): "+1.67 [-11.11, +15.56]", a "*" where
+    the interval excludes 0; blank for the rows not compared with that reference."""
+    out = table.copy()
+    for (split, metric, ref), group in diffs.groupby(["split", "metric", "reference"], sort=False):
+        cells = {r.experiment: f"{r.difference:+.2f} [{r.low:+.2f}, {r.high:+.2f}]" + (" *" if r.excludes_zero else "")
+                 for r in group.itertuples()}
+        out[f"{split} Δ{metric} vs {ref}"] = [cells.get(e, "") for e in out["experiment"]]
+    return out
+
+
+def plot_differences(path: str | Path, diffs: pd.DataFrame, title: str) -> None:
+    """Each compared row's differences with their intervals, one panel per split and metric."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = list(dict.fromkeys(zip(diffs["split"], diffs["metric"])))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 0.5 * diffs["method"].nunique() + 2.2),
+                             squeeze=False)
+    for ax, (split, metric) in zip(axes[0], panels):
+        part = diffs[(diffs["split"] == split) & (diffs["metric"] == metric)].reset_index(drop=True)
+        y = np.arange(len(part))[::-1]
+        ax.errorbar(part["difference"], y, xerr=[part["difference"] - part["low"], part["high"] - part["difference"]],
+                    fmt="o", capsize=3)
+        ax.axvline(0, color="grey", lw=0.8)
+        ax.set_yticks(y, [f"{m} vs {r}" for m, r in zip(part["method"], part["reference"])], fontsize=8)
+        ax.set_xlabel(f"Δ{metric} (points), {split}")
+    fig.suptitle(f"{title}: paired differences, {int(round(100 * diffs['level'].iloc[0]))} % intervals", fontsize=10)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

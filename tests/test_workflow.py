@@ -91,6 +91,12 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
                                      "random walk", "shortest-path oracle"]
     oracle = table.set_index("method").loc["shortest-path oracle"]
     assert float(oracle["val_seen SR"]) == 100.0 and float(oracle["val_unseen NE"]) == 0.0
+    # the paired comparisons: every set against DUET, the adapted sets against PanoGen, on the same episodes
+    diffs = pd.read_csv(tmp_path / "results" / "r2r_table_differences.csv")
+    assert len(diffs) == (3 + 2) * 2 * 2 and set(diffs["reference"]) == {"DUET", "PanoGen"}
+    assert (diffs["low"] <= diffs["difference"]).all() and (diffs["difference"] <= diffs["high"]).all()
+    assert table["val_unseen ΔSR vs DUET"].iloc[0] != table["val_unseen ΔSR vs DUET"].iloc[0]  # DUET: blank (NaN)
+    assert (tmp_path / "results" / "figures" / "r2r_table_differences.png").stat().st_size > 5000
     n_val = len(json.loads((data / "annotations" / "R2R_val_seen.json").read_text()))
     scores = pd.read_csv(tmp_path / "results" / "r2r_table_scores.csv")
     assert set(scores["split"]) == {"val_seen", "val_unseen"}

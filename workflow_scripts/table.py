@@ -1,16 +1,23 @@
-"""Rule table: one result table (r2r_table, r4r_table, ablation_*) from the agents' score files."""
-from panogenpp.tables import build_table, write_csv
+"""Rule table: one result table (r2r_table, r4r_table, ablation_*) from the agents' score files, with
+the paired comparisons of its rows (their differences, intervals and plot)."""
+from panogenpp.tables import SPLITS, build_table, compare, plot_differences, with_differences, write_csv
 from panogenpp.workflow import run
 
 
 def main():
-    p, out = snakemake.params, snakemake.output  # noqa: F821
+    p, out, w = snakemake.params, snakemake.output, snakemake.wildcards  # noqa: F821
     rows = list(map(tuple, p.rows)) + ([("random walk", "random"), ("shortest-path oracle", "oracle")]
                                        if p.sanity else [])
     table, long = build_table(rows, lambda exp, seed: f"{p.results_dir}/agent/{p.task}/{exp}/seed{seed}/scores.csv",
                               p.seeds)
+    diffs = compare([tuple(c) for c in p.comparisons], {exp: label for label, exp in rows},
+                    lambda exp, seed: f"{p.results_dir}/agent/{p.task}/{exp}/seed{seed}/episodes.csv", p.seeds,
+                    SPLITS, p.bootstrap["resamples"], p.bootstrap["level"], p.seed, w.table)
+    table = with_differences(table, diffs)
     write_csv(out.scores, long)
+    write_csv(out.differences, diffs)
     write_csv(out.table, table)
+    plot_differences(out.figure, diffs, w.table)
     print(table.to_string(index=False))
 
 

@@ -1,0 +1,96 @@
+"""The tables' paired comparisons: the paired bootstrap on synthetic episode tables, the comparisons
+each table makes, its cells, and the refusal of unpaired rows."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from panogenpp.errors import PanogenError
+from panogenpp.experiments import table_comparisons
+from panogenpp.tables import compare, paired_bootstrap, with_differences
+
+
+def test_a_constant_difference_has_a_zero_width_interval():
+    diff = np.full((3, 50), 12.5)
+    assert paired_bootstrap(diff, 200, 0.95, np.random.default_rng(0)) == (12.5, 12.5)
+
+
+def test_a_known_difference_is_recovered():
+    """Row A succeeds on 60 % of the episodes, row B on the same ones but 20 points fewer: the
+    interval holds the 20 points and leaves 0 out."""
+    g = np.random.default_rng(1)
+    a = (g.uniform(size=(3, 400)) < 0.6).astype(float)
+    b = a * (g.uniform(size=a.shape) < 2 / 3)  # a paired row: the same episodes, a third of A's successes lost
+    diff = 100 * (a - b)
+    low, high = paired_bootstrap(diff, 2000, 0.95, np.random.default_rng(2))
+    assert low < 20 < high and low > 0 and high - low < 10
+
+
+def test_a_zero_difference_covers_zero_in_about_95_percent_of_repetitions():
+    """Two rows drawn from the same success rate: over 300 repetitions the 95 % interval covers the
+    true difference 0 in 95 % of them (binomial sd 1.3 points: 90 to 99 % allowed)."""
+    g = np.random.default_rng(3)
+    covered = 0
+    for _ in range(300):
+        a, b = (g.uniform(size=(3, 120)) < 0.4).astype(float), (g.uniform(size=(3, 120)) < 0.4).astype(float)
+        low, high = paired_bootstrap(100 * (a - b), 400, 0.95, g)
+        covered += low <= 0 <= high
+    assert 0.90 <= covered / 300 <= 0.99, covered
+
+
+def test_a_seed_effect_widens_the_interval_and_is_still_covered():
+    """Seeds that disagree (a training effect of sd 6 points on the difference) widen the interval, and
+    the interval still covers the true 0 in about 95 % of repetitions (85 to 99 % allowed: 3 seeds)."""
+    g = np.random.default_rng(4)
+    covered, widths = 0, []
+    for _ in range(300):
+        noise = 100 * ((g.uniform(size=(3, 120)) < 0.4).astype(float) - (g.uniform(size=(3, 120)) < 0.4))
+        diff = noise + g.normal(0, 6, size=(3, 1))
+        low, high = paired_bootstrap(diff, 400, 0.95, g)
+        covered += low <= 0 <= high
+        widths.append(high - low)
+    flat = [np.subtract(*reversed(paired_bootstrap(
+        100 * ((g.uniform(size=(3, 120)) < 0.4).astype(float) - (g.uniform(size=(3, 120)) < 0.4)), 400, 0.95, g)))
+        for _ in range(50)]
+    assert 0.85 <= covered / 300 <= 0.99, covered
+    assert np.mean(widths) > np.mean(flat) + 1.5  # 17 points wide without the seed effect
+
+
+def _episodes(tmp_path, exp, seed, sr, split="val_unseen", ids=None):
+    d = tmp_path / exp / f"seed{seed}"
+    d.mkdir(parents=True, exist_ok=True)
+    ids = ids or [f"{i}_0" for i in range(len(sr))]
+    pd.DataFrame({"split": split, "instr_id": ids, "SR": sr, "SPL": [x / 2 for x in sr]}).to_csv(
+        d / "episodes.csv", index=False)
+
+
+def test_compare_pairs_the_episodes_by_id_and_names_unpaired_rows(tmp_path):
+    # B's file lists the episodes in another order: the pairing is by instr_id, not by line
+    _episodes(tmp_path, "a", 0, [1, 1, 0, 1])
+    _episodes(tmp_path, "b", 0, [1, 0, 0, 0][::-1], ids=[f"{i}_0" for i in range(4)][::-1])
+    path = (lambda e, s: tmp_path / e / f"seed{s}" / "episodes.csv")
+    diffs = compare([("a", "b", "B")], {"a": "A", "b": "B"}, path, [0], ["val_unseen"], 200, 0.95, 0, "t")
+    sr = diffs[diffs["metric"] == "SR"].iloc[0]
+    assert sr["difference"] == pytest.approx(50.0) and sr["episodes"] == 4 and sr["reference"] == "B"
+    assert diffs[diffs["metric"] == "SPL"].iloc[0]["difference"] == pytest.approx(25.0)
+    _episodes(tmp_path, "c", 0, [1, 0, 0], ids=["0_0", "1_0", "9_0"])
+    with pytest.raises(PanogenError, match=r"c and b \(seed 0, val_unseen\) were scored on other episodes"):
+        compare([("c", "b", "B")], {"b": "B", "c": "C"}, path, [0], ["val_unseen"], 200, 0.95, 0, "t")
+
+
+def test_cells_give_the_difference_its_interval_and_a_star_where_it_leaves_out_zero():
+    table = pd.DataFrame({"method": ["DUET", "X", "Y"], "experiment": ["none", "x", "y"]})
+    diffs = pd.DataFrame([
+        {"experiment": "x", "reference": "DUET", "split": "val_unseen", "metric": "SR", "difference": 4.0,
+         "low": 1.25, "high": 6.5, "excludes_zero": True},
+        {"experiment": "y", "reference": "DUET", "split": "val_unseen", "metric": "SR", "difference": -1.0,
+         "low": -3.0, "high": 2.0, "excludes_zero": False}])
+    out = with_differences(table, diffs)
+    assert list(out["val_unseen ΔSR vs DUET"]) == ["", "+4.00 [+1.25, +6.50] *", "-1.00 [-3.00, +2.00]"]
+
+
+def test_table_one_compares_every_set_with_duet_and_the_adapted_sets_with_panogen(test_config):
+    assert table_comparisons(test_config, "r2r") == [
+        ("panogen-p50", "none", "DUET"), ("inpaint-p50", "none", "DUET"), ("outpaint-p50", "none", "DUET"),
+        ("inpaint-p50", "panogen-p50", "PanoGen"), ("outpaint-p50", "panogen-p50", "PanoGen")]
+    rows = table_comparisons(test_config, "replace")
+    assert rows[0] == ("outpaint-p10", "outpaint-p0", "p = 0") and len(rows) == 4
