@@ -112,6 +112,8 @@ quality:                  # Table 6: {results}/fid_table.csv, generated sets aga
   kid_subsets: 100        # KID: mean of the unbiased MMD^2 over random subsets
   kid_subset_size: 1000   # (capped at the smaller set's size)
   fid_bootstrap: 20       # FID_std: FID's std over this many bootstrap resamples of the panoramas; 0: none
+  difference_resamples: 200   # the FID differences between sets: paired bootstrap draws of the panoramas
+  difference_level: 0.95      # and their interval's level
 
 experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
   seeds: [0, 1]           # agent seeds; the tables show mean ± std over them

@@ -224,7 +224,8 @@ properties:
   quality:
     type: object
     additionalProperties: false
-    required: [n_views, extractor, inception_weights, kid_subsets, kid_subset_size, fid_bootstrap]
+    required: [n_views, extractor, inception_weights, kid_subsets, kid_subset_size, fid_bootstrap, difference_resamples,
+               difference_level]
     description: quality of the generated environments (rules/quality.smk, Table 6)
     properties:
       n_views: {type: [integer, "null"], minimum: 2, description: "views sampled per set (paper: 10000); null: all"}
@@ -233,6 +234,8 @@ properties:
       kid_subsets: {type: integer, minimum: 1}
       kid_subset_size: {type: integer, minimum: 2}
       fid_bootstrap: {type: integer, minimum: 0, description: "bootstrap resamples of the panoramas for FID_std; 0: none"}
+      difference_resamples: {type: integer, minimum: 0, description: "paired bootstrap draws of the FID differences between sets; 0: none"}
+      difference_level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: "their interval's level, e.g. 0.95"}
   experiments:
     type: object
     additionalProperties: false

@@ -62,6 +62,41 @@ def fid_bootstrap_std(feats: np.ndarray, panoramas, real_feats: np.ndarray, n: i
     return float(np.std(vals, ddof=1))
 
 
+def fid_difference(a: dict, b: dict, real_feats: np.ndarray, resamples: int, level: float,
+                   rng: np.random.Generator) -> dict:
+    """FID(a) - FID(b) of two sets of the same panoramas (the sets share their noise), with the
+    percentile interval of a paired bootstrap: each draw takes the panoramas with replacement, the
+    same ones in both sets, each with all its views. a, b: {"set": name, "_feats": (N, D),
+    "_panoramas": the (scan, viewpoint) of each row}. One panorama: no interval (NaN)."""
+    def groups(s):
+        keys = [tuple(k) for k in s["_panoramas"]]
+        out: dict = {}
+        for i, k in enumerate(keys):
+            out.setdefault(k, []).append(i)
+        return out
+
+    ga, gb = groups(a), groups(b)
+    if set(ga) != set(gb):
+        only = sorted(set(ga) ^ set(gb))
+        raise PanogenError(f"quality: sets {a['set']} and {b['set']} hold other panoramas ({len(ga)} and {len(gb)}; "
+                           f"e.g. {only[0][0]}_{only[0][1]} in one only): a paired FID difference needs the same "
+                           "panoramas in both; generate both sets on the same scans and viewpoints")
+    shared = sorted(ga)
+    diff = frechet_distance(a["_feats"], real_feats) - frechet_distance(b["_feats"], real_feats)
+    if len(shared) < 2 or resamples < 1:  # nothing to resample
+        return {"difference": diff, "low": float("nan"), "high": float("nan"), "level": level,
+                "excludes_zero": False, "panoramas": len(shared)}
+    draws = []
+    for _ in range(resamples):
+        pick = [shared[k] for k in rng.integers(len(shared), size=len(shared))]
+        fa = a["_feats"][np.concatenate([ga[k] for k in pick])]
+        fb = b["_feats"][np.concatenate([gb[k] for k in pick])]
+        draws.append(frechet_distance(fa, real_feats) - frechet_distance(fb, real_feats))
+    low, high = np.quantile(draws, [(1 - level) / 2, (1 + level) / 2])
+    return {"difference": diff, "low": float(low), "high": float(high), "level": level,
+            "excludes_zero": bool(low > 0 or high < 0), "panoramas": len(shared)}
+
+
 def mmd2_unbiased(x: np.ndarray, y: np.ndarray) -> float:
     """Unbiased MMD^2 of two samples with KID's kernel (x.y / d + 1)^3 (diagonals excluded)."""
     d = x.shape[1]
@@ -263,16 +298,19 @@ def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor
     seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate {f}"),
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
-            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs}
+            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs,
+            "_panoramas": [(s, v) for s, v, _, _ in items]}
 
 
 def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qcfg: dict, views_cfg: dict,
-              seed: int, out: str | Path, device: str = "cpu", labels: dict | None = None):
+              seed: int, out: str | Path, device: str, labels: dict, differences_out: str | Path):
     """Write Table 6 to `out` (CSV): one row per generated set (named by labels, e.g. the sets'
     `label` in generate.sets), then the real views themselves as a reference row (FID, KID and
     colour FD blank). Colour FD is the Frechet distance of 8x6 RGB thumbnails (thumbnail_features):
     the colour layout, where the domain gap of a style lies and which the embedded default's
-    tiny CLIP is trained to ignore.
+    tiny CLIP is trained to ignore. `differences_out` (CSV): the FID difference of every later set
+    to every earlier one, with its paired-bootstrap interval (`fid_difference`,
+    quality.difference_resamples draws at quality.difference_level).
 
     real_folders: {scan: original views folder} of the generated split's scans;
     gen_folders: {set: {scan: generated folder}}; captions: {(scan, viewpoint, view): caption}."""
@@ -286,9 +324,18 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
     rows = []
     for name, folders in gen_folders.items():
         r = set_quality(name, folders, "png", real, extractor, encoder, captions, qcfg, views_cfg, seed)
-        rows.append({"method": (labels or {}).get(name, name), "set": name, **r})
+        rows.append({"method": labels[name], "set": name, **r})
+    diffs = []
+    for i, a in enumerate(rows):
+        for b in rows[:i]:
+            d = fid_difference(a, b, real["_feats"], qcfg["difference_resamples"], qcfg["difference_level"],
+                               make_rng(seed, "quality", "difference", a["set"], b["set"]))
+            diffs.append({"method": a["method"], "set": a["set"], "reference": b["method"],
+                          "reference_set": b["set"], "metric": "FID", **d})
     rows.append({"method": "Original views (reference)", "set": "original", **real})
-    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs"])
+    with atomic_path(differences_out) as tmp:
+        pd.DataFrame(diffs).to_csv(tmp, index=False, float_format="%.6g")
+    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs", "_panoramas"])
     df["n_real"] = real["n_views"]
     df["extractor"] = extractor.name
     df = df[["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score", "seam score", "extractor",

@@ -174,23 +174,27 @@ def with_differences(table: pd.DataFrame, diffs: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot_differences(path: str | Path, diffs: pd.DataFrame, title: str) -> None:
-    """Each compared row's differences with their intervals, one panel per split and metric."""
+    """Each compared row's differences with their intervals, one panel per split (where there are
+    splits) and metric."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = list(dict.fromkeys(zip(diffs["split"], diffs["metric"])))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 0.5 * diffs["method"].nunique() + 2.2),
+    diffs = diffs.assign(panel=[f"Δ{m}" + (f", {s}" if "split" in diffs else "")
+                                for m, s in zip(diffs["metric"], diffs.get("split", diffs["metric"]))])
+    panels = list(dict.fromkeys(diffs["panel"]))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels) + 1.5, 0.5 * len(diffs) / len(panels) + 2.2),
                              squeeze=False)
-    for ax, (split, metric) in zip(axes[0], panels):
-        part = diffs[(diffs["split"] == split) & (diffs["metric"] == metric)].reset_index(drop=True)
+    for k, (ax, panel) in enumerate(zip(axes[0], panels)):
+        part = diffs[diffs["panel"] == panel].reset_index(drop=True)
         y = np.arange(len(part))[::-1]
         ax.errorbar(part["difference"], y, xerr=[part["difference"] - part["low"], part["high"] - part["difference"]],
                     fmt="o", capsize=3)
         ax.axvline(0, color="grey", lw=0.8)
-        ax.set_yticks(y, [f"{m} vs {r}" for m, r in zip(part["method"], part["reference"])], fontsize=8)
-        ax.set_xlabel(f"Δ{metric} (points), {split}")
+        ax.set_yticks(y, [f"{m} vs {r}" for m, r in zip(part["method"], part["reference"])] if k == 0 else [],
+                      fontsize=8)
+        ax.set_xlabel(panel)
     fig.suptitle(f"{title}: paired differences, {int(round(100 * diffs['level'].iloc[0]))} % intervals", fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:

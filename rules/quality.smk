@@ -11,7 +11,10 @@ rule fid_table:
         generated=expand(f"{WORK}/generated/{{set}}/{{scan}}", set=TABLE6_SETS, scan=GEN_SCANS),
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=GEN_SCANS),
     output:
-        report(f"{RESULTS}/fid_table.csv", caption="../report/fid_table.rst", category="Tables"),
+        table=report(f"{RESULTS}/fid_table.csv", caption="../report/fid_table.rst", category="Tables"),
+        differences=f"{RESULTS}/fid_table_differences.csv",
+        figure=report(f"{RESULTS}/figures/fid_table_differences.png", caption="../report/fid_differences.rst",
+                      category="Tables"),
     params:
         sets=TABLE6_SETS,
         labels={s: GEN_SETS[s]["label"] for s in TABLE6_SETS},

@@ -127,40 +127,66 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
         _write(tmp_path / "views" / "scanA", vp, v)
         _write(tmp_path / "gen" / "same" / "scanA", vp, v)  # a "generated" set identical to the real views
     noisy = g.integers(0, 255, (36, 48, 64, 3)).astype(np.uint8)
-    _write(tmp_path / "gen" / "noise" / "scanA", "vp1", noisy)
+    for vp in ("vp1", "vp2"):
+        _write(tmp_path / "gen" / "noise" / "scanA", vp, noisy)
     captions = {("scanA", vp, ix): "a photo of a kitchen" for vp in ("vp1", "vp2") for ix in range(36)}
     qcfg = {"n_views": None, "extractor": "auto", "inception_weights": None, "kid_subsets": 5,
-            "kid_subset_size": 30, "fid_bootstrap": 4}
+            "kid_subset_size": 30, "fid_bootstrap": 4, "difference_resamples": 50, "difference_level": 0.95}
     vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
     gen = {name: {"scanA": tmp_path / "gen" / name / "scanA"} for name in ("same", "noise")}
     df = fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "t.csv",
-                   labels={"same": "Copy"})
+                   "cpu", {"same": "Copy", "noise": "noise"}, tmp_path / "d.csv")
     back = pd.read_csv(tmp_path / "t.csv")
     assert list(back.columns) == ["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score",
                                   "seam score", "extractor", "n_views", "n_real", "n_panoramas"]
     assert list(back["method"]) == ["Copy", "noise", "Original views (reference)"]
     assert back["extractor"].str.startswith("clip:").all() and back["extractor"].nunique() == 1
-    assert list(back["n_views"]) == [72, 36, 72] and (back["n_real"] == 72).all()
+    assert list(back["n_views"]) == [72, 72, 72] and (back["n_real"] == 72).all()
     same, noise, ref = df.iloc[0], df.iloc[1], df.iloc[2]
     assert same["FID"] == pytest.approx(0, abs=1e-6) and noise["FID"] > 1e-3
-    # two identical panoramas: every resample is the real set itself; one panorama: no spread to measure
-    assert same["FID_std"] == pytest.approx(0, abs=1e-6) and np.isnan(noise["FID_std"]) and np.isnan(ref["FID_std"])
+    # two identical panoramas: every resample is the real set itself
+    assert same["FID_std"] == pytest.approx(0, abs=1e-6) and np.isnan(ref["FID_std"])
+    # the later set against the earlier one, on the same panoramas: noise minus copy, all above 0
+    d = pd.read_csv(tmp_path / "d.csv").iloc[0]
+    assert (d["set"], d["reference_set"], d["panoramas"]) == ("noise", "same", 2)
+    assert d["difference"] == pytest.approx(noise["FID"] - same["FID"], rel=1e-5) and 0 < d["low"] <= d["difference"] <= d["high"]
     # colour FD: the thumbnails' Frechet distance, by hand for the noise set
     from panogenpp.quality import thumbnail_features
 
     assert same["colour FD"] == pytest.approx(0, abs=1e-5) and np.isnan(ref["colour FD"])
     real_thumbs = thumbnail_features(np.concatenate([real["vp1"], real["vp2"]]))
-    assert noise["colour FD"] == pytest.approx(frechet_distance(thumbnail_features(noisy), real_thumbs), rel=1e-9)
+    assert noise["colour FD"] == pytest.approx(frechet_distance(thumbnail_features(np.concatenate([noisy, noisy])),
+                                                                real_thumbs), rel=1e-9)
     assert noise["seam score"] > 10 * same["seam score"]
     assert same["CLIP-score"] == pytest.approx(ref["CLIP-score"]) and np.isnan(ref["FID"])
 
     # bad input: a missing view and an unconfigured Inception extractor are one line each
     (tmp_path / "gen" / "noise" / "scanA" / "vp1" / "3.png").unlink()
     with pytest.raises(PanogenError, match=r"vp1/3.png: missing"):
-        fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "u.csv")
+        fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "u.csv",
+                  "cpu", {"same": "Copy", "noise": "noise"}, tmp_path / "u_d.csv")
     with pytest.raises(PanogenError, match="quality.inception_weights"):
-        fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception"}, vcfg, 0, tmp_path / "u.csv")
+        fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception"}, vcfg, 0, tmp_path / "u.csv", "cpu", {},
+                  tmp_path / "u_d.csv")
     with pytest.raises(PanogenError, match="quality.inception_weights: .*not found"):
         fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception", "inception_weights": "no.pth"}, vcfg, 0,
-                  tmp_path / "u.csv")
+                  tmp_path / "u.csv", "cpu", {}, tmp_path / "u_d.csv")
     assert not (tmp_path / "u.csv").exists()
+
+
+def test_fid_difference_pairs_the_panoramas_and_refuses_other_ones():
+    from panogenpp.quality import fid_difference
+
+    g = np.random.default_rng(7)
+    real = g.normal(size=(400, 4))
+    panos = [(f"s", f"v{k // 20}") for k in range(200)]  # 10 panoramas of 20 views
+    near = {"set": "near", "_feats": g.normal(size=(200, 4)), "_panoramas": panos}
+    far = {"set": "far", "_feats": g.normal(size=(200, 4)) + 1.5, "_panoramas": panos}
+    d = fid_difference(near, far, real, 200, 0.95, np.random.default_rng(0))
+    assert d["difference"] == pytest.approx(frechet_distance(near["_feats"], real) - frechet_distance(far["_feats"], real))
+    assert d["difference"] < 0 and d["high"] < 0 and d["excludes_zero"] and d["panoramas"] == 10
+    same = fid_difference(near, near, real, 50, 0.95, np.random.default_rng(0))
+    assert (same["difference"], same["low"], same["high"]) == (0.0, 0.0, 0.0)
+    other = {**far, "_panoramas": [("s", f"w{k // 20}") for k in range(200)]}
+    with pytest.raises(PanogenError, match=r"sets near and far hold other panoramas .* s_v0"):
+        fid_difference(near, other, real, 50, 0.95, np.random.default_rng(0))

@@ -1,7 +1,11 @@
-"""Rule fid_table: Table 6 (FID, KID, CLIP-score, seam score) of the generated sets."""
+"""Rule fid_table: Table 6 (FID, KID, CLIP-score, seam score) of the generated sets, and their paired
+FID differences."""
+import pandas as pd
+
 from panogenpp.captions import read_captions
 from panogenpp.features.extract import encoder_from_config
 from panogenpp.quality import fid_table
+from panogenpp.tables import plot_differences
 from panogenpp.workflow import run
 
 
@@ -14,8 +18,10 @@ def main():
                 for f in snakemake.input.captions for r in read_captions(f)}  # noqa: F821
     real = {s: f"{p.views_dir}/{s}" for s in p.scans}
     generated = {name: {s: f"{p.generated_dir}/{name}/{s}" for s in p.scans} for name in p.sets}
+    out = snakemake.output  # noqa: F821
     fid_table(real, generated, captions, encoder_from_config(p.features), p.quality, p.views, p.seed,
-              snakemake.output[0], p.features["device"], p.labels)  # noqa: F821
+              out.table, p.features["device"], p.labels, out.differences)
+    plot_differences(out.figure, pd.read_csv(out.differences), "fid_table")
 
 
 run(snakemake, main)  # noqa: F821
