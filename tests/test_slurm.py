@@ -1,6 +1,6 @@
 """The cluster profile on a real one-node Slurm (slurm-wlm + munge, started here in a tmp dir):
 the tiny workflow submitted through snakemake-executor-plugin-slurm writes the same bytes as a
-local run. .ci/run installs slurm-wlm and munge; without them this test fails, it does not skip."""
+local run. tests/run.sh installs slurm-wlm and munge; without them this test fails, it does not skip."""
 import os
 import pwd
 import shutil
@@ -34,7 +34,7 @@ def _binary(name: str) -> str:
         if path:
             return path
     pytest.fail(f"{name} not found: install Debian's slurm-wlm and munge (`apt-get install slurm-wlm munge`, "
-                "as .ci/run does)")
+                "as tests/run.sh does)")
 
 
 def _slurm_conf(d: Path, host: str) -> str:
