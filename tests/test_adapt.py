@@ -76,6 +76,7 @@ def test_training_pairs_and_max_panoramas(data):
     assert some == A.training_pairs(views, files, 3, 0)  # seeded
 
 
+@pytest.mark.workflow  # a LoRA training of its own: the slow tier
 def test_frozen_base_is_bit_identical_and_loss_falls(bases, data, tmp_path):
     views, files = data
     pairs = A.training_pairs(views, files, 1, 0)[:2]  # overfit two pairs
@@ -116,6 +117,7 @@ def test_frozen_base_is_bit_identical_and_loss_falls(bases, data, tmp_path):
     assert rows[0] == "step,loss" and len(rows) == 151 and (tmp_path / "a" / "loss.png").stat().st_size > 1000
 
 
+@pytest.mark.workflow  # a LoRA training of its own: the slow tier
 def test_saved_adapter_loads_into_the_pipelines(bases, data, tmp_path):
     from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
 
@@ -207,6 +209,7 @@ def _adapt_cli(bases, data, out, config):
                             env={**os.environ, "OMP_NUM_THREADS": "1"}, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
+@pytest.mark.workflow  # a LoRA training of its own: the slow tier
 def test_killed_training_resumes_to_the_same_weights(bases, data, tmp_path, test_config):
     conf = copy.deepcopy(test_config)
     conf["adapt"].update(steps=8, checkpoint_every=2, batch_size=2, resolution=[64, 48], mask_strategy="SRM")
@@ -253,6 +256,7 @@ def test_adapter_training_uses_the_configured_offset(bases, data, tmp_path, monk
     assert seen == [0.3]
 
 
+@pytest.mark.workflow  # a LoRA training of its own: the slow tier
 def test_checkpoint_of_other_settings_is_not_resumed(bases, data, tmp_path, monkeypatch):
     pairs = A.training_pairs(*data, 1, 0)
     real_save = A._save_adapter

@@ -14,6 +14,7 @@ import pytest
 from conftest import SNAKEMAKE, output_hashes, workflow_config
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.workflow  # the slow tier (pyproject.toml markers)
 
 
 def _command(targets: list[str], config: Path) -> list[str]:

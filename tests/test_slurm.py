@@ -16,6 +16,7 @@ import yaml
 from conftest import GENERATED_TARGETS, SNAKEMAKE, output_hashes, workflow_config
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.workflow  # the slow tier (pyproject.toml markers)
 DAEMONS = ["munged", "slurmctld", "slurmd"]
 CLIENTS = ["sinfo", "sbatch", "srun", "squeue", "scancel"]
 TARGETS = GENERATED_TARGETS  # those of the local run it is compared with

@@ -32,6 +32,7 @@ def _snakemake(*args):
     return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
 
 
+@pytest.mark.workflow
 def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_config):
     # the run of all_generated shared with test_resume and test_slurm (conftest; random super-tiny
     # base models stand in for models/tiny-sd there, to keep it fast), then the rest of the pipeline
