@@ -64,6 +64,29 @@ include: "rules/agent.smk"
 include: "rules/tables.smk"
 
 
+# The default target (`snakemake --cores 2`; `snakemake --report results/report.html` reports its
+# DAG): every report() product that exists already (the result tables and their differences
+# figures, the generation figure, the adapters' loss plots), so a plain run brings what was built up
+# to date and the report shows all of it; on a fresh folder, the main job's table. Only existing
+# ones are named: the report fails on a report() file of its DAG that is missing.
+import os
+
+REPORT_PRODUCTS = [
+    *[f"{RESULTS}/{table}.csv" for table in RESULT_TABLES],  # r2r, r4r and the ablation tables
+    *[f"{RESULTS}/figures/{table}_differences.png" for table in RESULT_TABLES],
+    f"{RESULTS}/fid_table.csv",
+    f"{RESULTS}/figures/generation_comparison.png",
+    *[f"{WORK}/adapters/{variant}{kind}/loss.png" for variant in ["", *[f"{v}/" for v in ADAPTER_VARIANTS]]
+      for kind in ["text2img", "inpaint"]],  # the main adapters and the ablations'
+]
+
+
+rule all_built:
+    default_target: True
+    input:
+        [f for f in REPORT_PRODUCTS if os.path.exists(f)] or [f"{RESULTS}/r2r_table.csv"],
+
+
 rule all_views:
     input:
         expand(f"{WORK}/views/{{scan}}", scan=SCANS),
