@@ -1,5 +1,6 @@
 """End-to-end: the Snakemake world target on the tiny config, and bad configs."""
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -32,13 +33,17 @@ def _snakemake(*args):
     return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
 
 
+def _pipeline_targets(base):
+    return ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated",
+            "all_features", "fid_table", str(base / "results" / "r2r_table.csv"))
+
+
 @pytest.mark.workflow
 def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_config):
     # the run of all_generated shared with test_resume and test_slurm (conftest; random super-tiny
     # base models stand in for models/tiny-sd there, to keep it fast), then the rest of the pipeline
     tmp_path, cfg, _ = generated_run
-    targets = ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated",
-               "all_features", "fid_table", str(tmp_path / "results" / "r2r_table.csv"))
+    targets = _pipeline_targets(tmp_path)
     run = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg))
     assert run.returncode == 0, run.stderr[-3000:]
     data = tmp_path / "data"
@@ -116,6 +121,73 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     assert plan.returncode == 0, plan.stderr[-3000:]
     jobs = plan.stdout + plan.stderr
     assert "rule agent_finetune:" in jobs and "rule sanity_eval:" not in jobs, jobs[-3000:]
+
+
+CHROMIUM = "/usr/bin/chromium"  # Debian's; tests/run.sh installs it
+
+
+def _rendered_report(report: Path, tmp_path: Path) -> dict:
+    """What headless Chromium shows of a `snakemake --report` file: tests/report_probe.js, appended to
+    a copy, goes through its menu and results and leaves JSON in a <pre> (id "probe")."""
+    import html
+
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"{CHROMIUM} not found: install Debian's chromium (tests/run.sh does)")
+    page = report.read_text()
+    end = page.rindex("</body>")
+    probe = (Path(__file__).parent / "report_probe.js").read_text()
+    probed = tmp_path / "probed.html"
+    probed.write_text(f"{page[:end]}<script>{probe}</script>{page[end:]}")
+    # no network here: the background-networking flags keep Chromium from waiting on it
+    run = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                          "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                          "--disable-dev-shm-usage", f"--user-data-dir={tmp_path / 'chromium-profile'}",
+                          "--virtual-time-budget=60000", "--dump-dom", probed.as_uri()],
+                         capture_output=True, text=True, timeout=600)
+    found = re.findall(r'<pre id="probe">(.*?)</pre>', run.stdout, re.S)
+    assert found, f"no probe output (exit {run.returncode}): {run.stderr[-3000:]}"
+    return json.loads(html.unescape(found[-1]))
+
+
+@pytest.mark.workflow
+def test_the_report_shows_every_table_and_figure_built(generated_run, tmp_path):
+    """README, Report: `snakemake --report results/report.html`, no target named, on the folder of
+    the shared run (the tables of the test above), opened in headless Chromium: it shows every
+    result table and figure that was built (and no other), and a plain `snakemake` has nothing to
+    do there."""
+    from PIL import Image
+
+    base, cfg, _ = generated_run
+    # what the test above built; nothing to do after it, and built here when this test runs alone
+    built = _snakemake(*_pipeline_targets(base), "--cores", "2", "--configfile", str(cfg))
+    assert built.returncode == 0, built.stderr[-3000:]
+    report = tmp_path / "report.html"  # not in the shared run's folder: its results are compared elsewhere
+    run = _snakemake("--report", str(report), "--configfile", str(cfg))
+    assert run.returncode == 0, run.stderr[-3000:]
+    shown = _rendered_report(report, tmp_path)
+    assert not shown["errors"] and shown["done"], shown
+    for category in ("Tables", "Generated environments", "Domain adaptation"):
+        assert category in shown["menu"], shown["menu"]
+    products = {"results/r2r_table.csv": "Tables", "results/figures/r2r_table_differences.png": "Tables",
+                "results/fid_table.csv": "Tables",
+                "results/figures/generation_comparison.png": "Generated environments",
+                "work/adapters/text2img/loss.png": "Domain adaptation",
+                "work/adapters/inpaint/loss.png": "Domain adaptation"}
+    for rel, category in products.items():
+        rows = [r for r in shown["rows"] if r["label"].endswith(rel)]
+        assert len(rows) == 1, (rel, [r["label"] for r in shown["rows"]])
+        row, path = rows[0], base / rel
+        assert row["category"] == category, row
+        if path.suffix == ".png":  # the figure itself, shown at its own size
+            assert row.get("image") == list(Image.open(path).size), row
+        else:  # the table's own text behind its download button
+            assert row.get("download") == path.name and row.get("text") == path.read_text(), row
+    adapters = {r["subcategory"] for r in shown["rows"] if r["category"] == "Domain adaptation"}
+    assert adapters == {"text2img", "inpaint"}
+    assert len(shown["rows"]) == len(products), [r["label"] for r in shown["rows"]]  # nothing that was not built
+    # the default target: what was built is up to date
+    plain = _snakemake("--cores", "2", "-n", "--configfile", str(cfg))
+    assert plain.returncode == 0 and "Nothing to be done" in plain.stdout + plain.stderr, plain.stdout[-3000:]
 
 
 @pytest.mark.parametrize("change, words", [
