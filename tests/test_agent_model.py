@@ -174,6 +174,7 @@ def test_tokenizer_vocabulary_by_hand(tmp_path):
         build_tokenizer(["Go left. go"], cfg(15), tmp_path / "small")
 
 
+@pytest.mark.workflow  # two fresh Python processes (torch imports): the slow tier
 def test_tokenizer_same_bytes_in_every_process(tmp_path):
     """tokenizers' WordPieceTrainer gave another vocabulary per process (hash-map order)."""
     import subprocess

@@ -521,6 +521,7 @@ def test_blip2_bad_config(tiny_t5):
 
 # ---------------------------------------------------------------- resume after SIGKILL
 
+@pytest.mark.workflow  # a captioning run killed and resumed: the slow tier
 def test_resume_after_kill_equals_uninterrupted_run(tiny_t5, tmp_path, capsys):
     from panogenpp.captions.__main__ import main
 

@@ -71,6 +71,7 @@ def test_tokenizer_tokenizes_words_and_round_trips(t2i):
     assert len(padded) == tok.model_max_length == t2i.text_encoder.config.max_position_embeddings
 
 
+@pytest.mark.workflow  # two fresh Python processes (torch imports): the slow tier
 def test_bpe_merges_by_hand_and_same_bytes_in_every_process(tmp_path):
     """"aab" and "ab": (a, b</w>) occurs twice, so it merges first; then (a, ab</w>)."""
     import subprocess

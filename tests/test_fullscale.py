@@ -84,6 +84,7 @@ def _job_counts(target: str, config: Path) -> dict[str, int]:
 
 
 # configs/real.yaml: captions and generation of the train scans (3 here), three generated sets
+@pytest.mark.workflow  # runs snakemake -n on the full-scale layout: the slow tier
 @pytest.mark.parametrize("target, expected", [
     ("all_panoramas", {"views": 6, "panoramas": 6, "all_panoramas": 1}),
     ("all_captions", {"views": 3, "captions": 3, "captions_json": 1, "all_captions": 1}),
@@ -94,6 +95,7 @@ def test_real_config_dag_job_counts(small, target, expected):
     assert _job_counts(target, small) == expected
 
 
+@pytest.mark.workflow  # runs snakemake -n on the full-scale layout: the slow tier
 def test_real_config_one_generate_job_per_set(small, tmp_path):
     """generate.job_per: set: one job per set, whose outputs are the folders of all its scans."""
     cfg = yaml.safe_load(small.read_text())

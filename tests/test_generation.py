@@ -188,6 +188,7 @@ def test_an_uncommitted_scan_stays_staged_until_commit_scan(gens, panos, tmp_pat
     assert len(list(out.rglob("*.png"))) == 3 * 36 and not list(out.rglob(".fingerprint"))
 
 
+@pytest.mark.workflow  # four generation runs, two killed: the slow tier
 def test_a_staging_folder_of_other_settings_or_inputs_is_not_resumed(gens, panos, tiny_bases, tmp_path):
     views_dir, caps, vps = _scan_inputs(panos, tmp_path)
     gen = gens["inpaint"]

@@ -69,9 +69,13 @@ def _marker_centroid(house, vp, heading, elevation, width=160, height=120):
     return diff, d
 
 
-@pytest.mark.parametrize("heading, elevation, ix", [(0.0, 0.0, 12), (math.radians(30), 0.0, 13),
+SLOW = pytest.mark.workflow  # two 512 px skybox renders each: the slow tier, but for one case
+
+
+@pytest.mark.parametrize("heading, elevation, ix", [pytest.param(0.0, 0.0, 12, marks=SLOW),
+                                                    pytest.param(math.radians(30), 0.0, 13, marks=SLOW),
                                                     (math.radians(100), math.radians(-20), 3),
-                                                    (math.radians(250), math.radians(25), 32)])
+                                                    pytest.param(math.radians(250), math.radians(25), 32, marks=SLOW)])
 def test_marker_lands_on_the_predicted_pixel_of_the_predicted_view(house, heading, elevation, ix):
     diff, d = _marker_centroid(house, 2, heading, elevation)
     # the predicted view is the one whose centre is nearest the marker
@@ -87,6 +91,7 @@ def test_marker_lands_on_the_predicted_pixel_of_the_predicted_view(house, headin
     assert abs(c - pc) <= 1 and abs(r - pr) <= 1, (c, r, pc, pr)
 
 
+@pytest.mark.workflow  # three 512 px skybox renders: the slow tier
 def test_views_0_12_24_look_along_plus_y_and_index_order_turns_right(house):
     diff, _ = _marker_centroid(house, 2, 0.0, 0.0)  # a marker straight along world +y
     for ix in (0, 12, 24):

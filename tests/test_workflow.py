@@ -11,6 +11,7 @@ import yaml
 from conftest import SNAKEMAKE
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.workflow  # every test here runs snakemake or a CLI: the slow tier
 
 
 def _config(tmp_path, test_config, **changes):
@@ -38,7 +39,6 @@ def _pipeline_targets(base):
             "all_features", "fid_table", str(base / "results" / "r2r_table.csv"))
 
 
-@pytest.mark.workflow
 def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_config):
     # the run of all_generated shared with test_resume and test_slurm (conftest; random super-tiny
     # base models stand in for models/tiny-sd there, to keep it fast), then the rest of the pipeline
@@ -149,7 +149,6 @@ def _rendered_report(report: Path, tmp_path: Path) -> dict:
     return json.loads(html.unescape(found[-1]))
 
 
-@pytest.mark.workflow
 def test_the_report_shows_every_table_and_figure_built(generated_run, tmp_path):
     """README, Report: `snakemake --report results/report.html`, no target named, on the folder of
     the shared run (the tables of the test above), opened in headless Chromium: it shows every

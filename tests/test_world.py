@@ -243,6 +243,7 @@ def _digest(folder: Path) -> dict:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.workflow  # the whole test world again in another process: the slow tier
 def test_same_seed_same_bytes_across_processes(world_dir, test_config, tmp_path):
     cfg = dict(test_config)
     cfg_path = tmp_path / "cfg.yaml"
