@@ -75,6 +75,7 @@ REPORT_PRODUCTS = [
     *[f"{RESULTS}/{table}.csv" for table in RESULT_TABLES],  # r2r, r4r and the ablation tables
     *[f"{RESULTS}/figures/{table}_differences.png" for table in RESULT_TABLES],
     f"{RESULTS}/fid_table.csv",
+    f"{RESULTS}/figures/fid_table_differences.png",
     f"{RESULTS}/figures/generation_comparison.png",
     *[f"{WORK}/adapters/{variant}{kind}/loss.png" for variant in ["", *[f"{v}/" for v in ADAPTER_VARIANTS]]
       for kind in ["text2img", "inpaint"]],  # the main adapters and the ablations'

@@ -92,6 +92,9 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     fid = pd.read_csv(tmp_path / "results" / "fid_table.csv")
     assert {"PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting"} <= set(fid["method"])
     assert fid["extractor"].dropna().str.startswith("clip:").all()
+    fid_diffs = pd.read_csv(tmp_path / "results" / "fid_table_differences.csv")  # each set against each earlier one
+    assert [(r.set, r.reference_set) for r in fid_diffs.itertuples()] == [
+        ("inpaint", "panogen"), ("outpaint", "panogen"), ("outpaint", "inpaint")]
     table = pd.read_csv(tmp_path / "results" / "r2r_table.csv")
     assert list(table["method"]) == ["DUET", "PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting",
                                      "random walk", "shortest-path oracle"]
@@ -168,7 +171,7 @@ def test_the_report_shows_every_table_and_figure_built(generated_run, tmp_path):
     for category in ("Tables", "Generated environments", "Domain adaptation"):
         assert category in shown["menu"], shown["menu"]
     products = {"results/r2r_table.csv": "Tables", "results/figures/r2r_table_differences.png": "Tables",
-                "results/fid_table.csv": "Tables",
+                "results/fid_table.csv": "Tables", "results/figures/fid_table_differences.png": "Tables",
                 "results/figures/generation_comparison.png": "Generated environments",
                 "work/adapters/text2img/loss.png": "Domain adaptation",
                 "work/adapters/inpaint/loss.png": "Domain adaptation"}
