@@ -111,6 +111,19 @@ def test_replacement_probability_zero_and_one(feats):
     assert (pano == 1).all() and (cand == 0).all()  # PanoGen's behaviour: candidate views stay original
 
 
+def test_the_replaced_share_of_observations_is_p_where_every_viewpoint_has_a_generated_panorama(feats):
+    """Viewpoint S has a generated panorama: its observations are replaced with probability p (2,000
+    of them: binomial sd 1.1 points); viewpoint A has none, so it lowers the share of a walk over both."""
+    for p in (0.1, 0.5, 0.8):
+        f = Features(feats, ["gen"], replace_prob=p, seed=5)
+        seen(f, "S", steps=range(2000))
+        assert f.observed == 2000 and abs(f.replaced_share - p) < 0.035, (p, f.replaced_share)
+    both = Features(feats, ["gen"], replace_prob=0.5, seed=5)
+    seen(both, "S", steps=range(1000))
+    seen(both, "A", steps=range(1000))
+    assert abs(both.replaced_share - 0.25) < 0.03 and Features(feats, ["gen"]).replaced_share == 0.0
+
+
 def test_replacement_per_step_or_per_episode_is_seeded(feats):
     per_step = Features(feats, ["gen"], replace_prob=0.5, seed=3)
     draws = seen(per_step, "S", steps=range(40))

@@ -104,6 +104,13 @@ class Features:
                 raise PanogenError(f"{paths[name]}: rows have {self.readers[name].dim} columns, the original "
                                    f"features {total}; extract both sets with the same encoder")
         self._keys = {name: set(r.keys()) for name, r in self.readers.items() if name in self.generated}
+        self.observed = self.replaced = 0  # observations so far, and how many of them came from a generated set
+
+    @property
+    def replaced_share(self) -> float:
+        """The share of the observations so far that a generated set's features replaced: p where
+        every visited viewpoint has a generated panorama, less where some have none."""
+        return self.replaced / self.observed if self.observed else 0.0
 
     def choose(self, scan: str, viewpoint: str, instr_id: str, step: int, iteration: int = 0) -> str:
         """Which set the agent sees at this viewpoint: 'original' or a generated set's name."""
@@ -122,6 +129,8 @@ class Features:
     def observe(self, scan: str, viewpoint: str, instr_id: str, step: int, iteration: int = 0):
         """(pano (36, F), candidate views (36, F), MRM targets (36, L) or None, set name)."""
         name = self.choose(scan, viewpoint, instr_id, step, iteration)
+        self.observed += 1
+        self.replaced += name != "original"
         row = self.readers[name].get(scan, viewpoint)
         pano, targets = row[:, :self.feature_dim], row[:, self.feature_dim:] if self.logits_dim else None
         cand = pano if (name == "original" or self.replace_candidates) else \

@@ -80,10 +80,13 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
                          train=train_annotations, val=val_annotations, features=features, generated=generated,
                          tokenizer=tokenizer_dir, init=init)
     extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp)
+    # of this process's iterations (a resumed run counts the ones after its checkpoint)
+    print(f"finetune: {feats.replaced_share:.3f} of {feats.observed} observations from a generated set "
+          f"(replace_prob {replace_prob}{'' if generated else ', no generated set'})")
     if extra is None:
-        return {"stopped": True}
+        return {"stopped": True, "replaced_share": feats.replaced_share}
     return {"stopped": False, "best_iteration": extra["best_iteration"], "best_sr": extra["best_sr"],
-            "val": extra["best_val"]}
+            "val": extra["best_val"], "replaced_share": feats.replaced_share}
 
 
 def predict(cfg: dict, *, checkpoint, connectivity_dir, annotations, features_path, tokenizer_dir) -> list[dict]:
