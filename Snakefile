@@ -1,4 +1,6 @@
 # PanoGen++ workflow. Targets:
+#   all_built       the default: every table and figure built so far, brought up to date (on a fresh
+#                   folder the main table); `snakemake --report results/report.html` reports them
 #   world           the procedural Matterport3D-format world of the embedded default
 #   all_views       the 36 views of every viewpoint of every scan
 #   all_panoramas   stitched equirect panoramas of the original views
@@ -8,6 +10,7 @@
 #   results/r2r_table.csv   Table 1: DUET without augmentation vs each generated set (R2R val seen/unseen)
 #   results/r4r_table.csv   the same on R4R
 #   results/ablation_{replace,mask,panoramas,rank}.csv   Tables 3-5 and Figure 6
+#                   (each table also writes {table}_differences.csv: its paired comparisons)
 #   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
 # Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
