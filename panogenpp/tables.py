@@ -30,13 +30,14 @@ SPLITS = ("val_seen", "val_unseen")
 COMPARED = ("SR", "SPL")  # per-episode fractions in episodes.csv, percent in the tables
 
 
-def read_scores(path: str | Path) -> pd.DataFrame:
+def read_table(path: str | Path, kind: str, columns: Sequence[str]) -> pd.DataFrame:
+    """A score or episode table of agent_eval, or one error naming the file and the fix."""
     path = Path(path)
     try:
         frame = pd.read_csv(path)
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise PanogenError(f"{path}: cannot be read as a score table ({exc}); rerun its agent_eval job") from None
-    missing = [c for c in ("split", *COLUMNS) if c not in frame.columns]
+        raise PanogenError(f"{path}: cannot be read as {kind} ({exc}); rerun its agent_eval job") from None
+    missing = [c for c in columns if c not in frame.columns]
     if missing:
         raise PanogenError(f"{path}: columns {missing} are missing; rerun its agent_eval job")
     return frame
@@ -57,7 +58,7 @@ def build_table(rows: Sequence[tuple[str, str]], score_path, seeds: Sequence[int
     for label, exp in rows:
         for seed in seeds:
             path = score_path(exp, seed)
-            frame = read_scores(path).set_index("split")
+            frame = read_table(path, "a score table", ("split", *COLUMNS)).set_index("split")
             for split in splits:
                 if split not in frame.index:
                     raise PanogenError(f"{path}: no row for split {split}; rerun its agent_eval job")
@@ -109,18 +110,6 @@ def paired_bootstrap(diff: np.ndarray, resamples: int, level: float, rng: np.ran
     return float(low), float(high)
 
 
-def read_episodes(path: str | Path) -> pd.DataFrame:
-    path = Path(path)
-    try:
-        frame = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise PanogenError(f"{path}: cannot be read as an episode table ({exc}); rerun its agent_eval job") from None
-    missing = [c for c in ("split", "instr_id", *COMPARED) if c not in frame.columns]
-    if missing:
-        raise PanogenError(f"{path}: columns {missing} are missing; rerun its agent_eval job")
-    return frame
-
-
 def _paired(frames: dict, exp: str, ref: str, seeds: Sequence[int], split: str) -> tuple[list, list]:
     """The two rows' episodes of a split, seed by seed, in one episode order; an error if they differ."""
     a, b = [], []
@@ -144,7 +133,8 @@ def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_p
     percent points, its interval and whether the interval excludes 0. comparisons: (experiment,
     reference experiment, reference label); episode_path(experiment, seed) -> its episodes.csv."""
     needed = {e for c in comparisons for e in c[:2]}
-    frames = {(e, s): read_episodes(episode_path(e, s)) for e in needed for s in seeds}
+    frames = {(e, s): read_table(episode_path(e, s), "an episode table", ("split", "instr_id", *COMPARED))
+              for e in needed for s in seeds}
     rows = []
     for exp, ref, ref_label in comparisons:
         for split in splits:
