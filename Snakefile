@@ -14,6 +14,8 @@
 #   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
 # Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
+import os
+
 from snakemake.exceptions import WorkflowError
 
 from panogenpp.config import check_config, dump_config
@@ -72,7 +74,6 @@ include: "rules/tables.smk"
 # figures, the generation figure, the adapters' loss plots), so a plain run brings what was built up
 # to date and the report shows all of it; on a fresh folder, the main job's table. Only existing
 # ones are named: the report fails on a report() file of its DAG that is missing.
-import os
 
 REPORT_PRODUCTS = [
     *[f"{RESULTS}/{table}.csv" for table in RESULT_TABLES],  # r2r, r4r and the ablation tables

@@ -2,7 +2,6 @@
 # writes a shard per scan (kept by a killed job) before merging them (panogenpp.features.extract.encode_set).
 # "original" has every scan (the agent needs all splits); a generated set (the configured ones and
 # the ablations' of rules/generate.smk) has the scans it generated.
-import os
 import re
 
 FEATURE_SETS = {"original": SCANS, **{s: GEN_SCANS for s in GEN_SETS}}
