@@ -10,9 +10,12 @@
 #   results/r2r_table.csv   Table 1: DUET without augmentation vs each generated set (R2R val seen/unseen)
 #   results/r4r_table.csv   the same on R4R
 #   results/ablation_{replace,mask,panoramas,rank}.csv   Tables 3-5 and Figure 6
-#                   (each table also writes {table}_differences.csv: its paired comparisons)
+#                   (each table also writes {table}_differences.csv, its paired comparisons, and
+#                   {table}_finetune.csv, its rows' fine-tuning curves; figures of both in figures/)
 #   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
+#   study           Tables 1-3 and 6 (the ones that need no generated set of their own): with
+#                   --configfile configs/study.yaml, the study sized to tell the methods apart
 # Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
 import os
 
@@ -77,7 +80,7 @@ include: "rules/tables.smk"
 
 REPORT_PRODUCTS = [
     *[f"{RESULTS}/{table}.csv" for table in RESULT_TABLES],  # r2r, r4r and the ablation tables
-    *[f"{RESULTS}/figures/{table}_differences.png" for table in RESULT_TABLES],
+    *[f"{RESULTS}/figures/{table}_{figure}.png" for table in RESULT_TABLES for figure in ("differences", "finetune")],
     f"{RESULTS}/fid_table.csv",
     f"{RESULTS}/figures/fid_table_differences.png",
     f"{RESULTS}/figures/generation_comparison.png",

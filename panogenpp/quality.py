@@ -97,6 +97,28 @@ def fid_difference(a: dict, b: dict, real_feats: np.ndarray, resamples: int, lev
             "excludes_zero": bool(low > 0 or high < 0), "panoramas": len(shared)}
 
 
+def view_distance(a: dict, b: dict, real: dict) -> dict:
+    """How far set a's views are from set b's drawn from the same noise: the mean feature distance
+    (L2, the FID extractor's features) between the two sets' views of the same (scan, viewpoint,
+    view), beside the mean distance of those views of b to the original view at that position (the
+    scale of a real change of image). Each of a, b, real: {"_feats": (N, D), "_views": the
+    (scan, viewpoint, view) of each row}. No shared view: NaN."""
+    def index(s):
+        return {tuple(k): i for i, k in enumerate(s["_views"])}
+
+    ia, ib, ir = index(a), index(b), index(real)
+    shared = sorted(set(ia) & set(ib))
+    if not shared:
+        return {"view_distance": float("nan"), "real_view_distance": float("nan"), "views_compared": 0}
+    fa = a["_feats"][[ia[k] for k in shared]]
+    fb = b["_feats"][[ib[k] for k in shared]]
+    with_real = [k for k in shared if k in ir]
+    to_real = (np.linalg.norm(b["_feats"][[ib[k] for k in with_real]] - real["_feats"][[ir[k] for k in with_real]],
+                              axis=1).mean() if with_real else float("nan"))
+    return {"view_distance": float(np.linalg.norm(fa - fb, axis=1).mean()), "real_view_distance": float(to_real),
+            "views_compared": len(shared)}
+
+
 def mmd2_unbiased(x: np.ndarray, y: np.ndarray) -> float:
     """Unbiased MMD^2 of two samples with KID's kernel (x.y / d + 1)^3 (diagonals excluded)."""
     d = x.shape[1]
@@ -299,7 +321,7 @@ def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
             "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs,
-            "_panoramas": [(s, v) for s, v, _, _ in items]}
+            "_panoramas": [(s, v) for s, v, _, _ in items], "_views": [(s, v, ix) for s, v, ix, _ in items]}
 
 
 def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qcfg: dict, views_cfg: dict,
@@ -310,7 +332,8 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
     the colour layout, where the domain gap of a style lies and which the embedded default's
     tiny CLIP is trained to ignore. `differences_out` (CSV): the FID difference of every later set
     to every earlier one, with its paired-bootstrap interval (`fid_difference`,
-    quality.difference_resamples draws at quality.difference_level).
+    quality.difference_resamples draws at quality.difference_level), and how far apart their
+    views drawn from the same noise are (`view_distance`).
 
     real_folders: {scan: original views folder} of the generated split's scans;
     gen_folders: {set: {scan: generated folder}}; captions: {(scan, viewpoint, view): caption}."""
@@ -331,11 +354,11 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
             d = fid_difference(a, b, real["_feats"], qcfg["difference_resamples"], qcfg["difference_level"],
                                make_rng(seed, "quality", "difference", a["set"], b["set"]))
             diffs.append({"method": a["method"], "set": a["set"], "reference": b["method"],
-                          "reference_set": b["set"], "metric": "FID", **d})
+                          "reference_set": b["set"], "metric": "FID", **d, **view_distance(a, b, real)})
     rows.append({"method": "Original views (reference)", "set": "original", **real})
     with atomic_path(differences_out) as tmp:
         pd.DataFrame(diffs).to_csv(tmp, index=False, float_format="%.6g")
-    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs", "_panoramas"])
+    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs", "_panoramas", "_views"])
     df["n_real"] = real["n_views"]
     df["extractor"] = extractor.name
     df = df[["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score", "seam score", "extractor",

@@ -190,3 +190,49 @@ def plot_differences(path: str | Path, diffs: pd.DataFrame, title: str) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def finetune_curves(rows: Sequence[tuple[str, str]], log_of, seeds: Sequence[int]) -> pd.DataFrame:
+    """The validation SR of each row's fine-tuning, seed by seed, at every evaluated iteration:
+    columns method, seed, iteration and SR on each validated split (percent). log_of(exp, seed): the
+    fine-tuning's log.csv (panogenpp.agent.finetune: a row per checkpoint, sr_{split} in [0, 1])."""
+    parts = []
+    for label, exp in rows:
+        for seed in seeds:
+            log = pd.read_csv(log_of(exp, seed))
+            cols = [c for c in log.columns if c.startswith("sr_")]
+            if not cols:
+                raise PanogenError(f"{log_of(exp, seed)}: no validation columns (sr_*): rerun agent_finetune")
+            part = log[["iteration", *cols]].dropna()
+            part[cols] = 100 * part[cols]
+            parts.append(part.rename(columns={c: f"SR {c[3:]}" for c in cols}).assign(method=label, seed=seed))
+    out = pd.concat(parts, ignore_index=True)
+    return out[["method", "seed", "iteration", *[c for c in out.columns if c.startswith("SR ")]]]
+
+
+def plot_finetune_curves(path: str | Path, curves: pd.DataFrame, title: str) -> None:
+    """One panel per validated split: each method's SR against the fine-tuning iteration, its mean
+    over the seeds bold and each seed thin, to see whether fine-tuning ran until the curve is flat."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    splits = [c for c in curves.columns if c.startswith("SR ")]
+    fig, axes = plt.subplots(1, len(splits), figsize=(5 * len(splits), 3.6), squeeze=False, sharey=True)
+    for ax, col in zip(axes[0], splits):
+        for k, (method, part) in enumerate(curves.groupby("method", sort=False)):
+            colour = f"C{k}"
+            for _, seed in part.groupby("seed"):
+                ax.plot(seed["iteration"], seed[col], color=colour, lw=0.6, alpha=0.5)
+            mean = part.groupby("iteration")[col].mean()
+            ax.plot(mean.index, mean.values, color=colour, lw=2, label=method)
+        ax.set_xlabel("fine-tuning iteration")
+        ax.set_title(col, fontsize=9)
+    axes[0][0].set_ylabel("SR (%)")
+    axes[0][-1].legend(fontsize=7)
+    fig.suptitle(f"{title}: validation SR during fine-tuning (mean over seeds bold)", fontsize=10)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

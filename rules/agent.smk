@@ -80,6 +80,7 @@ rule agent_finetune:
                           **features_for(EXPERIMENTS[w.exp]["set"])}),
     output:
         f"{WORK}/agent/{{task}}/{{exp}}/seed{{seed}}/best.pt",
+        f"{WORK}/agent/{{task}}/{{exp}}/seed{{seed}}/log.csv",  # the validation curve (the tables' figures)
     params:
         agent=config["agent"],
         experiment=lambda w: EXPERIMENTS[w.exp],

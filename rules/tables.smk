@@ -10,8 +10,10 @@ RESULT_TABLES = {"r2r_table": ("R2R", "r2r", True), "r4r_table": ("R4R", "r2r", 
 def table_inputs(w):
     task, rows, sanity = RESULT_TABLES[w.table]
     names = [e for _, e in table_rows(config, rows)] + (["random", "oracle"] if sanity else [])
-    return expand(f"{RESULTS}/agent/{task}/{{name}}/seed{{seed}}/{{file}}.csv", name=names, seed=SEEDS,
-                  file=["scores", "episodes"])
+    return [*expand(f"{RESULTS}/agent/{task}/{{name}}/seed{{seed}}/{{file}}.csv", name=names, seed=SEEDS,
+                    file=["scores", "episodes"]),
+            *expand(f"{WORK}/agent/{task}/{{exp}}/seed{{seed}}/log.csv", exp=[e for _, e in table_rows(config, rows)],
+                    seed=SEEDS)]  # the fine-tuning curves
 
 
 rule table:
@@ -23,6 +25,9 @@ rule table:
         differences=f"{RESULTS}/{{table}}_differences.csv",
         figure=report(f"{RESULTS}/figures/{{table}}_differences.png", caption="../report/table_differences.rst",
                       category="Tables"),
+        curves=f"{RESULTS}/{{table}}_finetune.csv",
+        curves_figure=report(f"{RESULTS}/figures/{{table}}_finetune.png", caption="../report/finetune_curves.rst",
+                             category="Tables"),
     wildcard_constraints:
         table="|".join(RESULT_TABLES),
     params:
@@ -34,6 +39,7 @@ rule table:
         seeds=SEEDS,
         task=lambda w: RESULT_TABLES[w.table][0],
         results_dir=RESULTS,
+        work_dir=WORK,
     log:
         log_file("tables/{table}"),
     benchmark:

@@ -190,3 +190,18 @@ def test_fid_difference_pairs_the_panoramas_and_refuses_other_ones():
     other = {**far, "_panoramas": [("s", f"w{k // 20}") for k in range(200)]}
     with pytest.raises(PanogenError, match=r"sets near and far hold other panoramas .* s_v0"):
         fid_difference(near, other, real, 50, 0.95, np.random.default_rng(0))
+
+
+def test_view_distance_pairs_views_by_position_and_scales_by_the_real_views():
+    from panogenpp.quality import view_distance
+
+    keys = [("s", "v", ix) for ix in range(3)]
+    real = {"_feats": np.zeros((3, 2)), "_views": keys}
+    b = {"_feats": np.array([[3.0, 4.0], [0.0, 5.0], [5.0, 0.0]]), "_views": keys}  # each 5 from the real view
+    # a in another order, with a view b lacks: only the shared positions count, matched by key
+    a = {"_feats": np.array([[9.0, 9.0], [5.0, 1.0], [3.0, 5.0]]), "_views": [("s", "v", 9), keys[2], keys[0]]}
+    d = view_distance(a, b, real)
+    assert d["views_compared"] == 2
+    assert d["view_distance"] == pytest.approx((1.0 + 1.0) / 2)  # |(3,5)-(3,4)| and |(5,1)-(5,0)|
+    assert d["real_view_distance"] == pytest.approx(5.0)
+    assert np.isnan(view_distance({"_feats": np.zeros((1, 2)), "_views": [("x", "y", 0)]}, b, real)["view_distance"])

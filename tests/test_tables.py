@@ -94,3 +94,28 @@ def test_table_one_compares_every_set_with_duet_and_the_adapted_sets_with_panoge
         ("inpaint-p50", "panogen-p50", "PanoGen"), ("outpaint-p50", "panogen-p50", "PanoGen")]
     rows = table_comparisons(test_config, "replace")
     assert rows[0] == ("outpaint-p10", "outpaint-p0", "p = 0") and len(rows) == 4
+
+
+def test_finetune_curves_gather_each_rows_validation_sr_and_plot(tmp_path):
+    from panogenpp.tables import finetune_curves, plot_finetune_curves
+
+    def log(exp, seed):  # train()'s log: a row per iteration, the validation columns at each checkpoint
+        path = tmp_path / f"{exp}_{seed}.csv"
+        sr = {"none": [0.25, 0.5], "gen-p50": [0.5, 0.75]}[exp]
+        pd.DataFrame({"iteration": [1, 2, 3, 4], "loss": [4.0, 3.0, 2.0, 1.0],
+                      "sr_val_seen": [None, 0.5, None, 1.0],
+                      "sr_val_unseen": [None, sr[0] + seed / 100, None, sr[1]]}).to_csv(path, index=False)
+        return path
+
+    curves = finetune_curves([("DUET", "none"), ("PanoGen", "gen-p50")], log, [0, 1])
+    assert list(curves.columns) == ["method", "seed", "iteration", "SR val_seen", "SR val_unseen"]
+    assert curves["iteration"].tolist() == [2, 4] * 4
+    duet = curves[curves["method"] == "DUET"]
+    assert duet["SR val_unseen"].tolist() == pytest.approx([25.0, 50.0, 26.0, 50.0])  # percent, seed by seed
+    assert (curves["SR val_seen"] == [50.0, 100.0] * 4).all()
+    plot_finetune_curves(tmp_path / "curves.png", curves, "r2r_table")
+    assert (tmp_path / "curves.png").stat().st_size > 5000
+    bare = tmp_path / "bare.csv"
+    pd.DataFrame({"iteration": [1], "loss": [1.0]}).to_csv(bare, index=False)
+    with pytest.raises(PanogenError, match="bare.csv: no validation columns"):
+        finetune_curves([("DUET", "none")], lambda e, s: bare, [0])

@@ -95,6 +95,10 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     fid_diffs = pd.read_csv(tmp_path / "results" / "fid_table_differences.csv")  # each set against each earlier one
     assert [(r.set, r.reference_set) for r in fid_diffs.itertuples()] == [
         ("inpaint", "panogen"), ("outpaint", "panogen"), ("outpaint", "inpaint")]
+    # the same noise with and without the adapters: views compared position by position
+    n_gen = fid.set_index("set").loc["outpaint", "n_views"]
+    assert (fid_diffs["views_compared"] == n_gen).all() and (fid_diffs["view_distance"] > 0).all()
+    assert (fid_diffs["real_view_distance"] > 0).all()
     table = pd.read_csv(tmp_path / "results" / "r2r_table.csv")
     assert list(table["method"]) == ["DUET", "PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting",
                                      "random walk", "shortest-path oracle"]
@@ -106,6 +110,15 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     assert (diffs["low"] <= diffs["difference"]).all() and (diffs["difference"] <= diffs["high"]).all()
     assert table["val_unseen ΔSR vs DUET"].iloc[0] != table["val_unseen ΔSR vs DUET"].iloc[0]  # DUET: blank (NaN)
     assert (tmp_path / "results" / "figures" / "r2r_table_differences.png").stat().st_size > 5000
+    # each row's fine-tuning curve: its validation SR at every evaluation (configs/test.yaml: 4 iterations, every 2)
+    curves = pd.read_csv(tmp_path / "results" / "r2r_table_finetune.csv")
+    assert list(curves.columns) == ["method", "seed", "iteration", "SR val_seen", "SR val_unseen"]
+    assert curves.groupby(["method", "seed"])["iteration"].apply(list).map(tuple).eq((2, 4)).all()
+    assert set(curves["method"]) == set(table["method"]) - {"random walk", "shortest-path oracle"}
+    best = curves[curves["method"] == "DUET"]["SR val_unseen"].max()
+    # one seed: the table scores best.pt, the checkpoint of the curve's best val_unseen SR
+    assert float(str(table.set_index("method").loc["DUET", "val_unseen SR"]).split(" ")[0]) == pytest.approx(best, abs=0.006)
+    assert (tmp_path / "results" / "figures" / "r2r_table_finetune.png").stat().st_size > 5000
     n_val = len(json.loads((data / "annotations" / "R2R_val_seen.json").read_text()))
     scores = pd.read_csv(tmp_path / "results" / "r2r_table_scores.csv")
     assert set(scores["split"]) == {"val_seen", "val_unseen"}
@@ -171,6 +184,7 @@ def test_the_report_shows_every_table_and_figure_built(generated_run, tmp_path):
     for category in ("Tables", "Generated environments", "Domain adaptation"):
         assert category in shown["menu"], shown["menu"]
     products = {"results/r2r_table.csv": "Tables", "results/figures/r2r_table_differences.png": "Tables",
+                "results/figures/r2r_table_finetune.png": "Tables",
                 "results/fid_table.csv": "Tables", "results/figures/fid_table_differences.png": "Tables",
                 "results/figures/generation_comparison.png": "Generated environments",
                 "work/adapters/text2img/loss.png": "Domain adaptation",

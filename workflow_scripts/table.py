@@ -1,6 +1,8 @@
 """Rule table: one result table (r2r_table, r4r_table, ablation_*) from the agents' score files, with
-the paired comparisons of its rows (their differences, intervals and plot)."""
-from panogenpp.tables import SPLITS, build_table, compare, plot_differences, with_differences, write_csv
+the paired comparisons of its rows (their differences, intervals and plot) and the rows' fine-tuning
+curves."""
+from panogenpp.tables import (SPLITS, build_table, compare, finetune_curves, plot_differences, plot_finetune_curves,
+                              with_differences, write_csv)
 from panogenpp.workflow import run
 
 
@@ -18,6 +20,9 @@ def main():
     write_csv(out.differences, diffs)
     write_csv(out.table, table)
     plot_differences(out.figure, diffs, w.table)
+    curves = finetune_curves(p.rows, lambda exp, seed: f"{p.work_dir}/agent/{p.task}/{exp}/seed{seed}/log.csv", p.seeds)
+    write_csv(out.curves, curves)
+    plot_finetune_curves(out.curves_figure, curves, w.table)
     print(table.to_string(index=False))
 
 
