@@ -121,6 +121,12 @@ rule all_generated:
         rules.generation_figure.output,
 
 
+rule study:  # the tables configs/study.yaml is sized for: Tables 1-3 (R2R, R4R, the replacement ratio p) and 6 (FID)
+    input:
+        expand(f"{RESULTS}/{{table}}.csv", table=["r2r_table", "r4r_table", "ablation_replace", "fid_table"]),
+        rules.generation_figure.output,
+
+
 rule all_features:
     input:
         expand(f"{WORK}/features/{{set}}.hdf5", set=["original", *MAIN_SETS]),

@@ -11,6 +11,15 @@ ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
+def job_counts(*args) -> dict[str, int]:
+    """Snakemake's planned jobs per rule (`snakemake -n ARGS`, its "Job stats" table)."""
+    run = subprocess.run([*SNAKEMAKE, "-n", *args], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    table = (run.stdout + run.stderr).split("Job stats:", 1)[1].split("\n\n", 1)[0]
+    rows = [line.split() for line in table.splitlines()[3:]]
+    return {r[0]: int(r[1]) for r in rows if len(r) == 2 and r[0] != "total"}
+
+
 @pytest.fixture(scope="session")
 def test_config():
     """configs/test.yaml resolved: config.yaml with the test overlay merged on."""

@@ -8,6 +8,7 @@ from pathlib import Path
 import networkx as nx
 import pytest
 import yaml
+from conftest import job_counts
 
 from tools.fullscale import VIEWPOINTS, viewpoint_counts, write_dataset
 from panogenpp.mp3d import load_connectivity, load_graph, load_r2r, split_scans
@@ -74,15 +75,6 @@ def test_small_dataset_is_a_valid_matterport3d_layout(small, tmp_path):
             assert all(g.graph.has_edge(a, b) for a, b in zip(item["path"], item["path"][1:]))
 
 
-def _job_counts(target: str, config: Path) -> dict[str, int]:
-    run = subprocess.run([sys.executable, "-m", "snakemake", "-n", target, "--configfile", str(config)],
-                         cwd=ROOT, capture_output=True, text=True)
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    table = (run.stdout + run.stderr).split("Job stats:", 1)[1].split("\n\n", 1)[0]
-    rows = [line.split() for line in table.splitlines()[3:]]
-    return {r[0]: int(r[1]) for r in rows if len(r) == 2 and r[0] != "total"}
-
-
 # configs/real.yaml: captions and generation of the train scans (3 here), three generated sets
 @pytest.mark.workflow  # runs snakemake -n on the full-scale layout: the slow tier
 @pytest.mark.parametrize("target, expected", [
@@ -92,7 +84,7 @@ def _job_counts(target: str, config: Path) -> dict[str, int]:
                        "generation_figure": 1, "all_generated": 1}),
 ])
 def test_real_config_dag_job_counts(small, target, expected):
-    assert _job_counts(target, small) == expected
+    assert job_counts(target, "--configfile", str(small)) == expected
 
 
 @pytest.mark.workflow  # runs snakemake -n on the full-scale layout: the slow tier
@@ -102,7 +94,7 @@ def test_real_config_one_generate_job_per_set(small, tmp_path):
     cfg["generate"]["job_per"] = "set"
     per_set = tmp_path / "config.yaml"
     per_set.write_text(yaml.safe_dump(cfg))
-    counts = _job_counts("all_generated", per_set)
+    counts = job_counts("all_generated", "--configfile", str(per_set))
     assert counts["generate"] == 3 and counts["panoramas"] == 4 * 3 and counts["captions"] == 3
     run = subprocess.run([sys.executable, "-m", "snakemake", "-n", "all_generated", "--configfile", str(per_set)],
                          cwd=ROOT, capture_output=True, text=True)

@@ -1,0 +1,52 @@
+"""configs/study.yaml: an overlay that validates, is sized as its comments say, and plans the study."""
+import math
+
+import pytest
+import yaml
+from conftest import ROOT, job_counts
+
+from panogenpp.config import check_config, load_config
+from panogenpp.experiments import table_rows
+
+
+@pytest.fixture(scope="module")
+def study():
+    return load_config("configs/study.yaml")
+
+
+def test_study_config_validates_and_is_sized_for_its_question(study):
+    check_config(study, "config.yaml + configs/study.yaml")
+    seeds = study["experiments"]["seeds"]
+    assert len(seeds) >= 3
+    # val_unseen: every held-out house gives paths x 3 instructions; the episode part of a 95 %
+    # half-width of an SR difference (per-episode sd ~0.63, see the config's comment) stays under 5 points
+    episodes = study["world"]["houses"]["val_unseen"] * study["world"]["episodes"]["val_unseen"] * 3
+    assert episodes == 540
+    assert 1.96 * 63 / math.sqrt(episodes * len(seeds)) < 5 / math.sqrt(2)
+    assert study["generate"]["max_per_scan"] is None  # every training viewpoint: the replaced share is p
+    assert study["generate"]["splits"] == ["train"] and study["world"]["houses"]["train"] > 0
+    assert study["agent"]["finetune"]["iterations"] >= 10 * study["agent"]["finetune"]["eval_every"]  # a curve to read
+    # the embedded world and models: only sizes differ from the default
+    default = load_config()
+    for key in ("world", "views", "diffusion", "features", "captions"):
+        assert {k: v for k, v in study[key].items() if k not in ("houses", "episodes", "r4r")} == \
+            {k: v for k, v in default[key].items() if k not in ("houses", "episodes", "r4r")}
+
+
+@pytest.mark.workflow  # runs snakemake -n: the slow tier
+def test_study_plans_tables_1_to_3_and_6(study, tmp_path):
+    paths = tmp_path / "paths.yaml"  # plan into an empty folder, whatever this checkout has built
+    paths.write_text(yaml.safe_dump({"data_dir": str(tmp_path / "data"), "results_dir": str(tmp_path / "results"),
+                                     "work_dir": str(tmp_path / "work")}))
+    counts = job_counts("study", "--configfile", str(ROOT / "configs" / "study.yaml"), str(paths))
+    houses = sum(study["world"]["houses"].values())
+    n_seeds = len(study["experiments"]["seeds"])
+    r2r = {e for _, e in table_rows(study, "r2r")}  # DUET and the three sets
+    replace = {e for _, e in table_rows(study, "replace")}  # p = 0 ... 0.7 on the outpainting set
+    assert len(r2r) == 4 and len(replace) == 5 and len(r2r & replace) == 1
+    assert counts["world_scan"] == houses and counts["views"] == houses
+    assert counts["generate"] == 3 and counts["adapt"] == 2 and counts["fid_table"] == 1
+    assert counts["agent_pretrain"] == 4 * n_seeds  # none and each set (replace's p share the set's)
+    finetunes = (2 * len(r2r) + len(replace - r2r)) * n_seeds  # R2R and R4R rows, the ablation's other p
+    assert counts["agent_finetune"] == counts["agent_eval"] == finetunes
+    assert counts["table"] == 3 and counts["sanity_eval"] == 2 * 2 * n_seeds
