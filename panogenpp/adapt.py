@@ -90,34 +90,33 @@ def add_adapters(m: Models, rank: int, alpha: float, dropout: float, text_encode
 
 def training_pairs(views_dir: str | Path, caption_files: list[str | Path], max_panoramas: int | None,
                    seed: int) -> list[tuple[Path, str]]:
-    """(view image, caption) pairs; with max_panoramas, a seeded sample of whole panoramas."""
-    from .captions import read_captions
+    """(view image, caption) pairs of every view of the caption files' scans; with max_panoramas, a
+    seeded sample of whole panoramas. A view without its caption is an error, not one pair fewer."""
+    from .captions import list_views, read_captions, recaption_hint
 
-    by_pano: dict[tuple[str, str], list] = {}
+    captions: dict[tuple[str, str, int], str] = {}
+    source: dict[str, str | Path] = {}  # the file a scan's captions came from, for the error
     for f in caption_files:
         for rec in read_captions(f):
-            by_pano.setdefault((rec["scan"], rec["viewpoint"]), []).append(rec)
+            captions[(rec["scan"], rec["viewpoint"], rec["view"])] = rec["caption"]
+            source.setdefault(rec["scan"], f)
+    by_pano: dict[tuple[str, str], list] = {}
+    for scan in source:
+        for item in list_views(views_dir, scan):
+            caption = captions.get((scan, item.viewpoint, item.view))
+            if caption is None:
+                raise PanogenError(f"{source[scan]}: no caption for scan {scan} viewpoint {item.viewpoint} view "
+                                   f"{item.view}; {recaption_hint(source[scan])}")
+            by_pano.setdefault((scan, item.viewpoint), []).append((item.image_path, caption))
     panos = sorted(by_pano)
     if max_panoramas is not None and max_panoramas < len(panos):
         keep = rng(seed, "adapt", "panoramas").permutation(len(panos))[:max_panoramas]
         panos = [panos[i] for i in sorted(keep)]
-    pairs = []
-    for scan, vp in panos:
-        for rec in by_pano[(scan, vp)]:
-            img = _view_file(Path(views_dir) / scan / vp, rec["view"])
-            pairs.append((img, rec["caption"]))
+    pairs = [pair for pano in panos for pair in by_pano[pano]]
     if not pairs:
         raise PanogenError(f"adapt: no (view, caption) pairs in {', '.join(map(str, caption_files)) or 'no caption files'}; "
                            "run the captions rule first")
     return pairs
-
-
-def _view_file(folder: Path, ix: int) -> Path:
-    for ext in ("png", "jpg"):
-        p = folder / f"{ix}.{ext}"
-        if p.exists():
-            return p
-    raise PanogenError(f"{folder / f'{ix}.png'}: view image missing; re-run the views rule")
 
 
 def load_batch(pairs, idx, width: int, height: int) -> tuple[torch.Tensor, list[str]]:

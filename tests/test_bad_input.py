@@ -91,3 +91,62 @@ def test_scans_txt_with_bad_id(world_copy):
     f = world_copy / "connectivity" / "scans.txt"
     f.write_text(f.read_text() + "bad id\n")
     _one_line_error(_check(world_copy), "scans.txt", "line 4")
+
+
+# --------------------------------------------------------------------------- captions into adaptation
+
+
+@pytest.fixture
+def captioned(tmp_path):
+    """One scan's views ({views}/scanA/vp1/{0..35}.png) and its complete caption file."""
+    from PIL import Image
+
+    views, captions = tmp_path / "views", tmp_path / "captions" / "scanA.jsonl"
+    (views / "scanA" / "vp1").mkdir(parents=True)
+    for ix in range(36):
+        Image.new("RGB", (8, 8), (ix, 0, 0)).save(views / "scanA" / "vp1" / f"{ix}.png")
+    captions.parent.mkdir()
+    captions.write_text("".join(json.dumps({"scan": "scanA", "viewpoint": "vp1", "view": ix, "caption": "a room"}) + "\n"
+                                for ix in range(36)))
+    return views, captions
+
+
+def test_caption_viewpoint_outside_the_views_folder(captioned, tmp_path):
+    views, captions = captioned
+    outside = tmp_path / "outside"
+    (outside / "vp1").mkdir(parents=True)
+    lines = captions.read_text().splitlines()
+    # an image that exists, so only the id check stands between it and the training set
+    (outside / "vp1" / "0.png").write_bytes((views / "scanA" / "vp1" / "0.png").read_bytes())
+    lines[3] = json.dumps({"scan": "scanA", "viewpoint": "../../outside/vp1", "view": 0, "caption": "x"})
+    captions.write_text("\n".join(lines) + "\n")
+    run = subprocess.run([sys.executable, "-m", "panogenpp.adapt", "--base", str(tmp_path / "no-model"),
+                          "--kind", "text2img", "--views", str(views), "--captions", str(captions),
+                          "--out", str(tmp_path / "adapter")], capture_output=True, text=True)
+    _one_line_error(run, f"{captions}: line 4", "viewpoint '../../outside/vp1' is not a valid id")
+    assert not (tmp_path / "adapter").exists()
+
+
+def test_one_missing_caption_stops_adaptation(captioned):
+    from panogenpp.adapt import training_pairs
+
+    views, captions = captioned
+    lines = captions.read_text().splitlines()
+    del lines[7]
+    captions.write_text("\n".join(lines) + "\n")
+    with pytest.raises(PanogenError) as err:
+        training_pairs(views, [captions], None, 0)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{captions}: no caption for scan scanA viewpoint vp1 view 7; ")
+    # a plain rerun would not caption again (the file exists): the fix forces the file's job
+    assert f"snakemake --cores 2 -f {captions} " in msg
+
+
+def test_a_viewpoint_without_captions_stops_adaptation(captioned):
+    from panogenpp.adapt import training_pairs
+
+    views, captions = captioned
+    shutil.copytree(views / "scanA" / "vp1", views / "scanA" / "vp2")  # views of a viewpoint never captioned
+    with pytest.raises(PanogenError, match="viewpoint vp2 view 0; caption the scan again"):
+        training_pairs(views, [captions], 1, 0)  # also when a sample of one panorama might miss it

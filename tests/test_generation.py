@@ -2,6 +2,7 @@
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -218,11 +219,13 @@ def test_missing_caption_or_view_is_one_clear_error_before_generating(panos, tmp
 
     caps = {(p.viewpoint, ix): "a photo" for p in panos for ix in range(36)}
     del caps[("vp1", 7)]
-    with pytest.raises(PanogenError, match="vp1 view 7"):
-        check_inputs("scanA", ["vp0", "vp1"], caps, tmp_path, "png", need_views=False)
+    captions_file = tmp_path / "scanA.jsonl"
+    # a plain rerun would not caption again (the file exists): the message forces the file's job
+    with pytest.raises(PanogenError, match=f"vp1 view 7; .*snakemake --cores 2 -f {re.escape(str(captions_file))} "):
+        check_inputs("scanA", ["vp0", "vp1"], caps, tmp_path, "png", False, captions_file)
     caps[("vp1", 7)] = "a photo"
     with pytest.raises(PanogenError, match=r"vp0/0\.png"):
-        check_inputs("scanA", ["vp0"], caps, tmp_path, "png", need_views=True)
+        check_inputs("scanA", ["vp0"], caps, tmp_path, "png", True, captions_file)
 
 
 def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):

@@ -23,7 +23,8 @@ from typing import Protocol
 
 from ..errors import PanogenError, check_id
 from ..io import claim_partial, run_fingerprint, write_json, write_text
-from .jsonl import N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, write_final
+from .jsonl import (N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, recaption_hint,
+                    write_final)
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
 
@@ -206,6 +207,6 @@ def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
 
 __all__ = [
     "ViewItem", "Captioner", "make_captioner", "caption_scan", "captioner_fingerprint", "export_captions_json",
-    "read_captions",
+    "read_captions", "recaption_hint",
     "list_views", "list_scans", "load_image",
 ]

@@ -12,7 +12,7 @@ import json
 import os
 from pathlib import Path
 
-from ..errors import PanogenError
+from ..errors import PanogenError, check_id
 from ..io import atomic_path
 
 N_VIEWS = 36
@@ -44,6 +44,8 @@ def _check_record(obj, path: Path, lineno: int) -> dict:
     if not ok:
         raise PanogenError(f"{where}: bad field types (scan/viewpoint/caption strings, view an int "
                            f"0..{N_VIEWS - 1}); the file is corrupt: delete it to caption this scan again")
+    check_id(obj["scan"], "scan", where)  # ids become paths ({views}/{scan}/{viewpoint}/) and keys
+    check_id(obj["viewpoint"], "viewpoint", where)
     return obj
 
 
@@ -76,6 +78,13 @@ def parse(path: str | Path, allow_truncated_tail: bool = False) -> tuple[list[di
                                "delete it to caption this scan again") from None
         records.append(_check_record(obj, path, i))
     return records, good
+
+
+def recaption_hint(path: str | Path) -> str:
+    """The fix for a caption file that lacks a view's caption. Snakemake does not rerun a job whose
+    output exists, so a plain rerun would stop at the same caption: the file's job must be forced."""
+    return (f"caption the scan again: snakemake --cores 2 -f {path} (your --configfile after it), "
+            "or python -m panogenpp.captions into the same --out; then rerun your command")
 
 
 def read_captions(path: str | Path) -> list[dict]:
@@ -126,4 +135,5 @@ def write_final(path: str | Path, records: list[dict]) -> None:
             os.fsync(f.fileno())
 
 
-__all__ = ["parse", "read_captions", "partial_path", "dumps", "make_record", "PartialWriter", "write_final"]
+__all__ = ["parse", "read_captions", "recaption_hint", "partial_path", "dumps", "make_record", "PartialWriter",
+           "write_final"]

@@ -34,6 +34,7 @@ import torch
 from PIL import Image
 
 from .. import geometry
+from ..captions.jsonl import recaption_hint
 from ..diffusion.pipelines import load_pipeline
 from ..errors import PanogenError
 from ..io import atomic_dir, commit_dir, partial_dir, partial_path, run_fingerprint
@@ -207,13 +208,14 @@ def _load_adapter(pipe, folder: str, model: str) -> None:
 
 
 def check_inputs(scan: str, viewpoints: list[str], captions: dict, views_dir, views_fmt: str, need_views: bool,
-                 captions_file="captions") -> None:
-    """Every caption and (for inpainting) every view image is there, before any generation."""
+                 captions_file: str | Path) -> None:
+    """Every caption (from captions_file) and (for inpainting) every view image is there, before
+    any generation."""
     for vp in viewpoints:
         for ix in range(geometry.N_VIEWS):
             if (vp, ix) not in captions:
-                raise PanogenError(f"{captions_file}: no caption for {scan} viewpoint {vp} view {ix}; "
-                                   "re-run the captions rule for this scan")
+                raise PanogenError(f"{captions_file}: no caption for scan {scan} viewpoint {vp} view {ix}; "
+                                   f"{recaption_hint(captions_file)}")
             if need_views:
                 f = Path(views_dir) / scan / vp / f"{ix}.{views_fmt}"
                 if not f.exists():
@@ -234,14 +236,14 @@ def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], c
                   commit: bool = True) -> int:
     """Write {out_dir}/{viewpoint}/{ix}.png and generation.json for each viewpoint; resumable.
 
-    captions: {(viewpoint, view): caption}. Returns the number of panoramas generated now.
+    captions: {(viewpoint, view): caption}, checked by check_inputs first. Returns the number of
+    panoramas generated now.
     commit=False leaves the finished scan in its staging folder (commit_scan moves it): a job of
     several scans commits them together, so a failed job (whose declared outputs Snakemake
     deletes) keeps every finished panorama staged for the restart."""
     from tqdm import tqdm
 
     inpaint = gen.setting == "inpaint"
-    check_inputs(scan, viewpoints, captions, views_dir, views_fmt, inpaint)
     stage = partial_dir(out_dir, run_fingerprint(
         {**gen.describe(), "scan": scan, "viewpoints": list(viewpoints),
          "captions": [captions[(vp, ix)] for vp in viewpoints for ix in range(geometry.N_VIEWS)]},
