@@ -23,6 +23,8 @@ from panogenpp.errors import PanogenError, check_id
 from panogenpp.io import atomic_path, write_json, write_text
 
 CONNECTIVITY_FIX = "fix or regenerate the file"
+# Matterport3D's poses are written to about 6 digits: their rotations are orthonormal to about 1e-5.
+ROTATION_TOLERANCE = 1e-3
 R2R_FIX = "fix the annotation file"
 
 
@@ -135,6 +137,8 @@ def _parse_viewpoint(entry: object, where: str, count: int) -> Viewpoint:
     included = _field(entry, "included", where, CONNECTIVITY_FIX)
     if not isinstance(included, bool):
         raise _bad(where, "included", "true or false", included, CONNECTIVITY_FIX)
+    if included:  # the views of included viewpoints are sliced through the pose's rotation
+        _check_rotation(pose, f"{where} (viewpoint {image_id})")
     height = _field(entry, "height", where, CONNECTIVITY_FIX)
     if not is_number(height):
         raise _bad(where, "height", "a number", height, CONNECTIVITY_FIX)
@@ -146,6 +150,17 @@ def _parse_viewpoint(entry: object, where: str, count: int) -> Viewpoint:
         unobstructed=_bool_list(entry, "unobstructed", count, where),
         height=float(height),
     )
+
+
+def _check_rotation(pose: list, where: str) -> None:
+    """The pose's upper 3x3 is a rotation: a sheared or scaled one would distort the views, a
+    reflection mirror them, and a zero one leaves no direction to look up."""
+    r = np.array(pose, dtype=float).reshape(4, 4)[:3, :3]
+    error = float(np.abs(r.T @ r - np.eye(3)).max())
+    if error > ROTATION_TOLERANCE or np.linalg.det(r) < 0:
+        what = "a reflection" if error <= ROTATION_TOLERANCE else f"not orthonormal (|R^T R - I| = {error:.3g})"
+        raise PanogenError(f"{where}: field 'pose': its rotation (the upper 3x3) is {what}, so the viewpoint's "
+                           f"views would be distorted; {CONNECTIVITY_FIX}")
 
 
 def load_connectivity(path: str | Path) -> list[Viewpoint]:

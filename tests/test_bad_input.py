@@ -150,3 +150,36 @@ def test_a_viewpoint_without_captions_stops_adaptation(captioned):
     shutil.copytree(views / "scanA" / "vp1", views / "scanA" / "vp2")  # views of a viewpoint never captioned
     with pytest.raises(PanogenError, match="viewpoint vp2 view 0; caption the scan again"):
         training_pairs(views, [captions], 1, 0)  # also when a sample of one panorama might miss it
+
+
+# --------------------------------------------------------------------------- poses
+
+
+@pytest.mark.parametrize("rotation, what", [
+    ([1, 0.5, 0, 0, 1, 0, 0, 0, 1], "not orthonormal"),
+    ([0] * 9, "not orthonormal"),
+    ([-1, 0, 0, 0, 1, 0, 0, 0, 1], "a reflection"),
+])
+def test_pose_that_is_not_a_rotation(world_copy, rotation, what):
+    f = sorted((world_copy / "connectivity").glob("*_connectivity.json"))[0]
+    data = json.loads(f.read_text())
+    k = next(i for i, e in enumerate(data) if e["included"])
+    pose = data[k]["pose"]
+    for row in range(3):
+        pose[4 * row:4 * row + 3] = rotation[3 * row:3 * row + 3]
+    f.write_text(json.dumps(data))
+    _one_line_error(_check(world_copy), f.name, f"entry {k} (viewpoint {data[k]['image_id']})", what, "regenerate")
+
+
+def test_sheared_pose_writes_no_views(world_dir, tmp_path):
+    conn = tmp_path / "x_connectivity.json"
+    scan = sorted((world_dir / "connectivity").glob("*_connectivity.json"))[0]
+    data = json.loads(scan.read_text())
+    k = next(i for i, e in enumerate(data) if e["included"])
+    data[k]["pose"][1] += 0.5
+    conn.write_text(json.dumps(data))
+    out = tmp_path / "views"
+    run = subprocess.run([sys.executable, "-m", "panogenpp.views", "--connectivity", str(conn), "--images",
+                          str(tmp_path / "no-images"), "--out", str(out)], capture_output=True, text=True)
+    _one_line_error(run, f"{conn}: entry {k} (viewpoint {data[k]['image_id']}): field 'pose'", "not orthonormal")
+    assert not out.exists()
