@@ -12,6 +12,7 @@ import copy
 import functools
 import json
 import math
+import sys
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -410,24 +411,29 @@ def expand_episodes(items: Iterable[dict]) -> list[dict]:
 # --------------------------------------------------------------------------- dataset check
 
 
-def check_dataset(data_dir: str | Path) -> dict[str, int]:
+def check_dataset(data_dir: str | Path) -> dict:
     """Validate a Matterport3D-layout folder: scans.txt, every scan's connectivity and every
     annotations/*.json file, including that each path's viewpoints exist in its scan.
-    Returns counts; raises PanogenError at the first problem."""
+    Returns counts and the annotation files that hold no items (`empty`: a warning, not an error,
+    since a small world's R4R split can have none); raises PanogenError at the first problem."""
     data_dir = Path(data_dir)
     conn = data_dir / "connectivity"
     scans = load_scans(conn / "scans.txt")
     graphs = {scan: load_graph(conn, scan) for scan in scans}
     counts = {"scans": len(scans), "viewpoints": sum(len(g.nodes) for g in graphs.values()), "paths": 0}
+    empty: list[Path] = []
     for path in sorted((data_dir / "annotations").glob("R*_*.json")):
-        for i, item in enumerate(load_r2r(path, scans)):
+        items = load_r2r(path, scans)
+        if not items:
+            empty.append(path)
+        for i, item in enumerate(items):
             nodes = graphs[item["scan"]].viewpoints
             for k, vp in enumerate(item["path"]):
                 if vp not in nodes:
                     raise PanogenError(f"{path}: item {i}: field 'path'[{k}] {vp!r} is not an included "
                                        f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
             counts["paths"] += 1
-    return counts
+    return {**counts, "empty": empty}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -440,6 +446,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("data_dir", help="folder holding connectivity/scans.txt and annotations/")
     args = ap.parse_args(argv)
     counts = exit_on_error(lambda: check_dataset(args.data_dir))
+    for path in counts["empty"]:
+        print(f"panogenpp: warning: {path}: an empty list: this split has no episodes, so nothing is trained or "
+              "scored on it", file=sys.stderr)
     print(f"{args.data_dir}: ok ({counts['scans']} scans, {counts['viewpoints']} viewpoints, {counts['paths']} paths)")
 
 

@@ -183,3 +183,14 @@ def test_sheared_pose_writes_no_views(world_dir, tmp_path):
                           str(tmp_path / "no-images"), "--out", str(out)], capture_output=True, text=True)
     _one_line_error(run, f"{conn}: entry {k} (viewpoint {data[k]['image_id']}): field 'pose'", "not orthonormal")
     assert not out.exists()
+
+
+def test_empty_annotation_list_is_reported(world_copy):
+    f = world_copy / "annotations" / "R2R_val_unseen.json"
+    f.write_text("[]\n")
+    run = _check(world_copy)
+    # a warning, not an error: the tiny world's own R4R_val_unseen.json is empty too
+    assert run.returncode == 0 and "Traceback" not in run.stderr
+    warned = [line for line in run.stderr.splitlines() if line.startswith(f"panogenpp: warning: {f}: ")]
+    assert warned == [f"panogenpp: warning: {f}: an empty list: this split has no episodes, so nothing is "
+                      "trained or scored on it"]
