@@ -240,6 +240,7 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
     save_file({"unet.down_blocks.1.attentions.0.transformer_blocks.0.attn1.to_q.lora_A.weight": torch.zeros(4, 999),
                "unet.down_blocks.1.attentions.0.transformer_blocks.0.attn1.to_q.lora_B.weight": torch.zeros(999, 4)},
               bad / "pytorch_lora_weights.safetensors")
+    (bad / "adapter.json").write_text(json.dumps({"kind": "inpaint", "base": str(tiny_bases / "inpaint")}))
     diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
                      dtype="float32", attention="sdpa", vae_slicing=True)
     cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, loop_closure=False,
@@ -249,3 +250,32 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
     with pytest.raises(PanogenError, match="adapter missing"):
         EnvironmentGenerator("x", "inpaint", diffusion, {"inpaint": str(tmp_path / "none")}, cfg,
                              dict(width=W, height=H, vfov=60), 0)
+
+
+@pytest.mark.parametrize("record, says", [
+    ({"kind": "text2img", "base": "TEXT2IMG"}, "trained as the text2img adapter of TEXT2IMG, but given as the inpaint"),
+    ({"kind": "inpaint", "base": "/elsewhere/sd-inpaint"}, "trained as the inpaint adapter of /elsewhere/sd-inpaint, but"),
+    (None, "cannot read the adapter's record"),
+])
+def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record, says):
+    """A text-to-image adapter copied over the inpainting one's folder loads without a shape error at
+    full size; its adapter.json tells them apart."""
+    import torch
+    from safetensors.torch import save_file
+
+    from panogenpp.errors import PanogenError
+
+    folder = tmp_path / "inpaint"
+    folder.mkdir()
+    save_file({"unet.x.lora_A.weight": torch.zeros(1, 1)}, folder / "pytorch_lora_weights.safetensors")
+    if record is not None:
+        record["base"] = record["base"].replace("TEXT2IMG", str(tiny_bases / "text2img"))
+        (folder / "adapter.json").write_text(json.dumps(record))
+    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, loop_closure=False,
+               mask_strategy="PRM", paste_back=True)
+    with pytest.raises(PanogenError) as err:
+        EnvironmentGenerator("x", "inpaint", _diffusion(tiny_bases), {"inpaint": str(folder)}, cfg, VIEWS, 0)
+    msg = str(err.value).replace(str(tiny_bases / "text2img"), "TEXT2IMG")
+    assert "\n" not in msg and msg.startswith(f"{folder / 'adapter.json'}: ")
+    assert re.search(says, msg), msg
+    assert msg.endswith(f"give the inpaint adapter's folder, or retrain it on {tiny_bases / 'inpaint'} (the adapt rule)")

@@ -122,13 +122,13 @@ class EnvironmentGenerator:
         self.models = {"inpaint": diffusion["inpaint"]}
         self.adapters = adapters or {}
         if "inpaint" in self.adapters:
-            _load_adapter(self.inpaint, self.adapters["inpaint"], diffusion["inpaint"])
+            _load_adapter(self.inpaint, self.adapters["inpaint"], "inpaint", diffusion["inpaint"])
         self.text2img = None
         if setting == "outpaint":
             self.text2img = load_pipeline(diffusion["text2img"], False, **kw)
             self.models["text2img"] = diffusion["text2img"]
             if "text2img" in self.adapters:
-                _load_adapter(self.text2img, self.adapters["text2img"], diffusion["text2img"])
+                _load_adapter(self.text2img, self.adapters["text2img"], "text2img", diffusion["text2img"])
 
     def _gen(self, key: tuple) -> torch.Generator:
         return torch.Generator().manual_seed(derive_seed(self.seed, "generate", self.setting, *key))
@@ -195,16 +195,35 @@ class EnvironmentGenerator:
                                             "paste_back", "batch_size", "group_size")}}
 
 
-def _load_adapter(pipe, folder: str, model: str) -> None:
-    """load_lora_weights, with a mismatch between adapter and model as one clear error."""
+def _load_adapter(pipe, folder: str, kind: str, model: str) -> None:
+    """load_lora_weights of the `kind` adapter trained on `model`. Its adapter.json (written by
+    train_adapter) must say so: at full size SD 2.1's and SD 2-inpainting's attention shapes match,
+    so another kind's weights would load without a word. A shape mismatch is one clear error too."""
     path = Path(folder) / "pytorch_lora_weights.safetensors"
     if not path.exists():
         raise PanogenError(f"{path}: adapter missing; run the adapt rule")
+    record_file = Path(folder) / "adapter.json"
+    fix = f"give the {kind} adapter's folder, or retrain it on {model} (the adapt rule)"
+    try:
+        record = json.loads(record_file.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PanogenError(f"{record_file}: cannot read the adapter's record of its kind and base model "
+                           f"({type(exc).__name__}); {fix}") from None
+    if not isinstance(record, dict) or not {"kind", "base"} <= set(record):
+        raise PanogenError(f"{record_file}: no 'kind' and 'base' keys (the adapter's kind and base model); {fix}")
+    if record["kind"] != kind or not _same_model(record["base"], model):
+        raise PanogenError(f"{record_file}: trained as the {record['kind']} adapter of {record['base']}, but given "
+                           f"as the {kind} adapter of {model}; {fix}")
     try:
         pipe.load_lora_weights(folder)
     except (RuntimeError, ValueError, KeyError, OSError) as exc:
         raise PanogenError(f"{path}: does not fit the model {model} ({' '.join(str(exc).split())[:200]}); "
                            "retrain the adapter on this base model") from None
+
+
+def _same_model(a: str, b: str) -> bool:
+    """One model id, or one folder however its path is written."""
+    return a == b or (Path(a).is_dir() and Path(b).is_dir() and Path(a).resolve() == Path(b).resolve())
 
 
 def check_inputs(scan: str, viewpoints: list[str], captions: dict, views_dir, views_fmt: str, need_views: bool,
