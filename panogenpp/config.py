@@ -66,6 +66,8 @@ def read_yaml(path: str | Path) -> dict:
         raise PanogenError(f"{path}: is a folder, not a config file") from None
     except UnicodeDecodeError:
         raise PanogenError(f"{path}: not a text file; give a YAML config") from None
+    except OSError as exc:
+        raise PanogenError(f"{path}: config file cannot be read ({exc.strerror}); check its permissions") from None
     except yaml.YAMLError as exc:
         raise PanogenError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
     if data is None:

@@ -194,3 +194,41 @@ def test_empty_annotation_list_is_reported(world_copy):
     warned = [line for line in run.stderr.splitlines() if line.startswith(f"panogenpp: warning: {f}: ")]
     assert warned == [f"panogenpp: warning: {f}: an empty list: this split has no episodes, so nothing is "
                       "trained or scored on it"]
+
+
+# --------------------------------------------------------------------------- config overlays
+
+
+@pytest.mark.parametrize("content, says", [
+    (bytes(range(128, 256)), "not a text file; give a YAML config"),
+    (b"\x00\x01seed: 1\n", "not valid YAML"),
+    (None, "config file not found"),
+])
+def test_binary_or_missing_config_overlay(tmp_path, content, says):
+    overlay = tmp_path / "overlay.yaml"
+    if content is not None:
+        overlay.write_bytes(content)
+    run = subprocess.run([sys.executable, "-m", "panogenpp.world", "--out", str(tmp_path / "w"), "--config",
+                          str(overlay)], capture_output=True, text=True)
+    _one_line_error(run, f"{overlay}: {says}")
+    assert not (tmp_path / "w").exists()
+
+
+def test_unreadable_config_overlay(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from panogenpp.config import load_config
+
+    overlay = tmp_path / "overlay.yaml"
+    overlay.write_text("seed: 1\n")
+    real_read = Path.read_text
+
+    def read_text(self, *args, **kwargs):  # chmod 000 does not stop root, who runs some of the tests
+        if self == overlay:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_read(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", read_text)
+    with pytest.raises(PanogenError, match=f"^{overlay}: config file cannot be read \\(Permission denied\\); "
+                                           "check its permissions$"):
+        load_config(overlay)
