@@ -27,6 +27,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .devices import torch_device
 from .diffusion.pipelines import torch_dtype
 from .errors import PanogenError
 from .io import atomic_path, run_fingerprint
@@ -53,6 +54,7 @@ def load_models(base: str, dtype: str = "float32", device: str = "cpu") -> Model
     from transformers import CLIPTextModel, CLIPTokenizer
 
     dt = torch_dtype(dtype)
+    device = torch_device(device, "diffusion.device")  # before the models load: a CPU-only torch is one line
     try:
         m = Models(
             CLIPTokenizer.from_pretrained(base, subfolder="tokenizer"),
@@ -206,7 +208,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
-    device = cfg["device"]
+    device = torch_device(cfg["device"], "diffusion.device")
     inpaint = kind == "inpaint"
     if inpaint != (m.unet.config.in_channels == 9):
         raise PanogenError(f"adapt: the base model has a UNet with {m.unet.config.in_channels} input channels; "
@@ -226,7 +228,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
     if width % f or height % f:
         raise PanogenError(f"adapt.resolution: {width}x{height} is not divisible by the VAE's factor {f}")
     steps, accum, bs = cfg["steps"], cfg["grad_accum"], cfg["batch_size"]
-    amp = torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16,
+    amp = torch.autocast(device_type=device.type, dtype=torch.bfloat16,
                          enabled=cfg["mixed_precision"] == "bf16")
     m.unet.train()
     m.text_encoder.train(cfg["text_encoder"])

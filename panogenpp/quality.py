@@ -204,6 +204,9 @@ class InceptionExtractor:
 
         import torch
 
+        from .devices import torch_device
+
+        device = torch_device(device, "features.device")
         weights = Path(weights)
         if not weights.is_file():
             raise PanogenError(f"quality.inception_weights: {weights} not found; give the path of pytorch-fid's "

@@ -232,3 +232,42 @@ def test_unreadable_config_overlay(tmp_path, monkeypatch):
     with pytest.raises(PanogenError, match=f"^{overlay}: config file cannot be read \\(Permission denied\\); "
                                            "check its permissions$"):
         load_config(overlay)
+
+
+# --------------------------------------------------------------------------- devices
+
+
+def _adapt_models():
+    from panogenpp.adapt import load_models
+
+    load_models("no-such-model", "float32", "cuda")
+
+
+def _pipeline():
+    from panogenpp.diffusion.pipelines import load_pipeline
+
+    load_pipeline("no-such-model", True, "cuda:0", "float32", "sdpa", False)
+
+
+def _inception():
+    from panogenpp.quality import InceptionExtractor
+
+    InceptionExtractor("no-such-file.pth", "cuda")
+
+
+def _agent():
+    from panogenpp.agent.training import build_agent
+
+    build_agent({"device": "cuda", "threads": 1}, None, {}, "no-such-tokenizer")
+
+
+@pytest.mark.parametrize("load, key", [(_adapt_models, "diffusion.device"), (_pipeline, "diffusion.device"),
+                                       (_inception, "features.device"), (_agent, "agent.device")])
+def test_cuda_device_with_a_cpu_only_torch(monkeypatch, load, key):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    # the device is checked before the model (which does not exist here) is looked for
+    with pytest.raises(PanogenError, match=f"^{key}: 'cuda(:0)?' but this torch sees no CUDA device .*; "
+                                           "set it to cpu, or install the CUDA build of torch$"):
+        load()

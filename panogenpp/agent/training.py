@@ -17,6 +17,7 @@ from pathlib import Path
 
 import torch
 
+from ..devices import torch_device
 from ..errors import PanogenError
 from ..io import atomic_path
 from ..eval import load_episodes
@@ -43,10 +44,10 @@ def episodes_and_graphs(paths, connectivity_dir) -> tuple[list[dict], dict]:
 
 def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed: int = 0) -> Agent:
     """The agent with a freshly initialised DUET, its initial weights seeded from (seed, "init")."""
+    device = torch_device(cfg["device"], "agent.device")
     torch.set_num_threads(int(cfg["threads"]))
     tokenizer = load_tokenizer(tokenizer_dir, cfg["model"]["max_text"])
     torch.manual_seed(derive_seed(seed, "init") % 2**63)
-    device = cfg["device"]
     model = DUET(model_config(cfg, tokenizer, features)).to(device)
     steps = int(cfg["finetune"]["max_steps"])
     if steps > model.cfg["max_steps"]:  # the step embeddings would be indexed past their end

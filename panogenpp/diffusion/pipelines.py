@@ -23,6 +23,7 @@ def load_pipeline(model: str, inpainting: bool, device: str, dtype: str, attenti
     from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
 
     cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
+    device = torch_device(device, "diffusion.device")  # before the model loads
     try:
         pipe = cls.from_pretrained(model, dtype=torch_dtype(dtype, "diffusion.dtype"), safety_checker=None,
                                    requires_safety_checker=False)
@@ -38,4 +39,4 @@ def load_pipeline(model: str, inpainting: bool, device: str, dtype: str, attenti
         raise PanogenError(f"diffusion.attention: {attention!r}, expected sdpa, slicing or xformers")
     if vae_slicing:
         pipe.vae.enable_slicing()
-    return pipe.to(torch_device(device, "diffusion.device"))
+    return pipe.to(device)
