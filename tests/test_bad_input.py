@@ -271,3 +271,74 @@ def test_cuda_device_with_a_cpu_only_torch(monkeypatch, load, key):
     with pytest.raises(PanogenError, match=f"^{key}: 'cuda(:0)?' but this torch sees no CUDA device .*; "
                                            "set it to cpu, or install the CUDA build of torch$"):
         load()
+
+
+# --------------------------------------------------------------------------- rule scripts and stage CLIs
+
+
+def _rule_run(tmp_path, capsys, error):
+    """panogenpp.workflow.run of a rule script whose main() raises `error`: (exit status, log lines,
+    terminal lines)."""
+    from types import SimpleNamespace
+
+    from panogenpp.workflow import run
+
+    log = tmp_path / "rule.log"
+
+    def main():
+        print("started")
+        raise error
+
+    with pytest.raises(SystemExit) as ended:
+        run(SimpleNamespace(log=[str(log)]), main)
+    return ended.value.code, log.read_text().splitlines(), capsys.readouterr().err.splitlines()
+
+
+@pytest.mark.parametrize("error, line, status", [
+    (PanogenError("data/x.json: bad; fix it"), "panogenpp: error: data/x.json: bad; fix it", 1),
+    (PermissionError(13, "Permission denied", "work/views/scanA"),
+     "panogenpp: error: work/views/scanA: Permission denied; check the path, its permissions and the free disk "
+     "space, or give another path", 1),
+    (KeyboardInterrupt(), "panogenpp: interrupted; run the same command again to resume (finished work is kept)",
+     130),
+])
+def test_rule_error_is_one_line_in_its_log_and_on_the_terminal(tmp_path, capsys, error, line, status):
+    code, log, terminal = _rule_run(tmp_path, capsys, error)
+    assert code == status
+    assert log == ["started", line]  # written before the log is closed: on Slurm the log is what one reads
+    assert terminal == [line]
+
+
+def test_rule_bug_leaves_its_traceback_in_the_log(tmp_path, capsys):
+    code, log, terminal = _rule_run(tmp_path, capsys, ZeroDivisionError("division by zero"))
+    assert code == 1
+    summary = f"panogenpp: error: unexpected ZeroDivisionError: division by zero (traceback in {tmp_path / 'rule.log'})"
+    assert log[0] == "started" and log[1].startswith("Traceback") and log[-1] == summary
+    assert terminal == [summary]
+
+
+@pytest.mark.parametrize("error, line, status", [
+    (PermissionError(13, "Permission denied", "out/table.csv"), "panogenpp: error: out/table.csv: Permission denied; ", 1),
+    (KeyboardInterrupt(), "panogenpp: interrupted; run the same command again to resume", 130),
+])
+def test_stage_cli_error_is_one_line(capsys, error, line, status):
+    from panogenpp.errors import exit_on_error
+
+    def main():
+        raise error
+
+    with pytest.raises(SystemExit) as ended:
+        exit_on_error(main)
+    assert ended.value.code == status
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(line), err
+
+
+def test_stage_cli_with_an_output_folder_it_cannot_create(world_dir, tmp_path):
+    # a file where the output's parent folder should be (chmod would not stop root, who runs some tests)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    conn = sorted((world_dir / "connectivity").glob("*_connectivity.json"))[0]
+    run = subprocess.run([sys.executable, "-m", "panogenpp.views", "--connectivity", str(conn), "--images",
+                          str(tmp_path), "--out", str(blocker / "views")], capture_output=True, text=True)
+    _one_line_error(run, f"{blocker}", "Not a directory; check the path, its permissions")
