@@ -304,3 +304,23 @@ def test_real_data_without_annotations_is_one_clear_error(tmp_path, test_config,
     cfg.write_text(yaml.safe_dump(text))
     run = _snakemake("all_views", "-n", "--configfile", str(cfg))
     assert run.returncode != 0 and "annotations" in run.stdout + run.stderr and "R2R" in run.stdout + run.stderr
+
+
+def test_a_missing_caption_is_mended_by_the_command_its_message_gives(tmp_path, test_config):
+    from panogenpp.captions import recaption_hint
+
+    cfg = _config(tmp_path, test_config)
+    built = _snakemake("all_captions", "--cores", "2", "--configfile", str(cfg))
+    assert built.returncode == 0, built.stderr[-3000:]
+    [captions] = (tmp_path / "work" / "captions").glob("*.jsonl")
+    whole = captions.read_bytes()
+    lines = whole.decode().splitlines(keepends=True)
+    captions.write_text("".join(lines[:7] + lines[8:]))  # one view's caption lost
+    # a plain rerun does nothing: the file exists and is newer than its inputs
+    plain = _snakemake(str(captions), "--cores", "2", "--configfile", str(cfg))
+    assert plain.returncode == 0 and "Nothing to be done" in plain.stdout + plain.stderr
+    assert captions.read_bytes() != whole
+    command = re.search(r"snakemake --cores 2 -f \S+", recaption_hint(captions)).group(0).split()[1:]
+    forced = _snakemake(*command, "--configfile", str(cfg))  # the configfile after it, as the message says
+    assert forced.returncode == 0, forced.stderr[-3000:]
+    assert captions.read_bytes() == whole
