@@ -94,22 +94,11 @@ def training_pairs(views_dir: str | Path, caption_files: list[str | Path], max_p
                    seed: int) -> list[tuple[Path, str]]:
     """(view image, caption) pairs of every view of the caption files' scans; with max_panoramas, a
     seeded sample of whole panoramas. A view without its caption is an error, not one pair fewer."""
-    from .captions import list_views, read_captions, recaption_hint
+    from .captions import view_captions
 
-    captions: dict[tuple[str, str, int], str] = {}
-    source: dict[str, str | Path] = {}  # the file a scan's captions came from, for the error
-    for f in caption_files:
-        for rec in read_captions(f):
-            captions[(rec["scan"], rec["viewpoint"], rec["view"])] = rec["caption"]
-            source.setdefault(rec["scan"], f)
     by_pano: dict[tuple[str, str], list] = {}
-    for scan in source:
-        for item in list_views(views_dir, scan):
-            caption = captions.get((scan, item.viewpoint, item.view))
-            if caption is None:
-                raise PanogenError(f"{source[scan]}: no caption for scan {scan} viewpoint {item.viewpoint} view "
-                                   f"{item.view}; {recaption_hint(source[scan])}")
-            by_pano.setdefault((scan, item.viewpoint), []).append((item.image_path, caption))
+    for item, caption in view_captions(views_dir, caption_files):
+        by_pano.setdefault((item.scan, item.viewpoint), []).append((item.image_path, caption))
     panos = sorted(by_pano)
     if max_panoramas is not None and max_panoramas < len(panos):
         keep = rng(seed, "adapt", "panoramas").permutation(len(panos))[:max_panoramas]

@@ -2,7 +2,7 @@
 FID differences."""
 import pandas as pd
 
-from panogenpp.captions import read_captions
+from panogenpp.captions import view_captions
 from panogenpp.features.extract import encoder_from_config
 from panogenpp.quality import fid_table
 from panogenpp.tables import plot_differences
@@ -14,8 +14,9 @@ def main():
 
     torch.set_num_threads(snakemake.threads)  # noqa: F821
     p = snakemake.params  # noqa: F821
-    captions = {(r["scan"], r["viewpoint"], r["view"]): r["caption"]
-                for f in snakemake.input.captions for r in read_captions(f)}  # noqa: F821
+    # every real view's caption, checked before any features are extracted
+    captions = {(it.scan, it.viewpoint, it.view): c
+                for it, c in view_captions(p.views_dir, snakemake.input.captions)}  # noqa: F821
     real = {s: f"{p.views_dir}/{s}" for s in p.scans}
     generated = {name: {s: f"{p.generated_dir}/{name}/{s}" for s in p.scans} for name in p.sets}
     out = snakemake.output  # noqa: F821

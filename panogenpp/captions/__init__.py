@@ -92,6 +92,26 @@ def list_views(views_dir: str | Path, scan: str) -> list[ViewItem]:
     return items
 
 
+def view_captions(views_dir: str | Path, caption_files) -> list[tuple[ViewItem, str]]:
+    """Every view of the caption files' scans (list_views) with its caption. A view without one is
+    an error naming the file and the command that mends it, not a view fewer downstream."""
+    captions: dict[tuple[str, str, int], str] = {}
+    source: dict[str, str | Path] = {}  # the file a scan's captions came from, for the error
+    for f in caption_files:
+        for rec in read_captions(f):
+            captions[(rec["scan"], rec["viewpoint"], rec["view"])] = rec["caption"]
+            source.setdefault(rec["scan"], f)
+    out = []
+    for scan, f in source.items():
+        for item in list_views(views_dir, scan):
+            caption = captions.get((scan, item.viewpoint, item.view))
+            if caption is None:
+                raise PanogenError(f"{f}: no caption for scan {scan} viewpoint {item.viewpoint} view {item.view}; "
+                                   f"{recaption_hint(f)}")
+            out.append((item, caption))
+    return out
+
+
 def make_captioner(c: dict, seed: int, data_dir: str | None) -> Captioner:
     """A captioner from the `captions` config section."""
     backend = c["backend"]
@@ -207,6 +227,6 @@ def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
 
 __all__ = [
     "ViewItem", "Captioner", "make_captioner", "caption_scan", "captioner_fingerprint", "export_captions_json",
-    "read_captions", "recaption_hint",
+    "read_captions", "recaption_hint", "view_captions",
     "list_views", "list_scans", "load_image",
 ]
