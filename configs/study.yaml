@@ -30,6 +30,7 @@ experiments:
 
 agent:
   pretrain: {iterations: 600}                   # the schedule the default ran before it became a 15-minute demo
-  # fine-tuning: 100 iterations of 16 episodes (2.8 passes over R2R's 576 training instructions) at the
-  # default's lr, validated every 10 (a curve of 10 points: results/study/figures/*_finetune.png)
-  finetune: {iterations: 100, eval_every: 10}
+  # fine-tuning: 160 iterations of 16 episodes (4.4 passes over R2R's 576 training instructions) at the
+  # default's lr, validated every 20. A pilot of DUET seed 0 (300 iterations, every 20; its SR not
+  # used otherwise) had val_unseen SR flat from iteration ~120: results/study/figures/*_finetune.png
+  finetune: {iterations: 160, eval_every: 20}
