@@ -68,7 +68,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
 
 generate:                 # new environments (Section 3.3); each set is a rule output per scan
   splits: [train]         # scans of these splits get generated panoramas
-  max_per_scan: 2         # viewpoints per scan (a seeded sample); null: all. 2 and 6 steps keep the whole pipeline in 15 min on 2 cores
+  max_per_scan: 1         # viewpoints per scan (a seeded sample); null: all (configs/study.yaml). 1 and 6 steps keep the demo in 15 min on 2 cores
   job_per: set            # one job per set: libraries and models load once (375 core-s for the 24 scans, not 546); scan: one job per (set, scan)
   steps: 6                # denoising steps (real: 50)
   guidance_scale: 4.0
@@ -135,7 +135,7 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
   model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
           max_steps: 15, bert_init: null}
-  pretrain: {iterations: 600, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
+  pretrain: {iterations: 400, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
              tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR
              generated_prob: 0.5, replace_candidates: true, checkpoint_every: 200, stop_after: null}
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2,
