@@ -21,7 +21,7 @@ import os
 
 from snakemake.exceptions import WorkflowError
 
-from panogenpp.config import check_config, dump_config
+from panogenpp.config import check_config, check_models, dump_config
 from panogenpp.errors import PanogenError
 
 # config.yaml holds every key; a --configfile is an overlay of what differs, merged onto it by
@@ -29,7 +29,9 @@ from panogenpp.errors import PanogenError
 configfile: "config.yaml"
 
 try:  # one clear line naming the key; the schema requires every key, so nothing is filled in silently
-    check_config(config, " + ".join(["config.yaml", *map(str, workflow.overwrite_configfiles)]))
+    CONFIG_NAME = " + ".join(["config.yaml", *map(str, workflow.overwrite_configfiles)])
+    check_config(config, CONFIG_NAME)
+    check_models(config, CONFIG_NAME)  # before any job is planned: a mistyped model path loses no finished output
 except PanogenError as exc:
     raise WorkflowError(str(exc)) from None
 report: "report/workflow.rst"  # `snakemake --report results/report.html`; report/ holds the captions

@@ -6,6 +6,7 @@ every key, so the library reads keys and never keeps a default of its own."""
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
 
 import jsonschema
@@ -42,6 +43,52 @@ def check_config(cfg: dict, where: str = "config") -> dict:
                            f"{f' ({described})' if described else ''}")
     expected = error.schema.get("description")
     raise PanogenError(f"{where}: {key}: {error.message}" + (f" (expected: {expected})" if expected else ""))
+
+
+HUB_ID = re.compile(r"[A-Za-z0-9][\w.-]*(/[A-Za-z0-9][\w.-]*)?")  # "name" or "owner/name"
+
+
+def model_references(cfg: dict) -> dict[str, str]:
+    """The config keys that name a model (a local folder or a hub id) the run will load, with their value."""
+    refs = {"diffusion.text2img": cfg["diffusion"]["text2img"], "diffusion.inpaint": cfg["diffusion"]["inpaint"],
+            "features.encoder": cfg["features"]["encoder"]}
+    if cfg["captions"]["backend"] == "blip2":
+        refs["captions.model"] = cfg["captions"]["model"]
+    if cfg["features"]["logits"] == "imagenet":
+        refs["features.logits_model"] = cfg["features"]["logits_model"]
+    if cfg["agent"]["tokenizer"]["name"] is not None:
+        refs["agent.tokenizer.name"] = cfg["agent"]["tokenizer"]["name"]
+    if cfg["agent"]["model"]["bert_init"] is not None:
+        refs["agent.model.bert_init"] = cfg["agent"]["model"]["bert_init"]
+    return refs
+
+
+def check_models(cfg: dict, where: str = "config", root: str | Path = ".") -> None:
+    """One PanogenError for a model reference that can be neither: a folder that is missing, or a
+    value no hub id can be. Found when the workflow starts, before Snakemake sees changed params and
+    deletes a finished output (a 40,000-step adapter) only for its job to fail on the load.
+
+    A value reads as a local path when it is a file, is absolute, starts with "." or "~", has more
+    than two parts, or its first part is a folder here (models/tiny-sd: models/ exists); otherwise
+    as a hub id, which only loading can check. quality.inception_weights, when given, must be a file."""
+    root = Path(root)
+    for key, value in model_references(cfg).items():
+        path = Path(value).expanduser()
+        if not path.is_absolute():
+            path = root / path
+        if path.is_dir():
+            continue
+        first = value.split("/", 1)[0]
+        local = (path.exists() or not HUB_ID.fullmatch(value) or value.startswith((".", "~"))
+                 or (root / first).is_dir())
+        if local:
+            what = "is a file, not a model folder" if path.exists() else "does not exist"
+            raise PanogenError(f"{where}: {key}: {value!r} {what}; give the folder of a saved model "
+                               "(from_pretrained's layout) or a model id such as owner/name")
+    weights = cfg["quality"]["inception_weights"]
+    if weights is not None and not (root / Path(weights).expanduser()).is_file():
+        raise PanogenError(f"{where}: quality.inception_weights: {weights!r} is not a file; give pytorch-fid's "
+                           "pt_inception-2015-12-05-6726825d.pth or null (the workflow's own encoder)")
 
 
 def merge(base: dict, overlay: dict) -> dict:

@@ -342,3 +342,63 @@ def test_stage_cli_with_an_output_folder_it_cannot_create(world_dir, tmp_path):
     run = subprocess.run([sys.executable, "-m", "panogenpp.views", "--connectivity", str(conn), "--images",
                           str(tmp_path), "--out", str(blocker / "views")], capture_output=True, text=True)
     _one_line_error(run, f"{blocker}", "Not a directory; check the path, its permissions")
+
+
+def test_a_model_reference_that_can_be_neither_folder_nor_hub_id_is_named(tmp_path, test_config):
+    import copy
+
+    from panogenpp.config import check_models
+
+    (tmp_path / "models" / "tiny-sd" / "text2img").mkdir(parents=True)
+    (tmp_path / "weights.pth").write_bytes(b"x")
+    cfg = copy.deepcopy(test_config)
+    cfg["diffusion"].update(text2img="models/tiny-sd/text2img", inpaint="stabilityai/stable-diffusion-2-inpainting")
+    cfg["features"]["encoder"] = "openai/clip-vit-base-patch16"  # no openai/ here: a hub id, loading checks it
+    check_models(cfg, "c.yaml", tmp_path)
+    bad = {("diffusion", "text2img"): "models/tiny-sd/text2imgg",  # models/ is a folder here: a local path
+           ("diffusion", "inpaint"): str(tmp_path / "nowhere"),    # absolute
+           ("features", "encoder"): "./clip",
+           ("agent", "model", "bert_init"): "a/b/c"}               # three parts: no hub id
+    for keys, value in bad.items():
+        broken = copy.deepcopy(cfg)
+        node = broken
+        for k in keys[:-1]:
+            node = node[k]
+        node[keys[-1]] = value
+        with pytest.raises(PanogenError, match=rf"c.yaml: {'.'.join(keys)}: '{value}' does not exist; give the folder"):
+            check_models(broken, "c.yaml", tmp_path)
+    as_file = copy.deepcopy(cfg)
+    as_file["diffusion"]["text2img"] = "weights.pth"
+    with pytest.raises(PanogenError, match="diffusion.text2img: 'weights.pth' is a file, not a model folder"):
+        check_models(as_file, "c.yaml", tmp_path)
+    unused = copy.deepcopy(cfg)  # the world backend loads no caption model: its key is not checked
+    unused["captions"].update(backend="world", model="models/none")
+    check_models(unused, "c.yaml", tmp_path)
+    for weights, ok in (("weights.pth", True), ("missing.pth", False)):
+        w = copy.deepcopy(cfg)
+        w["quality"]["inception_weights"] = weights
+        if ok:
+            check_models(w, "c.yaml", tmp_path)
+        else:
+            with pytest.raises(PanogenError, match="quality.inception_weights: 'missing.pth' is not a file"):
+                check_models(w, "c.yaml", tmp_path)
+
+
+@pytest.mark.workflow  # snakemake on the shared generated run
+def test_a_mistyped_model_folder_stops_before_a_finished_adapter_is_touched(generated_run, tmp_path):
+    import yaml
+    from conftest import ROOT, SNAKEMAKE, output_hashes
+
+    base, config, _ = generated_run
+    before = output_hashes(base)
+    adapter = base / "work" / "adapters" / "text2img" / "pytorch_lora_weights.safetensors"
+    cfg = yaml.safe_load(config.read_text())
+    cfg["diffusion"]["text2img"] += "x"  # a changed param: without the check Snakemake reruns adapt, deleting its outputs first
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    run = subprocess.run([*SNAKEMAKE, "all_adapters", "--cores", "1", "--configfile", str(typo)], cwd=ROOT,
+                         capture_output=True, text=True)
+    out = run.stdout + run.stderr
+    assert run.returncode != 0 and "Traceback" not in out
+    assert f"diffusion.text2img: '{cfg['diffusion']['text2img']}' does not exist" in out, out
+    assert adapter.is_file() and output_hashes(base) == before
