@@ -107,7 +107,7 @@ features:                 # view features for the agent: {work}/features/{set}.h
 
 quality:                  # Table 6: {results}/fid_table.csv, generated sets against the original views
   n_views: null           # views sampled per set (the paper: 10,000); null: all available
-  extractor: auto         # auto (inception when inception_weights exists, else encoder) | inception | encoder
+  extractor: auto         # auto (inception when inception_weights is given, else encoder) | inception | encoder
   inception_weights: null # pytorch-fid's pt_inception-2015-12-05-6726825d.pth (offline; needs pytorch-fid)
   kid_subsets: 100        # KID: mean of the unbiased MMD^2 over random subsets
   kid_subset_size: 1000   # (capped at the smaller set's size)

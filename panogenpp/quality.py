@@ -242,12 +242,13 @@ class InceptionExtractor:
 
 
 def make_extractor(qcfg: dict, encoder, device: str = "cpu"):
-    """`quality.extractor`: inception, encoder, or auto (inception when the weights file exists)."""
+    """`quality.extractor`: inception, encoder, or auto (inception when the weights file is given:
+    a given path that is not a file is an error, never a silent switch of extractor)."""
     kind, weights = qcfg["extractor"], qcfg["inception_weights"]
     if kind == "inception" and not weights:
         raise PanogenError("quality.inception_weights: extractor 'inception' needs the path of pytorch-fid's "
                            f"{INCEPTION_FILE}; or set quality.extractor to encoder")
-    if kind == "inception" or (kind == "auto" and weights and Path(weights).is_file()):
+    if kind == "inception" or (kind == "auto" and weights):
         return InceptionExtractor(weights, device)
     return EncoderExtractor(encoder)
 

@@ -168,9 +168,10 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
     with pytest.raises(PanogenError, match="quality.inception_weights"):
         fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception"}, vcfg, 0, tmp_path / "u.csv", "cpu", {},
                   tmp_path / "u_d.csv")
-    with pytest.raises(PanogenError, match="quality.inception_weights: .*not found"):
-        fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception", "inception_weights": "no.pth"}, vcfg, 0,
-                  tmp_path / "u.csv", "cpu", {}, tmp_path / "u_d.csv")
+    for kind in ("inception", "auto"):  # auto with a mistyped path: an error, not the encoder's FID in its place
+        with pytest.raises(PanogenError, match="quality.inception_weights: .*not found"):
+            fid_table({}, {}, captions, enc, {**qcfg, "extractor": kind, "inception_weights": "no.pth"}, vcfg, 0,
+                      tmp_path / "u.csv", "cpu", {}, tmp_path / "u_d.csv")
     assert not (tmp_path / "u.csv").exists()
 
 
