@@ -75,11 +75,17 @@ generate:                 # new environments (Section 3.3); each set is a rule o
   batch_size: 16          # views per pipeline call
   group_size: 4           # panoramas generated together (their views batched)
   keep: 0.5               # outpainting: share of each canvas kept from its source view
+  canvas: reproject       # outpainting canvases: reproject (the source seen from the target camera) | shift (PanoGen's)
   loop_closure: true      # outpainting: the last horizon view sees both neighbours
   paste_back: true        # inpainting: kept pixels pasted back exactly
   mask_strategy: PRM      # inpainting masks: PRM | SRM | ERM | HIM (Table 4)
-  sets:                   # name: setting, with or without the LoRA adapters
-    panogen: {setting: outpaint, adapters: false, label: "PanoGen"}      # the PanoGen baseline
+  schedulers: {text2img: null, inpaint: null}   # a diffusers scheduler class per model kind; null: the model's own
+  sets:                   # name: setting, with or without the LoRA adapters, and the generate keys it sets itself
+    # the PanoGen baseline as PanoGen made it (its image_outpainting.py): the source shifted by half,
+    # the freed half white and masked, no reprojection and no loop closure, the text-to-image model
+    # with Euler; its own inpainting model (SD 1.5's) in configs/real.yaml, the one tiny model here
+    panogen: {setting: outpaint, adapters: false, canvas: shift, loop_closure: false,
+              schedulers: {text2img: EulerDiscreteScheduler}, label: "PanoGen"}
     inpaint: {setting: inpaint, adapters: true, label: "PanoGen++ inpainting"}        # PanoGen++, inpainting setting
     outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}      # PanoGen++, outpainting setting
 

@@ -44,6 +44,9 @@ generate:
   job_per: scan           # one job per (set, scan): the cluster's unit (profiles/slurm)
   steps: 50
   guidance_scale: 7.5
+  sets:                   # PanoGen outpainted with SD 1.5's inpainting model (runwayml/stable-diffusion-inpainting,
+    panogen:              # now published under this id), or a local folder of it
+      models: {inpaint: stable-diffusion-v1-5/stable-diffusion-inpainting}
 
 features:
   encoder: openai/clip-vit-base-patch16   # 512-d projected embeddings (PanoGen's file: 512 + 1000)

@@ -103,8 +103,8 @@ properties:
   generate:
     type: object
     additionalProperties: false
-    required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, keep, loop_closure, paste_back,
-               mask_strategy, sets]
+    required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, keep, canvas, loop_closure,
+               paste_back, mask_strategy, schedulers, sets]
     description: environment generation (inpainting and outpainting settings)
     properties:
       splits:
@@ -118,14 +118,22 @@ properties:
       batch_size: {type: integer, minimum: 1}
       group_size: {type: integer, minimum: 1}
       keep: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      canvas: &canvas {enum: [reproject, shift], description: "outpainting canvases: reproject (into the target camera) or shift (PanoGen's: the source moved by the kept share, the rest white)"}
       loop_closure: {type: boolean}
       paste_back: {type: boolean}
       mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
+      schedulers: &schedulers
+        type: object
+        additionalProperties: false
+        description: "per model kind, a diffusers scheduler class (e.g. EulerDiscreteScheduler) built from the model's scheduler config, or null: the model's own"
+        properties:
+          text2img: {type: [string, "null"]}
+          inpaint: {type: [string, "null"]}
       sets:
         type: object
         minProperties: 1
         propertyNames: {pattern: "^[A-Za-z0-9]+$", not: {const: original}}
-        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, mask_strategy?}"
+        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, label, and the generate keys it sets itself: mask_strategy, canvas, loop_closure, schedulers, models}"
         additionalProperties:
           type: object
           additionalProperties: false
@@ -134,6 +142,16 @@ properties:
             setting: {enum: [inpaint, outpaint]}
             adapters: {type: boolean}
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
+            canvas: *canvas
+            loop_closure: {type: boolean}
+            schedulers: *schedulers
+            models:
+              type: object
+              additionalProperties: false
+              description: "the set's own base models (a diffusers folder or id per kind) in place of diffusion.text2img / diffusion.inpaint"
+              properties:
+                text2img: {type: string}
+                inpaint: {type: string}
             label: {type: string, description: "its row name in the tables, e.g. PanoGen++ inpainting"}
   world:
     type: [object, "null"]

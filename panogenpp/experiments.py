@@ -38,11 +38,27 @@ def adapter_variants(cfg: dict) -> dict[str, dict]:
     return out
 
 
+SET_OVERRIDES = ("mask_strategy", "canvas", "loop_closure")  # generate.* keys a set may give its own value
+
+
+def set_settings(cfg: dict, spec: dict) -> tuple[dict, dict]:
+    """A generated set's (generate section, diffusion section): config.yaml's, with what the set
+    overrides (generate.sets.NAME: mask_strategy, canvas, loop_closure, schedulers per model kind,
+    models per kind, e.g. PanoGen's own inpainting model)."""
+    gen = {**cfg["generate"], **{k: spec[k] for k in SET_OVERRIDES if k in spec}}
+    gen["schedulers"] = {**cfg["generate"]["schedulers"], **spec.get("schedulers", {})}
+    return gen, {**cfg["diffusion"], **spec.get("models", {})}
+
+
 def generated_sets(cfg: dict) -> dict[str, dict]:
     """Every generated set a target can ask for: the configured ones first (in config order), then
     the ablation sets. Each spec has setting, adapters, label, and optionally mask_strategy and
     adapter (a variant name)."""
     main = cfg["generate"]["sets"]
+    for name, spec in main.items():  # an adapter fits the base model it was trained on (diffusion.*) only
+        if spec["adapters"] and "models" in spec:
+            raise PanogenError(f"config: generate.sets.{name}: an adapted set generates with the adapted base models "
+                               "(diffusion.text2img / diffusion.inpaint); remove its models or set adapters: false")
     sets = {name: {"label": name, **spec} for name, spec in main.items()}
     ab = cfg["experiments"]["ablations"]
     base = ab["set"]
@@ -53,7 +69,7 @@ def generated_sets(cfg: dict) -> dict[str, dict]:
     if mask_base not in main or main[mask_base]["setting"] != "inpaint":
         raise PanogenError(f"config: experiments.ablations.mask_set {mask_base!r} must name an inpainting set "
                            "of generate.sets")
-    default_mask = main[mask_base].get("mask_strategy", cfg["generate"]["mask_strategy"])
+    default_mask = set_settings(cfg, main[mask_base])[0]["mask_strategy"]
     for m in ab["mask_strategy"]:
         if m != default_mask:
             sets[f"{mask_base}-{m}"] = {**sets[mask_base], "mask_strategy": m, "label": f"{mask_base} {m}"}
@@ -75,7 +91,7 @@ def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
     if table == "replace":
         return [(f"p = {q:g}", experiment_id(ab["set"], q)) for q in ab["replace_prob"]]
     if table == "mask":
-        default = cfg["generate"]["sets"][ab["mask_set"]].get("mask_strategy", cfg["generate"]["mask_strategy"])
+        default = set_settings(cfg, cfg["generate"]["sets"][ab["mask_set"]])[0]["mask_strategy"]
         return [(m, experiment_id(ab["mask_set"] if m == default else f"{ab['mask_set']}-{m}", p))
                 for m in ab["mask_strategy"]]
     if table == "panoramas":

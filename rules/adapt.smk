@@ -25,7 +25,7 @@ rule adapt:
     input:
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=TRAIN_SCANS),
         views=expand(f"{WORK}/views/{{scan}}", scan=TRAIN_SCANS),
-        base=lambda w: base_weights(adapter_kind(w)),
+        base=lambda w: base_weights(config["diffusion"][adapter_kind(w)]),
     output:  # the loss plot also goes into `snakemake --report`
         [report(f"{WORK}/adapters/{{adapter}}/{name}", caption="../report/adapt_loss.rst",
                 category="Domain adaptation", subcategory="{adapter}")

@@ -8,9 +8,8 @@ def views_folder(set, scan):
     return f"{WORK}/views/{scan}" if set == "original" else f"{WORK}/generated/{set}/{scan}"
 
 
-def base_weights(kind):
+def base_weights(base):
     """A local base model's weight files (new base weights, new adapters); none for a model id."""
-    base = config["diffusion"][kind]
     parts = ["unet/diffusion_pytorch_model.safetensors", "vae/diffusion_pytorch_model.safetensors",
              "text_encoder/model.safetensors"]
     return [f"{base}/{p}" for p in parts] if os.path.isdir(base) else []

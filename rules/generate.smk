@@ -4,7 +4,7 @@
 
 import re
 
-from panogenpp.experiments import generated_sets
+from panogenpp.experiments import generated_sets, set_settings
 
 GEN_SETS = generated_sets(config)  # the configured sets, then the ablations' (panogenpp.experiments)
 MAIN_SETS = list(config["generate"]["sets"])
@@ -21,7 +21,8 @@ def generate_inputs(w):
     s, scans = GEN_SETS[w.set], generate_scans(w)
     inputs = {"captions": [f"{WORK}/captions/{scan}.jsonl" for scan in scans],
               "connectivity": [f"{DATA}/connectivity/{scan}_connectivity.json" for scan in scans]}
-    inputs["base"] = base_weights("inpaint") + (base_weights("text2img") if s["setting"] == "outpaint" else [])
+    models = set_settings(config, s)[1]  # the set's own base models (PanoGen's inpainting model)
+    inputs["base"] = base_weights(models["inpaint"]) + (base_weights(models["text2img"]) if s["setting"] == "outpaint" else [])
     if s["setting"] == "inpaint":
         inputs["views"] = [f"{WORK}/views/{scan}" for scan in scans]
     if s["adapters"]:
@@ -42,8 +43,8 @@ rule generate:
     params:
         scans=generate_scans,
         spec=lambda w: GEN_SETS[w.set],
-        generate=config["generate"],
-        diffusion=config["diffusion"],
+        generate=lambda w: set_settings(config, GEN_SETS[w.set])[0],
+        diffusion=lambda w: set_settings(config, GEN_SETS[w.set])[1],
         views=config["views"],
         seed=config["seed"],
         views_dir=f"{WORK}/views",

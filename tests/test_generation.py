@@ -11,6 +11,7 @@ import pytest
 from panogenpp import geometry as G
 from panogenpp.generation import (FIRST_VIEW, EnvironmentGenerator, Panorama, commit_scan, generate_scan,
                                   outpaint_canvas, outpaint_order, reproject, select_viewpoints)
+from panogenpp.errors import PanogenError
 from panogenpp.masks import COVERAGE, centre_crop, make_mask
 
 W, H = 64, 48
@@ -51,16 +52,45 @@ def test_reprojecting_a_view_onto_itself_is_the_identity():
 
 def test_canvases_keep_half_of_the_source_on_the_right_side():
     img = np.full((H, W, 3), 200, np.uint8)
-    canvas, mask = outpaint_canvas([(img, 12, "left")], 13, VFOV, 0.5)
+    canvas, mask = outpaint_canvas([(img, 12, "left")], 13, VFOV, 0.5, "reproject")
     assert 0.45 < 1 - mask.mean() <= 0.5 and mask[:, -1].min() == 1 and mask[H // 2, 0] == 0
     assert np.all(canvas[mask == 0] == 200) and np.all(canvas[mask == 1] == 0)
-    up, mask_up = outpaint_canvas([(img, 12, "bottom")], 24, VFOV, 0.5)
+    up, mask_up = outpaint_canvas([(img, 12, "bottom")], 24, VFOV, 0.5, "reproject")
     assert 0.45 < 1 - mask_up.mean() <= 0.5 and mask_up[0].min() == 1 and mask_up[-1, W // 2] == 0
     # loop closure: view 23 keeps a quarter from view 22 (left) and a quarter from view 12 (right)
     a, b = np.full((H, W, 3), 50, np.uint8), np.full((H, W, 3), 150, np.uint8)
-    c, m = outpaint_canvas([(a, 22, "left"), (b, 12, "right")], 23, VFOV, 0.5)
+    c, m = outpaint_canvas([(a, 22, "left"), (b, 12, "right")], 23, VFOV, 0.5, "reproject")
     assert np.all(c[:, :W // 5][m[:, :W // 5] == 0] == 50) and np.all(c[:, -W // 5:][m[:, -W // 5:] == 0] == 150)
     assert m[:, W // 2].min() == 1 and 0.45 < 1 - m.mean() <= 0.5
+
+
+def test_a_shift_canvas_is_panogens_construction_pixel_for_pixel():
+    """PanoGen's canvas, built here with PIL as its image_outpainting.py does: a white 512 x 512
+    image with the source pasted in, shifted by 256 px away from the new content; masked where white."""
+    from PIL import Image
+
+    src = np.random.default_rng(3).integers(0, 255, (512, 512, 3)).astype(np.uint8)
+    im = Image.fromarray(src)
+    # side of the target the source borders -> (crop box of the source, where it is pasted, the mask's white box)
+    cases = {"left": ((256, 0, 512, 512), (0, 0), (256, 0, 512, 512)),     # moving right
+             "right": ((0, 0, 256, 512), (256, 0), (0, 0, 256, 512)),      # moving left
+             "top": ((0, 256, 512, 512), (0, 0), (0, 256, 512, 512)),      # moving down
+             "bottom": ((0, 0, 512, 256), (0, 256), (0, 0, 512, 256))}     # moving up
+    for side, (crop, at, masked) in cases.items():
+        ref = Image.new("RGB", (512, 512), "white")
+        ref.paste(im.crop(crop), at)
+        ref_mask = Image.new("L", (512, 512), 0)
+        ref_mask.paste(255, masked)
+        canvas, mask = outpaint_canvas([(src, 12, side)], 13, VFOV, 0.5, "shift")
+        assert np.array_equal(canvas, np.asarray(ref)), side
+        assert np.array_equal(mask, np.asarray(ref_mask) / 255.0), side
+    # two sources (a closed loop) keep a quarter each, the first one's band wins nowhere else
+    a, b = np.full((8, 8, 3), 50, np.uint8), np.full((8, 8, 3), 150, np.uint8)
+    c, m = outpaint_canvas([(a, 22, "left"), (b, 12, "right")], 23, VFOV, 0.5, "shift")
+    assert (c[:, :2] == 50).all() and (c[:, -2:] == 150).all() and (c[:, 2:6] == 255).all()
+    assert m[:, 2:6].all() and not m[:, :2].any() and not m[:, -2:].any()
+    with pytest.raises(PanogenError, match="generate.canvas: 'slide'"):
+        outpaint_canvas([(a, 12, "left")], 13, VFOV, 0.5, "slide")
 
 
 def test_outpaint_order_makes_every_view_once_after_its_source():
@@ -77,8 +107,8 @@ def test_outpaint_order_makes_every_view_once_after_its_source():
 
 @pytest.fixture(scope="module")
 def gens(tiny_bases):
-    cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, loop_closure=True,
-               mask_strategy="PRM", paste_back=True)
+    cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, canvas="reproject", loop_closure=True,
+               mask_strategy="PRM", paste_back=True, schedulers={"text2img": None, "inpaint": None})
     return {s: EnvironmentGenerator(s, s, _diffusion(tiny_bases), None, cfg, VIEWS, 0) for s in ("inpaint", "outpaint")}
 
 
@@ -115,12 +145,41 @@ def test_sets_of_one_setting_share_their_noise(gens, panos, tiny_bases):
     assert not np.array_equal(other_seed.generate(panos[:1])[0], mine)
 
 
+def test_a_set_of_panogens_settings_uses_and_records_them(gens, panos, tiny_bases, tmp_path):
+    """The panogen set's own canvas, loop closure and scheduler (config.yaml): its canvases are
+    PanoGen's shifted ones, its text-to-image model samples with Euler, and generation.json says so."""
+    from panogenpp.config import load_config
+    from panogenpp.experiments import set_settings
+
+    cfg = load_config()
+    gcfg, dcfg = set_settings(cfg, cfg["generate"]["sets"]["panogen"])
+    assert (gcfg["canvas"], gcfg["loop_closure"]) == ("shift", False) and dcfg == cfg["diffusion"]
+    gcfg = {**gens["outpaint"].cfg, **{k: gcfg[k] for k in ("canvas", "loop_closure", "schedulers")}}
+    pg = EnvironmentGenerator("panogen", "outpaint", _diffusion(tiny_bases), None, gcfg, VIEWS, 0)
+    own = type(gens["outpaint"].inpaint.scheduler).__name__  # the inpainting model keeps its own
+    assert pg.schedulers == {"text2img": "EulerDiscreteScheduler", "inpaint": own}
+    assert type(gens["outpaint"].text2img.scheduler).__name__ != "EulerDiscreteScheduler"
+    out = pg.generate(panos[:1])[0]
+    for dst, srcs in outpaint_order(False):  # every kept band is the source slid across, pasted back exactly
+        canvas, mask = outpaint_canvas([(out[s], s, side) for s, side in srcs], dst, VFOV, 0.5, "shift")
+        assert np.array_equal(out[dst][mask == 0], canvas[mask == 0]), dst
+    views_dir, caps, vps = _scan_inputs(panos[:1], tmp_path)
+    generate_scan(pg, "scanA", vps[:1], caps, views_dir, "png", tmp_path / "scanA", progress=False)
+    record = json.loads((tmp_path / "scanA" / vps[0] / "generation.json").read_text())
+    assert {k: record[k] for k in ("canvas", "loop_closure", "schedulers", "models")} == {
+        "canvas": "shift", "loop_closure": False, "schedulers": pg.schedulers,
+        "models": {"inpaint": str(tiny_bases / "inpaint"), "text2img": str(tiny_bases / "text2img")}}
+    with pytest.raises(PanogenError, match=r"generate.sets.x.schedulers.text2img .*'Euler' is not a diffusers scheduler"):
+        EnvironmentGenerator("x", "outpaint", _diffusion(tiny_bases), None,
+                             {**gcfg, "schedulers": {"text2img": "Euler", "inpaint": None}}, VIEWS, 0)
+
+
 def test_outpainting_setting_grows_a_consistent_panorama(gens, panos):
     out = gens["outpaint"].generate(panos[:2])[0]
     assert out.shape == (36, H, W, 3)
     # every canvas's kept pixels are the source view's reprojection, pasted back exactly
     for dst, srcs in outpaint_order(True):
-        canvas, mask = outpaint_canvas([(out[s], s, side) for s, side in srcs], dst, VFOV, 0.5)
+        canvas, mask = outpaint_canvas([(out[s], s, side) for s, side in srcs], dst, VFOV, 0.5, "reproject")
         assert np.array_equal(out[dst][mask == 0], canvas[mask == 0]), dst
 
 
@@ -243,8 +302,8 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
     (bad / "adapter.json").write_text(json.dumps({"kind": "inpaint", "base": str(tiny_bases / "inpaint")}))
     diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
                      dtype="float32", attention="sdpa", vae_slicing=True)
-    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, loop_closure=False,
-               mask_strategy="PRM", paste_back=True)
+    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, canvas="reproject", loop_closure=False,
+               mask_strategy="PRM", paste_back=True, schedulers={"text2img": None, "inpaint": None})
     with pytest.raises(PanogenError, match="does not fit"):
         EnvironmentGenerator("x", "inpaint", diffusion, {"inpaint": str(bad)}, cfg, dict(width=W, height=H, vfov=60), 0)
     with pytest.raises(PanogenError, match="adapter missing"):
@@ -271,8 +330,8 @@ def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record
     if record is not None:
         record["base"] = record["base"].replace("TEXT2IMG", str(tiny_bases / "text2img"))
         (folder / "adapter.json").write_text(json.dumps(record))
-    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, loop_closure=False,
-               mask_strategy="PRM", paste_back=True)
+    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, canvas="reproject", loop_closure=False,
+               mask_strategy="PRM", paste_back=True, schedulers={"text2img": None, "inpaint": None})
     with pytest.raises(PanogenError) as err:
         EnvironmentGenerator("x", "inpaint", _diffusion(tiny_bases), {"inpaint": str(folder)}, cfg, VIEWS, 0)
     msg = str(err.value).replace(str(tiny_bases / "text2img"), "TEXT2IMG")

@@ -12,7 +12,6 @@ def main():
 
     torch.set_num_threads(snakemake.threads)  # noqa: F821
     p, inp, out = snakemake.params, snakemake.input, snakemake.output  # noqa: F821
-    gcfg = {**p.generate, **{k: v for k, v in p.spec.items() if k == "mask_strategy"}}
     adapters = None
     if p.spec["adapters"]:
         adapters = {Path(f).parent.name: str(Path(f).parent) for f in inp.adapters}
@@ -24,7 +23,7 @@ def main():
         # every scan's inputs are checked before the models are loaded and any generation starts
         check_inputs(scan, vps, captions, p.views_dir, p.views["format"], p.spec["setting"] == "inpaint", captions_file)
         jobs.append((scan, vps, captions, out_dir))
-    gen = EnvironmentGenerator(snakemake.wildcards.set, p.spec["setting"], p.diffusion, adapters, gcfg,  # noqa: F821
+    gen = EnvironmentGenerator(snakemake.wildcards.set, p.spec["setting"], p.diffusion, adapters, p.generate,  # noqa: F821
                                p.views, p.seed)
     for scan, vps, captions, out_dir in jobs:
         generate_scan(gen, scan, vps, captions, p.views_dir, p.views["format"], out_dir, commit=False)

@@ -10,7 +10,9 @@ camera (a pure rotation), of which the half next to the source is kept and the r
 target view's caption is the prompt. With `loop_closure`, the last horizon view (23) is
 conditioned on both neighbours (22 and 12), which no predecessor does.
 
-PanoGen baseline: the outpainting setting with the base models and no adapters.
+A set may set its own canvas (`shift`: PanoGen's, the source slid across and the rest white, with
+no reprojection), loop closure, schedulers and base models (panogenpp.experiments.set_settings):
+the PanoGen baseline is the outpainting setting with PanoGen's choices, base models, no adapters.
 
 Throughput and resume: a job loads its models once and generates a shard (a scan) in fixed groups
 of panoramas, batching views across the group; every random draw is seeded from (seed, setting,
@@ -18,7 +20,7 @@ scan, viewpoint, view), and groups have a fixed composition, so a killed job tha
 finished panoramas and writes byte-identical files.
 
 Sets of one setting share their random draws (common random numbers): PanoGen and PanoGen++
-outpainting start from the same noise, so their difference is the adapters' and not the seed's.
+outpainting start from the same noise, so their difference is their settings' and not the seed's.
 Measured on the embedded default: two seeds of one set are about 8 FID apart on 16 panoramas.
 """
 
@@ -70,25 +72,39 @@ def reproject(src: np.ndarray, src_ix: int, dst_ix: int, vfov: float) -> tuple[n
 
 
 def outpaint_canvas(sources: list[tuple[np.ndarray, int, str]], dst_ix: int, vfov: float,
-                    keep: float) -> tuple[np.ndarray, np.ndarray]:
+                    keep: float, canvas: str) -> tuple[np.ndarray, np.ndarray]:
     """Canvas and mask (1 = generate) for a target view from its source view(s).
 
-    sources: (image, view index, side of the target it borders: left/right/top/bottom). The kept
-    part of each source is its reprojection within the `keep` fraction of the canvas on that side
-    (split between two sources when the loop is closed)."""
+    sources: (image, view index, side of the target it borders: left/right/top/bottom); each keeps
+    a `keep` share of the canvas on its side (split between two sources when the loop is closed).
+    canvas "reproject": that band holds the source seen from the target camera, the rest black.
+    canvas "shift" (PanoGen's): the source's far band moved across, as if the camera slid by the
+    rest of the frame (the source's right half becomes the canvas's left half), the rest white."""
     H, W = sources[0][0].shape[:2]
-    canvas = np.zeros((H, W, 3))
+    out = np.full((H, W, 3), 255 if canvas == "shift" else 0, np.uint8)
     kept = np.zeros((H, W), bool)
     share = keep / len(sources)
     cols, rows = np.arange(W)[None, :] + 0.5, np.arange(H)[:, None] + 0.5
     for img, ix, side in sources:
+        if canvas == "shift":
+            n = int(round(share * (H if side in ("top", "bottom") else W)))
+            src = {"left": (slice(None), slice(W - n, W)), "right": (slice(None), slice(0, n)),
+                   "top": (slice(H - n, H), slice(None)), "bottom": (slice(0, n), slice(None))}[side]
+            dst = {"left": (slice(None), slice(0, n)), "right": (slice(None), slice(W - n, W)),
+                   "top": (slice(0, n), slice(None)), "bottom": (slice(H - n, H), slice(None))}[side]
+            free = ~kept[dst]
+            out[dst][free] = img[src][free]
+            kept[dst] = True
+            continue
+        if canvas != "reproject":
+            raise PanogenError(f"generate.canvas: {canvas!r}, expected reproject or shift")
         warped, valid = reproject(img, ix, dst_ix, vfov)
         band = {"left": cols < share * W, "right": cols > (1 - share) * W,
                 "top": rows < share * H, "bottom": rows > (1 - share) * H}[side]
         take = valid & np.broadcast_to(band, (H, W)) & ~kept
-        canvas[take] = warped[take]
+        out[take] = np.clip(warped[take] + 0.5, 0, 255).astype(np.uint8)
         kept |= take
-    return np.clip(canvas + 0.5, 0, 255).astype(np.uint8), (~kept).astype(np.float32)
+    return out, (~kept).astype(np.float32)
 
 
 def outpaint_order(loop_closure: bool) -> list[tuple[int, list[tuple[int, str]]]]:
@@ -129,6 +145,12 @@ class EnvironmentGenerator:
             self.models["text2img"] = diffusion["text2img"]
             if "text2img" in self.adapters:
                 _load_adapter(self.text2img, self.adapters["text2img"], "text2img", diffusion["text2img"])
+        self.schedulers = {}  # the class each pipeline samples with (the model's own unless configured)
+        for kind, pipe in (("inpaint", self.inpaint), ("text2img", self.text2img)):
+            if pipe is not None:
+                if gcfg["schedulers"][kind] is not None:
+                    pipe.scheduler = _scheduler(gcfg["schedulers"][kind], pipe.scheduler.config, name, kind)
+                self.schedulers[kind] = type(pipe.scheduler).__name__
 
     def _gen(self, key: tuple) -> torch.Generator:
         return torch.Generator().manual_seed(derive_seed(self.seed, "generate", self.setting, *key))
@@ -182,17 +204,29 @@ class EnvironmentGenerator:
         for gi, p in enumerate(group):
             for dst, srcs in targets:
                 canvas, mask = outpaint_canvas([(views[gi][s], s, side) for s, side in srcs], dst, self.vfov,
-                                               self.cfg["keep"])
+                                               self.cfg["keep"], self.cfg["canvas"])
                 items.append(((p.scan, p.viewpoint, dst), p.captions[dst], canvas, mask))
                 where.append((gi, dst))
         for (gi, dst), img in zip(where, self._inpaint_batch(items)):
             views[gi][dst] = img
 
     def describe(self) -> dict:
-        return {"set": self.name, "setting": self.setting, "models": self.models,
+        return {"set": self.name, "setting": self.setting, "models": self.models, "schedulers": self.schedulers,
                 "adapters": self.adapters, "seed": self.seed,
-                **{k: self.cfg[k] for k in ("steps", "guidance_scale", "keep", "loop_closure", "mask_strategy",
+                **{k: self.cfg[k] for k in ("steps", "guidance_scale", "keep", "canvas", "loop_closure", "mask_strategy",
                                             "paste_back", "batch_size", "group_size")}}
+
+
+def _scheduler(cls_name: str, config, set_name: str, kind: str):
+    """A diffusers scheduler class by name, from the model's own scheduler config (its betas)."""
+    import diffusers
+
+    cls = getattr(diffusers, cls_name, None)
+    if not (isinstance(cls, type) and issubclass(cls, diffusers.SchedulerMixin)):
+        raise PanogenError(f"generate.sets.{set_name}.schedulers.{kind} (or generate.schedulers.{kind}): "
+                           f"{cls_name!r} is not a diffusers scheduler class; e.g. EulerDiscreteScheduler, "
+                           "DDIMScheduler, PNDMScheduler, or null for the model's own")
+    return cls.from_config(config)
 
 
 def _load_adapter(pipe, folder: str, kind: str, model: str) -> None:
