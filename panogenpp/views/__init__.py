@@ -167,9 +167,17 @@ def view_path(folder: str | Path, viewpoint: str, ix: int, fmt: str) -> Path:
 
 
 def read_views(folder: str | Path, viewpoint: str, fmt: str) -> np.ndarray:
-    """The 36 views (36, H, W, 3) of one viewpoint from the views layout."""
+    """The 36 views (36, H, W, 3) of one viewpoint from the views layout, all of view 0's size."""
     fix = "re-run the views rule for this scan"
-    return np.stack([read_rgb(view_path(folder, viewpoint, ix, fmt), fix) for ix in range(geometry.N_VIEWS)])
+    views = []
+    for ix in range(geometry.N_VIEWS):
+        path = view_path(folder, viewpoint, ix, fmt)
+        views.append(read_rgb(path, fix))
+        if views[-1].shape != views[0].shape:
+            (h, w), (h0, w0) = views[-1].shape[:2], views[0].shape[:2]
+            raise PanogenError(f"{path}: view is {w}x{h}, view 0 of the viewpoint is {w0}x{h0} (a viewpoint's "
+                               f"36 views have one size); {fix}")
+    return np.stack(views)
 
 
 def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: str, width: int,
