@@ -306,6 +306,14 @@ def features_malformed_view(i):  # a view of another size than the config's
             "configs/test.yaml"], keep, [str(i.view()), "32x24", "64x48"]
 
 
+def features_malformed_shard(i):  # a shard whose features do not have 36 rows
+    a = shard(i.tmp / "a.hdf5", i.scan, i.viewpoints()[0])
+    b = shard(i.tmp / "b.hdf5", i.scan, i.viewpoints()[1], shape=(35, 8))
+    keep = i.finished(i.tmp / "original.hdf5")
+    return ["panogenpp.features", "--merge", str(a), str(b), "--out", str(keep)], keep, \
+        [str(b), f"{i.scan}_{i.viewpoints()[1]}", "(35, 8)"]
+
+
 def features_inconsistent(i):  # shards of two encoders
     a = shard(i.tmp / "a.hdf5", i.scan, i.viewpoints()[0])
     b = shard(i.tmp / "b.hdf5", i.scan, i.viewpoints()[1], encoder="openai/clip-vit-base-patch16")
@@ -321,7 +329,7 @@ STAGE_CASES = [world_unreadable, world_malformed, world_inconsistent,
                captions_unreadable, captions_malformed, captions_inconsistent,
                adapt_unreadable, adapt_malformed, adapt_inconsistent,
                eval_unreadable, eval_malformed, eval_inconsistent,
-               features_unreadable, features_malformed_view, features_inconsistent]
+               features_unreadable, features_malformed_view, features_malformed_shard, features_inconsistent]
 
 
 PROGRESS = re.compile(r"^[^:]+: +\d+%\|.*\| \d+/\d+ \[")  # a tqdm bar: "views out:   0%|    | 0/20 [00:00<?, ?it/s]"

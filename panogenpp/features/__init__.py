@@ -65,9 +65,15 @@ def merge_shards(shards, out: str | Path) -> int:
                     elif attrs != first:
                         raise PanogenError(f"{shard}: written by another encoder ({_who(attrs)}) than the other shards "
                                            f"({_who(first)}); delete the stale shards and rerun the features rule")
+                    width = attrs["feature_dim"] + attrs["logits_dim"] if "feature_dim" in attrs else None
                     for k in src:
                         if k in dst:
                             raise PanogenError(f"{shard}: key {k} is already in another shard")
+                        shape = src[k].shape if isinstance(src[k], h5py.Dataset) else None
+                        if shape is None or len(shape) != 2 or shape[0] != N_VIEWS or width not in (None, shape[1]):
+                            raise PanogenError(f"{shard}: features of {k} have shape {shape}, expected "
+                                               f"(36, {width if width is not None else 'D'}); delete the shard "
+                                               "and rerun the features rule")
                         src.copy(src[k], dst, name=k)
                         n += 1
     return n
