@@ -355,3 +355,134 @@ def test_stage_cli(case, tmp_path, world_dir, sliced):
     one_line(run, *words)
     if keep is not None:
         assert keep.read_bytes() == FINISHED
+
+
+# --------------------------------------------------------------------------- the rules
+# One family a case, where its script reads an input the command lines above do not: each on a copy
+# of the shared finished run (conftest.generated_run, whose bytes other tests compare), its target a
+# job not built there, so what the run finished is all there before and must be all there after. A
+# spoilt file keeps its modification time: Snakemake sees no changed input and reruns nothing
+# finished; only the rule's own reading stands between the bad input and a result.
+
+
+@pytest.fixture
+def run_copy(generated_run, tmp_path):
+    """(folder, config) of a copy of the shared run (modification times kept) with its own folders."""
+    import yaml
+
+    base, config, _ = generated_run
+    copy = tmp_path / "run"
+    for top in ("data", "work", "results"):
+        shutil.copytree(base / top, copy / top, symlinks=True)
+    cfg = yaml.safe_load(config.read_text())
+    cfg.update(data_dir=str(copy / "data"), results_dir=str(copy / "results"), work_dir=str(copy / "work"))
+    (copy / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return copy, copy / "config.yaml"
+
+
+def spoil(path: Path, change) -> None:
+    """change(path) rewrites the file; its times are put back (see above)."""
+    times = path.stat()
+    change(path)
+    import os
+
+    os.utime(path, ns=(times.st_atime_ns, times.st_mtime_ns))
+
+
+def train_scan(base: Path) -> str:
+    [captions] = (base / "work" / "captions").glob("*.jsonl")
+    return captions.stem
+
+
+def rule_fails(base: Path, config: Path, target: str, log: str, *words) -> str:
+    """snakemake TARGET fails, its job's log ends with the one error line (no traceback in it), the
+    line names every word, and every file the run had finished is as it was; returns the line."""
+    from conftest import SNAKEMAKE, output_hashes
+
+    def hashes():  # results/config.yaml aside: every run rewrites it, the resolved config of the latest run
+        return {k: v for k, v in output_hashes(base).items() if k != "results/config.yaml"}
+
+    before = hashes()
+    run = subprocess.run([*SNAKEMAKE, target, "--cores", "1", "--configfile", str(config)], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert run.returncode != 0, run.stdout[-2000:] + run.stderr[-2000:]
+    log_file = base / "results" / "logs" / f"{log}.log"
+    text = log_file.read_text()
+    assert "Traceback" not in text, text
+    lines = [line for line in text.splitlines() if line.strip() and not PROGRESS.match(line)]
+    line = lines[-1]
+    assert line.startswith("panogenpp: error: ") and [l for l in lines if l.startswith("panogenpp: ")] == [line], text
+    for w in words:
+        assert w in line, (w, line)
+    assert line in run.stderr  # on the terminal too, beside Snakemake's pointer to the log
+    after = hashes()
+    assert {k: after.get(k) for k in before} == before  # nothing finished is changed or lost
+    # and nothing new but staging folders (".name.partial", kept for a resumed run)
+    assert all(any(part.startswith(".") for part in Path(k).parts) for k in set(after) - set(before)), \
+        sorted(set(after) - set(before))
+    return line
+
+
+@pytest.mark.workflow
+def test_rule_adapt_with_a_malformed_caption_file(run_copy):
+    base, config = run_copy
+    captions = base / "work" / "captions" / f"{train_scan(base)}.jsonl"
+
+    def drop_a_key(path):
+        lines = path.read_text().splitlines()
+        lines[3] = json.dumps({k: v for k, v in json.loads(lines[3]).items() if k != "caption"})
+        path.write_text("\n".join(lines) + "\n")
+
+    spoil(captions, drop_a_key)
+    # the adapter of the one-panorama ablation (experiments.ablations.max_panoramas: [1]): not built yet
+    rule_fails(base, config, str(base / "work" / "adapters" / "n1" / "inpaint" / "adapter.json"), "adapt/n1/inpaint",
+               f"{captions}: line 4", "expected an object with keys")
+
+
+@pytest.mark.workflow
+def test_rule_generate_with_captions_that_miss_a_view(run_copy):
+    import yaml
+
+    from panogenpp.generation import select_viewpoints
+    from panogenpp.mp3d import load_connectivity
+
+    base, config = run_copy
+    cfg = yaml.safe_load(config.read_text())
+    scan = train_scan(base)
+    included = [v.image_id for v in load_connectivity(base / "data" / "connectivity" / f"{scan}_connectivity.json")
+                if v.included]
+    vp = select_viewpoints(included, cfg["generate"]["max_per_scan"], cfg["seed"], scan)[0]  # one it generates
+    captions = base / "work" / "captions" / f"{scan}.jsonl"
+    keep = [line for line in captions.read_text().splitlines(keepends=True)
+            if (json.loads(line)["viewpoint"], json.loads(line)["view"]) != (vp, 4)]
+    spoil(captions, lambda p: p.write_text("".join(keep)))
+    # an ablation's set (the SRM mask strategy): not generated yet; its inputs are checked before any model loads
+    rule_fails(base, config, str(base / "work" / "generated" / "inpaint-SRM" / scan), f"generate/inpaint-SRM/{scan}",
+               str(captions), f"viewpoint {vp} view 4", "snakemake --cores 2 -f")
+
+
+@pytest.mark.workflow
+def test_rule_features_with_an_unreadable_generated_view(run_copy):
+    base, config = run_copy
+    folder = base / "work" / "generated" / "inpaint" / train_scan(base)
+    vp = sorted(p.name for p in folder.iterdir() if p.is_dir())[0]
+    view = folder / vp / "7.png"
+    spoil(view, lambda p: p.write_bytes(GARBAGE))
+    rule_fails(base, config, str(base / "work" / "features" / "inpaint.hdf5"), "features/inpaint",
+               str(view), "not a readable image")
+
+
+@pytest.mark.workflow
+def test_rule_sanity_eval_with_an_annotation_that_disagrees_with_the_connectivity(run_copy):
+    from conftest import SNAKEMAKE
+
+    base, config = run_copy
+    # the shared run wrote the training scan's world only: the rest of it, which the evaluation reads
+    world = subprocess.run([*SNAKEMAKE, "world", "--cores", "2", "--configfile", str(config)], cwd=ROOT,
+                           capture_output=True, text=True)
+    assert world.returncode == 0, world.stderr[-3000:]
+    ann = base / "data" / "annotations" / "R2R_val_unseen.json"
+    spoil(ann, lambda p: edit_json(p, lambda d: d[0]["path"].__setitem__(1, "f" * 32)))
+    rule_fails(base, config, str(base / "results" / "agent" / "R2R" / "random" / "seed0" / "scores.csv"),
+               "sanity_eval/R2R/random/seed0", str(ann), "item 0", "f" * 32)
+
