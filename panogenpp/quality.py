@@ -276,10 +276,11 @@ def _read(items, fmt: str, views_cfg: dict) -> np.ndarray:
     out = []
     for _, vp, ix, folder in items:
         path = view_path(folder, vp, ix, fmt)
-        im = read_rgb(path, f"regenerate {folder}")
+        fix = f"regenerate {folder}"
+        im = read_rgb(path, fix)
         if im.shape[:2] != (views_cfg["height"], views_cfg["width"]):
             raise PanogenError(f"{path}: view is {im.shape[1]}x{im.shape[0]}, expected "
-                               f"{views_cfg['width']}x{views_cfg['height']} (views.width/height)")
+                               f"{views_cfg['width']}x{views_cfg['height']} (views.width/height); {fix}")
         out.append(im)
     return np.stack(out)
 

@@ -486,3 +486,13 @@ def test_rule_sanity_eval_with_an_annotation_that_disagrees_with_the_connectivit
     rule_fails(base, config, str(base / "results" / "agent" / "R2R" / "random" / "seed0" / "scores.csv"),
                "sanity_eval/R2R/random/seed0", str(ann), "item 0", "f" * 32)
 
+
+@pytest.mark.workflow
+def test_rule_fid_table_with_a_generated_view_of_another_size(run_copy):
+    base, config = run_copy
+    folder = base / "work" / "generated" / "outpaint" / train_scan(base)
+    vp = sorted(p.name for p in folder.iterdir() if p.is_dir())[0]
+    view = folder / vp / "20.png"
+    spoil(view, lambda p: resize(p, (32, 24)))
+    rule_fails(base, config, str(base / "results" / "fid_table.csv"), "fid_table", str(view), "32x24", "64x48",
+               f"; regenerate {folder}")
