@@ -88,10 +88,11 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     result = run_finetune(agent_world, tmp_path / "ft", init=init)
     with open(tmp_path / "ft" / "log.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
+    assert [r["iteration"] for r in rows] == ["0", "1", "2", "3", "4"]
     evaluated = [r for r in rows if r["sr_val_unseen"]]
-    assert [r["iteration"] for r in evaluated] == ["2", "4"]
-    srs = [float(r["sr_val_unseen"]) for r in evaluated]
+    assert [r["iteration"] for r in evaluated] == ["0", "2", "4"]  # 0: the pre-trained agent, not a candidate
+    assert rows[0]["loss"] == ""
+    srs = [float(r["sr_val_unseen"]) for r in evaluated[1:]]
     best = 2 if srs[0] >= srs[1] else 4                       # a tie keeps the earlier
     assert result["best_iteration"] == best and result["best_sr"] == max(srs)
 

@@ -110,12 +110,13 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     assert (diffs["low"] <= diffs["difference"]).all() and (diffs["difference"] <= diffs["high"]).all()
     assert table["val_unseen ΔSR vs DUET"].iloc[0] != table["val_unseen ΔSR vs DUET"].iloc[0]  # DUET: blank (NaN)
     assert (tmp_path / "results" / "figures" / "r2r_table_differences.png").stat().st_size > 5000
-    # each row's fine-tuning curve: its validation SR at every evaluation (configs/test.yaml: 4 iterations, every 2)
+    # each row's fine-tuning curve: its validation SR before fine-tuning and at every evaluation (4 iterations, every 2)
     curves = pd.read_csv(tmp_path / "results" / "r2r_table_finetune.csv")
     assert list(curves.columns) == ["method", "seed", "iteration", "SR val_seen", "SR val_unseen"]
-    assert curves.groupby(["method", "seed"])["iteration"].apply(list).map(tuple).eq((2, 4)).all()
+    assert curves.groupby(["method", "seed"])["iteration"].apply(list).map(tuple).eq((0, 2, 4)).all()
     assert set(curves["method"]) == set(table["method"]) - {"random walk", "shortest-path oracle"}
-    best = curves[curves["method"] == "DUET"]["SR val_unseen"].max()
+    duet = curves[curves["method"] == "DUET"]
+    best = duet[duet["iteration"] > 0]["SR val_unseen"].max()  # iteration 0, the pre-trained agent, is not kept
     # one seed: the table scores best.pt, the checkpoint of the curve's best val_unseen SR
     assert float(str(table.set_index("method").loc["DUET", "val_unseen SR"]).split(" ")[0]) == pytest.approx(best, abs=0.006)
     assert (tmp_path / "results" / "figures" / "r2r_table_finetune.png").stat().st_size > 5000

@@ -5,8 +5,9 @@ plus a rollout whose actions are sampled from the agent's fused logits with the 
 interactive demonstrator's choice as the target at every step (j minimising d(current, j) +
 d(j, goal), stop at the goal).  Visited viewpoints' features are replaced by a generated set's
 with probability replace_prob.  Every eval_every iterations the agent is scored greedily on the
-validation splits with panogenpp.eval; the checkpoint with the best val_unseen SR is kept (on a
-tie, the earlier one).
+validation splits with panogenpp.eval, and once before the first iteration (the log's iteration 0:
+where the curve starts); the fine-tuned checkpoint with the best val_unseen SR is kept (on a tie,
+the earlier one).
 """
 
 from __future__ import annotations
@@ -64,12 +65,14 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         pid, _ = agent.rollout(batch, "sample", it, gen)
         return {"loss": lam * tf + pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
 
+    def validate() -> dict:
+        return {f"sr_{split}": aggregate(score_predictions(greedy(val_agent, eps, eval_batch), eps, graphs))["SR"]
+                for split, (eps, _) in val.items()}
+
     def after(it, row, extra):
         if it % int(fcfg["eval_every"]) and it != int(fcfg["iterations"]):
             return
-        for split, (eps, _) in val.items():
-            preds = greedy(val_agent, eps, eval_batch)
-            row[f"sr_{split}"] = aggregate(score_predictions(preds, eps, graphs))["SR"]
+        row.update(validate())
         score = row.get(f"sr_{split_key}", 0.0)  # no validation split: the first checkpoint is kept
         if "best_sr" not in extra or score > extra["best_sr"]:
             extra.update(best_sr=score, best_iteration=it, best_val={k: v for k, v in row.items() if k.startswith("sr_")})
@@ -79,7 +82,9 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     fp = run_fingerprint({"agent": cfg, "seed": seed, "replace_prob": replace_prob}, connectivity=connectivity_dir,
                          train=train_annotations, val=val_annotations, features=features, generated=generated,
                          tokenizer=tokenizer_dir, init=init)
-    extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp)
+    # iteration 0, the pre-trained agent, starts the validation curve; only fine-tuned checkpoints are kept
+    extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp,
+                  before=validate)
     # of this process's iterations (a resumed run counts the ones after its checkpoint)
     print(f"finetune: {feats.replaced_share:.3f} of {feats.observed} observations from a generated set "
           f"(replace_prob {replace_prob}{'' if generated else ', no generated set'})")

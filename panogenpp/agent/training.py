@@ -85,13 +85,15 @@ def write_log(path, rows: list[dict]) -> None:
 
 
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
-          log_name: str = "loss.csv", fingerprint: str | None = None) -> dict | None:
+          log_name: str = "loss.csv", fingerprint: str | None = None, before=None) -> dict | None:
     """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming, a
     checkpoint every `scfg['checkpoint_every']` iterations.
 
     `after(it, row, extra)` runs at each checkpoint (before it is written) and may add columns to
-    the row and keys to `extra` (kept in the checkpoint).  Returns the final `extra`, or None
-    when `stop_after` ended this run early (as a kill would; the next run resumes)."""
+    the row and keys to `extra` (kept in the checkpoint).  `before()` runs once, before the first
+    iteration of a run that starts from scratch, and returns the log's row for iteration 0 (the
+    model as it was given).  Returns the final `extra`, or None when `stop_after` ended this run
+    early (as a kill would; the next run resumes)."""
     out_dir = Path(out_dir)
     ckpt = out_dir / "ckpt" / "last.pt"
     opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=(0.9, 0.98),
@@ -105,6 +107,8 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         start, rows, extra = state["iteration"], state["rows"], state["extra"]
+    if state is None and before is not None:
+        rows.append({"iteration": 0, **before()})
     total, every = int(scfg["iterations"]), int(scfg["checkpoint_every"])
     stop_after = scfg["stop_after"]
     clip = float(scfg["grad_clip"])
