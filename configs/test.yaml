@@ -21,6 +21,7 @@ adapt: {batch_size: 2, steps: 6, resolution: [64, 48], noise_offset: 0.0, mask_s
 
 generate:
   job_per: scan           # one job per (set, scan): the unit the resume and Slurm tests kill and compare
+  max_per_scan: 2         # two panoramas a scan: test_resume kills a job between them
   steps: 2
   group_size: 2
 

@@ -195,7 +195,7 @@ def plot_differences(path: str | Path, diffs: pd.DataFrame, title: str) -> None:
 def finetune_curves(rows: Sequence[tuple[str, str]], log_of, seeds: Sequence[int]) -> pd.DataFrame:
     """The validation SR of each row's fine-tuning, seed by seed, at every evaluated iteration:
     columns method, seed, iteration and SR on each validated split (percent). log_of(exp, seed): the
-    fine-tuning's log.csv (panogenpp.agent.finetune: a row per checkpoint, sr_{split} in [0, 1])."""
+    fine-tuning's log.csv (panogenpp.agent.finetune: sr_{split} in percent at each validation)."""
     parts = []
     for label, exp in rows:
         for seed in seeds:
@@ -204,7 +204,6 @@ def finetune_curves(rows: Sequence[tuple[str, str]], log_of, seeds: Sequence[int
             if not cols:
                 raise PanogenError(f"{log_of(exp, seed)}: no validation columns (sr_*): rerun agent_finetune")
             part = log[["iteration", *cols]].dropna()
-            part[cols] = 100 * part[cols]
             parts.append(part.rename(columns={c: f"SR {c[3:]}" for c in cols}).assign(method=label, seed=seed))
     out = pd.concat(parts, ignore_index=True)
     return out[["method", "seed", "iteration", *[c for c in out.columns if c.startswith("SR ")]]]

@@ -101,17 +101,17 @@ def test_finetune_curves_gather_each_rows_validation_sr_and_plot(tmp_path):
 
     def log(exp, seed):  # train()'s log: a row per iteration, the validation columns at each checkpoint
         path = tmp_path / f"{exp}_{seed}.csv"
-        sr = {"none": [0.25, 0.5], "gen-p50": [0.5, 0.75]}[exp]
+        sr = {"none": [25.0, 50.0], "gen-p50": [50.0, 75.0]}[exp]  # percent, as panogenpp.eval gives them
         pd.DataFrame({"iteration": [1, 2, 3, 4], "loss": [4.0, 3.0, 2.0, 1.0],
-                      "sr_val_seen": [None, 0.5, None, 1.0],
-                      "sr_val_unseen": [None, sr[0] + seed / 100, None, sr[1]]}).to_csv(path, index=False)
+                      "sr_val_seen": [None, 50.0, None, 100.0],
+                      "sr_val_unseen": [None, sr[0] + seed, None, sr[1]]}).to_csv(path, index=False)
         return path
 
     curves = finetune_curves([("DUET", "none"), ("PanoGen", "gen-p50")], log, [0, 1])
     assert list(curves.columns) == ["method", "seed", "iteration", "SR val_seen", "SR val_unseen"]
     assert curves["iteration"].tolist() == [2, 4] * 4
     duet = curves[curves["method"] == "DUET"]
-    assert duet["SR val_unseen"].tolist() == pytest.approx([25.0, 50.0, 26.0, 50.0])  # percent, seed by seed
+    assert duet["SR val_unseen"].tolist() == pytest.approx([25.0, 50.0, 26.0, 50.0])  # seed by seed
     assert (curves["SR val_seen"] == [50.0, 100.0] * 4).all()
     plot_finetune_curves(tmp_path / "curves.png", curves, "r2r_table")
     assert (tmp_path / "curves.png").stat().st_size > 5000

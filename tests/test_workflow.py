@@ -113,7 +113,7 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     # each row's fine-tuning curve: its validation SR before fine-tuning and at every evaluation (4 iterations, every 2)
     curves = pd.read_csv(tmp_path / "results" / "r2r_table_finetune.csv")
     assert list(curves.columns) == ["method", "seed", "iteration", "SR val_seen", "SR val_unseen"]
-    assert curves.groupby(["method", "seed"])["iteration"].apply(list).map(tuple).eq((0, 2, 4)).all()
+    assert all(tuple(its) == (0, 2, 4) for _, its in curves.groupby(["method", "seed"])["iteration"])
     assert set(curves["method"]) == set(table["method"]) - {"random walk", "shortest-path oracle"}
     duet = curves[curves["method"] == "DUET"]
     best = duet[duet["iteration"] > 0]["SR val_unseen"].max()  # iteration 0, the pre-trained agent, is not kept
