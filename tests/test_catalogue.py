@@ -461,12 +461,16 @@ def test_rule_generate_with_captions_that_miss_a_view(run_copy):
                str(captions), f"viewpoint {vp} view 4", "snakemake --cores 2 -f")
 
 
+def generated_view(base: Path, gen_set: str, ix: int) -> Path:
+    """View ix of the first generated viewpoint of the training scan in a set of the run."""
+    folder = base / "work" / "generated" / gen_set / train_scan(base)
+    return folder / sorted(p.name for p in folder.iterdir() if p.is_dir())[0] / f"{ix}.png"
+
+
 @pytest.mark.workflow
 def test_rule_features_with_an_unreadable_generated_view(run_copy):
     base, config = run_copy
-    folder = base / "work" / "generated" / "inpaint" / train_scan(base)
-    vp = sorted(p.name for p in folder.iterdir() if p.is_dir())[0]
-    view = folder / vp / "7.png"
+    view = generated_view(base, "inpaint", 7)
     spoil(view, lambda p: p.write_bytes(GARBAGE))
     rule_fails(base, config, str(base / "work" / "features" / "inpaint.hdf5"), "features/inpaint",
                str(view), "not a readable image")
@@ -490,9 +494,8 @@ def test_rule_sanity_eval_with_an_annotation_that_disagrees_with_the_connectivit
 @pytest.mark.workflow
 def test_rule_fid_table_with_a_generated_view_of_another_size(run_copy):
     base, config = run_copy
-    folder = base / "work" / "generated" / "outpaint" / train_scan(base)
-    vp = sorted(p.name for p in folder.iterdir() if p.is_dir())[0]
-    view = folder / vp / "20.png"
+    view = generated_view(base, "outpaint", 20)
+    folder = view.parent.parent
     spoil(view, lambda p: resize(p, (32, 24)))
     rule_fails(base, config, str(base / "results" / "fid_table.csv"), "fid_table", str(view), "32x24", "64x48",
                f"; regenerate {folder}")
