@@ -6,14 +6,14 @@ results_dir: results
 work_dir: work            # intermediate files: views, captions, weights, generated views, features
 
 world:
-  houses: {train: 8, val_unseen: 3, test: 2}
+  houses: {train: 7, val_unseen: 3, test: 2}
   viewpoints: [12, 24]
   two_floor_prob: 0.3
   room_finishes: true     # walls and floors by room type (tiled kitchens, carpeted bedrooms)
   families:
     train: [warm, classic, rustic]      # training houses
     heldout: [modern, pastel]           # val_unseen and test houses: a different look
-  skybox: {size: 256, supersample: 1, jpeg_quality: 95, small: true}
+  skybox: {size: 192, supersample: 1, jpeg_quality: 95, small: true}  # 192: a view's 2.1 px/degree, as 1024 faces are for 640 x 480 views
   episodes: {train: 24, val_seen: 4, val_unseen: 10, test: 10}
   r4r: {threshold: 3.0, max_paths: 300}
 
@@ -55,7 +55,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   weight_decay: 0.0
   batch_size: 8
   grad_accum: 1
-  steps: 150
+  steps: 100
   resolution: [128, 96]   # width, height the views are trained at
   mixed_precision: "no"   # no | bf16
   gradient_checkpointing: false
@@ -68,9 +68,9 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
 
 generate:                 # new environments (Section 3.3); each set is a rule output per scan
   splits: [train]         # scans of these splits get generated panoramas
-  max_per_scan: 1         # viewpoints per scan (a seeded sample); null: all (configs/study.yaml). 1 and 6 steps keep the demo in 15 min on 2 cores
+  max_per_scan: 1         # viewpoints per scan (a seeded sample); null: all (configs/study.yaml). 1 and 4 steps keep the demo in 15 min on 2 cores
   job_per: set            # one job per set: libraries and models load once (375 core-s for the 24 scans, not 546); scan: one job per (set, scan)
-  steps: 6                # denoising steps (real: 50)
+  steps: 4                # denoising steps (real: 50)
   guidance_scale: 4.0
   batch_size: 16          # views per pipeline call
   group_size: 4           # panoramas generated together (their views batched)
@@ -141,9 +141,9 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
   model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
           max_steps: 15, bert_init: null}
-  pretrain: {iterations: 400, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
+  pretrain: {iterations: 150, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
              tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR
-             generated_prob: 0.5, replace_candidates: true, checkpoint_every: 200, stop_after: null}
+             generated_prob: 0.5, replace_candidates: true, checkpoint_every: 75, stop_after: null}
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2,
-             max_steps: 10, eval_every: 5, eval_batch_size: 64, keep_per_episode: false,
+             max_steps: 10, eval_every: 10, eval_batch_size: 64, keep_per_episode: false,
              replace_candidates: true, stop_after: null}
