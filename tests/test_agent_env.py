@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from panogenpp.agent.env import Features, candidates, expert_next, start_episode, token_count
+from panogenpp.agent.env import Features, candidates, expert_next, start_episode, teacher_next, token_count
 from panogenpp.features import write_shard
 from panogenpp.mp3d import ScanGraph, Viewpoint
 
@@ -76,6 +76,29 @@ def test_expert_choice_and_moves_on_a_hand_made_graph():
     assert ep.path[-2:] == ["A", "G"]
     assert expert_next(g, ep, "G") is None        # at the goal: stop
     assert ep.trajectory()[-1][0] == "G" and ep.trajectory()[0] == ["S", 0.0, 0.0]
+
+
+def test_teacher_forcing_follows_the_annotated_path_where_it_is_not_the_shortest():
+    # an R4R-like path S-A-G: the demonstrator would take B (S-B-G is shorter), the teacher takes A
+    g = make_graph(LINE, LINE_EDGES)
+    path = ["S", "A", "G"]
+    ep = start_episode(g, {"scan": SCAN, "instr_id": "1_0", "path": path, "heading": 0.0})
+    assert expert_next(g, ep, "G") == "B" and teacher_next(g, ep, path, 0) == "A"
+    ep.move("A")
+    assert teacher_next(g, ep, path, 1) == "G"
+    ep.move("G")
+    assert teacher_next(g, ep, path, 2) is None             # the path's end: stop
+    # the teacher walks the path from its start, the demonstrator only toward the goal
+    loop = ["G", "A", "S"]
+    ep = start_episode(g, {"scan": SCAN, "instr_id": "2_0", "path": loop, "heading": 0.0})
+    assert teacher_next(g, ep, loop, 0) == "A"
+    # off the path (at S where the path says A) or onto a visited node: the demonstrator's choice
+    ep = start_episode(g, {"scan": SCAN, "instr_id": "3_0", "path": path, "heading": 0.0})
+    assert teacher_next(g, ep, path, 1) == expert_next(g, ep, "G") == "B"
+    crossing = ["S", "B", "S", "A"]                          # comes back through S, a visited node
+    ep = start_episode(g, {"scan": SCAN, "instr_id": "4_0", "path": crossing, "heading": 0.0})
+    ep.move("B")
+    assert teacher_next(g, ep, crossing, 1) == expert_next(g, ep, "A") == "A"
 
 
 def feature_file(path, viewpoints, value, logits=0):

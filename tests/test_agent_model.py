@@ -208,3 +208,18 @@ def test_the_default_text_length_reads_every_instruction_whole(world_dir, tmp_pa
                          for e in expand_episodes(load_r2r(world_dir / "annotations" / f"{task}_{split}.json")))
                for task in ("R2R", "R4R")}
     assert lengths["R4R"] > lengths["R2R"] and lengths["R4R"] <= cfg["model"]["max_text"] == cfg["tokenizer"]["max_length"], lengths
+
+
+def test_a_sampled_training_walk_stops_at_its_goal(agent_world):
+    """DUET's training rollouts end at the goal: an untrained agent samples its way about, and no
+    walk that reaches its goal visits anything after it."""
+    agent, episodes = make_agent(agent_world)
+    reached = 0
+    for k in range(8):
+        _, walks = agent.rollout(episodes, "sample", 0, torch.Generator().manual_seed(k))
+        for e, walk in zip(episodes, walks):
+            goal = e["path"][-1]
+            if goal in walk.visited:
+                reached += 1
+                assert list(walk.visited)[-1] == goal, (e["instr_id"], list(walk.visited))
+    assert reached >= 3  # the check saw walks that got there

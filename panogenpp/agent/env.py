@@ -206,3 +206,16 @@ def expert_next(graph: ScanGraph, episode: Episode, goal: str) -> str | None:
         return None
     costs = [graph.distance(cur, j) + graph.distance(j, goal) for j in options]
     return options[int(np.argmin(costs))]
+
+
+def teacher_next(graph: ScanGraph, episode: Episode, path: list[str], t: int) -> str | None:
+    """Teacher forcing along the annotated path, as DUET's R4R imitation does: at step t on
+    path[t], the next annotated node (None, stop, at the path's end), even where the path is not
+    the shortest way to its goal (R4R's joined paths).  Off the path, or where the next node was
+    visited already (a path crossing itself: no action leads there), the demonstrator's choice."""
+    if t < len(path) and episode.current == path[t]:
+        if t + 1 == len(path):
+            return None
+        if path[t + 1] not in episode.visited:
+            return path[t + 1]
+    return expert_next(graph, episode, path[-1])

@@ -1,9 +1,9 @@
 """DUET fine-tuning (Algorithm 2, lines 8-16) and greedy prediction.
 
-Each iteration: a teacher-forced rollout (the agent follows the expert) weighted by lambda_tf,
-plus a rollout whose actions are sampled from the agent's fused logits with the pseudo
-interactive demonstrator's choice as the target at every step (j minimising d(current, j) +
-d(j, goal), stop at the goal).  Visited viewpoints' features are replaced by a generated set's
+Each iteration: a teacher-forced rollout (the agent follows the annotated path, which on R4R
+is not the shortest one) weighted by lambda_tf, plus a rollout whose actions are sampled from the
+agent's fused logits with the pseudo interactive demonstrator's choice as the target at every
+step (j minimising d(current, j) + d(j, goal)); it stops at the goal, as DUET's training rollouts do.  Visited viewpoints' features are replaced by a generated set's
 with probability replace_prob.  Every eval_every iterations the agent is scored greedily on the
 validation splits with panogenpp.eval, and once before the first iteration (the log's iteration 0:
 where the curve starts); the fine-tuned checkpoint with the best val_unseen SR is kept (on a tie,

@@ -11,7 +11,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .env import VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, start_episode, wrap
+from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, start_episode,
+                  teacher_next, wrap)
 from .text import encode
 
 DIST_SCALE = 10.0  # metres -> position feature units (houses are ~10 m across)
@@ -142,8 +143,9 @@ class Agent:
         return encode(self.tokenizer, [e["instruction"] for e in episodes], self.max_text)
 
     def rollout(self, episodes: list[dict], mode: str, iteration: int = 0, generator=None):
-        """mode 'teacher' (follow the expert), 'sample' (sample from the fused logits; the expert's
-        choice is the target) or 'greedy' (argmax, no loss).  Returns (loss summed over steps,
+        """mode 'teacher' (follow the annotated path: env.teacher_next), 'sample' (sample from the
+        fused logits, the demonstrator's choice the target, a forced stop at the goal) or 'greedy'
+        (argmax, no loss).  Returns (loss summed over steps,
         averaged over episodes; None when greedy) and the finished Episodes."""
         ids, mask = (x.to(self.device) for x in self.text(episodes))
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
@@ -162,7 +164,8 @@ class Agent:
             res = self.model(txt[active], txt_pad[active], g, l)
             logits = res["fused"]
             if mode != "greedy":
-                experts = [expert_next(self.graphs[eps[i].scan], eps[i], goals[i]) for i in active]
+                experts = [teacher_next(self.graphs[eps[i].scan], eps[i], episodes[i]["path"], t) if mode == "teacher"
+                           else expert_next(self.graphs[eps[i].scan], eps[i], goals[i]) for i in active]
                 target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
                                       device=self.device)
                 loss = loss + F.cross_entropy(logits, target, reduction="sum") / len(episodes)
@@ -176,7 +179,10 @@ class Agent:
             for j, i in enumerate(active):
                 ep, a = eps[i], int(action[j])
                 ep.stop_scores[ep.current] = float(stop_prob[j])
-                if a == 0 or t == self.max_steps:
+                # as in DUET, a sampled training walk stops at its goal: past it the demonstrator
+                # could only lead away (a visited node is no action), teaching the agent not to stop there
+                forced = mode == "sample" and ep.current == goals[i]
+                if a == 0 or forced or t == self.max_steps:
                     # DUET stops at the visited node with the highest stop probability
                     ep.move(max(ep.stop_scores, key=ep.stop_scores.get))
                     ep.stopped = True
