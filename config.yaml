@@ -55,7 +55,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   weight_decay: 0.0
   batch_size: 8
   grad_accum: 1
-  steps: 100
+  steps: 50                # the demo's; configs/study.yaml trains long enough to move what is drawn
   resolution: [128, 96]   # width, height the views are trained at
   mixed_precision: "no"   # no | bf16
   gradient_checkpointing: false
@@ -63,7 +63,7 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   noise_offset: 0.3       # offset noise, as models/tiny-sd was pre-trained (its README); SD 2.1: 0
   mask_strategy: [PRM, HIM]  # inpainting adapter's masks, one drawn per mask: PRM for the inpainting
                           # setting, HIM's halves for outpainting's canvases (PRM alone: 4-6 FID worse in both)
-  checkpoint_every: 50
+  checkpoint_every: 25
   max_panoramas: null     # null: every training panorama (Table 5 sweeps this)
 
 generate:                 # new environments (Section 3.3); each set is a rule output per scan
