@@ -143,7 +143,8 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
           max_steps: 15, bert_init: null}
   pretrain: {iterations: 150, batch_size: 16, lr: 1.0e-3, weight_decay: 0.0, grad_clip: 5.0,
              tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR
+             sap_samples: {full: 0.2, prefix: 0.4, off_path: 0.4},   # DUET's: its end_vp_pos_ratio 0.2, then on-path and off-path
              generated_prob: 0.5, replace_candidates: true, checkpoint_every: 75, stop_after: null}
-  finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2,
+  finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2, lambda_sample: 1.0,
              max_steps: 10, eval_every: 10, eval_batch_size: 64, keep_per_episode: false,
              replace_candidates: true, stop_after: null}

@@ -317,7 +317,7 @@ properties:
       pretrain:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, weight_decay, grad_clip, tasks, generated_prob, replace_candidates, checkpoint_every, stop_after]
+        required: [iterations, batch_size, lr, weight_decay, grad_clip, tasks, sap_samples, generated_prob, replace_candidates, checkpoint_every, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -333,6 +333,15 @@ properties:
               mlm: {type: number, minimum: 0}
               mrm: {type: number, minimum: 0}
               sap: {type: number, minimum: 0}
+          sap_samples:
+            type: object
+            additionalProperties: false
+            required: [full, prefix, off_path]
+            description: "ratios of SAP's samples: the whole path, a prefix of it, a walk off it (DUET: 0.2, 0.4, 0.4)"
+            properties:
+              full: {type: number, minimum: 0}
+              prefix: {type: number, minimum: 0}
+              off_path: {type: number, minimum: 0}
           generated_prob: {type: number, minimum: 0, maximum: 1, description: "a batch's features from the generated set"}
           replace_candidates: {type: boolean}
           checkpoint_every: {type: integer, minimum: 1}
@@ -340,7 +349,7 @@ properties:
       finetune:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, weight_decay, grad_clip, lambda_tf, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
+        required: [iterations, batch_size, lr, weight_decay, grad_clip, lambda_tf, lambda_sample, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -348,6 +357,7 @@ properties:
           weight_decay: {type: number, minimum: 0}
           grad_clip: {type: number, exclusiveMinimum: 0}
           lambda_tf: {type: number, minimum: 0, description: "weight of teacher forcing beside the pseudo interactive demonstrator"}
+          lambda_sample: {type: number, minimum: 0, description: "weight of the sampled rollout (the pseudo interactive demonstrator); 0: teacher forcing alone"}
           max_steps: {type: integer, minimum: 1}
           eval_every: {type: integer, minimum: 1}
           eval_batch_size: {type: integer, minimum: 1}

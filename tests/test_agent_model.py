@@ -13,7 +13,8 @@ import yaml
 
 from panogenpp.agent import build_tokenizer, load_tokenizer
 from panogenpp.agent.env import Features
-from panogenpp.agent.pretrain import mask_tokens, sap_targets, task_loss, view_mask
+from panogenpp.agent.env import expert_next
+from panogenpp.agent.pretrain import SAP_SAMPLES, mask_tokens, sap_samples, sap_targets, task_loss, view_mask
 from panogenpp.agent.training import build_agent, episodes_and_graphs
 from panogenpp.config import load_config, merge
 from panogenpp.errors import PanogenError
@@ -27,6 +28,7 @@ TINY = merge(load_config()["agent"], {
               "max_text": 80},
     "tokenizer": {"vocab_size": 300, "max_length": 80}, "finetune": {"max_steps": 6}})
 FEATURE_DIM, LOGITS_DIM = 8, 5
+DUET_SAP = {"full": 0.2, "prefix": 0.4, "off_path": 0.4}
 
 
 def write_features(path, world, seed, keep=lambda scan, vp: True):
@@ -102,7 +104,7 @@ def test_sap_and_mrm_batch_construction(agent_world):
         assert ep.path == e["path"][:t + 1]                      # the teacher's history
         assert list(ep.visited) == e["path"][:t + 1]
         assert nodes[:t + 1] == e["path"][:t + 1]
-    gt, lt = sap_targets(batch, ts, maps, obs)
+    gt, lt = sap_targets(batch, batch, ts, ["prefix"] * 4, maps, obs, eps, agent.graphs)
     for i, (e, t) in enumerate(zip(batch, ts)):
         if t + 1 == len(e["path"]):
             assert gt[i] == 0 and lt[i] == 0                      # stop at the path's end
@@ -117,6 +119,40 @@ def test_sap_and_mrm_batch_construction(agent_world):
         assert np.array_equal(ob["targets"], row[ob["views"], FEATURE_DIM:])
         assert np.array_equal(ob["feats"], row[ob["views"], :FEATURE_DIM])
         assert sorted(ob["views"][len(ob["nodes"]):] + sorted(set(ob["views"][:len(ob["nodes"])]))) == list(range(36))
+
+
+def test_sap_samples_come_in_duets_proportions(agent_world):
+    agent, episodes = make_agent(agent_world)
+    r = rng(0, "sap-test")
+    kinds = []
+    for _ in range(100):
+        kinds += sap_samples(episodes, agent.graphs, DUET_SAP, r)[2]
+    n = len(kinds)
+    for kind, p in DUET_SAP.items():  # binomial: within 4 standard deviations
+        assert abs(kinds.count(kind) / n - p) < 4 * np.sqrt(p * (1 - p) / n), (kind, kinds.count(kind), n)
+    only = sap_samples(episodes, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, r)[2]
+    assert set(only) == {"off_path"}
+
+
+def test_off_path_sap_walks_away_and_is_labelled_toward_the_goal(agent_world):
+    agent, episodes = make_agent(agent_world)
+    batch = episodes[:8]
+    walks, ts, kinds = sap_samples(batch, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, rng(1, "sap-test"))
+    g, l, maps, eps, obs = agent.history(walks, ts, 0)
+    gt, lt = sap_targets(batch, walks, ts, kinds, maps, obs, eps, agent.graphs)
+    for i, (e, w, t, ep) in enumerate(zip(batch, walks, ts, eps)):
+        graph, goal = agent.graphs[e["scan"]], e["path"][-1]
+        assert w["path"] == graph.path(e["path"][0], w["path"][-1]) and w["path"][-1] not in e["path"]
+        assert w["instruction"] == e["instruction"] and ep.path == w["path"] and t == len(w["path"]) - 1
+        # globally: the unvisited map node on the shortest way on toward the goal, by hand
+        unvisited = [n for n in maps[i] if n not in ep.visited]
+        cost = {n: graph.distance(ep.current, n) + graph.distance(n, goal) for n in unvisited}
+        assert maps[i][gt[i] - 1] == expert_next(graph, ep, goal) and cost[maps[i][gt[i] - 1]] == min(cost.values())
+        assert not g["visited"][i, gt[i]]
+        # locally: the candidate (visited or not) on it
+        cand = obs[i]["nodes"]
+        lcost = [graph.distance(ep.current, c) + graph.distance(c, goal) for c in cand]
+        assert lt[i] >= 1 and lcost[lt[i] - 1] == min(lcost) and l["cand"][i, lt[i]]
 
 
 def test_fusion_maps_local_logits_onto_the_map(agent_world):
@@ -146,7 +182,7 @@ def test_model_overfits_a_single_batch(agent_world):
     opt = torch.optim.AdamW(agent.model.parameters(), lr=3e-3)
     losses = []
     for it in range(40):
-        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"))  # the same points every time
+        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"), DUET_SAP)  # the same samples every time
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -11,6 +11,7 @@ import torch
 
 from panogenpp.agent import finetune, predict, pretrain
 from panogenpp.config import merge
+from panogenpp.errors import PanogenError
 from panogenpp.eval import score_predictions
 from panogenpp.mp3d import expand_episodes, load_r2r
 from test_agent_model import TINY, agent_world  # noqa: F401  (agent_world: the shared fixture)
@@ -112,3 +113,26 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     rows = score_predictions(preds, episodes, agent_world["world"] / "connectivity")
     # predict reproduces the validation that chose the best checkpoint
     assert 100 * sum(r["SR"] for r in rows) / len(rows) == pytest.approx(result["val"]["sr_val_unseen"])
+
+
+def test_finetune_by_teacher_forcing_alone(agent_world, tmp_path):
+    """lambda_sample 0: no sampled rollout; the loss is lambda_tf times the teacher's, and the
+    iterations draw the same batches as the full recipe (its teacher loss at iteration 1 is the same)."""
+    run_pretrain(agent_world, tmp_path / "pre", iterations=2)
+    init = tmp_path / "pre" / "model.pt"
+    run_finetune(agent_world, tmp_path / "tf", init=init, lambda_sample=0.0)
+    run_finetune(agent_world, tmp_path / "both", init=init)
+    logs = {}
+    for name in ("tf", "both"):
+        with open(tmp_path / name / "log.csv") as f:
+            logs[name] = [r for r in csv.DictReader(f) if r["loss"]]
+    assert all(float(r["loss_pid"]) == 0.0 for r in logs["tf"])
+    assert all(float(r["loss"]) == pytest.approx(0.2 * float(r["loss_tf"])) for r in logs["tf"])
+    assert all(float(r["loss_pid"]) > 0 for r in logs["both"])
+    assert float(logs["tf"][0]["loss_tf"]) == pytest.approx(float(logs["both"][0]["loss_tf"]))
+
+
+def test_sap_samples_that_draw_nothing_are_one_clear_error(agent_world, tmp_path):
+    with pytest.raises(PanogenError, match=r"agent.pretrain.sap_samples: .*give ratios for full, prefix, off_path"):
+        run_pretrain(agent_world, tmp_path / "pre", sap_samples={"full": 0, "prefix": 0, "off_path": 0})
+    assert not (tmp_path / "pre" / "model.pt").exists()

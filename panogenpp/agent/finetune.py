@@ -1,7 +1,7 @@
 """DUET fine-tuning (Algorithm 2, lines 8-16) and greedy prediction.
 
 Each iteration: a teacher-forced rollout (the agent follows the annotated path, which on R4R
-is not the shortest one) weighted by lambda_tf, plus a rollout whose actions are sampled from the
+is not the shortest one) weighted by lambda_tf, plus (weighted by lambda_sample, DUET's 1) a rollout whose actions are sampled from the
 agent's fused logits with the pseudo interactive demonstrator's choice as the target at every
 step (j minimising d(current, j) + d(j, goal)); it stops at the goal, as DUET's training rollouts do.  Visited viewpoints' features are replaced by a generated set's
 with probability replace_prob.  Every eval_every iterations the agent is scored greedily on the
@@ -52,7 +52,7 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     val_agent = type(agent)(agent.model, agent.tokenizer, Features({"original": features["original"]}),
                             graphs, agent.max_text, agent.max_steps, agent.device)
     batch_size = min(int(fcfg["batch_size"]), len(episodes))
-    lam = float(fcfg["lambda_tf"])
+    lam, lam_sample = float(fcfg["lambda_tf"]), float(fcfg["lambda_sample"])
     eval_batch = int(fcfg["eval_batch_size"])
     out_dir = Path(out_dir)
     split_key = "val_unseen" if "val_unseen" in val else next(iter(val), None)
@@ -61,9 +61,11 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         r = rng(seed, "finetune", it)
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
         tf, _ = agent.rollout(batch, "teacher", it)
+        if not lam_sample:  # teacher forcing alone
+            return {"loss": lam * tf, "loss_tf": tf.item(), "loss_pid": 0.0}
         gen = torch.Generator(agent.device).manual_seed(derive_seed(seed, "finetune", it, "sample") % 2**63)
         pid, _ = agent.rollout(batch, "sample", it, gen)
-        return {"loss": lam * tf + pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
+        return {"loss": lam * tf + lam_sample * pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
 
     def validate() -> dict:
         return {f"sr_{split}": aggregate(score_predictions(greedy(val_agent, eps, eval_batch), eps, graphs))["SR"]

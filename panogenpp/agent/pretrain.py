@@ -1,14 +1,19 @@
 """DUET pre-training (Algorithm 2, lines 1-7): MLM, MRM and SAP, one task per batch drawn by the
 configured ratios (DUET's task mixing), over the original and the generated environments.
 
-Every task starts from a random point t of the expert path with the teacher's history (the
-nodes path[0..t] visited), as DUET's pre-training samples a trajectory prefix:
-* MLM: 15% of the instruction's tokens (never special or padding), 80% [MASK], 10% a random
-  token, 10% kept; predicted from text states that attend to the map.
-* MRM: 15% of the current panorama's view tokens (at least one) zeroed; the local branch's
-  outputs there predict the region classes: KL(softmax(target logits) || prediction), or the
-  view features by regression when the feature file has no logits.
-* SAP: the next node of the path (stop at its end): CE on the global, local and fused logits.
+Each task sees a walked history (the nodes visited, as the agent's map holds them), as DUET's
+pre-training draws them:
+* MLM: the whole path; 15% of the instruction's tokens (never special or padding), 80% [MASK],
+  10% a random token, 10% kept; predicted from text states that attend to the map.
+* MRM: the whole path; 15% of the last panorama's view tokens (at least one) zeroed; the local
+  branch's outputs there predict the region classes: KL(softmax(target logits) || prediction),
+  or the view features by regression when the feature file has no logits.
+* SAP: per episode one of DUET's three samples, by the ratios of pretrain.sap_samples (DUET:
+  0.2 / 0.4 / 0.4): `full`, the whole path (target: stop); `prefix`, the path up to a node before
+  its end (target: the path's next node); `off_path`, the shortest walk from the start to a node
+  off the path (target: the pseudo interactive demonstrator's choice toward the goal, globally the
+  unvisited map node j minimising d(current, j) + d(j, goal), locally the candidate doing so).
+  CE on the global, local and fused logits.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import torch.nn.functional as F
 
 from ..errors import PanogenError
 from ..seeding import rng
-from .env import Features, token_count
+from .env import Features, expert_next, token_count
 from ..io import run_fingerprint
 from .training import build_agent, episodes_and_graphs, save_state, train
 
@@ -54,20 +59,56 @@ def view_mask(n: int, r: np.random.Generator, prob=0.15) -> np.ndarray:
     return mask
 
 
-def sap_targets(episodes, ts, maps, obs):
-    """(global, local) target indices: the path's next node (0 = stop at the path's end)."""
+SAP_SAMPLES = ("full", "prefix", "off_path")
+
+
+def sap_samples(batch: list[dict], graphs: dict, ratios: dict, r: np.random.Generator):
+    """One SAP sample per episode (see the module docstring): (walks, ts, kinds), where walks[i]
+    is the episode with `path` the walk to be replayed and ts[i] its last step.  A path of one node
+    has no prefix, a scan whose every node lies on the path no off-path node: those become `full`
+    and `prefix` (DUET's fallback)."""
+    p = np.array([float(ratios[k]) for k in SAP_SAMPLES])
+    walks, ts, kinds = [], [], []
+    for e in batch:
+        kind, path = SAP_SAMPLES[int(r.choice(len(SAP_SAMPLES), p=p / p.sum()))], e["path"]
+        if kind == "off_path":
+            graph, on = graphs[e["scan"]], set(path)
+            others = [v for v in graph.nodes if v not in on and graph.distance(path[0], v) < float("inf")]
+            if others:
+                walk = graph.path(path[0], others[int(r.integers(len(others)))])
+                walks.append({**e, "path": walk}), ts.append(len(walk) - 1), kinds.append(kind)
+                continue
+            kind = "prefix"
+        if kind == "prefix" and len(path) > 1:
+            walks.append(e), ts.append(int(r.integers(len(path) - 1))), kinds.append(kind)
+        else:
+            walks.append(e), ts.append(len(path) - 1), kinds.append("full")
+    return walks, ts, kinds
+
+
+def sap_targets(episodes, walks, ts, kinds, maps, obs, eps, graphs):
+    """(global, local) target indices (0 = stop): on the path, its next node (stop at its end);
+    off it, the demonstrator's choice toward the episode's goal."""
     g, l = [], []
-    for e, t, nodes, ob in zip(episodes, ts, maps, obs):
-        nxt = e["path"][t + 1] if t + 1 < len(e["path"]) else None
+    for e, w, t, kind, nodes, ob, ep in zip(episodes, walks, ts, kinds, maps, obs, eps):
+        if kind != "off_path":
+            nxt = w["path"][t + 1] if t + 1 < len(w["path"]) else None
+            g.append(0 if nxt is None else nodes.index(nxt) + 1)
+            l.append(0 if nxt is None else ob["nodes"].index(nxt) + 1)
+            continue
+        graph, goal = graphs[e["scan"]], e["path"][-1]
+        nxt = expert_next(graph, ep, goal)
         g.append(0 if nxt is None else nodes.index(nxt) + 1)
-        l.append(0 if nxt is None else ob["nodes"].index(nxt) + 1)
+        costs = [graph.distance(ep.current, c) + graph.distance(c, goal) for c in ob["nodes"]]
+        l.append(int(np.argmin(costs)) + 1)
     return torch.tensor(g), torch.tensor(l)
 
 
-def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generator) -> torch.Tensor:
+def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generator,
+              sap_ratios: dict) -> torch.Tensor:
     model = agent.model
     d = agent.device
-    ts = [int(r.integers(len(e["path"]))) for e in batch]
+    ts = [len(e["path"]) - 1 for e in batch]  # MLM and MRM: the whole path
     ids, att = agent.text(batch)
     if task == "mlm":
         inputs, labels = (x.to(d) for x in mask_tokens(ids, att, agent.tokenizer, r))
@@ -87,9 +128,10 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
             return F.kl_div(F.log_softmax(preds, -1), target.to(d), reduction="batchmean")
         target = torch.cat([torch.from_numpy(ob["feats"][m]) for ob, m in zip(obs, masks)]).to(d)
         return F.mse_loss(preds, target)
-    g, l, maps, eps, obs = agent.history(batch, ts, it)
+    walks, ts, kinds = sap_samples(batch, agent.graphs, sap_ratios, r)
+    g, l, maps, eps, obs = agent.history(walks, ts, it)
     res = model(model.encode_text(ids, att), pad, g, l)
-    gt, lt = (x.to(d) for x in sap_targets(batch, ts, maps, obs))
+    gt, lt = (x.to(d) for x in sap_targets(batch, walks, ts, kinds, maps, obs, eps, agent.graphs))
     return F.cross_entropy(res["global"], gt) + F.cross_entropy(res["local"], lt) + F.cross_entropy(res["fused"], gt)
 
 
@@ -100,6 +142,10 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
     weights = {k: float(v) for k, v in pcfg["tasks"].items()}
     if not weights or set(weights) - set(TASKS) or sum(weights.values()) <= 0:
         raise PanogenError(f"agent.pretrain.tasks: {weights}: give positive ratios for some of {', '.join(TASKS)}")
+    sap_ratios = {k: float(v) for k, v in pcfg["sap_samples"].items()}
+    if set(sap_ratios) != set(SAP_SAMPLES) or sum(sap_ratios.values()) <= 0:
+        raise PanogenError(f"agent.pretrain.sap_samples: {sap_ratios}: give ratios for {', '.join(SAP_SAMPLES)} "
+                           "(DUET's: 0.2, 0.4, 0.4), some positive")
     names = sorted(weights)
     probs = np.array([weights[k] for k in names]) / sum(weights.values())
     episodes, graphs = episodes_and_graphs(annotations, connectivity_dir)
@@ -113,7 +159,7 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         r = rng(seed, "pretrain", it)
         task = names[int(r.choice(len(names), p=probs))]
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
-        loss = task_loss(agent, task, batch, it, r)
+        loss = task_loss(agent, task, batch, it, r, sap_ratios)
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
