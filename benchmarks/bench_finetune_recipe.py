@@ -37,6 +37,7 @@ def main():
     ap.add_argument("--iterations", type=int, default=100)
     ap.add_argument("--eval-every", type=int, default=20)
     ap.add_argument("--variant", nargs="+", default=None, metavar="NAME:LAMBDA_TF:LAMBDA_SAMPLE:LR")
+    ap.add_argument("--init", default=None, help="the pre-trained model.pt (default: the run's DUET agent of --seed)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     cfg = load_config(*args.config)
@@ -45,12 +46,13 @@ def main():
                                 f"teacher:1.0:0.0:{fcfg['lr']}"]
     data, work = ROOT / cfg["data_dir"], ROOT / cfg["work_dir"]
     ann = data / "annotations"
-    init = work / "agent" / "pretrain" / "none" / f"seed{args.seed}" / "model.pt"
+    init = Path(args.init) if args.init else work / "agent" / "pretrain" / "none" / f"seed{args.seed}" / "model.pt"
     for need in (init, work / "features" / "original.hdf5", work / "agent" / "tokenizer"):
         if not need.exists():
-            sys.exit(f"bench_finetune_recipe: {need} is missing; run snakemake --cores 2 {init.relative_to(ROOT)} first")
+            sys.exit(f"bench_finetune_recipe: {need} is missing; run the workflow to it (snakemake --cores 2 "
+                     f"{work.relative_to(ROOT)}/agent/pretrain/none/seed{args.seed}/model.pt) first")
     print(f"{platform.processor() or platform.machine()}, torch {torch.__version__}, 1 thread; "
-          f"config {' + '.join(['config.yaml', *args.config])}, DUET seed {args.seed}, {args.iterations} iterations")
+          f"config {' + '.join(['config.yaml', *args.config])}, DUET seed {args.seed} from {init}, {args.iterations} iterations")
     print("variant,lambda_tf,lambda_sample,lr,iteration,sr_val_seen,sr_val_unseen,mean_loss_tf")
     for spec in variants:
         name, lam_tf, lam_sample, lr = spec.split(":")

@@ -1,8 +1,10 @@
 # The study: the embedded world and models, sized so the tables can tell the methods apart.
 # An overlay of config.yaml (what differs); its sizes were fixed from what it must resolve,
 # before any of its results were seen:
-#   snakemake --cores 2 --configfile configs/study.yaml study
+#   snakemake --cores 2 study --configfile configs/study.yaml
 # (the target `study`: results/study/{r2r_table,r4r_table,ablation_replace,fid_table}.csv)
+# The rest comes from config.yaml: since 2dc8fea its 192 px skybox faces and 4 denoising steps
+# (the run in benchmarks/RESULTS.md, code c97b714, had 256 px and 6 steps).
 results_dir: results/study
 work_dir: work/study
 data_dir: data/study_world
