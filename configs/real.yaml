@@ -70,4 +70,5 @@ agent:                    # DUET's sizes, the paper's schedules
   model: {hidden: 768, heads: 12, ffn: 3072, text_layers: 9, pano_layers: 2, cross_layers: 4, dropout: 0.1,
           max_text: 200, bert_init: bert-base-uncased}
   pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, tasks: {mlm: 1, mrm: 1, sap: 1}, checkpoint_every: 2500}
-  finetune: {iterations: 40000, batch_size: 8, lr: 1.0e-5, max_steps: 15, eval_every: 1000}
+  finetune: {iterations: 40000, batch_size: 8, lr: 1.0e-5, max_steps: 15, eval_every: 1000,
+             feat_dropout: 0.4, dropout: 0.5}   # DUET's fine-tuning dropouts

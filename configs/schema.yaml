@@ -349,7 +349,7 @@ properties:
       finetune:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, weight_decay, grad_clip, lambda_tf, lambda_sample, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
+        required: [iterations, batch_size, lr, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -358,6 +358,8 @@ properties:
           grad_clip: {type: number, exclusiveMinimum: 0}
           lambda_tf: {type: number, minimum: 0, description: "weight of teacher forcing beside the pseudo interactive demonstrator"}
           lambda_sample: {type: number, minimum: 0, description: "weight of the sampled rollout (the pseudo interactive demonstrator); 0: teacher forcing alone"}
+          feat_dropout: {type: number, minimum: 0, exclusiveMaximum: 1, description: "dropout on the view features in fine-tuning rollouts (DUET: 0.4)"}
+          dropout: {type: number, minimum: 0, exclusiveMaximum: 1, description: "the model's dropout while fine-tuning (DUET: 0.5); pre-training keeps agent.model.dropout"}
           max_steps: {type: integer, minimum: 1}
           eval_every: {type: integer, minimum: 1}
           eval_batch_size: {type: integer, minimum: 1}

@@ -13,7 +13,7 @@ import yaml
 
 from panogenpp.agent import build_tokenizer, load_tokenizer
 from panogenpp.agent.env import Features
-from panogenpp.agent.env import expert_next
+from panogenpp.agent.env import expert_next, start_episode
 from panogenpp.agent.pretrain import SAP_SAMPLES, mask_tokens, sap_samples, sap_targets, task_loss, view_mask
 from panogenpp.agent.training import build_agent, episodes_and_graphs
 from panogenpp.config import load_config, merge
@@ -259,3 +259,16 @@ def test_a_sampled_training_walk_stops_at_its_goal(agent_world):
                 reached += 1
                 assert list(walk.visited)[-1] == goal, (e["instr_id"], list(walk.visited))
     assert reached >= 3  # the check saw walks that got there
+
+
+def test_feature_dropout_acts_only_while_the_model_trains(agent_world):
+    agent, episodes = make_agent(agent_world)
+    obs = [agent.observe(start_episode(agent.graphs[e["scan"]], e), 0, 0) for e in episodes[:2]]
+    agent.model.eval()
+    plain = agent.encode_panos(obs)
+    agent.feat_dropout = 0.4
+    assert all(torch.equal(a, b) for a, b in zip(plain, agent.encode_panos(obs)))  # eval: no dropout
+    agent.model.train()
+    torch.manual_seed(0)
+    dropped = agent.encode_panos(obs)
+    assert not all(torch.equal(a, b) for a, b in zip(plain, dropped))

@@ -136,3 +136,19 @@ def test_sap_samples_that_draw_nothing_are_one_clear_error(agent_world, tmp_path
     with pytest.raises(PanogenError, match=r"agent.pretrain.sap_samples: .*give ratios for full, prefix, off_path"):
         run_pretrain(agent_world, tmp_path / "pre", sap_samples={"full": 0, "prefix": 0, "off_path": 0})
     assert not (tmp_path / "pre" / "model.pt").exists()
+
+
+def test_finetune_dropouts_are_seeded_and_each_changes_training(agent_world, tmp_path):
+    """DUET's fine-tuning dropouts (features, model): a run with them repeats to the bit, and each
+    one alone trains other weights than none (the pre-trained weights load whatever the dropout)."""
+    run_pretrain(agent_world, tmp_path / "pre", iterations=2)
+    init = tmp_path / "pre" / "model.pt"
+    runs = {"none": {}, "both": {"feat_dropout": 0.4, "dropout": 0.5}, "again": {"feat_dropout": 0.4, "dropout": 0.5},
+            "feat": {"feat_dropout": 0.4}, "model": {"dropout": 0.5}}
+    last = {}
+    for name, over in runs.items():
+        run_finetune(agent_world, tmp_path / name, init=init, **over)
+        last[name] = weights(tmp_path / name / "ckpt" / "last.pt")["model"]
+    assert same(last["both"], last["again"])
+    for name in ("both", "feat", "model"):
+        assert not same(last[name], last["none"]), name

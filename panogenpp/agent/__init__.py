@@ -30,7 +30,7 @@ cfg is the `agent:` config section, every key present (config.yaml's, overlaid):
 max_steps, bert_init), pretrain (iterations, batch_size, lr, weight_decay, grad_clip, tasks
 {mlm, mrm, sap} (ratios; one task per batch), sap_samples {full, prefix, off_path} (ratios), generated_prob, replace_candidates,
 checkpoint_every, stop_after), finetune (iterations, batch_size, lr, weight_decay, grad_clip,
-lambda_tf, lambda_sample, max_steps, eval_every (validation and checkpoint), eval_batch_size,
+lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every (validation and checkpoint), eval_batch_size,
 keep_per_episode, replace_candidates, stop_after).  `stop_after: N` ends a run after N
 iterations at a checkpoint, as a kill or a cluster time limit would; rerunning resumes it.
 """

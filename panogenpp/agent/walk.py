@@ -36,9 +36,10 @@ def known_distances(ep: Episode, nodes: list[str]) -> np.ndarray:
 
 class Agent:
     def __init__(self, model, tokenizer, features: Features, graphs: dict, max_text: int, max_steps: int,
-                 device: str = "cpu"):
+                 device: str = "cpu", feat_dropout: float = 0.0):
         self.model, self.tokenizer, self.features = model, tokenizer, features
         self.graphs, self.max_text, self.max_steps, self.device = graphs, max_text, max_steps, torch.device(device)
+        self.feat_dropout = feat_dropout  # on the view features while the model trains (DUET's fine-tuning)
 
     # -- observations
     def observe(self, ep: Episode, step: int, iteration: int) -> dict:
@@ -77,7 +78,10 @@ class Agent:
             feats[i, :k], angles[i, :k] = f, torch.from_numpy(o["angles"])
             types[i, :k], pad[i, :k] = torch.tensor(o["types"]), False
         d = self.device  # inputs are built on the CPU, then moved once
-        out = self.model.encode_panorama(feats.to(d), angles.to(d), types.to(d), pad.to(d))
+        feats = feats.to(d)
+        if self.feat_dropout and self.model.training:
+            feats = F.dropout(feats, self.feat_dropout)
+        out = self.model.encode_panorama(feats, angles.to(d), types.to(d), pad.to(d))
         return [out[i, :len(o["types"])] for i, o in enumerate(obs)]
 
     @staticmethod
