@@ -1,12 +1,13 @@
 """DUET fine-tuning (Algorithm 2, lines 8-16) and greedy prediction.
 
 Each iteration: a teacher-forced rollout (the agent follows the annotated path, which on R4R
-is not the shortest one) weighted by lambda_tf, plus (weighted by lambda_sample, DUET's 1) a rollout whose actions are sampled from the
-agent's fused logits with the pseudo interactive demonstrator's choice as the target at every
-step (j minimising d(current, j) + d(j, goal)); it stops at the goal, as DUET's training rollouts do.
-DUET's fine-tuning dropouts: feat_dropout on the view features, dropout in the model (pre-training
-keeps agent.model.dropout; validation has neither).  Visited viewpoints' features are replaced by a generated set's
-with probability replace_prob.  Every eval_every iterations the agent is scored greedily on the
+is not the shortest one) weighted by lambda_tf, plus, weighted by lambda_sample (DUET's 1), a
+rollout whose actions are sampled from the agent's fused logits with the pseudo interactive
+demonstrator's choice as the target at every step (j minimising d(current, j) + d(j, goal)); it
+stops at the goal, as DUET's training rollouts do.  DUET's fine-tuning dropouts: feat_dropout on
+the view features, dropout in the model (pre-training keeps agent.model.dropout; validation has
+neither).  Visited viewpoints' features are replaced by a generated set's with probability
+replace_prob.  Every eval_every iterations the agent is scored greedily on the
 validation splits with panogenpp.eval, and once before the first iteration (the log's iteration 0:
 where the curve starts); the fine-tuned checkpoint with the best val_unseen SR is kept (on a tie,
 the earlier one).
@@ -48,7 +49,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
                      keep_per_episode=bool(fcfg["keep_per_episode"]),
                      replace_candidates=bool(fcfg["replace_candidates"]), seed=seed, stage="finetune")
     # DUET fine-tunes with dropouts of its own (the weights are the same, whatever the dropout)
-    agent = build_agent({**cfg, "model": {**cfg["model"], "dropout": fcfg["dropout"]}}, feats, graphs, tokenizer_dir, seed)
+    agent = build_agent({**cfg, "model": {**cfg["model"], "dropout": fcfg["dropout"]}}, feats, graphs,
+                        tokenizer_dir, seed)
     agent.feat_dropout = float(fcfg["feat_dropout"])
     if init:
         load_weights(agent.model, init)

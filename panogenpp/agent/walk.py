@@ -36,10 +36,10 @@ def known_distances(ep: Episode, nodes: list[str]) -> np.ndarray:
 
 class Agent:
     def __init__(self, model, tokenizer, features: Features, graphs: dict, max_text: int, max_steps: int,
-                 device: str = "cpu", feat_dropout: float = 0.0):
+                 device: str = "cpu"):
         self.model, self.tokenizer, self.features = model, tokenizer, features
         self.graphs, self.max_text, self.max_steps, self.device = graphs, max_text, max_steps, torch.device(device)
-        self.feat_dropout = feat_dropout  # on the view features while the model trains (DUET's fine-tuning)
+        self.feat_dropout = 0.0  # on the view features while the model trains (fine-tuning sets DUET's)
 
     # -- observations
     def observe(self, ep: Episode, step: int, iteration: int) -> dict:
@@ -149,8 +149,8 @@ class Agent:
     def rollout(self, episodes: list[dict], mode: str, iteration: int = 0, generator=None):
         """mode 'teacher' (follow the annotated path: env.teacher_next), 'sample' (sample from the
         fused logits, the demonstrator's choice the target, a forced stop at the goal) or 'greedy'
-        (argmax, no loss).  Returns (loss summed over steps,
-        averaged over episodes; None when greedy) and the finished Episodes."""
+        (argmax, no loss).  Returns (loss summed over steps, averaged over episodes; None when
+        greedy) and the finished Episodes."""
         ids, mask = (x.to(self.device) for x in self.text(episodes))
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
         eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
