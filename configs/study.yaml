@@ -32,7 +32,8 @@ experiments:
 
 agent:
   pretrain: {iterations: 600}                   # the schedule the default ran before it became a 15-minute demo
-  # fine-tuning: 160 iterations of 16 episodes (4.4 passes over R2R's 576 training instructions) at the
-  # default's lr, validated every 20. A pilot of DUET seed 0 (300 iterations, every 20; its SR not
-  # used otherwise) had val_unseen SR flat from iteration ~120: results/study/figures/*_finetune.png
-  finetune: {iterations: 160, eval_every: 20}
+  # fine-tuning: 120 iterations of 16 episodes (3.3 passes over R2R's 576 training instructions) at the
+  # default's lr, validated every 40 (0, 40, 80, 120). Fixed for its cost before the run: with DUET's SAP
+  # pre-training (benchmarks/RESULTS.md, A6, DUET seed 0) val_unseen SR was flat from iteration 40
+  # (46.9 / 45.2 / 46.9 at 40 / 100 / 160); 160 iterations every 20 would take the study past 2 hours.
+  finetune: {iterations: 120, eval_every: 40}
