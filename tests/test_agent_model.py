@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 import yaml
 
 from panogenpp.agent import build_tokenizer, load_tokenizer
@@ -174,6 +175,81 @@ def test_fusion_maps_local_logits_onto_the_map(agent_world):
         else:
             assert fused[j] == pytest.approx(float(w * glob[j] + (1 - w) * back), abs=1e-5)
     assert fused[0] == pytest.approx(float(w * glob[0] + (1 - w) * loc[0]), abs=1e-5)
+
+
+def test_mlm_reads_both_branches_through_the_tied_decoder(agent_world):
+    agent, episodes = make_agent(agent_world)
+    model = agent.model
+    emb = model.text.embeddings.word_embeddings.weight
+    assert model.mlm_head[-1].weight is emb  # BERT's tied MLM decoder: no second vocabulary matrix
+    batch = episodes[:2]
+    g, l, *_ = agent.history(batch, [len(e["path"]) - 1 for e in batch], 0)
+    ids, att = agent.text(batch)
+
+    def logits(g, l):
+        return model.mlm(model.encode_text(ids, att), att == 0, g, l)
+
+    with torch.no_grad():
+        base = logits(g, l)
+        # the map and the current views both reach the text states (DUET's forward_mlm sums the branches)
+        assert not torch.allclose(base, logits({**g, "nodes": g["nodes"] + 1.0}, l))
+        assert not torch.allclose(base, logits(g, {**l, "tokens": l["tokens"] + 1.0}))
+        # the decoder is the word embedding matrix: logits = transform(h) . E^T + bias
+        h = model.mlm_head[:-1](torch.randn(3, model.cfg["hidden"]))
+        assert torch.allclose(model.mlm_head[-1](h), h @ emb.T + model.mlm_head[-1].bias, atol=1e-5)
+    loss = F.cross_entropy(logits(g, l).flatten(0, 1), ids.flatten())
+    loss.backward()
+    for branch in (model.global_layers, model.local_layers):
+        assert branch[0].cross.in_proj_weight.grad.abs().sum() > 0
+    # a checkpoint round trip keeps the tie
+    again, _ = make_agent(agent_world)
+    again.model.load_state_dict(model.state_dict())
+    assert again.model.mlm_head[-1].weight is again.model.text.embeddings.word_embeddings.weight
+    assert torch.equal(again.model.mlm_head[-1].weight, emb)
+
+
+def test_known_distances_count_the_steps_of_the_shortest_path():
+    from types import SimpleNamespace
+
+    import networkx as nx
+
+    from panogenpp.agent.walk import known_distances
+    g = nx.Graph()
+    g.add_edge("a", "b", weight=1.0)
+    g.add_edge("b", "c", weight=2.0)
+    g.add_edge("a", "c", weight=5.0)  # longer than a-b-c: the path of 3 m has 2 steps
+    g.add_edge("c", "d", weight=1.0)
+    d, steps = known_distances(SimpleNamespace(known=g), ["a", "b", "c", "d"])
+    assert d[0].tolist() == [0.0, 1.0, 3.0, 4.0] and steps[0].tolist() == [0, 1, 2, 3]
+    g["a"]["c"]["weight"] = 2.5  # now the direct edge is shorter: one step
+    d, steps = known_distances(SimpleNamespace(known=g), ["a", "b", "c", "d"])
+    assert d[0].tolist() == [0.0, 1.0, 2.5, 3.5] and steps[0].tolist() == [0, 1, 1, 2]
+
+
+def test_position_features_are_duets(agent_world):
+    from panogenpp.agent.walk import DIST_SCALE, STEP_SCALE
+    agent, episodes = make_agent(agent_world)
+    e = next(x for x in episodes if len(x["path"]) >= 3)
+    g, l, maps, eps, obs = agent.history([e], [1], 0)  # one step along the path
+    ep, nodes, ob = eps[0], maps[0], obs[0]
+    assert g["pos"].shape[-1] == 7 and l["pos"].shape[-1] == 14
+    start, here = e["path"][0], e["path"][1]
+    assert ep.current == here and nodes[0] == start
+    graph = agent.graphs[e["scan"]]
+    edge = float(np.linalg.norm(graph.positions[here] - graph.positions[start]))
+    cur = g["pos"][0, 1 + nodes.index(here)]
+    assert cur.tolist() == pytest.approx([0, 1, 0, 1, 0, 0, 0], abs=1e-6)
+    st = g["pos"][0, 1]  # the start, one edge back
+    assert st[4].item() == pytest.approx(edge / DIST_SCALE, abs=1e-5)
+    assert st[5].item() == pytest.approx(ep.known[start][here]["weight"] / DIST_SCALE, abs=1e-5)
+    assert st[6].item() == pytest.approx(1 / STEP_SCALE)
+    assert st[0] ** 2 + st[1] ** 2 == pytest.approx(1.0, abs=1e-5)
+    v = len(ob["types"])
+    # every local token (stop and views) carries the start's position; candidates add their own
+    assert torch.equal(l["pos"][0, :v + 1, :7], st.expand(v + 1, 7))
+    for j, node in enumerate(ob["nodes"]):
+        assert torch.equal(l["pos"][0, j + 1, 7:], g["pos"][0, 1 + nodes.index(node)])
+    assert not l["pos"][0, 0, 7:].any() and not l["pos"][0, len(ob["nodes"]) + 1:v + 1, 7:].any()
 
 
 def test_model_overfits_a_single_batch(agent_world):

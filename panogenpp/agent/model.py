@@ -11,8 +11,10 @@
     the map (candidate → its node; nodes only reachable by going back get the summed logits of the
     visited candidates, DUET's backtracking logit; stop ← local stop)
 
-Heads for pre-training: MLM (text tokens attend to the map, LXMERT-style, through the same
-cross-attention weights), MRM (masked view tokens of the local branch), SAP (the logits above).
+Heads for pre-training: MLM (the text tokens attend to the map through the global branch's
+cross-attention weights and to the current views through the local branch's, LXMERT-style; the two
+are summed, as DUET's forward_mlm; the decoder tied to the word embeddings, as BERT's), MRM (masked
+view tokens of the local branch), SAP (the logits above).
 """
 
 from __future__ import annotations
@@ -22,23 +24,36 @@ from torch import nn
 
 from ..errors import PanogenError
 
-POS_DIM = 6  # sin/cos relative heading, sin/cos relative elevation, straight distance, path distance
+# DUET's position features (walk.position_feats): a map node's 7 (sin/cos relative heading and
+# elevation, straight distance, shortest known path's length and steps); a local token's 14 (the
+# start's 7, then the candidate's own 7, zeros on the other views)
+GLOBAL_POS_DIM, LOCAL_POS_DIM = 7, 14
 
 
 def mlp(d_in: int, hidden: int, d_out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d_in, hidden), nn.GELU(), nn.LayerNorm(hidden), nn.Linear(hidden, d_out))
 
 
+def feed_forward(hidden: int, ffn: int, dropout: float) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(hidden, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, hidden))
+
+
 class CrossLayer(nn.Module):
-    """Visual tokens attend to the text, then to each other (optionally with an additive bias)."""
+    """Visual tokens attend to the text, then to each other (optionally with an additive bias).
+    The language side (pre-training's MLM) attends to the visual tokens through the same
+    cross-attention, then has self-attention and a feed-forward block of its own, as DUET's
+    lang2visn direction; fine-tuning never runs it."""
 
     def __init__(self, hidden: int, heads: int, ffn: int, dropout: float):
         super().__init__()
         self.heads = heads
         self.cross = nn.MultiheadAttention(hidden, heads, dropout=dropout, batch_first=True)
         self.self_attn = nn.MultiheadAttention(hidden, heads, dropout=dropout, batch_first=True)
-        self.ffn = nn.Sequential(nn.Linear(hidden, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, hidden))
+        self.ffn = feed_forward(hidden, ffn, dropout)
         self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
+        self.lang_self = nn.MultiheadAttention(hidden, heads, dropout=dropout, batch_first=True)
+        self.lang_ffn = feed_forward(hidden, ffn, dropout)
+        self.lang_norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(2))
         self.drop = nn.Dropout(dropout)
 
     def forward(self, x, x_pad, txt, txt_pad, bias=None):
@@ -51,10 +66,13 @@ class CrossLayer(nn.Module):
                                                        need_weights=False)[0]))
         return self.norms[2](x + self.drop(self.ffn(x)))
 
-    def language(self, txt, vis, vis_pad):
-        """MLM direction: text attends to the visual tokens (shared weights, as LXMERT shares them)."""
-        txt = self.norms[0](txt + self.cross(txt, vis, vis, key_padding_mask=vis_pad, need_weights=False)[0])
-        return self.norms[2](txt + self.ffn(txt))
+    def language(self, txt, txt_pad, vis, vis_pad):
+        """MLM direction: the text attends to the visual tokens (the cross-attention and its LayerNorm
+        shared, as LXMERT's), then to itself."""
+        txt = self.norms[0](txt + self.drop(self.cross(txt, vis, vis, key_padding_mask=vis_pad, need_weights=False)[0]))
+        n = self.lang_norms
+        txt = n[0](txt + self.drop(self.lang_self(txt, txt, txt, key_padding_mask=txt_pad, need_weights=False)[0]))
+        return n[1](txt + self.drop(self.lang_ffn(txt)))
 
 
 class DUET(nn.Module):
@@ -85,18 +103,20 @@ class DUET(nn.Module):
         self.img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
         self.angle = nn.Sequential(nn.Linear(4, h), nn.LayerNorm(h))
         self.nav_type = nn.Embedding(3, h)  # 0 other view, 1 navigable candidate, 2 stop
-        self.pano = nn.TransformerEncoder(
-            nn.TransformerEncoderLayer(h, heads, ffn, drop, activation="gelu", batch_first=True),
-            cfg["pano_layers"], enable_nested_tensor=False)
+        self.img_norm = nn.LayerNorm(h)  # DUET's image embedding ends in a LayerNorm
+        self.pano = nn.TransformerEncoder(  # DUET's: pre-norm layers and a final LayerNorm
+            nn.TransformerEncoderLayer(h, heads, ffn, drop, activation="gelu", batch_first=True, norm_first=True),
+            cfg["pano_layers"], norm=nn.LayerNorm(h), enable_nested_tensor=False)
         self.step = nn.Embedding(cfg["max_steps"] + 2, h)
-        self.gpos = nn.Sequential(nn.Linear(POS_DIM, h), nn.LayerNorm(h))
-        self.lpos = nn.Sequential(nn.Linear(POS_DIM, h), nn.LayerNorm(h))
+        self.gpos = nn.Sequential(nn.Linear(GLOBAL_POS_DIM, h), nn.LayerNorm(h))
+        self.lpos = nn.Sequential(nn.Linear(LOCAL_POS_DIM, h), nn.LayerNorm(h))
         self.global_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg["cross_layers"]))
         self.local_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg["cross_layers"]))
         self.dist_bias = nn.Linear(1, 1)
         self.global_head, self.local_head = mlp(h, h, 1), mlp(h, h, 1)
-        self.fuse = nn.Linear(2 * h, 1)
+        self.fuse = mlp(2 * h, h, 1)  # DUET's fusion MLP on the two stop tokens
         self.mlm_head = mlp(h, h, self.text.config.vocab_size)
+        self.mlm_head[-1].weight = self.text.embeddings.word_embeddings.weight  # tied, as BERT's MLM head
         self.mrm_head = mlp(h, h, cfg["logits_dim"] or cfg["feature_dim"])
 
     # -- encoders
@@ -105,7 +125,9 @@ class DUET(nn.Module):
 
     def encode_panorama(self, feats, angles, types, pad):
         """feats (N, V, F), angles (N, V, 4), types (N, V) long, pad (N, V) bool -> (N, V, H)."""
-        x = self.img(feats) + self.angle(angles) + self.nav_type(types)
+        # the text's token-type embedding 1 marks the visual tokens, as DUET's shared one
+        visual = self.text.embeddings.token_type_embeddings.weight[1]
+        x = self.img_norm(self.img(feats) + self.angle(angles) + self.nav_type(types) + visual)
         return self.pano(x, src_key_padding_mask=pad)
 
     # -- one navigation step
@@ -118,9 +140,9 @@ class DUET(nn.Module):
 
     def forward(self, txt, txt_pad, g, l):
         """txt (B, L, H), txt_pad (B, L) bool (True = padding).
-        g: nodes (B, M, H) (row 0 = stop, zeros), steps (B, M), pos (B, M, 6), dists (B, M, M),
+        g: nodes (B, M, H) (row 0 = stop, zeros), steps (B, M), pos (B, M, 7), dists (B, M, M),
            pad (B, M), visited (B, M) bool.
-        l: tokens (B, K, H) (row 0 = stop), pos (B, K, 6), pad (B, K), cand (B, K) bool (stop
+        l: tokens (B, K, H) (row 0 = stop), pos (B, K, 14), pad (B, K), cand (B, K) bool (stop
            included), node (B, K) long: the map index of each candidate token (0 elsewhere).
         Returns global/local/fused logits (masked with -inf), fusion weight, local outputs."""
         x = self.global_inputs(g)
@@ -154,12 +176,16 @@ class DUET(nn.Module):
             "local_out": y,
         }
 
-    def mlm(self, txt, g):
-        """Masked-token logits: text states attend to the map layer by layer."""
-        vis = self.global_inputs(g)
+    def mlm(self, txt, txt_pad, g, l):
+        """Masked-token logits: the text states attend to the map (global layers) and to the current
+        views (local layers), layer by layer; the two branches' text states are summed."""
+        vis, views = self.global_inputs(g), self.with_stop(l["tokens"] + self.lpos(l["pos"]))
+        txt_g = txt_l = txt
         for layer in self.global_layers:
-            txt = layer.language(txt, vis, g["pad"])
-        return self.mlm_head(txt)
+            txt_g = layer.language(txt_g, txt_pad, vis, g["pad"])
+        for layer in self.local_layers:
+            txt_l = layer.language(txt_l, txt_pad, views, l["pad"])
+        return self.mlm_head(txt_g + txt_l)
 
     def mrm(self, local_out):
         return self.mrm_head(local_out)

@@ -112,8 +112,8 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
     ids, att = agent.text(batch)
     if task == "mlm":
         inputs, labels = (x.to(d) for x in mask_tokens(ids, att, agent.tokenizer, r))
-        g, *_ = agent.history(batch, ts, it)
-        logits = model.mlm(model.encode_text(inputs, att.to(d)), g)
+        g, l, *_ = agent.history(batch, ts, it)
+        logits = model.mlm(model.encode_text(inputs, att.to(d)), att.to(d) == 0, g, l)
         return F.cross_entropy(logits.flatten(0, 1), labels.flatten(), ignore_index=-100)
     ids, att = ids.to(d), att.to(d)
     pad = att == 0

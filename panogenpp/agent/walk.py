@@ -13,25 +13,41 @@ import torch.nn.functional as F
 
 from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, start_episode,
                   teacher_next, wrap)
+from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM
 from .text import encode
 
-DIST_SCALE = 10.0  # metres -> position feature units (houses are ~10 m across)
+DIST_SCALE, STEP_SCALE = 30.0, 10.0  # metres and graph steps -> position feature units (DUET's MAX_DIST, MAX_STEP)
 
 
 def angle_feats(rel_heading: float, rel_elevation: float) -> list[float]:
     return [math.sin(rel_heading), math.cos(rel_heading), math.sin(rel_elevation), math.cos(rel_elevation)]
 
 
-def known_distances(ep: Episode, nodes: list[str]) -> np.ndarray:
-    """All-pairs shortest distances over the agent's known graph (Floyd-Warshall on the map)."""
+def known_distances(ep: Episode, nodes: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """All-pairs shortest distances over the agent's known graph (Floyd-Warshall on the map), and
+    the number of edges along each of those paths."""
     index = {n: i for i, n in enumerate(nodes)}
     d = np.full((len(nodes), len(nodes)), np.inf)
     np.fill_diagonal(d, 0.0)
+    steps = np.zeros_like(d)
     for u, v, w in ep.known.edges(data="weight"):
         d[index[u], index[v]] = d[index[v], index[u]] = w
+        steps[index[u], index[v]] = steps[index[v], index[u]] = 1
     for k in range(len(nodes)):
-        d = np.minimum(d, d[:, k:k + 1] + d[k:k + 1, :])
-    return d
+        through = d[:, k:k + 1] + d[k:k + 1, :]
+        shorter = through < d
+        d = np.where(shorter, through, d)
+        steps = np.where(shorter, steps[:, k:k + 1] + steps[k:k + 1, :], steps)
+    return d, steps
+
+
+def position_feats(ep: Episode, node: str, heading: float, path_dist: float, path_steps: float) -> list[float]:
+    """DUET's 7-d position of `node` seen from the current viewpoint: the relative heading and
+    elevation (sin, cos), the straight distance, the shortest known path's length and its steps."""
+    t = ep.graph.positions[node] - ep.graph.positions[ep.current]
+    rel = (wrap(math.atan2(t[0], t[1]) - heading), math.atan2(t[2], math.hypot(t[0], t[1]))) \
+        if node != ep.current else (0.0, 0.0)
+    return angle_feats(*rel) + [float(np.linalg.norm(t)) / DIST_SCALE, path_dist / DIST_SCALE, path_steps / STEP_SCALE]
 
 
 class Agent:
@@ -103,38 +119,34 @@ class Agent:
         maps = [ep.map_nodes() for ep in eps]
         b, m, k = len(eps), 1 + max(map(len, maps)), 1 + max(len(o["types"]) for o in obs)
         g = {"steps": torch.zeros(b, m, dtype=torch.long),
-             "pos": torch.zeros(b, m, 6), "dists": torch.zeros(b, m, m),
+             "pos": torch.zeros(b, m, GLOBAL_POS_DIM), "dists": torch.zeros(b, m, m),
              "pad": torch.ones(b, m, dtype=torch.bool), "visited": torch.zeros(b, m, dtype=torch.bool)}
-        l = {"pos": torch.zeros(b, k, 6), "pad": torch.ones(b, k, dtype=torch.bool),
+        # DUET's local positions: the start seen from here on every token, then the candidate's own
+        l = {"pos": torch.zeros(b, k, LOCAL_POS_DIM), "pad": torch.ones(b, k, dtype=torch.bool),
              "cand": torch.zeros(b, k, dtype=torch.bool), "node": torch.zeros(b, k, dtype=torch.long)}
         nodes_rows, token_rows = [], []
         for i, (ep, ob, out, nodes) in enumerate(zip(eps, obs, outs, maps)):
             n = len(nodes)
             nodes_rows.append(torch.stack([out.new_zeros(h)] + [self.node_embedding(ep, x) for x in nodes]))
             token_rows.append(torch.cat([out.new_zeros(1, h), out]))
-            dist = known_distances(ep, nodes)
+            dist, steps = known_distances(ep, nodes)
             here = nodes.index(ep.current)
-            pos = np.zeros((n, 6), np.float32)
-            heading = ep.headings[-1]
-            for j, x in enumerate(nodes):
-                t = ep.graph.positions[x] - ep.graph.positions[ep.current]
-                rel = (wrap(math.atan2(t[0], t[1]) - heading), math.atan2(t[2], math.hypot(t[0], t[1]))) \
-                    if j != here else (0.0, 0.0)
-                pos[j] = angle_feats(*rel) + [float(np.linalg.norm(t)) / DIST_SCALE, dist[here, j] / DIST_SCALE]
-            g["pos"][i, 1:n + 1] = torch.from_numpy(pos)
+            pos = torch.tensor([position_feats(ep, x, ep.headings[-1], float(dist[here, j]), float(steps[here, j]))
+                                for j, x in enumerate(nodes)])
+            g["pos"][i, 1:n + 1] = pos
             g["dists"][i, 1:n + 1, 1:n + 1] = torch.from_numpy(dist / DIST_SCALE).float()
             g["pad"][i, :n + 1] = False
             g["visited"][i, 1:n + 1] = torch.tensor([x in ep.visited for x in nodes])
             g["steps"][i, 1:n + 1] = torch.tensor([min(ep.visited.get(x, 0), self.max_steps + 1) for x in nodes])
             v = len(ob["types"])
             l["pad"][i, :v + 1] = False
+            l["pos"][i, :v + 1, :GLOBAL_POS_DIM] = pos[nodes.index(ep.path[0])]
             l["cand"][i, 0] = True
             index = {x: j for j, x in enumerate(nodes)}
             for j, node in enumerate(ob["nodes"]):
                 l["cand"][i, j + 1] = True
                 l["node"][i, j + 1] = index[node] + 1
-                l["pos"][i, j + 1] = g["pos"][i, index[node] + 1]
-            l["pos"][i, len(ob["nodes"]) + 1:v + 1, :4] = torch.from_numpy(ob["angles"][len(ob["nodes"]):])
+                l["pos"][i, j + 1, GLOBAL_POS_DIM:] = pos[index[node]]
         g = {name: x.to(self.device) for name, x in g.items()}
         l = {name: x.to(self.device) for name, x in l.items()}
         g["nodes"] = torch.nn.utils.rnn.pad_sequence(nodes_rows, batch_first=True)
