@@ -2,7 +2,7 @@
 
 Builds panogenpp's DUET from the config's agent.model on torch's meta device (no memory, no
 weights), with a bert-base-uncased text encoder's shape (30,522 words, 512 positions: what
-`bert_init: bert-base-uncased` loads) and the real features' widths (CLIP ViT-B/16's 512, ImageNet's
+`lxmert_init: unc-nlp/lxmert-base-uncased` or `bert_init: bert-base-uncased` loads) and the real features' widths (CLIP ViT-B/16's 512, ImageNet's
 1,000 logits), and prints each component's count beside DUET's. DUET's figures were counted by hand
 from its public code (cshizhe/VLN-DUET 747cf05: map_nav_src/models/vilmodel.py for fine-tuning,
 pretrain_src/model/vilmodel.py and pretrain_cmt.py for pre-training, R2R settings: 9 / 2 / 4 layers,
@@ -70,7 +70,7 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load_config(args.config)["agent"]["model"]
     with torch.device("meta"):
-        net = DUET({**cfg, "bert_init": None, "vocab_size": 30522, "max_text": 512, "feature_dim": 512,
+        net = DUET({**cfg, "bert_init": None, "lxmert_init": None, "vocab_size": 30522, "max_text": 512, "feature_dim": 512,
                     "logits_dim": 1000})
     ours = components(net)
     print(f"| component | panogenpp ({args.config}) | DUET |\n|---|---|---|")

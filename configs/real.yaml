@@ -68,7 +68,8 @@ agent:                    # DUET's sizes, the paper's schedules
   device: cuda
   tokenizer: {name: bert-base-uncased, vocab_size: 30522, max_length: 200}
   model: {hidden: 768, heads: 12, ffn: 3072, text_layers: 9, pano_layers: 2, cross_layers: 4, dropout: 0.1,
-          max_text: 200, bert_init: bert-base-uncased}
-  pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, tasks: {mlm: 1, mrm: 1, sap: 1}, checkpoint_every: 2500}
+          max_text: 200, bert_init: null, lxmert_init: unc-nlp/lxmert-base-uncased}   # DUET's init_pretrained: lxmert
+  pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, tasks: {mlm: 1, mrm: 1, sap: 1}, checkpoint_every: 2500,
+             lr_schedule: linear, warmup: 10000, weight_decay: 0.01}   # DUET's r2r_pretrain.json
   finetune: {iterations: 40000, batch_size: 8, lr: 1.0e-5, max_steps: 15, eval_every: 1000,
              feat_dropout: 0.4, dropout: 0.5}   # DUET's fine-tuning dropouts

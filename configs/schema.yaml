@@ -302,7 +302,7 @@ properties:
       model:
         type: object
         additionalProperties: false
-        required: [hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, max_text, max_steps, bert_init]
+        required: [hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, max_text, max_steps, bert_init, lxmert_init]
         properties:
           hidden: {type: integer, minimum: 8}
           heads: {type: integer, minimum: 1}
@@ -314,14 +314,17 @@ properties:
           max_text: {type: integer, minimum: 8}
           max_steps: {type: integer, minimum: 1, description: "moves per episode at inference"}
           bert_init: {type: [string, "null"], description: "BERT folder or id for the text encoder (hidden must match)"}
+          lxmert_init: {type: [string, "null"], description: "LXMERT folder or id for the text encoder and the cross-modal layers, as DUET's pre-training (bert_init null then)"}
       pretrain:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, weight_decay, grad_clip, tasks, sap_samples, generated_prob, replace_candidates, checkpoint_every, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, tasks, sap_samples, generated_prob, replace_candidates, checkpoint_every, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
           lr: {type: number, exclusiveMinimum: 0}
+          lr_schedule: {enum: [constant, linear], description: "after the warm-up: constant, or linear decay to 0 at the last iteration (DUET's pre-training)"}
+          warmup: {type: integer, minimum: 0, description: "iterations of linear warm-up from 0 (DUET's pre-training: 10,000)"}
           weight_decay: {type: number, minimum: 0}
           grad_clip: {type: number, exclusiveMinimum: 0}
           tasks:
@@ -349,11 +352,13 @@ properties:
       finetune:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
           lr: {type: number, exclusiveMinimum: 0}
+          lr_schedule: {enum: [constant, linear]}
+          warmup: {type: integer, minimum: 0}
           weight_decay: {type: number, minimum: 0}
           grad_clip: {type: number, exclusiveMinimum: 0}
           lambda_tf: {type: number, minimum: 0, description: "weight of teacher forcing beside the pseudo interactive demonstrator"}

@@ -60,8 +60,9 @@ def model_references(cfg: dict) -> dict[str, str]:
         refs.update({f"generate.sets.{name}.models.{kind}": m for kind, m in spec.get("models", {}).items()})
     if cfg["agent"]["tokenizer"]["name"] is not None:
         refs["agent.tokenizer.name"] = cfg["agent"]["tokenizer"]["name"]
-    if cfg["agent"]["model"]["bert_init"] is not None:
-        refs["agent.model.bert_init"] = cfg["agent"]["model"]["bert_init"]
+    for key in ("bert_init", "lxmert_init"):
+        if cfg["agent"]["model"][key] is not None:
+            refs[f"agent.model.{key}"] = cfg["agent"]["model"][key]
     return refs
 
 

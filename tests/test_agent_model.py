@@ -252,6 +252,63 @@ def test_position_features_are_duets(agent_world):
     assert not l["pos"][0, 0, 7:].any() and not l["pos"][0, len(ob["nodes"]) + 1:v + 1, 7:].any()
 
 
+def tiny_lxmert(folder, vocab_size, **over):
+    """A random-weight LxmertForPreTraining folder of the TINY agent's sizes (2 language, 2 cross, 1 visual layer)."""
+    from transformers import LxmertConfig, LxmertForPreTraining
+    sizes = {"vocab_size": vocab_size, "hidden_size": 32, "num_attention_heads": 2, "intermediate_size": 128,
+             "l_layers": 2, "x_layers": 2, "r_layers": 1, "visual_feat_dim": 8, "visual_pos_dim": 4,
+             "max_position_embeddings": 80, "num_qa_labels": 3, "num_object_labels": 5, "num_attr_labels": 4, **over}
+    torch.manual_seed(3)
+    LxmertForPreTraining(LxmertConfig(**sizes)).save_pretrained(folder)
+    return folder
+
+
+def test_lxmert_initialises_the_text_and_both_cross_branches(agent_world, tmp_path):
+    from transformers import LxmertForPreTraining
+
+    from panogenpp.agent.model import lxmert_names
+    vocab = len(load_tokenizer(agent_world["tok"], 80))
+    folder = tiny_lxmert(tmp_path / "lxmert", vocab)
+    agent, _ = make_agent(agent_world, merge(TINY, {"model": {"lxmert_init": str(folder)}}))
+    ours = dict(agent.model.named_parameters(remove_duplicate=False))
+    theirs = LxmertForPreTraining.from_pretrained(folder).state_dict()
+    names = lxmert_names(1, 1)
+    for target, sources in names.items():  # every mapped tensor is LXMERT's, q/k/v packed in order
+        assert torch.equal(ours[target], torch.cat([theirs[s] for s in sources])), target
+    x = "lxmert.encoder.x_layers.0"
+    q, k, v = (theirs[f"{x}.visual_attention.att.{n}.weight"] for n in ("query", "key", "value"))
+    assert torch.equal(agent.model.local_layers[0].cross.in_proj_weight[32:64], k)  # rows 32-63: the keys
+    assert torch.equal(agent.model.mlm_head[-1].weight, theirs["lxmert.embeddings.word_embeddings.weight"])
+    # every LXMERT tensor is used or is one DUET leaves out too: the second language and cross layers
+    # (the agent has one of each), the visual encoder and its object-relation layers, pooler, heads
+    used = {s for sources in names.values() for s in sources}
+    left = {n for n in theirs if n not in used}
+    skipped = ("lxmert.encoder.layer.1.", "lxmert.encoder.x_layers.1.", "lxmert.encoder.r_layers.",
+               "lxmert.encoder.visn_fc.", "lxmert.pooler.", "cls.seq_relationship.", "cls.predictions.decoder.",
+               "obj_predict_head.", "answer_head.")
+    assert left and all(n.startswith(skipped) for n in left), sorted(n for n in left if not n.startswith(skipped))
+    # our parameters not from LXMERT: DUET's own (view embeddings, panorama encoder, positions, heads)
+    own = {n.split(".")[0] for n in ours if n not in names}
+    assert own == {"img", "angle", "nav_type", "img_norm", "pano", "step", "gpos", "lpos", "dist_bias",
+                   "global_head", "local_head", "fuse", "mlm_head", "mrm_head"}
+    assert {n for n in ours if n not in names and n.startswith("mlm_head")} == {"mlm_head.3.weight"}  # tied
+
+
+def test_an_lxmert_of_other_sizes_is_one_clear_error(agent_world, tmp_path):
+    vocab = len(load_tokenizer(agent_world["tok"], 80))
+    wide = tiny_lxmert(tmp_path / "wide", vocab, hidden_size=48, num_attention_heads=2)
+    with pytest.raises(PanogenError, match=rf"lxmert_init {wide}: does not fit the agent \(agent.model.hidden 32 "
+                                           r"against LXMERT's 48\); size agent.model"):
+        make_agent(agent_world, merge(TINY, {"model": {"lxmert_init": str(wide)}}))
+    other_vocab = tiny_lxmert(tmp_path / "vocab", vocab + 7)
+    with pytest.raises(PanogenError, match=rf"its vocabulary {vocab + 7} against the tokenizer's {vocab}"):
+        make_agent(agent_world, merge(TINY, {"model": {"lxmert_init": str(other_vocab)}}))
+    with pytest.raises(PanogenError, match="bert_init and lxmert_init both given"):
+        make_agent(agent_world, merge(TINY, {"model": {"lxmert_init": str(wide), "bert_init": str(wide)}}))
+    with pytest.raises(PanogenError, match=rf"lxmert_init '{tmp_path / 'none'}': cannot be loaded"):
+        make_agent(agent_world, merge(TINY, {"model": {"lxmert_init": str(tmp_path / "none")}}))
+
+
 def test_model_overfits_a_single_batch(agent_world):
     agent, episodes = make_agent(agent_world)
     batch = episodes[:4]

@@ -17,7 +17,9 @@ from panogenpp.mp3d import expand_episodes, load_r2r
 from test_agent_model import TINY, agent_world  # noqa: F401  (agent_world: the shared fixture)
 
 CFG = merge(TINY, {
+    # DUET's pre-training schedule (warm-up, linear decay, weight decay): a resumed run must pick it up
     "pretrain": {"iterations": 4, "batch_size": 4, "lr": 1e-3, "checkpoint_every": 2,
+                 "lr_schedule": "linear", "warmup": 1, "weight_decay": 0.01,
                  "tasks": {"mlm": 1, "mrm": 1, "sap": 1}, "generated_prob": 0.5},
     "finetune": {"iterations": 4, "batch_size": 2, "lr": 1e-3, "lambda_tf": 0.2, "max_steps": 4, "eval_every": 2}})
 
@@ -46,6 +48,24 @@ def weights(path):
 
 def same(a, b):
     return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_learning_rate_schedules_by_hand():
+    from panogenpp.agent.training import lr_scheduler
+
+    def lrs(**scfg):
+        opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=0.1)
+        sched, out = lr_scheduler(opt, {"iterations": 10, **scfg}), []
+        for _ in range(10):
+            out.append(opt.param_groups[0]["lr"])
+            opt.step()
+            sched.step()
+        return out
+
+    # warm-up from 0 over 2 iterations, then down to 0 at iteration 10 in 8 equal steps
+    assert lrs(lr_schedule="linear", warmup=2) == pytest.approx([0, 0.05, 0.1] + [0.1 * k / 8 for k in range(7, 0, -1)])
+    assert lrs(lr_schedule="constant", warmup=4) == pytest.approx([0, 0.025, 0.05, 0.075] + [0.1] * 6)
+    assert lrs(lr_schedule="constant", warmup=0) == [0.1] * 10  # the default: the optimiser's lr, untouched
 
 
 def test_pretrain_resume_and_determinism(agent_world, tmp_path):

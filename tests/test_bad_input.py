@@ -358,7 +358,8 @@ def test_a_model_reference_that_can_be_neither_folder_nor_hub_id_is_named(tmp_pa
     bad = {("diffusion", "text2img"): "models/tiny-sd/text2imgg",  # models/ is a folder here: a local path
            ("diffusion", "inpaint"): str(tmp_path / "nowhere"),    # absolute
            ("features", "encoder"): "./clip",
-           ("agent", "model", "bert_init"): "a/b/c"}               # three parts: no hub id
+           ("agent", "model", "bert_init"): "a/b/c",               # three parts: no hub id
+           ("agent", "model", "lxmert_init"): "./lxmert"}
     for keys, value in bad.items():
         broken = copy.deepcopy(cfg)
         node = broken

@@ -77,7 +77,8 @@ class CrossLayer(nn.Module):
 
 class DUET(nn.Module):
     """cfg: hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, vocab_size, feature_dim,
-    logits_dim (0: MRM regresses features), max_text, max_steps, bert_init (path or None)."""
+    logits_dim (0: MRM regresses features), max_text, max_steps, bert_init, lxmert_init (a folder or id,
+    or None; at most one: LXMERT gives the text encoder and the cross-modal layers, BERT the text encoder)."""
 
     def __init__(self, cfg: dict):
         super().__init__()
@@ -85,7 +86,18 @@ class DUET(nn.Module):
 
         self.cfg = dict(cfg)
         h, heads, drop, ffn = cfg["hidden"], cfg["heads"], cfg["dropout"], cfg["ffn"]
-        if cfg["bert_init"]:
+        if cfg["bert_init"] and cfg["lxmert_init"]:
+            raise PanogenError("agent.model: bert_init and lxmert_init both given; set one of them to null "
+                               "(LXMERT initialises the text encoder too)")
+        lxmert = load_lxmert(cfg) if cfg["lxmert_init"] else None
+        if lxmert is not None:  # the text encoder at LXMERT's sizes, its weights copied below
+            lx = lxmert.config
+            self.text = BertModel(BertConfig(
+                vocab_size=lx.vocab_size, hidden_size=h, num_hidden_layers=cfg["text_layers"], num_attention_heads=heads,
+                intermediate_size=ffn, max_position_embeddings=lx.max_position_embeddings,
+                type_vocab_size=lx.type_vocab_size, hidden_dropout_prob=drop, attention_probs_dropout_prob=drop),
+                add_pooling_layer=False)
+        elif cfg["bert_init"]:
             try:
                 self.text = BertModel.from_pretrained(cfg["bert_init"], num_hidden_layers=cfg["text_layers"],
                                                       add_pooling_layer=False)
@@ -118,6 +130,8 @@ class DUET(nn.Module):
         self.mlm_head = mlp(h, h, self.text.config.vocab_size)
         self.mlm_head[-1].weight = self.text.embeddings.word_embeddings.weight  # tied, as BERT's MLM head
         self.mrm_head = mlp(h, h, cfg["logits_dim"] or cfg["feature_dim"])
+        if lxmert is not None:
+            copy_lxmert(self, lxmert, cfg["lxmert_init"])
 
     # -- encoders
     def encode_text(self, ids, mask):
@@ -189,3 +203,83 @@ class DUET(nn.Module):
 
     def mrm(self, local_out):
         return self.mrm_head(local_out)
+
+
+# -- LXMERT initialisation, as DUET's pre-training does it (`init_pretrained: lxmert`): the language
+# layers and embeddings to the text encoder, the first cross_layers cross-modality layers to both
+# branches, the MLM head; LXMERT's object-relation (visual) layers and heads are not used.
+def load_lxmert(cfg: dict):
+    from transformers import LxmertForPreTraining
+
+    name = cfg["lxmert_init"]
+    try:
+        lxmert = LxmertForPreTraining.from_pretrained(name)
+    except (OSError, ValueError) as exc:
+        raise PanogenError(f"agent.model.lxmert_init {name!r}: cannot be loaded ({str(exc).splitlines()[0]}); "
+                           "give a local LXMERT folder (e.g. unc-nlp/lxmert-base-uncased downloaded)") from None
+    lx = lxmert.config
+    need = {"hidden": (cfg["hidden"], lx.hidden_size), "heads": (cfg["heads"], lx.num_attention_heads),
+            "ffn": (cfg["ffn"], lx.intermediate_size)}
+    wrong = [f"agent.model.{k} {ours} against LXMERT's {theirs}" for k, (ours, theirs) in need.items() if ours != theirs]
+    wrong += [f"agent.model.{k} {cfg[k]} above LXMERT's {n} layers" for k, n in
+              (("text_layers", lx.l_layers), ("cross_layers", lx.x_layers)) if cfg[k] > n]
+    if lx.vocab_size != cfg["vocab_size"]:
+        wrong.append(f"its vocabulary {lx.vocab_size} against the tokenizer's {cfg['vocab_size']}")
+    if wrong:
+        raise PanogenError(f"agent.model.lxmert_init {name}: does not fit the agent ({'; '.join(wrong)}); "
+                           "size agent.model (and agent.tokenizer) as LXMERT is")
+    return lxmert
+
+
+def lxmert_names(text_layers: int, cross_layers: int) -> dict[str, list[str]]:
+    """Each of our parameters initialised from LXMERT -> its LXMERT tensors (three, concatenated, for
+    an attention's packed query/key/value)."""
+    names = {f"text.embeddings.{n}": [f"lxmert.embeddings.{n}"] for n in
+             ("word_embeddings.weight", "position_embeddings.weight", "token_type_embeddings.weight",
+              "LayerNorm.weight", "LayerNorm.bias")}
+    bert_layer = [f"{m}.{p}" for m in ("attention.self.query", "attention.self.key", "attention.self.value",
+                                       "attention.output.dense", "attention.output.LayerNorm", "intermediate.dense",
+                                       "output.dense", "output.LayerNorm") for p in ("weight", "bias")]
+    for i in range(text_layers):  # BertLayer and LxmertLayer name their tensors alike
+        names.update({f"text.encoder.layer.{i}.{n}": [f"lxmert.encoder.layer.{i}.{n}"] for n in bert_layer})
+
+    def attention(ours, theirs, out):
+        return {f"{ours}.in_proj_{p}": [f"{theirs}.{qkv}.{p}" for qkv in ("query", "key", "value")]
+                for p in ("weight", "bias")} | {f"{ours}.out_proj.{p}": [f"{out}.{p}"] for p in ("weight", "bias")}
+
+    def linear(ours, theirs):
+        return {f"{ours}.{p}": [f"{theirs}.{p}"] for p in ("weight", "bias")}
+
+    for branch in ("global_layers", "local_layers"):
+        for j in range(cross_layers):
+            o, x = f"{branch}.{j}", f"lxmert.encoder.x_layers.{j}"
+            for ours, theirs in ((f"{o}.cross", f"{x}.visual_attention"), (f"{o}.self_attn", f"{x}.visn_self_att"),
+                                 (f"{o}.lang_self", f"{x}.lang_self_att")):
+                names.update(attention(ours, f"{theirs}.{'att' if theirs.endswith('visual_attention') else 'self'}",
+                                       f"{theirs}.output.dense"))
+            for ours, theirs in ((f"{o}.norms.0", f"{x}.visual_attention.output.LayerNorm"),
+                                 (f"{o}.norms.1", f"{x}.visn_self_att.output.LayerNorm"),
+                                 (f"{o}.ffn.0", f"{x}.visn_inter.dense"), (f"{o}.ffn.3", f"{x}.visn_output.dense"),
+                                 (f"{o}.norms.2", f"{x}.visn_output.LayerNorm"),
+                                 (f"{o}.lang_norms.0", f"{x}.lang_self_att.output.LayerNorm"),
+                                 (f"{o}.lang_ffn.0", f"{x}.lang_inter.dense"),
+                                 (f"{o}.lang_ffn.3", f"{x}.lang_output.dense"),
+                                 (f"{o}.lang_norms.1", f"{x}.lang_output.LayerNorm")):
+                names.update(linear(ours, theirs))
+    names.update(linear("mlm_head.0", "cls.predictions.transform.dense"))
+    names.update(linear("mlm_head.2", "cls.predictions.transform.LayerNorm"))
+    names["mlm_head.3.bias"] = ["cls.predictions.bias"]  # its weight is the (tied) word embeddings
+    return names
+
+
+def copy_lxmert(model: nn.Module, lxmert, name: str) -> None:
+    theirs = lxmert.state_dict()
+    ours = dict(model.named_parameters(remove_duplicate=False))
+    with torch.no_grad():
+        for target, sources in lxmert_names(model.cfg["text_layers"], model.cfg["cross_layers"]).items():
+            value = torch.cat([theirs[s] for s in sources])
+            if value.shape != ours[target].shape:
+                raise PanogenError(f"agent.model.lxmert_init {name}: {', '.join(sources)} has shape "
+                                   f"{tuple(value.shape)}, the agent's {target} {tuple(ours[target].shape)}; "
+                                   "give an LXMERT of the agent's sizes")
+            ours[target].copy_(value)

@@ -84,6 +84,17 @@ def write_log(path, rows: list[dict]) -> None:
             w.writerows(rows)
 
 
+def lr_scheduler(opt, scfg: dict):
+    """transformers' schedules: a linear warm-up over `warmup` iterations, then the learning rate
+    constant or decaying linearly to 0 at the last iteration (DUET's pre-training: 10,000 of 100,000)."""
+    from transformers import get_constant_schedule_with_warmup, get_linear_schedule_with_warmup
+
+    warmup = int(scfg["warmup"])
+    if scfg["lr_schedule"] == "linear":
+        return get_linear_schedule_with_warmup(opt, warmup, int(scfg["iterations"]))
+    return get_constant_schedule_with_warmup(opt, warmup)
+
+
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
           log_name: str = "loss.csv", fingerprint: str | None = None, before=None) -> dict | None:
     """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming, a
@@ -98,6 +109,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
     ckpt = out_dir / "ckpt" / "last.pt"
     opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=(0.9, 0.98),
                             weight_decay=float(scfg["weight_decay"]))
+    sched = lr_scheduler(opt, scfg)
     start, rows, extra = 0, [], {}
     state = torch.load(ckpt, map_location="cpu", weights_only=True) if ckpt.exists() else None
     if state is not None and state.get("fingerprint") != fingerprint:
@@ -106,6 +118,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
     if state is not None:
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
         start, rows, extra = state["iteration"], state["rows"], state["extra"]
     if state is None and before is not None:
         rows.append({"iteration": 0, **before()})
@@ -120,6 +133,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), clip)
         opt.step()
+        sched.step()
         row = {"iteration": it + 1, **{k: float(v.detach()) if torch.is_tensor(v) else float(v) for k, v in losses.items()}}
         if not math.isfinite(row["loss"]):
             raise PanogenError(f"{stage}: loss is {row['loss']} at iteration {it + 1}; lower {stage}.lr")
@@ -128,7 +142,8 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
         if done % every == 0 or done == total or (stop_after and done - start >= stop_after):
             if after is not None:
                 after(done, row, extra)
-            save_state(ckpt, {"model": model.state_dict(), "optimizer": opt.state_dict(), "iteration": done,
+            save_state(ckpt, {"model": model.state_dict(), "optimizer": opt.state_dict(),
+                              "scheduler": sched.state_dict(), "iteration": done,
                               "rows": rows, "extra": extra, "fingerprint": fingerprint})
             write_log(out_dir / log_name, rows)
             if stop_after and done - start >= stop_after and done < total:
