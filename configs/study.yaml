@@ -3,8 +3,8 @@
 # before any of its results were seen:
 #   snakemake --cores 2 study --configfile configs/study.yaml
 # (the target `study`: results/study/{r2r_table,r4r_table,ablation_replace,fid_table}.csv)
-# The rest comes from config.yaml: since 2dc8fea its 192 px skybox faces and 4 denoising steps
-# (the run in benchmarks/RESULTS.md, code c97b714, had 256 px and 6 steps).
+# The rest comes from config.yaml (192 px skybox faces, 4 denoising steps). The run in
+# benchmarks/RESULTS.md (code 0f68064): 2 h 4 min on 2 cores from a clean clone.
 results_dir: results/study
 work_dir: work/study
 data_dir: data/study_world
