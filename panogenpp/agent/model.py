@@ -90,14 +90,7 @@ class DUET(nn.Module):
             raise PanogenError("agent.model: bert_init and lxmert_init both given; set one of them to null "
                                "(LXMERT initialises the text encoder too)")
         lxmert = load_lxmert(cfg) if cfg["lxmert_init"] else None
-        if lxmert is not None:  # the text encoder at LXMERT's sizes, its weights copied below
-            lx = lxmert.config
-            self.text = BertModel(BertConfig(
-                vocab_size=lx.vocab_size, hidden_size=h, num_hidden_layers=cfg["text_layers"], num_attention_heads=heads,
-                intermediate_size=ffn, max_position_embeddings=lx.max_position_embeddings,
-                type_vocab_size=lx.type_vocab_size, hidden_dropout_prob=drop, attention_probs_dropout_prob=drop),
-                add_pooling_layer=False)
-        elif cfg["bert_init"]:
+        if cfg["bert_init"]:
             try:
                 self.text = BertModel.from_pretrained(cfg["bert_init"], num_hidden_layers=cfg["text_layers"],
                                                       add_pooling_layer=False)
@@ -107,10 +100,13 @@ class DUET(nn.Module):
             if self.text.config.hidden_size != h:
                 raise PanogenError(f"agent.model.bert_init {cfg['bert_init']}: hidden size "
                                    f"{self.text.config.hidden_size}, but agent.model.hidden is {h}; make them equal")
-        else:
+        else:  # random weights, at LXMERT's position and token-type counts when its weights are copied below
+            lx = lxmert.config if lxmert is not None else None
             self.text = BertModel(BertConfig(
                 vocab_size=cfg["vocab_size"], hidden_size=h, num_hidden_layers=cfg["text_layers"],
-                num_attention_heads=heads, intermediate_size=ffn, max_position_embeddings=cfg["max_text"],
+                num_attention_heads=heads, intermediate_size=ffn,
+                max_position_embeddings=lx.max_position_embeddings if lx else cfg["max_text"],
+                type_vocab_size=lx.type_vocab_size if lx else 2,
                 hidden_dropout_prob=drop, attention_probs_dropout_prob=drop), add_pooling_layer=False)
         self.img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
         self.angle = nn.Sequential(nn.Linear(4, h), nn.LayerNorm(h))
@@ -253,10 +249,10 @@ def lxmert_names(text_layers: int, cross_layers: int) -> dict[str, list[str]]:
     for branch in ("global_layers", "local_layers"):
         for j in range(cross_layers):
             o, x = f"{branch}.{j}", f"lxmert.encoder.x_layers.{j}"
-            for ours, theirs in ((f"{o}.cross", f"{x}.visual_attention"), (f"{o}.self_attn", f"{x}.visn_self_att"),
-                                 (f"{o}.lang_self", f"{x}.lang_self_att")):
-                names.update(attention(ours, f"{theirs}.{'att' if theirs.endswith('visual_attention') else 'self'}",
-                                       f"{theirs}.output.dense"))
+            for ours, theirs, att in ((f"{o}.cross", f"{x}.visual_attention", "att"),
+                                      (f"{o}.self_attn", f"{x}.visn_self_att", "self"),
+                                      (f"{o}.lang_self", f"{x}.lang_self_att", "self")):
+                names.update(attention(ours, f"{theirs}.{att}", f"{theirs}.output.dense"))
             for ours, theirs in ((f"{o}.norms.0", f"{x}.visual_attention.output.LayerNorm"),
                                  (f"{o}.norms.1", f"{x}.visn_self_att.output.LayerNorm"),
                                  (f"{o}.ffn.0", f"{x}.visn_inter.dense"), (f"{o}.ffn.3", f"{x}.visn_output.dense"),
