@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
@@ -41,6 +42,18 @@ def atomic_dir(path: str | Path):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def remove_stale_temps(paths) -> list[Path]:
+    """Delete the temporaries atomic_path/atomic_dir left beside each of `paths` when a process was
+    killed mid-write (SIGKILL skips their clean-up); returns what was removed. Only the job that
+    writes a path calls this, so no other writer's temporary is touched."""
+    removed = []
+    for path in map(Path, paths):
+        for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+            shutil.rmtree(tmp) if tmp.is_dir() and not tmp.is_symlink() else tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
 
 
 def write_json(path: str | Path, obj, indent: int | None = None) -> None:

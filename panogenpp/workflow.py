@@ -6,6 +6,7 @@ import sys
 import traceback
 
 from .errors import error_line, exit_status
+from .io import remove_stale_temps
 
 
 def run(snakemake, main) -> None:
@@ -18,6 +19,8 @@ def run(snakemake, main) -> None:
     if log:
         sys.stdout = sys.stderr = log
     try:
+        # a rerun after a kill: the killed job's half-written temporaries go, not only its outputs
+        remove_stale_temps(getattr(snakemake, "output", []))
         main()
     except (Exception, KeyboardInterrupt) as exc:
         line = error_line(exc)

@@ -317,6 +317,36 @@ def test_rule_bug_leaves_its_traceback_in_the_log(tmp_path, capsys):
     assert terminal == [summary]
 
 
+def test_rerun_after_a_kill_removes_only_its_own_stale_temporaries(tmp_path):
+    """A SIGKILL mid-write leaves atomic_path's/atomic_dir's temporary beside an output; the
+    job's rerun deletes it before main() runs, and leaves every other file alone (another job's
+    temporary in the same folder may be in flight)."""
+    from types import SimpleNamespace
+
+    from panogenpp.io import atomic_dir, atomic_path
+    from panogenpp.workflow import run
+
+    out = tmp_path / "adapters" / "inpaint"
+    out.mkdir(parents=True)
+    stale = []
+    for name, writer in (("loss.png", atomic_path), ("views[1]", atomic_dir)):  # [ ] matched literally
+        with pytest.raises(RuntimeError), writer(out / name) as tmp:
+            stale.append(tmp)
+            raise RuntimeError
+    stale[0].write_bytes(b"half")  # as SIGKILL leaves them: atomic_*'s own clean-up never ran
+    (stale[1] / "v.png").parent.mkdir()
+    (stale[1] / "v.png").write_bytes(b"half")
+    kept = [out / "loss.csv", out / ".loss.csv.abc123.tmp", out / ".loss.pngx", out / "views1", out / "views[1]"]
+    for p in kept[:3]:
+        p.write_bytes(b"keep")
+    (out / "views1").mkdir()
+    (out / "views[1]").mkdir()
+    seen = []
+    run(SimpleNamespace(log=[], output=[str(out / "loss.png"), str(out / "views[1]")]),
+        lambda: seen.append(sorted(p.name for p in out.iterdir())))
+    assert seen == [sorted(p.name for p in kept)]  # gone before main() started
+
+
 @pytest.mark.parametrize("error, line, status", [
     (PermissionError(13, "Permission denied", "out/table.csv"), "panogenpp: error: out/table.csv: Permission denied; ", 1),
     (KeyboardInterrupt(), "panogenpp: interrupted; run the same command again to resume", 130),
