@@ -1,7 +1,8 @@
 """Agent throughput and the feature reader's memory.
 
 1. Training iterations per second (pre-training, fine-tuning) of the embedded-default DUET on a
-   world folder (default data/world), random per-viewpoint features of the given size.
+   world folder (default data/world), random per-viewpoint features of the given size, and
+   greedy prediction (validation, evaluation) of the fine-tuned agent on R2R val_unseen.
 2. Peak RSS of a worker process that reads every viewpoint once, through FeatureReader (lazy
    HDF5, LRU cache) against the baseline of loading the whole file into a dict first, as DUET's
    data loader does; each in a fresh process, on a synthetic DUET-sized file (36 x (768 + 1000)).
@@ -60,7 +61,7 @@ def memory(args, tmp):
 
 
 def throughput(args, tmp):
-    from panogenpp.agent import build_tokenizer, finetune, pretrain
+    from panogenpp.agent import build_tokenizer, finetune, predict, pretrain
     from panogenpp.config import load_config
     from panogenpp.features import write_shard
     from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
@@ -84,12 +85,18 @@ def throughput(args, tmp):
     finetune(cfg, train_annotations=[ann / "R2R_train.json"], val_annotations={}, replace_prob=0.0, init=None,
              out_dir=Path(tmp) / "ft", **common)
     ft = time.perf_counter() - t, time.process_time() - c
+    t, c = time.perf_counter(), time.process_time()
+    preds = predict(cfg, checkpoint=Path(tmp) / "ft" / "best.pt", connectivity_dir=conn,
+                    annotations=ann / "R2R_val_unseen.json", features_path=feats, tokenizer_dir=Path(tmp) / "tok")
+    ev = time.perf_counter() - t, time.process_time() - c
     print(f"\nagent on {world} (features 36 x {args.feature_dim}), {n} iterations each, set-up included "
           "(wall; CPU time of this process, which contention inflates less):")
     print(f"  pretrain: {pre[0]:.1f} s wall, {pre[1]:.1f} s CPU, {n / pre[1]:.2f} it/s per CPU second "
           f"(batch {cfg['pretrain']['batch_size']})")
     print(f"  finetune: {ft[0]:.1f} s wall, {ft[1]:.1f} s CPU, {n / ft[1]:.2f} it/s per CPU second "
           f"(batch {cfg['finetune']['batch_size']}, teacher + sampled rollout)")
+    print(f"  greedy:   {ev[0]:.1f} s wall, {ev[1]:.1f} s CPU, {len(preds) / ev[1]:.1f} episodes per CPU second "
+          f"({len(preds)} R2R val_unseen episodes, batch {cfg['finetune']['eval_batch_size']})")
 
 
 def main():

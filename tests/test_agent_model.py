@@ -226,6 +226,35 @@ def test_known_distances_count_the_steps_of_the_shortest_path():
     assert d[0].tolist() == [0.0, 1.0, 2.5, 3.5] and steps[0].tolist() == [0, 1, 1, 2]
 
 
+def test_known_distances_match_networkx_on_maps_with_leaves():
+    """Maps as the agent grows them (visited nodes in a chain, each with observed-only leaves; leaves
+    are skipped as intermediates): distances and steps equal networkx's shortest paths."""
+    from types import SimpleNamespace
+
+    import networkx as nx
+    import numpy as np
+
+    from panogenpp.agent.walk import known_distances
+    r = np.random.default_rng(3)
+    for trial in range(20):
+        g = nx.Graph()
+        visited = [f"v{i}" for i in range(int(r.integers(1, 8)))]
+        for a, b in zip(visited, visited[1:]):
+            g.add_edge(a, b, weight=float(r.uniform(1, 3)))
+        g.add_nodes_from(visited)
+        for i, v in enumerate(visited):
+            for j in range(int(r.integers(0, 4))):
+                g.add_edge(v, f"o{i}_{j}", weight=float(r.uniform(1, 3)))
+            if i and r.random() < 0.5:  # a node seen from two visited nodes: not a leaf
+                g.add_edge(visited[i - 1], f"o{i}_0", weight=float(r.uniform(1, 3)))
+        nodes = list(g.nodes)
+        d, steps = known_distances(SimpleNamespace(known=g), nodes)
+        for i, a in enumerate(nodes):
+            length, path = nx.single_source_dijkstra(g, a)
+            assert np.allclose(d[i], [length[b] for b in nodes], rtol=0, atol=1e-12), trial
+            assert steps[i].tolist() == [len(path[b]) - 1 for b in nodes], trial
+
+
 def test_position_features_are_duets(agent_world):
     from panogenpp.agent.walk import DIST_SCALE, STEP_SCALE
     agent, episodes = make_agent(agent_world)

@@ -12,28 +12,38 @@ import torch
 import torch.nn.functional as F
 
 from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, start_episode,
-                  teacher_next, wrap)
+                  teacher_next)
 from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM
 from .text import encode
 
 DIST_SCALE, STEP_SCALE = 30.0, 10.0  # metres and graph steps -> position feature units (DUET's MAX_DIST, MAX_STEP)
 
 
-def angle_feats(rel_heading: float, rel_elevation: float) -> list[float]:
-    return [math.sin(rel_heading), math.cos(rel_heading), math.sin(rel_elevation), math.cos(rel_elevation)]
+def wrap_array(angle: np.ndarray) -> np.ndarray:
+    """env.wrap of every element: angles in [-pi, pi)."""
+    return np.mod(angle + math.pi, 2 * math.pi) - math.pi
+
+
+def angle_feats(rel_heading: np.ndarray, rel_elevation: np.ndarray) -> np.ndarray:
+    """(N, 4): sin and cos of each relative heading and elevation."""
+    return np.stack([np.sin(rel_heading), np.cos(rel_heading), np.sin(rel_elevation), np.cos(rel_elevation)], 1)
 
 
 def known_distances(ep: Episode, nodes: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """All-pairs shortest distances over the agent's known graph (Floyd-Warshall on the map), and
     the number of edges along each of those paths."""
     index = {n: i for i, n in enumerate(nodes)}
-    d = np.full((len(nodes), len(nodes)), np.inf)
+    n = len(nodes)
+    d = np.full((n, n), np.inf)
     np.fill_diagonal(d, 0.0)
     steps = np.zeros_like(d)
-    for u, v, w in ep.known.edges(data="weight"):
-        d[index[u], index[v]] = d[index[v], index[u]] = w
-        steps[index[u], index[v]] = steps[index[v], index[u]] = 1
-    for k in range(len(nodes)):
+    edges = [(index[u], index[v], w) for u, v, w in ep.known.edges(data="weight")]
+    if edges:
+        u, v, w = map(np.array, zip(*edges))
+        d[u, v] = d[v, u] = w
+        steps[u, v] = steps[v, u] = 1
+    # a node with one neighbour is on no shortest path between two others: only the rest relax
+    for k in (index[x] for x in nodes if ep.known.degree(x) > 1):
         through = d[:, k:k + 1] + d[k:k + 1, :]
         shorter = through < d
         d = np.where(shorter, through, d)
@@ -41,13 +51,18 @@ def known_distances(ep: Episode, nodes: list[str]) -> tuple[np.ndarray, np.ndarr
     return d, steps
 
 
-def position_feats(ep: Episode, node: str, heading: float, path_dist: float, path_steps: float) -> list[float]:
-    """DUET's 7-d position of `node` seen from the current viewpoint: the relative heading and
-    elevation (sin, cos), the straight distance, the shortest known path's length and its steps."""
-    t = ep.graph.positions[node] - ep.graph.positions[ep.current]
-    rel = (wrap(math.atan2(t[0], t[1]) - heading), math.atan2(t[2], math.hypot(t[0], t[1]))) \
-        if node != ep.current else (0.0, 0.0)
-    return angle_feats(*rel) + [float(np.linalg.norm(t)) / DIST_SCALE, path_dist / DIST_SCALE, path_steps / STEP_SCALE]
+def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.ndarray,
+                   path_steps: np.ndarray) -> np.ndarray:
+    """(N, 7): DUET's position of each of `nodes` seen from the current viewpoint: the relative
+    heading and elevation (sin, cos; 0 for the current node itself), the straight distance, the
+    shortest known path's length and its steps (path_dist, path_steps: from the current node)."""
+    t = np.stack([ep.graph.positions[x] for x in nodes]) - ep.graph.positions[ep.current]
+    flat = np.hypot(t[:, 0], t[:, 1])
+    here = np.array([x == ep.current for x in nodes])
+    rel_heading = np.where(here, 0.0, wrap_array(np.arctan2(t[:, 0], t[:, 1]) - heading))
+    rel_elevation = np.where(here, 0.0, np.arctan2(t[:, 2], flat))
+    return np.column_stack([angle_feats(rel_heading, rel_elevation), np.linalg.norm(t, axis=1) / DIST_SCALE,
+                            path_dist / DIST_SCALE, path_steps / STEP_SCALE])
 
 
 class Agent:
@@ -64,22 +79,15 @@ class Agent:
         pano, cand_feats, targets, _ = self.features.observe(ep.scan, ep.current, ep.instr_id, step, iteration)
         heading = ep.headings[-1]
         cands = candidates(ep.graph, ep.current)
-        views, feats, angles, types, nodes = [], [], [], [], []
-        for c in cands:
-            views.append(c.view_index)
-            feats.append(cand_feats[c.view_index])
-            angles.append(angle_feats(*c.relative(heading)))
-            types.append(1)
-            nodes.append(c.viewpoint)
-        used = set(views)
-        for ix in range(36):
-            if ix not in used:
-                views.append(ix)
-                feats.append(pano[ix])
-                angles.append(angle_feats(wrap(VIEW_HEADINGS[ix] - heading), VIEW_ELEVATIONS[ix]))
-                types.append(0)
-        return {"feats": np.stack(feats), "angles": np.array(angles, np.float32), "types": types,
-                "views": views, "nodes": nodes, "targets": None if targets is None else targets[views]}
+        used = [c.view_index for c in cands]
+        rest = [ix for ix in range(36) if ix not in set(used)]
+        views = used + rest
+        headings = np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]])
+        elevations = np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])
+        return {"feats": np.concatenate([cand_feats[used], pano[rest]]),
+                "angles": angle_feats(wrap_array(headings - heading), elevations).astype(np.float32),
+                "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
+                "targets": None if targets is None else targets[views]}
 
     def encode_panos(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> list[torch.Tensor]:
         n, v = len(obs), max(len(o["types"]) for o in obs)
@@ -108,47 +116,42 @@ class Agent:
                 s, c = ep.memory.get(node, (0.0, 0))
                 ep.memory[node] = (s + out[k], c + 1)
 
-    @staticmethod
-    def node_embedding(ep: Episode, node: str) -> torch.Tensor:
-        s, c = ep.memory[node]
-        return s / c
-
     # -- one step's DUET inputs
     def step_inputs(self, eps: list[Episode], obs: list[dict], outs: list[torch.Tensor]):
         h = outs[0].shape[-1]
         maps = [ep.map_nodes() for ep in eps]
         b, m, k = len(eps), 1 + max(map(len, maps)), 1 + max(len(o["types"]) for o in obs)
-        g = {"steps": torch.zeros(b, m, dtype=torch.long),
-             "pos": torch.zeros(b, m, GLOBAL_POS_DIM), "dists": torch.zeros(b, m, m),
-             "pad": torch.ones(b, m, dtype=torch.bool), "visited": torch.zeros(b, m, dtype=torch.bool)}
+        # built in numpy (cheap item writes), then moved once
+        g = {"steps": np.zeros((b, m), np.int64), "pos": np.zeros((b, m, GLOBAL_POS_DIM), np.float32),
+             "dists": np.zeros((b, m, m), np.float32), "pad": np.ones((b, m), bool),
+             "visited": np.zeros((b, m), bool)}
         # DUET's local positions: the start seen from here on every token, then the candidate's own
-        l = {"pos": torch.zeros(b, k, LOCAL_POS_DIM), "pad": torch.ones(b, k, dtype=torch.bool),
-             "cand": torch.zeros(b, k, dtype=torch.bool), "node": torch.zeros(b, k, dtype=torch.long)}
+        l = {"pos": np.zeros((b, k, LOCAL_POS_DIM), np.float32), "pad": np.ones((b, k), bool),
+             "cand": np.zeros((b, k), bool), "node": np.zeros((b, k), np.int64)}
         nodes_rows, token_rows = [], []
         for i, (ep, ob, out, nodes) in enumerate(zip(eps, obs, outs, maps)):
             n = len(nodes)
-            nodes_rows.append(torch.stack([out.new_zeros(h)] + [self.node_embedding(ep, x) for x in nodes]))
+            sums, counts = zip(*(ep.memory[x] for x in nodes))  # a node's embedding: the mean of what saw it
+            nodes_rows.append(torch.cat([out.new_zeros(1, h), torch.stack(sums) / out.new_tensor(counts)[:, None]]))
             token_rows.append(torch.cat([out.new_zeros(1, h), out]))
             dist, steps = known_distances(ep, nodes)
             here = nodes.index(ep.current)
-            pos = torch.tensor([position_feats(ep, x, ep.headings[-1], float(dist[here, j]), float(steps[here, j]))
-                                for j, x in enumerate(nodes)])
+            pos = position_feats(ep, nodes, ep.headings[-1], dist[here], steps[here])
             g["pos"][i, 1:n + 1] = pos
-            g["dists"][i, 1:n + 1, 1:n + 1] = torch.from_numpy(dist / DIST_SCALE).float()
+            g["dists"][i, 1:n + 1, 1:n + 1] = dist / DIST_SCALE
             g["pad"][i, :n + 1] = False
-            g["visited"][i, 1:n + 1] = torch.tensor([x in ep.visited for x in nodes])
-            g["steps"][i, 1:n + 1] = torch.tensor([min(ep.visited.get(x, 0), self.max_steps + 1) for x in nodes])
-            v = len(ob["types"])
-            l["pad"][i, :v + 1] = False
-            l["pos"][i, :v + 1, :GLOBAL_POS_DIM] = pos[nodes.index(ep.path[0])]
-            l["cand"][i, 0] = True
+            g["visited"][i, 1:n + 1] = [x in ep.visited for x in nodes]
+            g["steps"][i, 1:n + 1] = [min(ep.visited.get(x, 0), self.max_steps + 1) for x in nodes]
+            c = len(ob["nodes"])
+            l["pad"][i, :len(ob["types"]) + 1] = False
+            l["pos"][i, :len(ob["types"]) + 1, :GLOBAL_POS_DIM] = pos[nodes.index(ep.path[0])]
+            l["cand"][i, :c + 1] = True
             index = {x: j for j, x in enumerate(nodes)}
-            for j, node in enumerate(ob["nodes"]):
-                l["cand"][i, j + 1] = True
-                l["node"][i, j + 1] = index[node] + 1
-                l["pos"][i, j + 1, GLOBAL_POS_DIM:] = pos[index[node]]
-        g = {name: x.to(self.device) for name, x in g.items()}
-        l = {name: x.to(self.device) for name, x in l.items()}
+            at = [index[node] for node in ob["nodes"]]
+            l["node"][i, 1:c + 1] = np.add(at, 1)
+            l["pos"][i, 1:c + 1, GLOBAL_POS_DIM:] = pos[at]
+        g = {name: torch.from_numpy(x).to(self.device) for name, x in g.items()}
+        l = {name: torch.from_numpy(x).to(self.device) for name, x in l.items()}
         g["nodes"] = torch.nn.utils.rnn.pad_sequence(nodes_rows, batch_first=True)
         l["tokens"] = torch.nn.utils.rnn.pad_sequence(token_rows, batch_first=True)
         return g, l, maps
