@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from .devices import torch_device
 from .diffusion.pipelines import torch_dtype
 from .errors import PanogenError
-from .io import atomic_path, run_fingerprint
+from .io import atomic_path, run_fingerprint, write_torch
 from .masks import make_mask
 from .seeding import derive_seed, rng
 
@@ -269,9 +269,8 @@ def lora_state(m: Models) -> dict:
 
 def _checkpoint(ckpt_dir: Path, step: int, m: Models, opt, history, fingerprint: str) -> None:
     ckpt_dir.mkdir(parents=True, exist_ok=True)
-    with atomic_path(ckpt_dir / f"step_{step:08d}.pt") as tmp:
-        torch.save({"step": step, "lora": lora_state(m), "optimizer": opt.state_dict(), "history": history,
-                    "fingerprint": fingerprint}, tmp)
+    write_torch(ckpt_dir / f"step_{step:08d}.pt", {"step": step, "lora": lora_state(m), "optimizer": opt.state_dict(),
+                                                  "history": history, "fingerprint": fingerprint})
     for old in sorted(ckpt_dir.glob("step_*.pt"))[:-1]:
         old.unlink()
 

@@ -66,6 +66,15 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
+def write_torch(path: str | Path, obj) -> None:
+    """torch.save through a file object: the archive's folder is then torch's fixed 'archive', not
+    the random temporary's name, so the same state gives the same bytes."""
+    import torch
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        torch.save(obj, f)
+
+
 STAGE_MARK = ".fingerprint"
 
 

@@ -83,6 +83,8 @@ def test_pretrain_resume_and_determinism(agent_world, tmp_path):
     assert [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
     run_pretrain(agent_world, tmp_path / "again")
     assert same(full, weights(tmp_path / "again" / "model.pt"))
+    # same config, same bytes: torch.save would name its archive after the random temporary
+    assert (tmp_path / "again" / "model.pt").read_bytes() == (tmp_path / "full" / "model.pt").read_bytes()
     run_pretrain(agent_world, tmp_path / "other", seed=1)
     assert not same(full, weights(tmp_path / "other" / "model.pt"))
 

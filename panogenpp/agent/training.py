@@ -19,7 +19,7 @@ import torch
 
 from ..devices import torch_device
 from ..errors import PanogenError
-from ..io import atomic_path
+from ..io import atomic_path, write_torch
 from ..eval import load_episodes
 from ..mp3d import load_graph
 from ..seeding import derive_seed
@@ -71,8 +71,7 @@ def load_weights(model: torch.nn.Module, path) -> None:
 
 
 def save_state(path, state: dict) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    write_torch(path, state)
 
 
 def write_log(path, rows: list[dict]) -> None:
