@@ -33,8 +33,12 @@ captions:
   batch_size: 16
   dtype: float32          # float32 | bfloat16 | float16
   device: cpu
+  # blip2 decoding: LAVIS's generate() defaults, as PanoGen captioned (beam search of 5, 1 to 30 tokens)
+  num_beams: 5
+  min_new_tokens: 1
   max_new_tokens: 30
-  prepend_prompt: true    # blip2: a caption starts with the prompt ("a photo of a kitchen"); false: BLIP-2's words alone
+  prepend_prompt: false   # blip2: stored as BLIP-2 decodes it, as PanoGen stored its captions ("a kitchen with a
+                          # sink"); true: after the prompt ("a photo of a kitchen with a sink"), as the world's read
   splits: [train]         # scans of these splits are captioned
 
 diffusion:                # base models: a diffusers folder or model id each

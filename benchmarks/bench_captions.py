@@ -66,7 +66,8 @@ def main() -> None:
     same = captions[1] == captions[32]
     print(f"machine: {platform.machine()}, {torch.get_num_threads()} torch thread(s), torch {torch.__version__}, "
           f"transformers {transformers.__version__}")
-    print(f"tiny BLIP-2 (T5), {args.n} views of 640x480, max_new_tokens={args.max_new_tokens}, greedy")
+    print(f"tiny BLIP-2 (T5), {args.n} views of 640x480, max_new_tokens={args.max_new_tokens}, "
+          f"num_beams={load_config()['captions']['num_beams']} (config.yaml)")
     for bs, cps in results.items():
         print(f"  batch {bs:>2}: {cps:8.1f} captions/s")
     print(f"  batch 32 / batch 1: {results[32] / results[1]:.1f}x; same captions at both batch sizes: {same}")

@@ -39,7 +39,8 @@ properties:
   captions:
     type: object
     additionalProperties: false
-    required: [backend, model, prompt, batch_size, dtype, device, max_new_tokens, prepend_prompt, splits]
+    required: [backend, model, prompt, batch_size, dtype, device, num_beams, min_new_tokens, max_new_tokens,
+               prepend_prompt, splits]
     properties:
       backend: {enum: [world, blip2], description: world or blip2}
       model: {type: string, description: "model id or local folder for blip2 (e.g. Salesforce/blip2-flan-t5-xxl)"}
@@ -47,6 +48,8 @@ properties:
       batch_size: {type: integer, minimum: 1}
       dtype: {enum: [float32, bfloat16, float16]}
       device: {type: string, description: "cpu, cuda, cuda:0, ..."}
+      num_beams: {type: integer, minimum: 1, description: "blip2: beam search width, 1: greedy"}
+      min_new_tokens: {type: integer, minimum: 0}
       max_new_tokens: {type: integer, minimum: 1}
       prepend_prompt: {type: boolean, description: "blip2: captions start with the prompt"}
       splits:

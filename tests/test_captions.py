@@ -479,13 +479,18 @@ def test_blip2_captions_end_to_end(tiny_t5, tmp_path):
     items = list_views(views, SCAN)[:12]
     caps4 = make_captioner(blip_cfg(tiny_t5, batch_size=4), 0, None).caption(items)
     caps1 = make_captioner(blip_cfg(tiny_t5, batch_size=1), 0, None).caption(items)
-    assert caps1 == caps4  # greedy: a view's caption does not depend on its batch
-    assert all(isinstance(c, str) and c.startswith("a photo of ") for c in caps4)
-    assert not any(c.startswith("a photo of a photo of") for c in caps4)
-    assert all(len(c) > len("a photo of ") + 1 for c in caps4)
+    assert CAPTIONS["num_beams"] > 1 and not CAPTIONS["prepend_prompt"]  # config.yaml: LAVIS's beam search, PanoGen's storage
+    assert caps1 == caps4  # deterministic decoding: a view's caption does not depend on its batch
+    assert all(isinstance(c, str) and c and not c.startswith("a photo of") for c in caps4)
     assert len(set(caps4)) >= 2  # the words depend on the image
+    prefixed = make_captioner(blip_cfg(tiny_t5, prepend_prompt=True), 0, None).caption(items)
+    assert prefixed == [f"{PROMPT} {c}" for c in caps4]
+    greedy = make_captioner(blip_cfg(tiny_t5, num_beams=1), 0, None)
+    assert greedy._generation_config.num_beams == 1 and not greedy._generation_config.do_sample
+    assert make_captioner(blip_cfg(tiny_t5), 0, None)._generation_config.num_beams == CAPTIONS["num_beams"]
+    assert greedy.caption(items) != caps4  # beam search finds other words than greedy decoding on some views
     bf16 = make_captioner(blip_cfg(tiny_t5, dtype="bfloat16"), 0, None).caption(items[:2])
-    assert all(isinstance(c, str) and c.startswith("a photo of") for c in bf16)
+    assert all(isinstance(c, str) for c in bf16)
 
     out = tmp_path / "out" / f"{SCAN}.jsonl"
     counts = caption_scan(make_captioner(blip_cfg(tiny_t5), 0, None), SCAN, views, out, 4, progress=False)
@@ -498,7 +503,7 @@ def test_blip2_decoder_only_echo_is_stripped(tmp_path):
     model = build_tiny_blip2(tmp_path / "blip2-tiny-opt", seed=0, text_model="opt")
     views = make_views(tmp_path / "views", SCAN, ["vp1"])
     items = list_views(views, SCAN)[:4]
-    captioner = make_captioner(blip_cfg(model), 0, None)
+    captioner = make_captioner(blip_cfg(model, prepend_prompt=True), 0, None)
     assert captioner.model.config.use_decoder_only_language_model
     caps = captioner.caption(items)
     assert all(c.startswith("a photo of ") and not c.startswith("a photo of a photo of") for c in caps)
@@ -513,6 +518,10 @@ def test_blip2_decoder_only_echo_is_stripped(tmp_path):
 def test_blip2_bad_config(tiny_t5):
     with pytest.raises(PanogenError, match="captions.dtype"):
         make_captioner(blip_cfg(tiny_t5, dtype="float8"), 0, None)
+    with pytest.raises(PanogenError, match=r"^captions.num_beams: 0 must be at least 1$"):
+        make_captioner(blip_cfg(tiny_t5, num_beams=0), 0, None)
+    with pytest.raises(PanogenError, match=r"^captions.min_new_tokens: 9 must lie in 0 .. captions.max_new_tokens \(8\)$"):
+        make_captioner(blip_cfg(tiny_t5, min_new_tokens=9), 0, None)
     with pytest.raises(PanogenError, match="captions.backend"):
         make_captioner({**CAPTIONS, "backend": "llava"}, 0, None)
     with pytest.raises(PanogenError, match="cannot load BLIP-2"):

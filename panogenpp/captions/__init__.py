@@ -124,6 +124,7 @@ def make_captioner(c: dict, seed: int, data_dir: str | None) -> Captioner:
 
         return Blip2Captioner(c["model"], prompt=c["prompt"], batch_size=c["batch_size"], dtype=c["dtype"],
                               device=c["device"], max_new_tokens=c["max_new_tokens"],
+                              min_new_tokens=c["min_new_tokens"], num_beams=c["num_beams"],
                               prepend_prompt=c["prepend_prompt"])
     raise PanogenError(f"captions.backend: {backend!r} is not one of world, blip2")
 

@@ -28,6 +28,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--dtype", choices=("float32", "bfloat16", "float16"), help="blip2: weight dtype")
     ap.add_argument("--device", help="blip2: cpu, cuda, cuda:N or auto")
     ap.add_argument("--max-new-tokens", type=int, help="blip2: caption length cap")
+    ap.add_argument("--num-beams", type=int, help="blip2: beam search width (1: greedy)")
     ap.add_argument("--data-dir", help="world: the world's data folder (holds v1/scans/{scan}/world_metadata.json); "
                     "default: the config's data_dir")
     ap.add_argument("--seed", type=int, help="global seed (world captions are drawn from it); default: the config's")
@@ -40,7 +41,7 @@ def main(argv: list[str] | None = None) -> None:
         config = load_config(*args.config)
         cfg = with_options(config["captions"], backend=args.backend, model=args.model, prompt=args.prompt,
                            batch_size=args.batch_size, dtype=args.dtype, device=args.device,
-                           max_new_tokens=args.max_new_tokens)
+                           max_new_tokens=args.max_new_tokens, num_beams=args.num_beams)
         seed = config["seed"] if args.seed is None else args.seed
         data_dir = args.data_dir or config["data_dir"]
         captioner = make_captioner(cfg, seed, data_dir)

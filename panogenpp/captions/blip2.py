@@ -2,13 +2,14 @@
 
 The model is a transformers `Blip2ForConditionalGeneration` loaded with `from_pretrained` from a
 model id (`Salesforce/blip2-flan-t5-xxl`, needs the hub or its cache) or a local folder (the tiny
-offline model of `panogenpp.captions.tiny` is one). Decoding is greedy, so a view's caption does
-not depend on the batch it was in.
+offline model of `panogenpp.captions.tiny` is one). Decoding is deterministic (beam search of
+num_beams, 1 = greedy; no sampling): every view of a batch gets the same prompt, so no padding,
+and a view's caption does not depend on the batch it was in.
 
 Decoder-only language models (BLIP-2 OPT) return the prompt followed by the continuation;
 encoder-decoder ones (BLIP-2 FlanT5) return the continuation only. `strip_prompt` removes an echoed
-prompt, and the stored caption is `"{prompt} {continuation}"` either way, so every caption reads
-"a photo of ...", like the world backend's.
+prompt, so the stored caption is the continuation either way (PanoGen's captions), or with
+prepend_prompt `"{prompt} {continuation}"`, reading "a photo of ..." like the world backend's.
 """
 
 from __future__ import annotations
@@ -37,15 +38,20 @@ def compose(continuation: str, prompt: str, prepend_prompt: bool) -> str:
 
 class Blip2Captioner:
     def __init__(self, model: str, *, prompt: str, batch_size: int, dtype: str, device: str, max_new_tokens: int,
-                 prepend_prompt: bool):
+                 min_new_tokens: int, num_beams: int, prepend_prompt: bool):
         import torch
         from transformers import Blip2ForConditionalGeneration, Blip2Processor
 
-        if int(batch_size) < 1:
-            raise PanogenError(f"captions.batch_size: {batch_size!r} must be at least 1")
+        for key, value in (("batch_size", batch_size), ("num_beams", num_beams), ("max_new_tokens", max_new_tokens)):
+            if int(value) < 1:
+                raise PanogenError(f"captions.{key}: {value!r} must be at least 1")
+        if not 0 <= int(min_new_tokens) <= int(max_new_tokens):
+            raise PanogenError(f"captions.min_new_tokens: {min_new_tokens!r} must lie in 0 .. captions.max_new_tokens "
+                               f"({max_new_tokens})")
         self.prompt = prompt
         self.batch_size = int(batch_size)
-        self.max_new_tokens = int(max_new_tokens)
+        self.decoding = {"max_new_tokens": int(max_new_tokens), "min_new_tokens": int(min_new_tokens),
+                         "num_beams": int(num_beams)}
         self.prepend_prompt = prepend_prompt
         self.dtype = torch_dtype(dtype, "captions.dtype")
         self.device = torch_device(device, "captions.device")
@@ -61,9 +67,9 @@ class Blip2Captioner:
         self.model.to(self.device).eval()
         self._torch = torch
         # Blip2ForConditionalGeneration.generate hands over to the language model, which would use
-        # its own defaults; pass the checkpoint's generation_config.json explicitly, greedy.
+        # its own defaults; pass the checkpoint's generation_config.json explicitly, with ours.
         self._generation_config = copy.deepcopy(self.model.generation_config)
-        self._generation_config.update(max_new_tokens=self.max_new_tokens, do_sample=False, num_beams=1)
+        self._generation_config.update(**self.decoding, do_sample=False, num_return_sequences=1)
 
     def _generate(self, images) -> list[str]:
         torch = self._torch
