@@ -78,6 +78,8 @@ generate:                 # new environments (Section 3.3); each set is a rule o
   guidance_scale: 4.0
   batch_size: 16          # views per pipeline call
   group_size: 4           # panoramas generated together (their views batched)
+  frame: null             # [width, height] the pipelines draw at, each view resized to the views' size after;
+                          # null: the views' size (the default's models and adapters are trained at it)
   keep: 0.5               # outpainting: share of each canvas kept from its source view
   canvas: reproject       # outpainting canvases: reproject (the source seen from the target camera) | shift (PanoGen's)
   loop_closure: true      # outpainting: the last horizon view sees both neighbours

@@ -44,6 +44,7 @@ generate:
   job_per: scan           # one job per (set, scan): the cluster's unit (profiles/slurm)
   steps: 50
   guidance_scale: 7.5
+  frame: [512, 512]       # SD 2.1-base's and the adapters' frame (adapt.resolution); PRM keeps its 128 x 128 centre
   sets:                   # PanoGen outpainted with SD 1.5's inpainting model (runwayml/stable-diffusion-inpainting,
     panogen:              # now published under this id), or a local folder of it
       models: {inpaint: stable-diffusion-v1-5/stable-diffusion-inpainting}

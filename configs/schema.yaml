@@ -106,8 +106,8 @@ properties:
   generate:
     type: object
     additionalProperties: false
-    required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, keep, canvas, loop_closure,
-               paste_back, mask_strategy, schedulers, sets]
+    required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, frame, keep, canvas,
+               loop_closure, paste_back, mask_strategy, schedulers, sets]
     description: environment generation (inpainting and outpainting settings)
     properties:
       splits:
@@ -120,6 +120,12 @@ properties:
       guidance_scale: {type: number, minimum: 0}
       batch_size: {type: integer, minimum: 1}
       group_size: {type: integer, minimum: 1}
+      frame:
+        type: [array, "null"]
+        items: {type: integer, minimum: 8, multipleOf: 8}
+        minItems: 2
+        maxItems: 2
+        description: "[width, height] the pipelines draw at (multiples of 8, the VAE's factor), or null: the views' size"
       keep: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       canvas: &canvas {enum: [reproject, shift], description: "outpainting canvases: reproject (into the target camera) or shift (PanoGen's: the source moved by the kept share, the rest white)"}
       loop_closure: {type: boolean}

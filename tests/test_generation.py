@@ -108,7 +108,7 @@ def test_outpaint_order_makes_every_view_once_after_its_source():
 @pytest.fixture(scope="module")
 def gens(tiny_bases):
     cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, canvas="reproject", loop_closure=True,
-               mask_strategy="PRM", paste_back=True, schedulers={"text2img": None, "inpaint": None})
+               mask_strategy="PRM", paste_back=True, frame=None, schedulers={"text2img": None, "inpaint": None})
     return {s: EnvironmentGenerator(s, s, _diffusion(tiny_bases), None, cfg, VIEWS, 0) for s in ("inpaint", "outpaint")}
 
 
@@ -133,6 +133,39 @@ def test_inpainting_setting_keeps_the_centre_crop_and_is_deterministic(gens, pan
         assert not np.array_equal(o[:, 0], p.views[:, 0])  # the periphery is new
     again = gens["inpaint"].generate(panos[:2])
     assert all(np.array_equal(a, b) for a, b in zip(out, again))
+
+
+@pytest.mark.parametrize("setting, canvas", [("inpaint", "reproject"), ("outpaint", "reproject"), ("outpaint", "shift")])
+def test_pipelines_draw_at_the_frame_and_views_come_back_at_their_size(gens, panos, tiny_bases, setting, canvas):
+    """generate.frame (SD 2.1's 512 x 512 at full size): every pipeline call is at the frame, every
+    view comes back at the views' size; PRM's mask keeps PRM_CROP of the frame's sides (128 of 512),
+    and inpainting pastes the original's centre crop back exactly at the view size."""
+    from panogenpp.masks import PRM_CROP
+
+    frame = (2 * W, 2 * H + 8)  # another aspect too: views are squeezed into the frame, as 640x480 into 512x512
+    cfg = {**gens[setting].cfg, "frame": list(frame), "canvas": canvas}
+    g = EnvironmentGenerator(setting, setting, _diffusion(tiny_bases), None, cfg, VIEWS, 0)
+    calls, run = [], g._run
+
+    def spy(pipe, prompts, keys, **images):  # every image going in and coming out of a pipeline
+        calls.extend(im.size for ims in images.values() for im in ims)
+        out = run(pipe, prompts, keys, **images)
+        calls.extend((o.shape[1], o.shape[0]) for o in out)
+        return out
+    g._run = spy
+    out = g.generate(panos[:1])[0]
+    assert calls and set(calls) == {frame}
+    assert out.shape == (36, H, W, 3) and g.describe()["frame"] == list(frame)
+    if setting == "inpaint":
+        m = make_mask("PRM", frame[1], frame[0], None)
+        assert (m == 0).sum() == round(frame[0] * PRM_CROP) * round(frame[1] * PRM_CROP)
+        top, left, ch, cw = centre_crop(H, W)
+        crop = (slice(None), slice(top, top + ch), slice(left, left + cw))
+        assert np.array_equal(out[crop], panos[0].views[crop])
+        assert not np.array_equal(out[:, 0], panos[0].views[:, 0])
+    else:  # not the frame-size generation of the same noise simply cut down
+        same = EnvironmentGenerator(setting, setting, _diffusion(tiny_bases), None, {**cfg, "frame": None}, VIEWS, 0)
+        assert not np.array_equal(same.generate(panos[:1])[0], out)
 
 
 def test_sets_of_one_setting_share_their_noise(gens, panos, tiny_bases):
@@ -303,7 +336,7 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
     diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
                      dtype="float32", attention="sdpa", vae_slicing=True)
     cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, canvas="reproject", loop_closure=False,
-               mask_strategy="PRM", paste_back=True, schedulers={"text2img": None, "inpaint": None})
+               mask_strategy="PRM", paste_back=True, frame=None, schedulers={"text2img": None, "inpaint": None})
     with pytest.raises(PanogenError, match="does not fit"):
         EnvironmentGenerator("x", "inpaint", diffusion, {"inpaint": str(bad)}, cfg, dict(width=W, height=H, vfov=60), 0)
     with pytest.raises(PanogenError, match="adapter missing"):
@@ -331,7 +364,7 @@ def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record
         record["base"] = record["base"].replace("TEXT2IMG", str(tiny_bases / "text2img"))
         (folder / "adapter.json").write_text(json.dumps(record))
     cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, canvas="reproject", loop_closure=False,
-               mask_strategy="PRM", paste_back=True, schedulers={"text2img": None, "inpaint": None})
+               mask_strategy="PRM", paste_back=True, frame=None, schedulers={"text2img": None, "inpaint": None})
     with pytest.raises(PanogenError) as err:
         EnvironmentGenerator("x", "inpaint", _diffusion(tiny_bases), {"inpaint": str(folder)}, cfg, VIEWS, 0)
     msg = str(err.value).replace(str(tiny_bases / "text2img"), "TEXT2IMG")

@@ -14,6 +14,13 @@ A set may set its own canvas (`shift`: PanoGen's, the source slid across and the
 no reprojection), loop closure, schedulers and base models (panogenpp.experiments.set_settings):
 the PanoGen baseline is the outpainting setting with PanoGen's choices, base models, no adapters.
 
+The pipelines draw at `generate.frame` (the frame the models were trained and adapted at: SD
+2.1-base's 512 x 512 in configs/real.yaml), and every view is resized to the views' size after;
+PRM's kept centre crop is then 128 x 128 of the 512 frame, as the paper states. A view read from
+the views folder is resized to the frame first; inpainting pastes its kept pixels back at the view
+size (exactly the original's), outpainting's reprojection runs at the view size, whose pixels are
+square, and its canvas is resized to the frame. A frame of the views' size (null) resizes nothing.
+
 Throughput and resume: a job loads its models once and generates a shard (a scan) in fixed groups
 of panoramas, batching views across the group; every random draw is seeded from (seed, setting,
 scan, viewpoint, view), and groups have a fixed composition, so a killed job that is restarted skips
@@ -122,6 +129,21 @@ def outpaint_order(loop_closure: bool) -> list[tuple[int, list[tuple[int, str]]]
     return steps
 
 
+def resize(img: np.ndarray, size: tuple[int, int], nearest: bool = False) -> np.ndarray:
+    """An image (uint8 H x W x 3, bicubic) or a mask (float H x W, nearest) at size (width, height);
+    itself when it already is."""
+    if (img.shape[1], img.shape[0]) == tuple(size):
+        return img
+    if nearest:
+        return np.asarray(Image.fromarray(img).resize(size, Image.NEAREST))
+    return np.asarray(Image.fromarray(img).resize(size, Image.BICUBIC))
+
+
+def paste_back(generated: np.ndarray, original: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The generated image where the mask is 1, the original's pixels where it is 0."""
+    return np.where(mask[..., None] > 0.5, generated, original)
+
+
 # ----------------------------------------------------------------------------- generator
 
 class EnvironmentGenerator:
@@ -131,7 +153,8 @@ class EnvironmentGenerator:
                  views_cfg: dict, seed: int):
         self.name, self.setting, self.seed = name, setting, seed
         self.cfg, self.vfov = gcfg, math.radians(views_cfg["vfov"])
-        self.width, self.height = views_cfg["width"], views_cfg["height"]
+        self.view_size = (views_cfg["width"], views_cfg["height"])
+        self.width, self.height = tuple(gcfg["frame"] or self.view_size)  # what the pipelines draw
         kw = dict(device=diffusion["device"], dtype=diffusion["dtype"], attention=diffusion["attention"],
                   vae_slicing=diffusion["vae_slicing"])
         self.inpaint = load_pipeline(diffusion["inpaint"], True, **kw)
@@ -167,27 +190,31 @@ class EnvironmentGenerator:
         return out
 
     def _inpaint_batch(self, items) -> list[np.ndarray]:
-        """items: (key, prompt, image uint8, mask float 1=generate)."""
+        """items: (key, prompt, image uint8, mask float 1=generate), at the frame."""
         out = self._run(self.inpaint, [i[1] for i in items], [i[0] for i in items],
                         image=[Image.fromarray(i[2]) for i in items],
                         mask_image=[Image.fromarray((i[3] * 255).astype(np.uint8), "L") for i in items])
         if self.cfg["paste_back"]:  # the kept pixels exactly as they were
-            out = [np.where(i[3][..., None] > 0.5, o, i[2]) for o, i in zip(out, items)]
+            out = [paste_back(o, i[2], i[3]) for o, i in zip(out, items)]
         return out
 
     def generate(self, group: list[Panorama]) -> list[np.ndarray]:
-        """The 36 generated views (36, H, W, 3) of each panorama of a group."""
+        """The 36 generated views (36, H, W, 3) of each panorama of a group, at the views' size."""
+        frame, view = (self.width, self.height), self.view_size
         if self.setting == "inpaint":
-            items, shape = [], (self.height, self.width)
+            items, masks = [], []
             for p in group:
                 for ix in range(geometry.N_VIEWS):
                     key = (p.scan, p.viewpoint, ix)
                     g = rng(self.seed, "generate", self.setting, "mask", *key)
-                    m = make_mask(self.cfg["mask_strategy"], *shape, g)
-                    items.append((key, p.captions[ix], p.views[ix], m))
-            flat = self._inpaint_batch(items)
+                    m = make_mask(self.cfg["mask_strategy"], self.height, self.width, g)
+                    items.append((key, p.captions[ix], resize(p.views[ix], frame), m))
+                    masks.append((p.views[ix], resize(m, view, nearest=True)))
+            flat = [resize(o, view) for o in self._inpaint_batch(items)]
+            if self.cfg["paste_back"] and frame != view:  # the original's pixels, not their resized copy
+                flat = [paste_back(o, original, m) for o, (original, m) in zip(flat, masks)]
             return [np.stack(flat[i * 36:(i + 1) * 36]) for i in range(len(group))]
-        views = [[None] * geometry.N_VIEWS for _ in group]
+        views = [[None] * geometry.N_VIEWS for _ in group]  # at the frame until the end
         first = self._run(self.text2img, [p.captions[FIRST_VIEW] for p in group],
                           [(p.scan, p.viewpoint, FIRST_VIEW) for p in group])
         for v, img in zip(views, first):
@@ -197,15 +224,19 @@ class EnvironmentGenerator:
         for dst, srcs in horizon:  # sequential along the horizon, batched across the group
             self._outpaint_step(group, views, [(dst, srcs)])
         self._outpaint_step(group, views, vertical)  # all up/down views at once
-        return [np.stack(v) for v in views]
+        return [np.stack([resize(img, view) for img in v]) for v in views]
 
     def _outpaint_step(self, group, views, targets) -> None:
+        frame, view = (self.width, self.height), self.view_size
+        # PanoGen's shift moves the frame's pixels; a reprojection needs the view's square pixels
+        at = view if self.cfg["canvas"] == "reproject" else frame
         items, where = [], []
         for gi, p in enumerate(group):
             for dst, srcs in targets:
-                canvas, mask = outpaint_canvas([(views[gi][s], s, side) for s, side in srcs], dst, self.vfov,
-                                               self.cfg["keep"], self.cfg["canvas"])
-                items.append(((p.scan, p.viewpoint, dst), p.captions[dst], canvas, mask))
+                canvas, mask = outpaint_canvas([(resize(views[gi][s], at), s, side) for s, side in srcs], dst,
+                                               self.vfov, self.cfg["keep"], self.cfg["canvas"])
+                items.append(((p.scan, p.viewpoint, dst), p.captions[dst], resize(canvas, frame),
+                              resize(mask, frame, nearest=True)))
                 where.append((gi, dst))
         for (gi, dst), img in zip(where, self._inpaint_batch(items)):
             views[gi][dst] = img
@@ -213,6 +244,7 @@ class EnvironmentGenerator:
     def describe(self) -> dict:
         return {"set": self.name, "setting": self.setting, "models": self.models, "schedulers": self.schedulers,
                 "adapters": self.adapters, "seed": self.seed,
+                "frame": [self.width, self.height], "view_size": list(self.view_size),
                 **{k: self.cfg[k] for k in ("steps", "guidance_scale", "keep", "canvas", "loop_closure", "mask_strategy",
                                             "paste_back", "batch_size", "group_size")}}
 
