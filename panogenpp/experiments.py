@@ -90,9 +90,12 @@ def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
         return [("DUET", "none")] + [(sets[s]["label"], experiment_id(s, p)) for s in cfg["generate"]["sets"]]
     if table == "replace":
         return [(f"p = {q:g}", experiment_id(ab["set"], q)) for q in ab["replace_prob"]]
-    if table == "mask":
+    if table == "mask":  # a mask the inpainting adapter never trained on says so in its row
         default = set_settings(cfg, cfg["generate"]["sets"][ab["mask_set"]])[0]["mask_strategy"]
-        return [(m, experiment_id(ab["mask_set"] if m == default else f"{ab['mask_set']}-{m}", p))
+        seen = cfg["adapt"]["mask_strategy"]
+        seen = [seen] if isinstance(seen, str) else list(seen)
+        return [(m if m in seen else f"{m} (adapter trained on {', '.join(seen)} only)",
+                 experiment_id(ab["mask_set"] if m == default else f"{ab['mask_set']}-{m}", p))
                 for m in ab["mask_strategy"]]
     if table == "panoramas":
         return [(f"{n} panoramas", experiment_id(f"{ab['set']}-n{n}", p)) for n in ab["max_panoramas"]]

@@ -33,7 +33,9 @@ def test_ablation_sets_vary_one_thing(cfg):
     assert sets["outpaint-r16"]["adapter"] == "r16" and sets["outpaint-n5"]["adapter"] == "n5"
     assert adapter_variants(cfg) == {"r4": {"rank": 4, "alpha": 4}, "r16": {"rank": 16, "alpha": 16},
                                      "n2": {"max_panoramas": 2}, "n5": {"max_panoramas": 5}}
-    assert table_rows(cfg, "mask") == [("PRM", "inpaint-p50"), ("HIM", "inpaint-HIM-p50")]
+    assert table_rows(cfg, "mask") == [("PRM", "inpaint-p50"), ("HIM (adapter trained on PRM only)", "inpaint-HIM-p50")]
+    both = {**cfg, "adapt": {**cfg["adapt"], "mask_strategy": ["PRM", "HIM"]}}  # config.yaml's adapter masks
+    assert table_rows(both, "mask") == [("PRM", "inpaint-p50"), ("HIM", "inpaint-HIM-p50")]
     assert table_rows(cfg, "replace") == [("p = 0", "outpaint-p0"), ("p = 0.3", "outpaint-p30")]
     assert table_rows(cfg, "rank") == [("rank 4", "outpaint-r4-p50"), ("rank 16", "outpaint-r16-p50")]
 
