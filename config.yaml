@@ -130,6 +130,8 @@ quality:                  # Table 6: {results}/fid_table.csv, generated sets aga
 experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
   seeds: [0, 1]           # agent seeds; the tables show mean ± std over them
   replace_prob: 0.5       # p: each visited viewpoint's features replaced by the generated set's (paper's best)
+  augment:                # a set's own fine-tuning augmentation, where it differs from agent.finetune's
+    panogen: {replace_prob: 0.3}   # PanoGen's (its fine-tuning scripts: --aug_prob 0.3)
   pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
   bootstrap: {resamples: 2000, level: 0.95}   # the tables' paired comparisons: seeds and episodes resampled
   ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
@@ -154,4 +156,4 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2, lambda_sample: 1.0,
              feat_dropout: 0.0, dropout: 0.0,   # DUET's 0.4 and 0.5 in configs/real.yaml
              max_steps: 10, eval_every: 10, eval_batch_size: 64, keep_per_episode: false,
-             replace_candidates: true, stop_after: null}
+             replace_candidates: false, stop_after: null}   # candidates keep their original features, as in PanoGen's code

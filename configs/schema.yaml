@@ -266,11 +266,21 @@ properties:
   experiments:
     type: object
     additionalProperties: false
-    required: [seeds, replace_prob, pretrain_with_generated, bootstrap, ablations]
+    required: [seeds, replace_prob, augment, pretrain_with_generated, bootstrap, ablations]
     description: the result tables (panogenpp/experiments.py, rules/agent.smk)
     properties:
       seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0}, description: "agent seeds; tables show mean ± std over them"}
       replace_prob: {type: number, minimum: 0, maximum: 1, description: "p of the main rows: a viewpoint's features replaced by the generated set's"}
+      augment:
+        type: object
+        description: "a generated set's own fine-tuning augmentation, by set name: where it differs from agent.finetune's"
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            replace_prob: {type: number, minimum: 0, maximum: 1, description: "its p (the main rows' is experiments.replace_prob)"}
+            replace_candidates: {type: boolean, description: "the candidates' view features replaced too"}
+            keep_per_episode: {type: boolean, description: "one draw per episode, not per observation"}
       pretrain_with_generated: {type: boolean, description: "pre-train on the generated set too (Algorithm 2), not only fine-tune"}
       bootstrap:
         type: object

@@ -86,8 +86,9 @@ def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
     """(row label, experiment id) of one table, in row order."""
     ex, sets = cfg["experiments"], generated_sets(cfg)
     ab, p = ex["ablations"], ex["replace_prob"]
-    if table == "r2r":
-        return [("DUET", "none")] + [(sets[s]["label"], experiment_id(s, p)) for s in cfg["generate"]["sets"]]
+    if table == "r2r":  # a set fine-tuned at its own p (experiments.augment) has it in its id
+        return [("DUET", "none")] + [(sets[s]["label"], experiment_id(s, augment(cfg, s).get("replace_prob", p)))
+                                     for s in cfg["generate"]["sets"]]
     if table == "replace":
         return [(f"p = {q:g}", experiment_id(ab["set"], q)) for q in ab["replace_prob"]]
     if table == "mask":  # a mask the inpainting adapter never trained on says so in its row
@@ -124,12 +125,26 @@ def table_comparisons(cfg: dict, table: str) -> list[tuple[str, str, str]]:
     return pairs
 
 
+def augment(cfg: dict, gen_set: str) -> dict:
+    """The fine-tuning augmentation a generated set is applied with where it differs from
+    agent.finetune's (experiments.augment.SET: replace_prob, replace_candidates, keep_per_episode;
+    config.yaml's PanoGen set: PanoGen's own, p = 0.3)."""
+    sets = cfg["generate"]["sets"]
+    for name in cfg["experiments"]["augment"]:
+        if name not in sets:
+            raise PanogenError(f"config: experiments.augment.{name}: no such set in generate.sets "
+                               f"({', '.join(sets)}); name one of them or remove it")
+    return cfg["experiments"]["augment"].get(gen_set, {})
+
+
 def experiments(cfg: dict) -> dict[str, dict]:
-    """Experiment id -> {"set": generated set or None, "replace_prob": p} for every table's rows."""
+    """Experiment id -> {"set": generated set or None, "replace_prob": p, "finetune": the set's
+    agent.finetune overrides (experiments.augment, p aside: it is in the id)} for every table's rows."""
     out = {}
     for table in TABLES:
         for _, exp in table_rows(cfg, table):
             gen_set, _, p = exp.rpartition("-p")
-            out[exp] = {"set": None, "replace_prob": 0.0} if exp == "none" else \
-                {"set": gen_set, "replace_prob": int(p) / 100}
+            out[exp] = {"set": None, "replace_prob": 0.0, "finetune": {}} if exp == "none" else \
+                {"set": gen_set, "replace_prob": int(p) / 100,
+                 "finetune": {k: v for k, v in augment(cfg, gen_set).items() if k != "replace_prob"}}
     return out

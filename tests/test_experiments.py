@@ -19,9 +19,24 @@ def cfg(test_config):
 
 
 def test_main_rows_are_duet_then_each_configured_set(cfg):
-    assert table_rows(cfg, "r2r") == [("DUET", "none"), ("PanoGen", "panogen-p50"),
+    # PanoGen's row at PanoGen's own p (config.yaml's experiments.augment), PanoGen++'s at the paper's
+    assert cfg["experiments"]["augment"] == {"panogen": {"replace_prob": 0.3}}
+    assert table_rows(cfg, "r2r") == [("DUET", "none"), ("PanoGen", "panogen-p30"),
                                       ("PanoGen++ inpainting", "inpaint-p50"),
                                       ("PanoGen++ outpainting", "outpaint-p50")]
+
+
+def test_a_sets_own_augmentation_reaches_its_fine_tuning_only(cfg):
+    cfg["experiments"]["augment"] = {"panogen": {"replace_prob": 0.3, "replace_candidates": True},
+                                     "outpaint": {"keep_per_episode": True}}
+    ex = experiments(cfg)
+    assert ex["panogen-p30"] == {"set": "panogen", "replace_prob": 0.3, "finetune": {"replace_candidates": True}}
+    assert ex["outpaint-p50"]["finetune"] == ex["outpaint-p30"]["finetune"] == {"keep_per_episode": True}
+    assert ex["inpaint-p50"]["finetune"] == ex["none"]["finetune"] == {}
+    cfg["experiments"]["augment"] = {"panogenn": {"replace_prob": 0.3}}
+    with pytest.raises(PanogenError, match=r"^config: experiments.augment.panogenn: no such set in generate.sets "
+                                           r"\(panogen, inpaint, outpaint\); name one of them or remove it$"):
+        experiments(cfg)
 
 
 def test_ablation_sets_vary_one_thing(cfg):
@@ -42,9 +57,9 @@ def test_ablation_sets_vary_one_thing(cfg):
 
 def test_experiments_parse_back_to_set_and_ratio(cfg):
     ex = experiments(cfg)
-    assert ex["none"] == {"set": None, "replace_prob": 0.0}
-    assert ex["inpaint-HIM-p50"] == {"set": "inpaint-HIM", "replace_prob": 0.5}
-    assert ex["outpaint-p30"] == {"set": "outpaint", "replace_prob": 0.3}
+    assert ex["none"] == {"set": None, "replace_prob": 0.0, "finetune": {}}
+    assert ex["inpaint-HIM-p50"] == {"set": "inpaint-HIM", "replace_prob": 0.5, "finetune": {}}
+    assert ex["outpaint-p30"] == {"set": "outpaint", "replace_prob": 0.3, "finetune": {}}
     assert experiment_id(None, 0.7) == "none"
 
 

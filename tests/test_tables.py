@@ -90,8 +90,8 @@ def test_cells_give_the_difference_its_interval_and_a_star_where_it_leaves_out_z
 
 def test_table_one_compares_every_set_with_duet_and_the_adapted_sets_with_panogen(test_config):
     assert table_comparisons(test_config, "r2r") == [
-        ("panogen-p50", "none", "DUET"), ("inpaint-p50", "none", "DUET"), ("outpaint-p50", "none", "DUET"),
-        ("inpaint-p50", "panogen-p50", "PanoGen"), ("outpaint-p50", "panogen-p50", "PanoGen")]
+        ("panogen-p30", "none", "DUET"), ("inpaint-p50", "none", "DUET"), ("outpaint-p50", "none", "DUET"),
+        ("inpaint-p50", "panogen-p30", "PanoGen"), ("outpaint-p50", "panogen-p30", "PanoGen")]
     rows = table_comparisons(test_config, "replace")
     assert rows[0] == ("outpaint-p10", "outpaint-p0", "p = 0") and len(rows) == 4
 

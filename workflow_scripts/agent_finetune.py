@@ -12,7 +12,8 @@ def main():
     inp, p, w = snakemake.input, snakemake.params, snakemake.wildcards  # noqa: F821
     gen_set = p.experiment["set"]
     features = {"original": inp.original, **({gen_set: inp[gen_set]} if gen_set else {})}
-    finetune(p.agent, connectivity_dir=p.connectivity_dir, train_annotations=[inp.train],
+    agent = {**p.agent, "finetune": {**p.agent["finetune"], **p.experiment["finetune"]}}  # the set's own augmentation
+    finetune(agent, connectivity_dir=p.connectivity_dir, train_annotations=[inp.train],
              val_annotations=dict(zip(p.val_splits, inp.val)), features=features,
              generated=[gen_set] if gen_set else [], replace_prob=p.experiment["replace_prob"],
              tokenizer_dir=inp.tokenizer, init=inp.pretrained, out_dir=Path(snakemake.output[0]).parent,  # noqa: F821
