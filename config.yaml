@@ -155,5 +155,5 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
              generated_prob: 0.5, replace_candidates: true, checkpoint_every: 75, stop_after: null}
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2, lambda_sample: 1.0,
              feat_dropout: 0.0, dropout: 0.0,   # DUET's 0.4 and 0.5 in configs/real.yaml
-             max_steps: 10, eval_every: 10, eval_batch_size: 64, keep_per_episode: false,
+             max_steps: 10, eval_every: 10, eval_batch_size: 64, val_splits: [val_seen, val_unseen], keep_per_episode: false,
              replace_candidates: false, stop_after: null}   # candidates keep their original features, as in PanoGen's code

@@ -371,7 +371,7 @@ properties:
       finetune:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, keep_per_episode, replace_candidates, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, val_splits, keep_per_episode, replace_candidates, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -387,6 +387,8 @@ properties:
           max_steps: {type: integer, minimum: 1}
           eval_every: {type: integer, minimum: 1}
           eval_batch_size: {type: integer, minimum: 1}
+          val_splits: {type: array, minItems: 1, uniqueItems: true, items: {enum: [val_seen, val_unseen]},
+                       description: "the splits validated every eval_every iterations (the curves; the best checkpoint by val_unseen where it is one)"}
           keep_per_episode: {type: boolean, description: "one replacement draw per episode instead of per step"}
           replace_candidates: {type: boolean, description: "candidate views follow the replacement too"}
           stop_after: {type: [integer, "null"], minimum: 1}

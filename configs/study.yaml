@@ -4,7 +4,7 @@
 #   snakemake --cores 2 study --configfile configs/study.yaml
 # (the target `study`: results/study/{r2r_table,r4r_table,ablation_replace,fid_table}.csv)
 # The rest comes from config.yaml (192 px skybox faces, 4 denoising steps). The run in
-# benchmarks/RESULTS.md (code 0f68064): 2 h 4 min on 2 cores from a clean clone.
+# benchmarks/RESULTS.md: see its "The study" section (time, code, machine).
 results_dir: results/study
 work_dir: work/study
 data_dir: data/study_world
@@ -33,7 +33,8 @@ experiments:
 agent:
   pretrain: {iterations: 600}                   # the schedule the default ran before it became a 15-minute demo
   # fine-tuning: 120 iterations of 16 episodes (3.3 passes over R2R's 576 training instructions) at the
-  # default's lr, validated every 40 (0, 40, 80, 120). Fixed for its cost before the run: with DUET's SAP
-  # pre-training (benchmarks/RESULTS.md, A6, DUET seed 0) val_unseen SR was flat from iteration 40
-  # (46.9 / 45.2 / 46.9 at 40 / 100 / 160); 160 iterations every 20 would take the study past 2 hours.
-  finetune: {iterations: 120, eval_every: 40}
+  # default's lr, validated on val_unseen every 60 (0, 60, 120; val_seen is scored at the end by agent_eval).
+  # Fixed for its cost before the run at 9801113: the run at 0f68064 (validated on both splits every 40) took
+  # 2 h 2 min, and DUET's embeddings and MLM since cost 1.1x; R4R's val_seen holds 540 long episodes as
+  # its val_unseen does, so validating it too doubled R4R's validation.
+  finetune: {iterations: 120, eval_every: 60, val_splits: [val_unseen]}

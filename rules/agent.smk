@@ -9,6 +9,7 @@ EXPERIMENTS = experiments(config)
 SEEDS = config["experiments"]["seeds"]
 PRETRAIN_WITH_GENERATED = config["experiments"]["pretrain_with_generated"]
 AGENT_TASKS = {"R2R": ["val_seen", "val_unseen"], "R4R": ["val_seen", "val_unseen"]}
+FINETUNE_VAL = config["agent"]["finetune"]["val_splits"]  # the validation curves' splits
 
 
 def _alternatives(names):
@@ -75,7 +76,7 @@ rule agent_finetune:
         unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
                           "pretrained": f"{WORK}/agent/pretrain/{pretrain_set(w.exp)}/seed{w.seed}/model.pt",
                           "train": f"{DATA}/annotations/{w.task}_train.json",
-                          "val": [f"{DATA}/annotations/{w.task}_{s}.json" for s in AGENT_TASKS[w.task]],
+                          "val": [f"{DATA}/annotations/{w.task}_{s}.json" for s in FINETUNE_VAL],
                           "connectivity": f"{DATA}/connectivity/scans.txt",
                           **features_for(EXPERIMENTS[w.exp]["set"])}),
     output:
@@ -84,7 +85,7 @@ rule agent_finetune:
     params:
         agent=config["agent"],
         experiment=lambda w: EXPERIMENTS[w.exp],
-        val_splits=lambda w: AGENT_TASKS[w.task],
+        val_splits=FINETUNE_VAL,
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
     resources:

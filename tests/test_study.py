@@ -25,8 +25,9 @@ def test_study_config_validates_and_is_sized_for_its_question(study):
     assert 1.96 * 63 / math.sqrt(episodes * len(seeds)) < 5 / math.sqrt(2)
     assert study["generate"]["max_per_scan"] is None  # every training viewpoint: the replaced share is p
     assert study["generate"]["splits"] == ["train"] and study["world"]["houses"]["train"] > 0
-    # a curve to read: the pre-trained agent and at least three validations after it
-    assert study["agent"]["finetune"]["iterations"] >= 3 * study["agent"]["finetune"]["eval_every"]
+    # a curve to read: the pre-trained agent, then its middle and its end on val_unseen
+    assert study["agent"]["finetune"]["iterations"] >= 2 * study["agent"]["finetune"]["eval_every"]
+    assert "val_unseen" in study["agent"]["finetune"]["val_splits"]
     # the embedded world and models: only sizes differ from the default
     default = load_config()
     for key in ("world", "views", "diffusion", "features", "captions"):
