@@ -22,7 +22,11 @@ the CVDN/NDH goal progress, as DUET also computes them:
 * CLS = PC * LS, PC = mean_{u in R} exp(-min_{v in P} d(u, v) / 3.0),
   LS = PC L(R) / (PC L(R) + |PC L(R) - L(P)|).  A single-node path has L = 0.  The one 0/0 case
   (PC L(R) = 0 and L(P) = 0, e.g. both paths single nodes) has LS = 1: the lengths agree exactly.
-* GP = min_e d(s, e) - min_e d(P[-1], e) over the episode's `end_panos` (CVDN/NDH), or over {g}.
+* GP = d(s, g) - d(P[-1], g).
+* CVDN/NDH (an episode with `end_panos` E, its start `start_pano.pano`; d_E(v) = min_{e in E} d(v, e)):
+  GP = d_E(s) - d_E(P[-1]); SR: P[-1] in E; OSR: some visited p in E; NE = d_E(P[-1]);
+  SPL = SR * d_E(s) / max(TL, d_E(s), 0.01) (SPL_ref the same). An NDH item has no reference path
+  to follow (its planner path is one of many into the region): DTW, nDTW, SDTW and CLS are NaN.
 
 Per-episode values are fractions (SR 0/1, nDTW in [0, 1]); `aggregate` reports SR, OSR, SPL,
 nDTW, SDTW and CLS as percentages and TL, NE, OE, GP in metres.
@@ -41,7 +45,8 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import ScanGraph, describe_value, is_number, expand_episodes, load_graph, load_r2r, load_scans
+from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, item_viewpoints, load_graph,
+                            load_ndh, load_r2r, load_scans, ndh_episodes)
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -152,7 +157,8 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
     """All metrics of one episode (fractions and metres).
 
     `prediction`: viewpoint ids or submission points; it must start at the episode's start.
-    `episode`: an R2R-family episode (`path`, optional `end_panos`, `instr_id`)."""
+    `episode`: an R2R-family episode (`path`, `instr_id`) or an NDH one (mp3d.ndh_episodes: also
+    `end_panos`)."""
     reference = list(episode["path"])
     start, goal = reference[0], reference[-1]
     path = expand_path(graph, prediction)
@@ -162,11 +168,21 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
             f"episode's start {start!r}; begin every trajectory at the start viewpoint")
     d = graph.distance
     tl = graph.path_length(path)
+    ends = episode.get("end_panos")
+    if ends:  # CVDN/NDH: the goal is a region E; d_E(v) = min over e in E of d(v, e)
+        region = set(ends)
+        d_e = [min(d(p, e) for e in ends) for p in path]
+        shortest = min(d(start, e) for e in ends)
+        success = path[-1] in region
+        nan = float("nan")  # no reference path to follow: DTW, nDTW, SDTW and CLS are not defined
+        spl = float(success) * shortest / max(tl, shortest, 0.01)
+        return {"TL": tl, "NE": d_e[-1], "OE": min(d_e), "SR": float(success),
+                "OSR": float(any(p in region for p in path)), "SPL": spl, "SPL_ref": spl, "nDTW": nan,
+                "SDTW": nan, "CLS": nan, "GP": shortest - d_e[-1], "DTW": nan, "steps": len(path) - 1}
     ne = d(path[-1], goal)
     oe = min(d(p, goal) for p in path)
     success = ne < threshold
     shortest = d(start, goal)
-    ends = list(episode.get("end_panos") or [goal])
     dist = dtw(graph, path, reference)
     nd = ndtw(dist, len(reference), threshold)
     return {
@@ -180,7 +196,7 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
         "nDTW": nd,
         "SDTW": nd if ne <= threshold else 0.0,
         "CLS": cls(graph, path, reference, threshold),
-        "GP": min(d(start, e) for e in ends) - min(d(path[-1], e) for e in ends),
+        "GP": shortest - ne,
         "DTW": dist,
         "steps": len(path) - 1,
     }
@@ -442,34 +458,41 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
 
 
 def load_episodes(path: str | Path, connectivity_dir: str | Path) -> list[dict]:
-    """Episodes of one R2R-family file, each reference viewpoint checked against its scan."""
+    """Episodes of one R2R-family or CVDN/NDH file (told apart by their items' keys), each
+    viewpoint checked against its scan."""
     path = Path(path)
     scans_file = Path(connectivity_dir) / "scans.txt"
     scans = load_scans(scans_file) if scans_file.exists() else None
-    items = load_r2r(path, scans)
+    ndh = is_ndh(_read_items(path))
+    items = load_ndh(path, scans) if ndh else load_r2r(path, scans)
+    key = "inst_idx" if ndh else "path_id"
     seen: dict[int, int] = {}
     for i, item in enumerate(items):
-        if item["path_id"] in seen:
-            raise PanogenError(f"{path}: item {i}: field 'path_id' {item['path_id']} repeats item "
-                               f"{seen[item['path_id']]}, so their instr_ids would clash; fix the annotation file")
-        seen[item["path_id"]] = i
+        if item[key] in seen:
+            raise PanogenError(f"{path}: item {i}: field '{key}' {item[key]} repeats item "
+                               f"{seen[item[key]]}, so their instr_ids would clash; fix the annotation file")
+        seen[item[key]] = i
         graph = load_graph(connectivity_dir, item["scan"])
-        fields = [("path", item["path"])]
-        if item.get("end_panos") is not None:
-            ends = item["end_panos"]
-            if not isinstance(ends, list) or not ends or not all(isinstance(e, str) for e in ends):
-                raise PanogenError(f"{path}: item {i}: field 'end_panos' must be a non-empty list of "
-                                   f"viewpoint ids (got {describe_value(ends)}); fix the annotation file")
-            fields.append(("end_panos", ends))
+        fields = item_viewpoints(item)
+        start = fields[0][1][0]
         for name, nodes in fields:
             for k, vp in enumerate(nodes):
                 if vp not in graph.viewpoints:
                     raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} is not an included "
                                        f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
-                if math.isinf(graph.distance(item["path"][0], vp)):
+                if math.isinf(graph.distance(start, vp)):
                     raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} cannot be reached "
                                        f"from the start in scan {item['scan']}; fix the item")
-    return expand_episodes(items)
+    return ndh_episodes(items) if ndh else expand_episodes(items)
+
+
+def _read_items(path: Path) -> list:
+    """The file's top-level list, read once to tell its layout (load_r2r / load_ndh validate it)."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return []  # the loader reads it again and says what is wrong
+    return data if isinstance(data, list) else []
 
 
 def evaluate_files(predictions_path: str | Path, annotation_paths: Sequence[str | Path],

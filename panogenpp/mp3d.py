@@ -371,6 +371,12 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> 
         raise _bad(where, "path", "a non-empty list of viewpoint ids", path, R2R_FIX)
     for k, viewpoint in enumerate(path):
         check_id(viewpoint, "viewpoint id", f"{where}: field 'path'[{k}]")
+    ends = item.get("end_panos")
+    if ends is not None:  # a CVDN-style end region on an R2R-layout item
+        if not isinstance(ends, list) or not ends:
+            raise _bad(where, "end_panos", "a non-empty list of viewpoint ids", ends, R2R_FIX)
+        for k, viewpoint in enumerate(ends):
+            check_id(viewpoint, "viewpoint id", f"{where}: field 'end_panos'[{k}]")
     instructions = _field(item, "instructions", where, R2R_FIX)
     if not isinstance(instructions, list):
         raise _bad(where, "instructions", "a list of strings", instructions, R2R_FIX)
@@ -385,6 +391,92 @@ def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dic
     path = Path(path)
     items = _read_list(path, "annotation items", R2R_FIX)
     return [_check_r2r_item(item, f"{path}: item {i}", scans) for i, item in enumerate(items)]
+
+
+NDH_ROLES = ("navigator", "oracle")
+
+
+def _check_ndh_item(item: object, where: str, scans: Collection[str] | None) -> dict:
+    """One CVDN/NDH item as CVDN releases it: inst_idx, scan, start_pano {pano, heading,
+    elevation}, end_panos (the target region), target, dialog_history [{nav_idx, role, message}],
+    and where the release has them planner_nav_steps / nav_steps (viewpoint paths from the start)."""
+    if not isinstance(item, dict):
+        raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {R2R_FIX}")
+    inst_idx = _field(item, "inst_idx", where, R2R_FIX)
+    if isinstance(inst_idx, bool) or not isinstance(inst_idx, int):
+        raise _bad(where, "inst_idx", "an integer", inst_idx, R2R_FIX)
+    scan = check_id(_field(item, "scan", where, R2R_FIX), "scan id", f"{where}: field 'scan'")
+    if scans is not None and scan not in scans:
+        raise PanogenError(f"{where}: field 'scan' {scan!r} is not in scans.txt; add the scan or drop the item")
+    start = _field(item, "start_pano", where, R2R_FIX)
+    if not isinstance(start, dict):
+        raise _bad(where, "start_pano", "an object {pano, heading, elevation}", start, R2R_FIX)
+    check_id(_field(start, "pano", f"{where}: field 'start_pano'", R2R_FIX), "viewpoint id",
+             f"{where}: field 'start_pano'.pano")
+    for name in ("heading", "elevation"):
+        if not is_number(_field(start, name, f"{where}: field 'start_pano'", R2R_FIX)):
+            raise PanogenError(f"{where}: field 'start_pano'.{name} must be a number (got {describe_value(start[name])}); "
+                               f"{R2R_FIX}")
+    ends = _field(item, "end_panos", where, R2R_FIX)
+    if not isinstance(ends, list) or not ends:
+        raise _bad(where, "end_panos", "a non-empty list of viewpoint ids (the target region)", ends, R2R_FIX)
+    for name in ("end_panos", "planner_nav_steps", "nav_steps"):
+        nodes = item.get(name)
+        if nodes is None and name != "end_panos":
+            continue
+        if not isinstance(nodes, list) or not nodes:
+            raise _bad(where, name, "a non-empty list of viewpoint ids", nodes, R2R_FIX)
+        for k, viewpoint in enumerate(nodes):
+            check_id(viewpoint, "viewpoint id", f"{where}: field '{name}'[{k}]")
+        if name != "end_panos" and nodes[0] != start["pano"]:
+            raise PanogenError(f"{where}: field '{name}' starts at {nodes[0]!r}, not at start_pano {start['pano']!r}; "
+                               f"{R2R_FIX}")
+    if not isinstance(_field(item, "target", where, R2R_FIX), str):
+        raise _bad(where, "target", "a string (the object named at the start)", item["target"], R2R_FIX)
+    dialog = _field(item, "dialog_history", where, R2R_FIX)
+    if not isinstance(dialog, list):
+        raise _bad(where, "dialog_history", "a list of {nav_idx, role, message}", dialog, R2R_FIX)
+    for k, turn in enumerate(dialog):
+        ok = isinstance(turn, dict) and turn.get("role") in NDH_ROLES and isinstance(turn.get("message"), str)
+        if not ok:
+            raise PanogenError(f"{where}: field 'dialog_history'[{k}] must be an object with role navigator or oracle "
+                               f"and a message string (got {describe_value(turn)}); {R2R_FIX}")
+    return item
+
+
+def load_ndh(path: str | Path, scans: Collection[str] | None = None) -> list[dict]:
+    """Read and validate a CVDN/NDH file (`NDH_{split}.json`); every problem is one line naming
+    the item and the field."""
+    path = Path(path)
+    items = _read_list(path, "NDH items", R2R_FIX)
+    return [_check_ndh_item(item, f"{path}: item {i}", scans) for i, item in enumerate(items)]
+
+
+def ndh_episodes(items: Iterable[dict]) -> list[dict]:
+    """One episode per NDH item, as the evaluator and the agent read episodes: `instr_id` the
+    item's inst_idx, `path` the planner's path from the start (the start alone where the release
+    has none, as on test), `heading` the start heading, `end_panos` the target region."""
+    episodes = []
+    for item in items:
+        start = item["start_pano"]
+        episode = copy.deepcopy(item)
+        episode.update(instr_id=str(item["inst_idx"]), path=list(item.get("planner_nav_steps") or [start["pano"]]),
+                       heading=float(start["heading"]))
+        episodes.append(episode)
+    return episodes
+
+
+def item_viewpoints(item: dict) -> list[tuple[str, list[str]]]:
+    """(field, viewpoint ids) of every viewpoint an R2R-family or NDH item names, the start first."""
+    if "inst_idx" not in item:  # an R2R-layout item may carry a CVDN-style end region too
+        return [("path", item["path"])] + ([("end_panos", item["end_panos"])] if item.get("end_panos") else [])
+    return [("start_pano", [item["start_pano"]["pano"]]), ("end_panos", item["end_panos"]),
+            *((name, item[name]) for name in ("planner_nav_steps", "nav_steps") if item.get(name))]
+
+
+def is_ndh(items: Sequence) -> bool:
+    """An annotation list in CVDN's NDH layout (its items carry inst_idx), not R2R's."""
+    return bool(items) and isinstance(items[0], dict) and "inst_idx" in items[0]
 
 
 def write_r2r(path: str | Path, items: Sequence[dict]) -> None:
@@ -422,16 +514,19 @@ def check_dataset(data_dir: str | Path) -> dict:
     graphs = {scan: load_graph(conn, scan) for scan in scans}
     counts = {"scans": len(scans), "viewpoints": sum(len(g.nodes) for g in graphs.values()), "paths": 0}
     empty: list[Path] = []
-    for path in sorted((data_dir / "annotations").glob("R*_*.json")):
-        items = load_r2r(path, scans)
+    ann = data_dir / "annotations"
+    for path in sorted([*ann.glob("R*_*.json"), *ann.glob("NDH_*.json")]):
+        ndh = path.name.startswith("NDH_")
+        items = load_ndh(path, scans) if ndh else load_r2r(path, scans)
         if not items:
             empty.append(path)
         for i, item in enumerate(items):
             nodes = graphs[item["scan"]].viewpoints
-            for k, vp in enumerate(item["path"]):
-                if vp not in nodes:
-                    raise PanogenError(f"{path}: item {i}: field 'path'[{k}] {vp!r} is not an included "
-                                       f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
+            for name, viewpoints in item_viewpoints(item):
+                for k, vp in enumerate(viewpoints):
+                    if vp not in nodes:
+                        raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} is not an included "
+                                           f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
             counts["paths"] += 1
     return {**counts, "empty": empty}
 

@@ -69,6 +69,19 @@ def test_annotation_path_with_viewpoint_of_another_scan(world_copy):
     _one_line_error(_check(world_copy), "R2R_val_unseen.json", "item 0", "path", "0" * 32)
 
 
+def test_ndh_file_in_the_folder_is_checked_too(world_copy):
+    """A CVDN download's NDH_{split}.json beside the R2R files: checked like them."""
+    r2r = json.loads((world_copy / "annotations" / "R2R_val_unseen.json").read_text())[0]
+    item = {"inst_idx": 0, "scan": r2r["scan"], "target": "plant", "dialog_history": [],
+            "start_pano": {"pano": r2r["path"][0], "heading": 0.0, "elevation": 0.0}, "end_panos": r2r["path"][-1:]}
+    f = world_copy / "annotations" / "NDH_val_unseen.json"
+    f.write_text(json.dumps([item]))
+    run = _check(world_copy)
+    assert run.returncode == 0, run.stderr
+    f.write_text(json.dumps([{**item, "end_panos": [r2r["path"][-1], "0" * 32]}]))
+    _one_line_error(_check(world_copy), "NDH_val_unseen.json", "item 0", "end_panos'[1]", "0" * 32)
+
+
 @pytest.mark.parametrize("bad", ["17DRP5sb8fy_x", "scan/../../etc", "ünïcode", ""])
 def test_ids_with_other_characters(world_copy, bad):
     f = world_copy / "annotations" / "R2R_test.json"

@@ -315,6 +315,79 @@ def test_missing_episodes_and_bad_annotations(tmp_path, files, conn, capsys):
     assert code == 1 and "broken.json: not valid JSON" in err and err.count("\n") == 1
 
 
+# --------------------------------------------------------------------------- CVDN / NDH
+
+
+def ndh_item(inst_idx, start, ends, planner=None, **extra):
+    item = {"inst_idx": inst_idx, "scan": SCAN, "game_idx": 7, "nav_idx": 2, "target": "plant",
+            "start_pano": {"heading": 1.0, "elevation": 0.0, "pano": start}, "end_panos": list(ends),
+            "dialog_history": [{"nav_idx": 0, "role": "navigator", "message": "where to?"},
+                               {"nav_idx": 0, "role": "oracle", "message": "past the kitchen"}], **extra}
+    if planner is not None:
+        item["planner_nav_steps"] = list(planner)
+    return item
+
+
+@pytest.mark.parametrize("walk, expected", [
+    # E = {c, e}: d_E(a) = min(7, 6) = 6. a-b-c-d: TL 10, ends at d (d_E = 3), passed c.
+    ("abcd", {"TL": 10.0, "NE": 3.0, "OE": 0.0, "SR": 0.0, "OSR": 1.0, "SPL": 0.0, "GP": 3.0}),
+    # a-b-e: TL 6, ends in E: SPL = 6 / max(6, 6, 0.01) = 1.
+    ("abe", {"TL": 6.0, "NE": 0.0, "OE": 0.0, "SR": 1.0, "OSR": 1.0, "SPL": 1.0, "GP": 6.0}),
+    # a-b-c: TL 7, ends in E (c): SPL = 6 / 7; GP = 6 - 0.
+    ("abc", {"TL": 7.0, "NE": 0.0, "OE": 0.0, "SR": 1.0, "OSR": 1.0, "SPL": 6.0 / 7.0, "GP": 6.0}),
+    # staying at a: TL 0, d_E 6 throughout: GP 0.
+    ("a", {"TL": 0.0, "NE": 6.0, "OE": 6.0, "SR": 0.0, "OSR": 0.0, "SPL": 0.0, "GP": 0.0}),
+])
+def test_ndh_metrics_are_the_regions(g, walk, expected):
+    """FORMATS.md's CVDN definitions: SR/OSR by membership of the end region, not within 3 m of a
+    goal (a-b-c-d ends 3 m from c but not in E), GP and SPL by d_E."""
+    from panogenpp.mp3d import ndh_episodes
+
+    (episode,) = ndh_episodes([ndh_item(5, "a", "ce", planner="abc")])
+    assert episode["instr_id"] == "5" and episode["path"] == list("abc") and episode["heading"] == 1.0
+    m = ev.score_episode(g, list(walk), episode)
+    assert {k: m[k] for k in expected} == pytest.approx(expected, abs=1e-12)
+    assert m["SPL_ref"] == m["SPL"] and all(math.isnan(m[k]) for k in ("nDTW", "SDTW", "CLS", "DTW"))
+    # membership, not a radius: within 5 m of E (a-b-c-d ends 3 m from c) is still not in it
+    wide = ev.score_episode(g, list(walk), episode, threshold=5.0)
+    assert {k: wide[k] for k in expected} == pytest.approx(expected, abs=1e-12)
+
+
+def test_ndh_files_are_read_validated_and_scored(tmp_path, conn, capsys):
+    ann = tmp_path / "NDH_val_unseen.json"
+    write_r2r(ann, [ndh_item(5, "a", "ce", planner="abc"), ndh_item(6, "e", "d")])  # the test split has no planner
+    episodes = ev.load_episodes(ann, conn)
+    assert [(e["instr_id"], e["path"]) for e in episodes] == [("5", list("abc")), ("6", ["e"])]
+    preds = tmp_path / "preds.json"
+    ev.write_submission(preds, [{"instr_id": "5", "trajectory": [["a", 0, 0], ["b", 0, 0], ["e", 0, 0]]},
+                                {"instr_id": "6", "trajectory": [["e", 0, 0], ["b", 0, 0]]}])
+    summaries, rows = ev.evaluate_files(preds, [ann], conn)
+    # item 6: E = {d}, d_E(e) = 10, ends at b (7): GP 3, SR 0
+    assert [r["GP"] for r in rows] == [6.0, 3.0] and summaries[0]["SR"] == 50.0 and summaries[0]["GP"] == 4.5
+    code, out, _ = cli(capsys, "--predictions", preds, "--annotations", ann, "--connectivity", conn)
+    assert code == 0 and out.splitlines()[1].split()[:2] == ["NDH_val_unseen", "2"]
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"end_panos": []}, "item 0: field 'end_panos' must be a non-empty list of viewpoint ids (the target region) "
+                        "(got a list of 0)"),
+    ({"end_panos": ["c", "x"]}, "item 0: field 'end_panos'[1] 'x' is not an included viewpoint of scan scanE"),
+    ({"planner_nav_steps": ["b", "c"]}, "item 0: field 'planner_nav_steps' starts at 'b', not at start_pano 'a'"),
+    ({"start_pano": {"pano": "a", "heading": "north", "elevation": 0}},
+     "item 0: field 'start_pano'.heading must be a number (got string 'north')"),
+    ({"dialog_history": [{"role": "guide", "message": "hi"}]},
+     "item 0: field 'dialog_history'[0] must be an object with role navigator or oracle"),
+    ({"inst_idx": "5"}, "item 0: field 'inst_idx' must be an integer"),
+])
+def test_bad_ndh_items_are_one_line(tmp_path, conn, capsys, change, message):
+    ann = tmp_path / "NDH_val_seen.json"
+    write_r2r(ann, [{**ndh_item(5, "a", "ce", planner="abc"), **change}])
+    preds = tmp_path / "preds.json"
+    ev.write_submission(preds, [{"instr_id": "5", "trajectory": [["a", 0, 0]]}])
+    code, _, err = cli(capsys, "--predictions", preds, "--annotations", ann, "--connectivity", conn)
+    assert code == 1 and err.count("\n") == 1 and f"{ann}: {message}" in err, err
+
+
 def test_write_submission_validates(tmp_path):
     with pytest.raises(PanogenError, match=r"item 0 \(instr_id '1_0'\): field 'trajectory' is empty"):
         ev.write_submission(tmp_path / "s.json", [{"instr_id": "1_0", "trajectory": []}])
