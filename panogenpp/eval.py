@@ -27,6 +27,10 @@ the CVDN/NDH goal progress, as DUET also computes them:
   GP = d_E(s) - d_E(P[-1]); SR: P[-1] in E; OSR: some visited p in E; NE = d_E(P[-1]);
   SPL = SR * d_E(s) / max(TL, d_E(s), 0.01) (SPL_ref the same). An NDH item has no reference path
   to follow (its planner path is one of many into the region): DTW, nDTW, SDTW and CLS are NaN.
+* REVERIE (an episode with the target `objId`; V the viewpoints from which it is visible, from
+  BBoxes.json): SR: P[-1] in V; OSR: some visited p in V; SPL = SR * L(R) / max(TL, L(R), 0.01)
+  (SPL_ref the same); RGS: the prediction's `pred_objid` is `objId`; RGSPL = RGS * L(R) /
+  max(TL, L(R), 0.01). TL, NE, nDTW, SDTW, CLS and GP as for R2R.
 
 Per-episode values are fractions (SR 0/1, nDTW in [0, 1]); `aggregate` reports SR, OSR, SPL,
 nDTW, SDTW and CLS as percentages and TL, NE, OE, GP in metres.
@@ -45,15 +49,16 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, item_viewpoints, load_graph,
-                            load_ndh, load_r2r, load_scans, ndh_episodes)
+from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, item_viewpoints,
+                            load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes, reverie_episodes)
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
 SPL_VARIANTS = ("official", "reference")
 # Per-episode columns, in table order.
 METRICS = ("TL", "NE", "OE", "SR", "OSR", "SPL", "SPL_ref", "nDTW", "SDTW", "CLS", "GP", "DTW", "steps")
-PERCENT = ("SR", "OSR", "SPL", "SPL_ref", "nDTW", "SDTW", "CLS")
+GROUNDING = ("RGS", "RGSPL")  # REVERIE's, on its episodes only
+PERCENT = ("SR", "OSR", "SPL", "SPL_ref", "nDTW", "SDTW", "CLS", *GROUNDING)
 # What the printed table shows (SPL is the chosen variant).
 TABLE = ("TL", "NE", "SR", "OSR", "SPL", "nDTW", "SDTW", "CLS", "GP")
 PRED_FIX = "write a list of {instr_id, trajectory: [[viewpoint, heading, elevation], ...]}"
@@ -153,12 +158,13 @@ def _spl(success: bool, shortest: float, length: float) -> float:
 
 
 def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
-                  threshold: float = ERROR_MARGIN) -> dict:
+                  threshold: float = ERROR_MARGIN, pred_objid: object = None) -> dict:
     """All metrics of one episode (fractions and metres).
 
     `prediction`: viewpoint ids or submission points; it must start at the episode's start.
-    `episode`: an R2R-family episode (`path`, `instr_id`) or an NDH one (mp3d.ndh_episodes: also
-    `end_panos`)."""
+    `episode`: an R2R-family episode (`path`, `instr_id`), an NDH one (mp3d.ndh_episodes: also
+    `end_panos`) or a REVERIE one (mp3d.reverie_episodes: `objId`, `visible_from`; `pred_objid`
+    the object the agent grounded)."""
     reference = list(episode["path"])
     start, goal = reference[0], reference[-1]
     path = expand_path(graph, prediction)
@@ -185,6 +191,17 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
     shortest = d(start, goal)
     dist = dtw(graph, path, reference)
     nd = ndtw(dist, len(reference), threshold)
+    if "visible_from" in episode:  # REVERIE: success is seeing the target object, then pointing at it
+        seen = set(episode["visible_from"])
+        length = graph.path_length(reference)
+        success = path[-1] in seen
+        grounded = str(pred_objid) == str(episode["objId"])
+        spl = float(success) * length / max(tl, length, 0.01)
+        return {"TL": tl, "NE": ne, "OE": oe, "SR": float(success), "OSR": float(any(p in seen for p in path)),
+                "SPL": spl, "SPL_ref": spl, "nDTW": nd, "SDTW": nd if ne <= threshold else 0.0,
+                "CLS": cls(graph, path, reference, threshold), "GP": shortest - ne, "DTW": dist,
+                "steps": len(path) - 1, "RGS": float(grounded),
+                "RGSPL": float(grounded) * length / max(tl, length, 0.01)}
     return {
         "TL": tl,
         "NE": ne,
@@ -216,6 +233,7 @@ def score_predictions(predictions: Sequence[dict] | Mapping[str, Sequence],
     Every episode needs a prediction unless `allow_missing` (the official eval asserts it);
     a prediction for an instr_id that is not among the episodes is an error."""
     index = _episode_index(episodes)
+    objects: dict = {}  # REVERIE: the grounded object of each prediction
     if isinstance(predictions, Mapping):
         trajectories = dict(predictions)
     else:
@@ -224,6 +242,8 @@ def score_predictions(predictions: Sequence[dict] | Mapping[str, Sequence],
             if item["instr_id"] in trajectories:
                 raise PanogenError(f"instr_id {item['instr_id']!r} is predicted twice; keep one")
             trajectories[item["instr_id"]] = item["trajectory"]
+            if "pred_objid" in item:
+                objects[item["instr_id"]] = item["pred_objid"]
     unknown = [i for i in trajectories if i not in index]
     if unknown:
         raise PanogenError(f"{len(unknown)} predictions have instr_ids not in the annotations "
@@ -237,8 +257,12 @@ def score_predictions(predictions: Sequence[dict] | Mapping[str, Sequence],
     for instr_id, episode in index.items():
         if instr_id not in trajectories:
             continue
+        if "visible_from" in episode and instr_id not in objects:
+            raise PanogenError(f"instr_id {instr_id!r}: a REVERIE episode, but its prediction has no 'pred_objid'; "
+                               "add the id of the object the agent points at")
         row = {"instr_id": instr_id, "scan": episode["scan"]}
-        row.update(score_episode(get(episode["scan"]), trajectories[instr_id], episode, threshold))
+        row.update(score_episode(get(episode["scan"]), trajectories[instr_id], episode, threshold,
+                                 objects.get(instr_id)))
         rows.append(row)
     return rows
 
@@ -252,7 +276,7 @@ def aggregate(rows: Sequence[dict], spl: str = "official") -> dict:
     if not rows:
         raise PanogenError("no scored episodes to aggregate; give at least one prediction")
     out: dict = {"n": len(rows)}
-    for key in METRICS:
+    for key in METRICS + tuple(k for k in GROUNDING if all(k in row for row in rows)):
         mean = float(np.mean([row[key] for row in rows]))
         out[key] = 100.0 * mean if key in PERCENT else mean
     out["SPL_official"], out["SPL_reference"] = out["SPL"], out["SPL_ref"]
@@ -262,14 +286,20 @@ def aggregate(rows: Sequence[dict], spl: str = "official") -> dict:
     return out
 
 
+def table_columns(summaries: Sequence[dict]) -> tuple[str, ...]:
+    """The table's metrics: TABLE, and REVERIE's grounding where every summary has it."""
+    return TABLE + tuple(k for k in GROUNDING if summaries and all(k in s for s in summaries))
+
+
 def format_table(summaries: Sequence[dict], label: str = "split") -> str:
     """A fixed-width table: a header naming the SPL variant, then one line per summary."""
     spl = summaries[0]["spl"] if summaries else "official"
-    names = [f"SPL[{spl}]" if key == "SPL" else key for key in TABLE]
+    keys = table_columns(summaries)
+    names = [f"SPL[{spl}]" if key == "SPL" else key for key in keys]
     width = max([len(label)] + [len(str(s.get(label, ""))) for s in summaries])
     lines = [f"{label:<{width}} {'n':>6} " + " ".join(f"{name:>{max(7, len(name))}}" for name in names)]
     for s in summaries:
-        cells = " ".join(f"{s[key]:>{max(7, len(name))}.2f}" for key, name in zip(TABLE, names))
+        cells = " ".join(f"{s[key]:>{max(7, len(name))}.2f}" for key, name in zip(keys, names))
         lines.append(f"{str(s.get(label, '')):<{width}} {s['n']:>6d} {cells}")
     return "\n".join(lines)
 
@@ -317,7 +347,14 @@ def _check_predictions(data: object, source: str) -> list[dict]:
         seen[instr_id] = i
         if "trajectory" not in item:
             raise PanogenError(f"{where}: missing field 'trajectory'; {PRED_FIX}")
-        out.append({"instr_id": instr_id, "trajectory": _check_trajectory(item["trajectory"], where)})
+        checked = {"instr_id": instr_id, "trajectory": _check_trajectory(item["trajectory"], where)}
+        if "pred_objid" in item:  # REVERIE: the object the agent points at
+            obj = item["pred_objid"]
+            if isinstance(obj, bool) or not isinstance(obj, (int, str)):
+                raise PanogenError(f"{where}: field 'pred_objid' must be an object id (got {describe_value(obj)}); "
+                                   "give the id of the object the agent points at")
+            checked["pred_objid"] = obj
+        out.append(checked)
     return out
 
 
@@ -368,6 +405,9 @@ def load_predictions(path: str | Path, episodes: Mapping[str, dict] | Iterable[d
         if episode is None:
             raise PanogenError(f"{where}: field 'instr_id' is not an episode of the annotations; "
                                "drop it or give its annotation file")
+        if "visible_from" in episode and "pred_objid" not in item:
+            raise PanogenError(f"{where}: missing field 'pred_objid' (a REVERIE episode); add the id of the object "
+                               "the agent points at")
         trajectory = item["trajectory"]
         start = episode["path"][0]
         if trajectory[0][0] != start:
@@ -457,21 +497,26 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
 # --------------------------------------------------------------------------- annotation files
 
 
-def load_episodes(path: str | Path, connectivity_dir: str | Path) -> list[dict]:
-    """Episodes of one R2R-family or CVDN/NDH file (told apart by their items' keys), each
-    viewpoint checked against its scan."""
+def load_episodes(path: str | Path, connectivity_dir: str | Path, bboxes: str | Path | None = None) -> list[dict]:
+    """Episodes of one R2R-family, CVDN/NDH or REVERIE file (told apart by their items' keys),
+    each viewpoint checked against its scan. REVERIE's targets are looked up in `bboxes`
+    (default: BBoxes.json beside the annotation file)."""
     path = Path(path)
     scans_file = Path(connectivity_dir) / "scans.txt"
     scans = load_scans(scans_file) if scans_file.exists() else None
-    ndh = is_ndh(_read_items(path))
+    raw = _read_items(path)
+    ndh, reverie = is_ndh(raw), is_reverie(raw)
     items = load_ndh(path, scans) if ndh else load_r2r(path, scans)
-    key = "inst_idx" if ndh else "path_id"
-    seen: dict[int, int] = {}
+    keys = ("inst_idx",) if ndh else ("path_id", "objId") if reverie else ("path_id",)
+    seen: dict[tuple, int] = {}
     for i, item in enumerate(items):
-        if item[key] in seen:
-            raise PanogenError(f"{path}: item {i}: field '{key}' {item[key]} repeats item "
-                               f"{seen[item[key]]}, so their instr_ids would clash; fix the annotation file")
-        seen[item[key]] = i
+        key = tuple(item.get(k) for k in keys)
+        if key in seen:
+            fields = ("field " if len(keys) == 1 else "fields ") + ", ".join(repr(k) for k in keys)
+            raise PanogenError(f"{path}: item {i}: {fields} {', '.join(map(str, key))} "
+                               f"{'repeats' if len(keys) == 1 else 'repeat'} item {seen[key]}, so their instr_ids "
+                               "would clash; fix the annotation file")
+        seen[key] = i
         graph = load_graph(connectivity_dir, item["scan"])
         fields = item_viewpoints(item)
         start = fields[0][1][0]
@@ -483,6 +528,8 @@ def load_episodes(path: str | Path, connectivity_dir: str | Path) -> list[dict]:
                 if math.isinf(graph.distance(start, vp)):
                     raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} cannot be reached "
                                        f"from the start in scan {item['scan']}; fix the item")
+    if reverie:
+        return reverie_episodes(items, load_bboxes(bboxes or path.parent / "BBoxes.json"), str(path))
     return ndh_episodes(items) if ndh else expand_episodes(items)
 
 
@@ -497,7 +544,7 @@ def _read_items(path: Path) -> list:
 
 def evaluate_files(predictions_path: str | Path, annotation_paths: Sequence[str | Path],
                    connectivity_dir: str | Path, spl: str = "official",
-                   allow_missing: bool = False) -> tuple[list[dict], list[dict]]:
+                   allow_missing: bool = False, bboxes: str | Path | None = None) -> tuple[list[dict], list[dict]]:
     """Score one submission file against several annotation files.
 
     Returns (one summary per annotation file, with `split` = the file's stem and `file`;
@@ -506,7 +553,7 @@ def evaluate_files(predictions_path: str | Path, annotation_paths: Sequence[str 
         raise PanogenError(f"SPL variant {spl!r} is unknown; use one of {', '.join(SPL_VARIANTS)}")
     per_file, owner = [], {}
     for ann in annotation_paths:
-        episodes = load_episodes(ann, connectivity_dir)
+        episodes = load_episodes(ann, connectivity_dir, bboxes)
         for ep in episodes:
             if ep["instr_id"] in owner and owner[ep["instr_id"]] != str(ann):
                 raise PanogenError(f"{ann}: instr_id {ep['instr_id']!r} is also in {owner[ep['instr_id']]}; "
@@ -515,10 +562,10 @@ def evaluate_files(predictions_path: str | Path, annotation_paths: Sequence[str 
         per_file.append((Path(ann), episodes))
     all_episodes = {ep["instr_id"]: ep for _, eps in per_file for ep in eps}
     predictions = load_predictions(predictions_path, all_episodes, connectivity_dir)
-    trajectories = {p["instr_id"]: p["trajectory"] for p in predictions}
+    by_id = {p["instr_id"]: p for p in predictions}
     summaries, rows = [], []
     for ann, episodes in per_file:
-        mine = {ep["instr_id"]: trajectories[ep["instr_id"]] for ep in episodes if ep["instr_id"] in trajectories}
+        mine = {ep["instr_id"]: by_id[ep["instr_id"]] for ep in episodes if ep["instr_id"] in by_id}
         if not mine:
             raise PanogenError(f"{ann}: none of its {len(episodes)} episodes is in {predictions_path}; "
                                "predict its episodes or leave the file out")
@@ -527,7 +574,7 @@ def evaluate_files(predictions_path: str | Path, annotation_paths: Sequence[str 
             raise PanogenError(f"{ann}: {len(missing)} of {len(episodes)} episodes have no prediction in "
                                f"{predictions_path} (first: {missing[0]!r}); predict every episode or "
                                "pass --allow-missing")
-        scored = score_predictions(mine, episodes, connectivity_dir, allow_missing=True)
+        scored = score_predictions(list(mine.values()), episodes, connectivity_dir, allow_missing=True)
         split = ann.name[:-5] if ann.name.endswith(".json") else ann.name
         summary = {"split": split, "file": str(ann), **aggregate(scored, spl), "missing": len(missing)}
         summaries.append(summary)
@@ -576,8 +623,9 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(
         prog="python -m panogenpp.eval",
         description="Score a leaderboard-format predictions file ([{instr_id, trajectory: "
-                    "[[viewpoint, heading, elevation], ...]}]) against R2R-family annotations: "
-                    "TL, NE, SR, OSR, SPL, nDTW, SDTW, CLS, GP (SR etc. in %, distances in metres).")
+                    "[[viewpoint, heading, elevation], ...]}], and pred_objid on REVERIE) against R2R-family, "
+                    "CVDN/NDH or REVERIE annotations: TL, NE, SR, OSR, SPL, nDTW, SDTW, CLS, GP, and RGS, RGSPL "
+                    "on REVERIE (SR etc. in %, distances in metres).")
     ap.add_argument("--predictions", required=True, help="predictions JSON in the R2R submission format")
     ap.add_argument("--annotations", required=True, nargs="+", help="R2R-family annotation files (one table line each)")
     ap.add_argument("--connectivity", required=True, help="Matterport3D connectivity folder")
@@ -586,6 +634,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--spl", choices=SPL_VARIANTS, default="official",
                     help="official: SR*d(s,g)/max(TL,d(s,g)) (R2R eval, default); "
                          "reference: the reference path's length instead of d(s,g) (DUET)")
+    ap.add_argument("--bboxes", help="REVERIE: its BBoxes.json (default: BBoxes.json beside each annotation file)")
     ap.add_argument("--allow-missing", action="store_true",
                     help="score only the predicted episodes instead of failing on missing ones")
     args = ap.parse_args(argv)
@@ -594,10 +643,11 @@ def main(argv: list[str] | None = None) -> None:
         import pandas as pd
 
         summaries, rows = evaluate_files(args.predictions, args.annotations, args.connectivity,
-                                         spl=args.spl, allow_missing=args.allow_missing)
+                                         spl=args.spl, allow_missing=args.allow_missing, bboxes=args.bboxes)
         print(format_table(summaries))
         if args.out:
-            columns = ["split", "file", "n", "missing", *TABLE, "spl", "OE", "SPL_official", "SPL_reference"]
+            columns = ["split", "file", "n", "missing", *table_columns(summaries), "spl", "OE", "SPL_official",
+                       "SPL_reference"]
             _write_csv(args.out, pd.DataFrame(summaries)[columns])
         if args.per_episode:
             _write_csv(args.per_episode, pd.DataFrame(rows))

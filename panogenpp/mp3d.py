@@ -371,6 +371,8 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> 
         raise _bad(where, "path", "a non-empty list of viewpoint ids", path, R2R_FIX)
     for k, viewpoint in enumerate(path):
         check_id(viewpoint, "viewpoint id", f"{where}: field 'path'[{k}]")
+    if "objId" in item and (isinstance(item["objId"], bool) or not isinstance(item["objId"], (int, str))):
+        raise _bad(where, "objId", "an object id (integer)", item["objId"], R2R_FIX)  # REVERIE's target
     ends = item.get("end_panos")
     if ends is not None:  # a CVDN-style end region on an R2R-layout item
         if not isinstance(ends, list) or not ends:
@@ -464,6 +466,52 @@ def ndh_episodes(items: Iterable[dict]) -> list[dict]:
                        heading=float(start["heading"]))
         episodes.append(episode)
     return episodes
+
+
+def load_bboxes(path: str | Path) -> dict[tuple[str, str], list[str]]:
+    """REVERIE's BBoxes.json ({"{scan}_{viewpoint}": {object id: {name, visible_pos, bbox2d}}}) as
+    (scan, object id) -> the viewpoints from which the object is visible (a non-empty visible_pos:
+    within 3 m, as REVERIE boxes objects), in file order."""
+    path = Path(path)
+    fix = "give REVERIE's BBoxes.json (or the world's)"
+    data = _read_json(path, fix)
+    if not isinstance(data, dict):
+        raise PanogenError(f"{path}: top level must be an object keyed '{{scan}}_{{viewpoint}}' (got "
+                           f"{type(data).__name__}); {fix}")
+    out: dict[tuple[str, str], list[str]] = {}
+    for key, objects in data.items():
+        scan, _, viewpoint = key.partition("_")
+        if not viewpoint or not isinstance(objects, dict):
+            raise PanogenError(f"{path}: entry {key!r} must be keyed '{{scan}}_{{viewpoint}}' and hold an object "
+                               f"of boxes by object id (got {describe_value(objects)}); {fix}")
+        for obj_id, box in objects.items():
+            if not isinstance(box, dict) or not isinstance(box.get("visible_pos"), list):
+                raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: field 'visible_pos' must be a list "
+                                   f"of view indices (got {describe_value(box)}); {fix}")
+            if box["visible_pos"]:
+                out.setdefault((scan, str(obj_id)), []).append(viewpoint)
+    return out
+
+
+def reverie_episodes(items: Iterable[dict], visible: dict[tuple[str, str], list[str]], where: str) -> list[dict]:
+    """One episode per REVERIE instruction, `instr_id = "{path_id}_{objId}_{j}"`, each with
+    `visible_from`: the viewpoints from which its target object is visible (load_bboxes)."""
+    episodes = []
+    for i, item in enumerate(items):
+        key = (item["scan"], str(item["objId"]))
+        if key not in visible:
+            raise PanogenError(f"{where}: item {i}: field 'objId' {item['objId']} is visible from no viewpoint "
+                               f"of scan {item['scan']} in the box file; give the box file of these annotations")
+        for episode in expand_episodes([item]):
+            episode["instr_id"] = f"{item['path_id']}_{item['objId']}_{episode['instr_id'].rpartition('_')[2]}"
+            episode["visible_from"] = list(visible[key])
+            episodes.append(episode)
+    return episodes
+
+
+def is_reverie(items: Sequence) -> bool:
+    """An annotation list in REVERIE's layout (R2R's, each item with the target's objId)."""
+    return bool(items) and isinstance(items[0], dict) and "objId" in items[0]
 
 
 def item_viewpoints(item: dict) -> list[tuple[str, list[str]]]:

@@ -388,6 +388,62 @@ def test_bad_ndh_items_are_one_line(tmp_path, conn, capsys, change, message):
     assert code == 1 and err.count("\n") == 1 and f"{ann}: {message}" in err, err
 
 
+# --------------------------------------------------------------------------- REVERIE
+
+BOXES = {f"{SCAN}_c": {"3": {"name": "plant", "visible_pos": [12], "bbox2d": [[1, 2, 3, 4]]}},
+         f"{SCAN}_d": {"3": {"name": "plant", "visible_pos": [14, 15], "bbox2d": [[1, 2, 3, 4], [5, 6, 7, 8]]},
+                       "9": {"name": "lamp", "visible_pos": [3], "bbox2d": [[0, 0, 1, 1]]}},
+         f"{SCAN}_e": {"3": {"name": "plant", "visible_pos": [], "bbox2d": []}}}  # farther than 3 m: not boxed
+
+
+@pytest.fixture
+def reverie(tmp_path):
+    folder = tmp_path / "REVERIE"
+    folder.mkdir()
+    write_r2r(folder / "REVERIE_val_unseen.json", [r2r_item(4, "abc", objId=3, id="4_3")])
+    (folder / "BBoxes.json").write_text(json.dumps(BOXES))
+    return folder / "REVERIE_val_unseen.json"
+
+
+@pytest.mark.parametrize("walk, obj, expected", [
+    # V = {c, d} (e's box is empty); L(R) = d(a,b) + d(b,c) = 7.
+    ("abcd", 3, {"TL": 10.0, "SR": 1.0, "OSR": 1.0, "SPL": 0.7, "RGS": 1.0, "RGSPL": 0.7}),
+    ("abe", 9, {"TL": 6.0, "SR": 0.0, "OSR": 0.0, "SPL": 0.0, "RGS": 0.0, "RGSPL": 0.0}),
+    ("abc", "3", {"TL": 7.0, "SR": 1.0, "OSR": 1.0, "SPL": 1.0, "RGS": 1.0, "RGSPL": 1.0}),
+    # RGS is the object alone (FORMATS.md), so a right guess short of the goal keeps its RGSPL
+    ("ab", 3, {"TL": 3.0, "SR": 0.0, "OSR": 0.0, "SPL": 0.0, "RGS": 1.0, "RGSPL": 1.0}),
+])
+def test_reverie_metrics_by_hand(reverie, conn, g, walk, obj, expected):
+    episodes = ev.load_episodes(reverie, conn)
+    assert [(e["instr_id"], e["visible_from"]) for e in episodes] == [("4_3_0", ["c", "d"]), ("4_3_1", ["c", "d"])]
+    m = ev.score_episode(g, list(walk), episodes[0], pred_objid=obj)
+    assert {k: m[k] for k in expected} == pytest.approx(expected, abs=1e-12)
+    assert m["SPL_ref"] == m["SPL"]
+
+
+def test_reverie_files_are_scored_with_grounding_and_checked(reverie, conn, tmp_path, capsys):
+    preds = tmp_path / "preds.json"
+    ev.write_submission(preds, [{"instr_id": "4_3_0", "trajectory": [["a", 0, 0], ["b", 0, 0], ["c", 0, 0]], "pred_objid": 3},
+                                {"instr_id": "4_3_1", "trajectory": [["a", 0, 0], ["b", 0, 0]], "pred_objid": 9}])
+    summaries, _ = ev.evaluate_files(preds, [reverie], conn)
+    assert summaries[0]["SR"] == 50.0 and summaries[0]["RGS"] == 50.0 and summaries[0]["RGSPL"] == 50.0
+    code, out, _ = cli(capsys, "--predictions", preds, "--annotations", reverie, "--connectivity", conn,
+                       "--out", tmp_path / "m.csv")
+    header, row = out.splitlines()[:2]
+    assert code == 0 and header.split()[-2:] == ["RGS", "RGSPL"] and row.split()[-2:] == ["50.00", "50.00"]
+    table = pd.read_csv(tmp_path / "m.csv")
+    assert list(table[["RGS", "RGSPL"]].iloc[0]) == [50.0, 50.0]
+    # a prediction without pred_objid, an objId in no box: one line each
+    ev.write_submission(preds, [{"instr_id": "4_3_0", "trajectory": [["a", 0, 0]]},
+                                {"instr_id": "4_3_1", "trajectory": [["a", 0, 0]], "pred_objid": 3}])
+    code, _, err = cli(capsys, "--predictions", preds, "--annotations", reverie, "--connectivity", conn)
+    assert code == 1 and err.count("\n") == 1 and "item 0 (instr_id '4_3_0'): missing field 'pred_objid'" in err
+    write_r2r(reverie, [r2r_item(4, "abc", objId=7)])
+    code, _, err = cli(capsys, "--predictions", preds, "--annotations", reverie, "--connectivity", conn)
+    assert code == 1 and err.count("\n") == 1 and (f"{reverie}: item 0: field 'objId' 7 is visible from no viewpoint "
+                                                   f"of scan {SCAN} in the box file") in err
+
+
 def test_write_submission_validates(tmp_path):
     with pytest.raises(PanogenError, match=r"item 0 \(instr_id '1_0'\): field 'trajectory' is empty"):
         ev.write_submission(tmp_path / "s.json", [{"instr_id": "1_0", "trajectory": []}])
