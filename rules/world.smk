@@ -31,6 +31,7 @@ rule world_annotations:
     output:
         r2r=expand(f"{DATA}/annotations/R2R_{{split}}.json", split=R2R_SPLITS),
         r4r=expand(f"{DATA}/annotations/R4R_{{split}}.json", split=R4R_SPLITS),
+        ndh=expand(f"{DATA}/annotations/NDH_{{split}}.json", split=R2R_SPLITS),
         splits=f"{DATA}/annotations/splits.json",
         scans=f"{DATA}/connectivity/scans.txt",
     params:

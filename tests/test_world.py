@@ -198,6 +198,46 @@ def test_episodes_are_shortest_paths_of_at_least_5m(world_dir, test_config):
     assert set(splits["val_unseen"]).isdisjoint(splits["train"])
 
 
+def test_ndh_items_are_cvdn_games_whose_dialog_leads_along_a_shortest_path(world_dir, test_config):
+    """NDH_{split}.json pass the evaluator's validation (as a CVDN download would); the end region
+    is one whole room holding the target; the dialog's stretches, joined, are a shortest path from
+    the game's start toward the region, and the item starts where the last answer's stretch starts."""
+    from panogenpp.eval import load_episodes
+    from panogenpp.mp3d import load_ndh
+
+    graphs = _graphs(world_dir, test_config)
+    splits = json.loads((world_dir / "annotations" / "splits.json").read_text())
+    ids = []
+    for split in ("train", "val_seen", "val_unseen", "test"):
+        path = world_dir / "annotations" / f"NDH_{split}.json"
+        items = load_ndh(path)
+        assert items and len(load_episodes(path, world_dir / "connectivity")) == len(items), split
+        for it in items:
+            g, meta = graphs[it["scan"]], json.loads(scan_paths(world_dir, it["scan"])["metadata"].read_text())
+            assert it["scan"] in splits[split]
+            room_of = {v["image_id"]: v["room"] for v in meta["viewpoints"]}
+            (room,) = {room_of[e] for e in it["end_panos"]}
+            assert set(it["end_panos"]) == {v for v in g.nodes if room_of[v] == room}  # the whole room
+            assert it["target"] in {o["class"] for o in meta["objects"] if o["room"] == room}
+            start = it["start_pano"]["pano"]
+            d_e = lambda v: min(g.distance(v, e) for e in it["end_panos"])  # noqa: E731
+            planner = it["planner_nav_steps"]
+            assert planner[0] == start and planner[-1] in it["end_panos"]
+            assert g.path_length(planner) == pytest.approx(d_e(start), abs=1e-6)  # a shortest way in
+            turns = it["dialog_history"]
+            assert [t["role"] for t in turns] == ["navigator", "oracle"] * (it["nav_idx"] + 1)
+            assert it["target"] in turns[0]["message"]
+            # the answers so far covered two moves each, along a shortest path from the game's start
+            walked = it["player_path"]
+            assert walked[-1] == start and len(walked) - 1 == 2 * it["nav_idx"]
+            way = walked + planner[1:]
+            assert all(g.graph.has_edge(a, b) for a, b in zip(way, way[1:]))
+            assert g.path_length(way) == pytest.approx(d_e(way[0]), abs=1e-6) and d_e(way[0]) >= 5.0
+            assert start not in it["end_panos"]
+            ids.append(it["inst_idx"])
+    assert len(ids) == len(set(ids))
+
+
 def test_each_instruction_names_rooms_or_objects_on_its_path(world_dir, test_config):
     for e in plan(test_config["seed"], test_config["world"]):
         meta = json.loads(scan_paths(world_dir, e["scan"])["metadata"].read_text())

@@ -1,4 +1,4 @@
-"""Rule world_annotations: R2R/R4R episodes, scans.txt and splits.json for the world."""
+"""Rule world_annotations: R2R/R4R/NDH episodes, scans.txt and splits.json for the world."""
 from panogenpp.workflow import run
 from panogenpp.world import write_annotations
 

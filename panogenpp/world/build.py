@@ -21,7 +21,7 @@ from ..errors import PanogenError, exit_on_error
 from ..io import atomic_dir, write_json
 from ..mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
 from ..seeding import rng as make_rng
-from .episodes import make_r2r, make_r4r
+from .episodes import make_ndh, make_r2r, make_r4r
 from .layout import House, generate_house, scan_id
 from .render import Renderer, class_fractions
 
@@ -118,7 +118,7 @@ def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progres
 
 
 def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
-    """R2R and R4R episodes for every split, plus scans.txt and splits.json."""
+    """R2R, R4R and CVDN/NDH episodes for every split, plus scans.txt and splits.json."""
     import json
 
     data_dir = Path(data_dir)
@@ -157,6 +157,17 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
             for i, it in enumerate(joined):
                 it["path_id"] = i
         write_r2r(ann / f"R4R_{split}.json", joined)
+    ndh = {s: [] for s in EPISODE_SPLITS}  # CVDN: as many games per house as R2R paths, val_seen in train houses
+    for e in entries:
+        rng = make_rng(seed, "ndh", e["scan"])
+        for split in ("train", "val_seen") if e["split"] == "train" else (e["split"],):
+            ndh[split] += make_ndh(graphs[e["scan"]], metas[e["scan"]], n_paths[split], rng)
+    game = 0  # one item per game here; unique across the splits, as instr_ids are in R2R
+    for split in EPISODE_SPLITS:
+        for it in ndh[split]:
+            it.update(inst_idx=game, game_idx=game)
+            game += 1
+        write_r2r(ann / f"NDH_{split}.json", ndh[split])
     write_scans(data_dir / "connectivity" / "scans.txt", [e["scan"] for e in entries])
     splits = {s: [e["scan"] for e in entries if e["split"] == s] for s in SPLITS}
     splits["val_seen"] = splits["train"]

@@ -1,8 +1,14 @@
-"""R2R-format episodes for the synthetic world, and R4R made from them.
+"""R2R-format episodes for the synthetic world, R4R made from them, and CVDN's NDH items.
 
 Paths are shortest paths of 4-7 viewpoints and at least 5 m. Instructions come from templates
 that name the rooms and objects along the path, the turns (from the headings), the stairs and
 where to stop; each template slot has several wordings so the three instructions differ.
+
+An NDH item (make_ndh) is a moment of a CVDN game: the navigator looks for an object in another
+room; the goal is that room (every viewpoint of it is an end pano), not a viewpoint. Along the
+shortest path from where the game began, each exchange is a question and the oracle's answer
+naming the next stretch of it (two moves, in the instructions' words); the item starts where the
+last answer's stretch starts, so the dialog says where to go next but not where the room ends.
 """
 
 from __future__ import annotations
@@ -188,3 +194,48 @@ def make_r4r(items: list[dict], graphs: dict[str, ScanGraph], threshold: float =
                     "second_path_id": second["path_id"],
                 })
     return out
+
+
+NDH_STRETCH = 2  # moves an oracle's answer covers
+FIRST_QUESTIONS = ("Where should I go to find the {t}?", "Which way to the {t}?", "I need the {t}. Where do I go?")
+NEXT_QUESTIONS = ("Where now?", "Which way next?", "Should I keep going?", "Where to from here?")
+
+
+def make_ndh(graph: ScanGraph, house_meta: dict, n_items: int, rng: np.random.Generator) -> list[dict]:
+    """CVDN/NDH items (inst_idx and game_idx left to the caller) for up to n_items games: a target
+    object of a room, a game start at least 5 m from that room, the dialog so far, `player_path`
+    (the game's way so far, from its start to the item's, as the answers led), the item's start and
+    its planner path (the shortest path from the start into the room)."""
+    describer = Describer(house_meta)
+    room_of = {vp: describer.vp[vp]["room"] for vp in graph.nodes}
+    targets = sorted({(o["room"], o["class"]) for o in describer.objects
+                      if any(r == o["room"] for r in room_of.values())})
+    items: list[dict] = []
+    for _ in range(50 * n_items):
+        if len(items) == n_items or not targets:
+            break
+        room, target = targets[int(rng.integers(len(targets)))]
+        ends = [vp for vp in graph.nodes if room_of[vp] == room]
+        starts = [vp for vp in graph.nodes if room_of[vp] != room
+                  and MIN_DIST <= min(graph.distance(vp, e) for e in ends) < math.inf]
+        if not starts:
+            continue
+        first = starts[int(rng.integers(len(starts)))]
+        full = graph.path(first, min(ends, key=lambda e: graph.distance(first, e)))
+        cuts = list(range(0, len(full) - 1, NDH_STRETCH))  # where each answer's stretch begins
+        k = int(rng.integers(len(cuts)))  # exchanges so far: the item starts at the last one's stretch
+        heading, dialog = float(rng.uniform(0, 2 * math.pi)), []
+        for i in range(k + 1):
+            stretch = full[cuts[i]:cuts[i] + NDH_STRETCH + 1]
+            if i:  # facing the way the last move went
+                d = graph.positions[full[cuts[i]]] - graph.positions[full[cuts[i] - 1]]
+                heading = math.atan2(d[0], d[1]) % (2 * math.pi)
+            question = str(rng.choice(FIRST_QUESTIONS if i == 0 else NEXT_QUESTIONS)).format(t=target)
+            dialog += [{"nav_idx": i, "role": "navigator", "message": question},
+                       {"nav_idx": i, "role": "oracle", "message": describer.instruction(stretch, heading, rng)}]
+        start = full[cuts[k]]
+        items.append({"inst_idx": -1, "scan": graph.scan, "game_idx": -1, "nav_idx": k, "target": target,
+                      "start_pano": {"heading": round(heading, 6), "elevation": 0.0, "pano": start},
+                      "end_panos": ends, "dialog_history": dialog, "player_path": full[:cuts[k] + 1],
+                      "planner_nav_steps": graph.path(start, min(ends, key=lambda e: graph.distance(start, e)))})
+    return items
