@@ -454,16 +454,23 @@ def load_ndh(path: str | Path, scans: Collection[str] | None = None) -> list[dic
     return [_check_ndh_item(item, f"{path}: item {i}", scans) for i, item in enumerate(items)]
 
 
+def ndh_instruction(item: dict) -> str:
+    """The agent's text of an NDH item: the target, then the dialog in order (the agent keeps
+    its end when it is longer than the text length: the latest answer says where to go next)."""
+    return " ".join([f"Find the {item['target']}.", *(" ".join(t["message"].split()) for t in item["dialog_history"])])
+
+
 def ndh_episodes(items: Iterable[dict]) -> list[dict]:
     """One episode per NDH item, as the evaluator and the agent read episodes: `instr_id` the
     item's inst_idx, `path` the planner's path from the start (the start alone where the release
-    has none, as on test), `heading` the start heading, `end_panos` the target region."""
+    has none, as on test), `heading` the start heading, `end_panos` the target region,
+    `instruction` (ndh_instruction)."""
     episodes = []
     for item in items:
         start = item["start_pano"]
         episode = copy.deepcopy(item)
         episode.update(instr_id=str(item["inst_idx"]), path=list(item.get("planner_nav_steps") or [start["pano"]]),
-                       heading=float(start["heading"]))
+                       heading=float(start["heading"]), instruction=ndh_instruction(item))
         episodes.append(episode)
     return episodes
 

@@ -28,6 +28,9 @@ from .seeding import rng
 COLUMNS = ("TL", "NE", "SR", "SPL")
 SPLITS = ("val_seen", "val_unseen")
 COMPARED = ("SR", "SPL")  # per-episode fractions in episodes.csv, percent in the tables
+# CVDN's table adds goal progress (metres, compared as metres): the paper's CVDN column
+TASK_COLUMNS, TASK_COMPARED = {"CVDN": (*COLUMNS, "GP")}, {"CVDN": (*COMPARED, "GP")}
+METRES = ("TL", "NE", "GP")
 
 
 def read_table(path: str | Path, kind: str, columns: Sequence[str]) -> pd.DataFrame:
@@ -51,14 +54,14 @@ def mean_std(values: Sequence[float]) -> str:
 
 
 def build_table(rows: Sequence[tuple[str, str]], score_path, seeds: Sequence[int],
-                splits: Sequence[str] = SPLITS) -> tuple[pd.DataFrame, pd.DataFrame]:
+                splits: Sequence[str] = SPLITS, columns: Sequence[str] = COLUMNS) -> tuple[pd.DataFrame, pd.DataFrame]:
     """rows: (method label, experiment name); score_path(experiment, seed) -> its scores.csv.
     Returns (the table, the long table of every seed's numbers)."""
     long = []
     for label, exp in rows:
         for seed in seeds:
             path = score_path(exp, seed)
-            frame = read_table(path, "a score table", ("split", *COLUMNS)).set_index("split")
+            frame = read_table(path, "a score table", ("split", *columns)).set_index("split")
             for split in splits:
                 if split not in frame.index:
                     raise PanogenError(f"{path}: no row for split {split}; rerun its agent_eval job")
@@ -71,7 +74,7 @@ def build_table(rows: Sequence[tuple[str, str]], score_path, seeds: Sequence[int
         row = {"method": label, "experiment": exp, "seeds": len(seeds)}
         for split in splits:
             at = mine[mine["split"] == split]
-            for col in COLUMNS:
+            for col in columns:
                 row[f"{split} {'SPL[official]' if col == 'SPL' else col}"] = mean_std(at[col].tolist())
         table.append(row)
     return pd.DataFrame(table), long_df
@@ -128,20 +131,22 @@ def _paired(frames: dict, exp: str, ref: str, seeds: Sequence[int], split: str) 
 
 
 def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_path, seeds: Sequence[int],
-            splits: Sequence[str], resamples: int, level: float, seed: int, table: str) -> pd.DataFrame:
+            splits: Sequence[str], resamples: int, level: float, seed: int, table: str,
+            metrics: Sequence[str] = COMPARED) -> pd.DataFrame:
     """One row per (compared experiment, reference, split, metric): the mean paired difference in
-    percent points, its interval and whether the interval excludes 0. comparisons: (experiment,
-    reference experiment, reference label); episode_path(experiment, seed) -> its episodes.csv."""
+    percent points (metres for METRES), its interval and whether the interval excludes 0.
+    comparisons: (experiment, reference experiment, reference label); episode_path(experiment,
+    seed) -> its episodes.csv."""
     needed = {e for c in comparisons for e in c[:2]}
-    frames = {(e, s): read_table(episode_path(e, s), "an episode table", ("split", "instr_id", *COMPARED))
+    frames = {(e, s): read_table(episode_path(e, s), "an episode table", ("split", "instr_id", *metrics))
               for e in needed for s in seeds}
     rows = []
     for exp, ref, ref_label in comparisons:
         for split in splits:
             a, b = _paired(frames, exp, ref, seeds, split)
-            for metric in COMPARED:
-                diff = 100.0 * (np.stack([x[metric].to_numpy(float) for x in a])
-                                - np.stack([x[metric].to_numpy(float) for x in b]))
+            for metric in metrics:
+                diff = (1.0 if metric in METRES else 100.0) * (np.stack([x[metric].to_numpy(float) for x in a])
+                                                               - np.stack([x[metric].to_numpy(float) for x in b]))
                 low, high = paired_bootstrap(diff, resamples, level,
                                              rng(seed, "bootstrap", table, exp, ref, split, metric))
                 rows.append({"method": labels[exp], "experiment": exp, "reference": ref_label,

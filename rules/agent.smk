@@ -8,7 +8,9 @@ from panogenpp.experiments import experiments
 EXPERIMENTS = experiments(config)
 SEEDS = config["experiments"]["seeds"]
 PRETRAIN_WITH_GENERATED = config["experiments"]["pretrain_with_generated"]
-AGENT_TASKS = {"R2R": ["val_seen", "val_unseen"], "R4R": ["val_seen", "val_unseen"]}
+AGENT_TASKS = {"R2R": ["val_seen", "val_unseen"], "R4R": ["val_seen", "val_unseen"], "CVDN": ["val_seen", "val_unseen"]}
+TASK_FILE = {"R2R": "R2R", "R4R": "R4R", "CVDN": "NDH"}  # {data}/annotations/{file}_{split}.json
+SELECT = {"CVDN": "GP"}  # the fine-tuned checkpoint kept: the best val_unseen GP on CVDN, SR otherwise
 FINETUNE_VAL = config["agent"]["finetune"]["val_splits"]  # the validation curves' splits
 
 
@@ -19,7 +21,7 @@ def _alternatives(names):
 wildcard_constraints:
     exp=_alternatives(EXPERIMENTS),
     pset=_alternatives(["none", *GEN_SETS]),
-    task="R2R|R4R",
+    task="R2R|R4R|CVDN",
     seed=r"\d+",
     sanity="random|oracle",
 
@@ -75,8 +77,8 @@ rule agent_finetune:
     input:
         unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
                           "pretrained": f"{WORK}/agent/pretrain/{pretrain_set(w.exp)}/seed{w.seed}/model.pt",
-                          "train": f"{DATA}/annotations/{w.task}_train.json",
-                          "val": [f"{DATA}/annotations/{w.task}_{s}.json" for s in FINETUNE_VAL],
+                          "train": f"{DATA}/annotations/{TASK_FILE[w.task]}_train.json",
+                          "val": [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in FINETUNE_VAL],
                           "connectivity": f"{DATA}/connectivity/scans.txt",
                           **features_for(EXPERIMENTS[w.exp]["set"])}),
     output:
@@ -86,6 +88,7 @@ rule agent_finetune:
         agent=config["agent"],
         experiment=lambda w: EXPERIMENTS[w.exp],
         val_splits=FINETUNE_VAL,
+        select=lambda w: SELECT.get(w.task, "SR"),
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
     resources:
@@ -107,7 +110,7 @@ rule agent_eval:
         checkpoint=rules.agent_finetune.output[0],
         tokenizer=rules.agent_tokenizer.output[0],
         features=f"{WORK}/features/original.hdf5",
-        annotations=lambda w: [f"{DATA}/annotations/{w.task}_{s}.json" for s in eval_splits(w.task)],
+        annotations=lambda w: [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in eval_splits(w.task)],
         connectivity=f"{DATA}/connectivity/scans.txt",
     output:
         scores=f"{RESULTS}/agent/{{task}}/{{exp}}/seed{{seed}}/scores.csv",
@@ -130,7 +133,7 @@ rule agent_eval:
 
 rule sanity_eval:  # the random walk and the shortest-path oracle: no agent settings, so they rerun on their inputs only
     input:
-        annotations=lambda w: [f"{DATA}/annotations/{w.task}_{s}.json" for s in eval_splits(w.task)],
+        annotations=lambda w: [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in eval_splits(w.task)],
         connectivity=f"{DATA}/connectivity/scans.txt",
     output:
         scores=f"{RESULTS}/agent/{{task}}/{{sanity}}/seed{{seed}}/scores.csv",

@@ -62,11 +62,11 @@ def test_expert_choice_and_moves_on_a_hand_made_graph():
     g = make_graph(LINE, LINE_EDGES)
     ep = start_episode(g, {"scan": SCAN, "instr_id": "1_0", "path": ["S", "B", "G"], "heading": 0.0})
     assert ep.map_nodes() == ["S", "A", "B"]
-    assert expert_next(g, ep, "G") == "B"        # 1.5 + 2.5 < 1 + sqrt(17)
-    assert expert_next(g, ep, "A") == "A"
+    assert expert_next(g, ep, ["G"]) == "B"        # 1.5 + 2.5 < 1 + sqrt(17)
+    assert expert_next(g, ep, ["A"]) == "A"
     ep.move("B")
     assert ep.map_nodes() == ["S", "B", "A", "G"]
-    assert expert_next(g, ep, "G") == "G"
+    assert expert_next(g, ep, ["G"]) == "G"
     # A is only known from S: going there from B walks back through S, which is recorded
     ep.move("A")
     assert ep.path == ["S", "B", "S", "A"]
@@ -74,7 +74,7 @@ def test_expert_choice_and_moves_on_a_hand_made_graph():
     assert list(ep.visited) == ["S", "B", "A"]
     ep.move("G")  # A-G is known now (A was visited): the direct edge, 4.12 < A-S-B-G = 5.0
     assert ep.path[-2:] == ["A", "G"]
-    assert expert_next(g, ep, "G") is None        # at the goal: stop
+    assert expert_next(g, ep, ["G"]) is None        # at the goal: stop
     assert ep.trajectory()[-1][0] == "G" and ep.trajectory()[0] == ["S", 0.0, 0.0]
 
 
@@ -83,22 +83,25 @@ def test_teacher_forcing_follows_the_annotated_path_where_it_is_not_the_shortest
     g = make_graph(LINE, LINE_EDGES)
     path = ["S", "A", "G"]
     ep = start_episode(g, {"scan": SCAN, "instr_id": "1_0", "path": path, "heading": 0.0})
-    assert expert_next(g, ep, "G") == "B" and teacher_next(g, ep, path, 0) == "A"
+    assert expert_next(g, ep, ["G"]) == "B" and teacher_next(g, ep, path, 0, [path[-1]]) == "A"
     ep.move("A")
-    assert teacher_next(g, ep, path, 1) == "G"
+    assert teacher_next(g, ep, path, 1, [path[-1]]) == "G"
     ep.move("G")
-    assert teacher_next(g, ep, path, 2) is None             # the path's end: stop
+    assert teacher_next(g, ep, path, 2, [path[-1]]) is None             # the path's end: stop
     # the teacher walks the path from its start, the demonstrator only toward the goal
     loop = ["G", "A", "S"]
     ep = start_episode(g, {"scan": SCAN, "instr_id": "2_0", "path": loop, "heading": 0.0})
-    assert teacher_next(g, ep, loop, 0) == "A"
+    assert teacher_next(g, ep, loop, 0, [loop[-1]]) == "A"
     # off the path (at S where the path says A) or onto a visited node: the demonstrator's choice
     ep = start_episode(g, {"scan": SCAN, "instr_id": "3_0", "path": path, "heading": 0.0})
-    assert teacher_next(g, ep, path, 1) == expert_next(g, ep, "G") == "B"
+    assert teacher_next(g, ep, path, 1, [path[-1]]) == expert_next(g, ep, ["G"]) == "B"
     crossing = ["S", "B", "S", "A"]                          # comes back through S, a visited node
     ep = start_episode(g, {"scan": SCAN, "instr_id": "4_0", "path": crossing, "heading": 0.0})
     ep.move("B")
-    assert teacher_next(g, ep, crossing, 1) == expert_next(g, ep, "A") == "A"
+    assert teacher_next(g, ep, crossing, 1, [crossing[-1]]) == expert_next(g, ep, ["A"]) == "A"
+    # CVDN's end region: stop in any of it, else head for its nearest member
+    ep = start_episode(g, {"scan": SCAN, "instr_id": "5", "path": ["S"], "heading": 0.0})
+    assert expert_next(g, ep, ["G", "S"]) is None and expert_next(g, ep, ["G", "A"]) == "A"
 
 
 def feature_file(path, viewpoints, value, logits=0):

@@ -148,7 +148,7 @@ def test_off_path_sap_walks_away_and_is_labelled_toward_the_goal(agent_world):
         # globally: the unvisited map node on the shortest way on toward the goal, by hand
         unvisited = [n for n in maps[i] if n not in ep.visited]
         cost = {n: graph.distance(ep.current, n) + graph.distance(n, goal) for n in unvisited}
-        assert maps[i][gt[i] - 1] == expert_next(graph, ep, goal) and cost[maps[i][gt[i] - 1]] == min(cost.values())
+        assert maps[i][gt[i] - 1] == expert_next(graph, ep, [goal]) and cost[maps[i][gt[i] - 1]] == min(cost.values())
         assert not g["visited"][i, gt[i]]
         # locally: the candidate (visited or not) on it
         cand = obs[i]["nodes"]

@@ -137,6 +137,37 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     assert 100 * sum(r["SR"] for r in rows) / len(rows) == pytest.approx(result["val"]["sr_val_unseen"])
 
 
+def test_cvdn_finetuning_keeps_the_best_goal_progress_and_scores_the_region(agent_world, tmp_path):
+    """CVDN as PanoGen runs DUET on it: the world's NDH items (target + dialog as the text, its end
+    kept), the teacher into the end region, the checkpoint kept by val_unseen GP (logged beside SR),
+    and predictions scored as CVDN is (GP by the nearest end pano)."""
+    from panogenpp.agent.text import encode, load_tokenizer
+    from panogenpp.eval import load_episodes
+
+    cfg = copy.deepcopy(CFG)
+    ann, conn = agent_world["world"] / "annotations", agent_world["world"] / "connectivity"
+    result = finetune(cfg, connectivity_dir=conn, train_annotations=[ann / "NDH_train.json"],
+                      val_annotations={"val_unseen": ann / "NDH_val_unseen.json"}, features=agent_world["features"],
+                      generated=["gen"], replace_prob=0.5, tokenizer_dir=agent_world["tok"], init=None,
+                      out_dir=tmp_path / "ft", seed=0, select="GP")
+    with open(tmp_path / "ft" / "log.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["gp_val_unseen"]]
+    assert [r["iteration"] for r in rows] == ["0", "2", "4"] and all(r["sr_val_unseen"] for r in rows)
+    gps = [float(r["gp_val_unseen"]) for r in rows[1:]]
+    assert result["best_sr"] == max(gps) and result["best_iteration"] == (2 if gps[0] >= gps[1] else 4)
+    episodes = load_episodes(ann / "NDH_val_unseen.json", conn)
+    preds = predict(cfg, checkpoint=tmp_path / "ft" / "best.pt", connectivity_dir=conn,
+                    annotations=ann / "NDH_val_unseen.json", features_path=agent_world["features"]["original"],
+                    tokenizer_dir=agent_world["tok"])
+    scored = score_predictions(preds, episodes, conn)
+    assert sum(r["GP"] for r in scored) / len(scored) == pytest.approx(result["val"]["gp_val_unseen"])
+    # a dialog longer than the text length keeps its latest turns
+    tok = load_tokenizer(agent_world["tok"], 8)
+    long = episodes[0]["instruction"]
+    ids, _ = encode(tok, [long], 8, keep_end=True)
+    assert ids[0, -2].item() == tok(long)["input_ids"][-2] and ids[0, 1].item() != tok(long)["input_ids"][1]
+
+
 def test_finetune_by_teacher_forcing_alone(agent_world, tmp_path):
     """lambda_sample 0: no sampled rollout; the loss is lambda_tf times the teacher's, and the
     iterations draw the same batches as the full recipe (its teacher loss at iteration 1 is the same)."""

@@ -75,6 +75,13 @@ def test_compare_pairs_the_episodes_by_id_and_names_unpaired_rows(tmp_path):
     _episodes(tmp_path, "c", 0, [1, 0, 0], ids=["0_0", "1_0", "9_0"])
     with pytest.raises(PanogenError, match=r"c and b \(seed 0, val_unseen\) were scored on other episodes"):
         compare([("c", "b", "B")], {"b": "B", "c": "C"}, path, [0], ["val_unseen"], 200, 0.95, 0, "t")
+    # CVDN's goal progress is compared in metres, not as a percentage
+    for exp, gp in (("a", [2.0, 1.0, 0.0, 3.0]), ("b", [1.0, 1.0, 1.0, 1.0])):
+        f = tmp_path / exp / "seed0" / "episodes.csv"
+        pd.read_csv(f).assign(GP=gp).to_csv(f, index=False)
+    diffs = compare([("a", "b", "B")], {"a": "A", "b": "B"}, path, [0], ["val_unseen"], 200, 0.95, 0, "t",
+                    metrics=("SR", "GP"))
+    assert list(diffs["metric"]) == ["SR", "GP"] and diffs.iloc[1]["difference"] == pytest.approx(0.5)
 
 
 def test_cells_give_the_difference_its_interval_and_a_star_where_it_leaves_out_zero():

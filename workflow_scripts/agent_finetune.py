@@ -17,7 +17,7 @@ def main():
              val_annotations=dict(zip(p.val_splits, inp.val)), features=features,
              generated=[gen_set] if gen_set else [], replace_prob=p.experiment["replace_prob"],
              tokenizer_dir=inp.tokenizer, init=inp.pretrained, out_dir=Path(snakemake.output[0]).parent,  # noqa: F821
-             seed=int(w.seed))
+             seed=int(w.seed), select=p.select)
 
 
 run(snakemake, main)  # noqa: F821

@@ -1,8 +1,8 @@
 """Rule table: one result table (r2r_table, r4r_table, ablation_*) from the agents' score files, with
 the paired comparisons of its rows (their differences, intervals and plot) and the rows' fine-tuning
 curves."""
-from panogenpp.tables import (SPLITS, build_table, compare, finetune_curves, plot_differences, plot_finetune_curves,
-                              with_differences, write_csv)
+from panogenpp.tables import (COLUMNS, COMPARED, SPLITS, TASK_COLUMNS, TASK_COMPARED, build_table, compare,
+                              finetune_curves, plot_differences, plot_finetune_curves, with_differences, write_csv)
 from panogenpp.workflow import run
 
 
@@ -11,10 +11,11 @@ def main():
     rows = list(map(tuple, p.rows)) + ([("random walk", "random"), ("shortest-path oracle", "oracle")]
                                        if p.sanity else [])
     table, long = build_table(rows, lambda exp, seed: f"{p.results_dir}/agent/{p.task}/{exp}/seed{seed}/scores.csv",
-                              p.seeds)
+                              p.seeds, columns=TASK_COLUMNS.get(p.task, COLUMNS))
     diffs = compare([tuple(c) for c in p.comparisons], {exp: label for label, exp in rows},
                     lambda exp, seed: f"{p.results_dir}/agent/{p.task}/{exp}/seed{seed}/episodes.csv", p.seeds,
-                    SPLITS, p.bootstrap["resamples"], p.bootstrap["level"], p.seed, w.table)
+                    SPLITS, p.bootstrap["resamples"], p.bootstrap["level"], p.seed, w.table,
+                    metrics=TASK_COMPARED.get(p.task, COMPARED))
     table = with_differences(table, diffs)
     write_csv(out.scores, long)
     write_csv(out.differences, diffs)

@@ -195,27 +195,34 @@ def start_episode(graph: ScanGraph, ep: dict) -> Episode:
     return e
 
 
-def expert_next(graph: ScanGraph, episode: Episode, goal: str) -> str | None:
-    """The pseudo interactive demonstrator: None (stop) at the goal, else the unvisited map node j
-    minimising d(current, j) + d(j, goal) (the first in map order on a tie)."""
+def goal_nodes(episode: dict) -> list[str]:
+    """Where an episode succeeds for its teacher: its goal R[-1], or its whole end region (CVDN's
+    end_panos)."""
+    return list(episode.get("end_panos") or [episode["path"][-1]])
+
+
+def expert_next(graph: ScanGraph, episode: Episode, goals: list[str]) -> str | None:
+    """The pseudo interactive demonstrator: None (stop) at a goal, else the unvisited map node j
+    minimising d(current, j) + min_g d(j, g) (the first in map order on a tie)."""
     cur = episode.current
-    if cur == goal:
+    if cur in goals:
         return None
     options = [n for n in episode.map_nodes() if n not in episode.visited]
     if not options:
         return None
-    costs = [graph.distance(cur, j) + graph.distance(j, goal) for j in options]
+    costs = [graph.distance(cur, j) + min(graph.distance(j, g) for g in goals) for j in options]
     return options[int(np.argmin(costs))]
 
 
-def teacher_next(graph: ScanGraph, episode: Episode, path: list[str], t: int) -> str | None:
+def teacher_next(graph: ScanGraph, episode: Episode, path: list[str], t: int, goals: list[str]) -> str | None:
     """Teacher forcing along the annotated path, as DUET's R4R imitation does: at step t on
     path[t], the next annotated node (None, stop, at the path's end), even where the path is not
     the shortest way to its goal (R4R's joined paths).  Off the path, or where the next node was
-    visited already (a path crossing itself: no action leads there), the demonstrator's choice."""
+    visited already (a path crossing itself: no action leads there), the demonstrator's choice
+    toward `goals` (goal_nodes)."""
     if t < len(path) and episode.current == path[t]:
         if t + 1 == len(path):
             return None
         if path[t + 1] not in episode.visited:
             return path[t + 1]
-    return expert_next(graph, episode, path[-1])
+    return expert_next(graph, episode, goals)

@@ -9,8 +9,8 @@ the view features, dropout in the model (pre-training keeps agent.model.dropout;
 neither).  Visited viewpoints' features are replaced by a generated set's with probability
 replace_prob.  Every eval_every iterations the agent is scored greedily on the
 validation splits with panogenpp.eval, and once before the first iteration (the log's iteration 0:
-where the curve starts); the fine-tuned checkpoint with the best val_unseen SR is kept (on a tie,
-the earlier one).
+where the curve starts); the fine-tuned checkpoint with the best val_unseen SR (GP on CVDN) is kept
+(on a tie, the earlier one).
 """
 
 from __future__ import annotations
@@ -38,8 +38,10 @@ def greedy(agent, episodes: list[dict], batch_size: int) -> list[dict]:
 
 
 def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations: dict, features: dict,
-             generated: list, replace_prob: float, tokenizer_dir, init, out_dir, seed: int) -> dict:
-    """See panogenpp.agent.  Returns {"best_iteration", "best_sr", "val": {split: SR at best}}."""
+             generated: list, replace_prob: float, tokenizer_dir, init, out_dir, seed: int, select: str = "SR") -> dict:
+    """See panogenpp.agent.  select: the val_unseen metric the kept checkpoint is best at (SR; GP
+    on CVDN, validated beside SR). Returns {"best_iteration", "best_sr" (that metric at the best),
+    "val": {metric_split: value at best}}."""
     fcfg = cfg["finetune"]
     episodes, graphs = episodes_and_graphs(train_annotations, connectivity_dir)
     val = {split: episodes_and_graphs([p], connectivity_dir) for split, p in val_annotations.items()}
@@ -73,17 +75,23 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         pid, _ = agent.rollout(batch, "sample", it, gen)
         return {"loss": lam * tf + lam_sample * pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
 
+    metrics = ("SR",) if select == "SR" else ("SR", select)
+
     def validate() -> dict:
-        return {f"sr_{split}": aggregate(score_predictions(greedy(val_agent, eps, eval_batch), eps, graphs))["SR"]
-                for split, (eps, _) in val.items()}
+        out = {}
+        for split, (eps, _) in val.items():
+            scores = aggregate(score_predictions(greedy(val_agent, eps, eval_batch), eps, graphs))
+            out.update({f"{m.lower()}_{split}": scores[m] for m in metrics})
+        return out
 
     def after(it, row, extra):
         if it % int(fcfg["eval_every"]) and it != int(fcfg["iterations"]):
             return
         row.update(validate())
-        score = row.get(f"sr_{split_key}", 0.0)  # no validation split: the first checkpoint is kept
+        score = row.get(f"{select.lower()}_{split_key}", 0.0)  # no validation split: the first checkpoint is kept
         if "best_sr" not in extra or score > extra["best_sr"]:
-            extra.update(best_sr=score, best_iteration=it, best_val={k: v for k, v in row.items() if k.startswith("sr_")})
+            extra.update(best_sr=score, best_iteration=it,
+                         best_val={k: v for k, v in row.items() if k.split("_")[0] in {m.lower() for m in metrics}})
             save_state(out_dir / "best.pt", agent.model.state_dict())
 
     cfg_run = {**fcfg, "checkpoint_every": fcfg["eval_every"]}  # a checkpoint at each validation

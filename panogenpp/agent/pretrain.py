@@ -97,7 +97,7 @@ def sap_targets(episodes, walks, ts, kinds, maps, obs, eps, graphs):
             l.append(0 if nxt is None else ob["nodes"].index(nxt) + 1)
             continue
         graph, goal = graphs[e["scan"]], e["path"][-1]
-        nxt = expert_next(graph, ep, goal)
+        nxt = expert_next(graph, ep, [goal])
         g.append(0 if nxt is None else nodes.index(nxt) + 1)
         costs = [graph.distance(ep.current, c) + graph.distance(c, goal) for c in ob["nodes"]]
         l.append(int(np.argmin(costs)) + 1)

@@ -65,7 +65,12 @@ def load_tokenizer(name_or_dir, max_length: int):
     return tok
 
 
-def encode(tokenizer, texts: list[str], max_length: int):
-    """(input_ids, attention_mask) long tensors, padded to the batch's longest."""
-    out = tokenizer(list(texts), padding=True, truncation=True, max_length=max_length, return_tensors="pt")
+def encode(tokenizer, texts: list[str], max_length: int, keep_end: bool = False):
+    """(input_ids, attention_mask) long tensors, padded to the batch's longest; a text longer than
+    max_length loses its end, or with keep_end its beginning (a dialog's latest turns matter most)."""
+    side, tokenizer.truncation_side = tokenizer.truncation_side, "left" if keep_end else "right"
+    try:
+        out = tokenizer(list(texts), padding=True, truncation=True, max_length=max_length, return_tensors="pt")
+    finally:
+        tokenizer.truncation_side = side
     return out["input_ids"], out["attention_mask"]

@@ -11,8 +11,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, start_episode,
-                  teacher_next)
+from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, goal_nodes,
+                  start_episode, teacher_next)
 from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM
 from .text import encode
 
@@ -159,7 +159,8 @@ class Agent:
     # -- whole episodes
     def text(self, episodes: list[dict]):
         """(input_ids, attention_mask) on the CPU."""
-        return encode(self.tokenizer, [e["instruction"] for e in episodes], self.max_text)
+        return encode(self.tokenizer, [e["instruction"] for e in episodes], self.max_text,
+                      keep_end=all("dialog_history" in e for e in episodes))  # CVDN: the latest turns
 
     def rollout(self, episodes: list[dict], mode: str, iteration: int = 0, generator=None):
         """mode 'teacher' (follow the annotated path: env.teacher_next), 'sample' (sample from the
@@ -169,7 +170,7 @@ class Agent:
         ids, mask = (x.to(self.device) for x in self.text(episodes))
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
         eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
-        goals = [e["path"][-1] for e in episodes]
+        goals = [goal_nodes(e) for e in episodes]
         loss = torch.zeros((), device=self.device)
         for t in range(self.max_steps + 1):
             active = [i for i, e in enumerate(eps) if not e.stopped]
@@ -183,7 +184,8 @@ class Agent:
             res = self.model(txt[active], txt_pad[active], g, l)
             logits = res["fused"]
             if mode != "greedy":
-                experts = [teacher_next(self.graphs[eps[i].scan], eps[i], episodes[i]["path"], t) if mode == "teacher"
+                experts = [teacher_next(self.graphs[eps[i].scan], eps[i], episodes[i]["path"], t, goals[i])
+                           if mode == "teacher"
                            else expert_next(self.graphs[eps[i].scan], eps[i], goals[i]) for i in active]
                 target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
                                       device=self.device)
@@ -200,7 +202,7 @@ class Agent:
                 ep.stop_scores[ep.current] = float(stop_prob[j])
                 # as in DUET, a sampled training walk stops at its goal: past it the demonstrator
                 # could only lead away (a visited node is no action), teaching the agent not to stop there
-                forced = mode == "sample" and ep.current == goals[i]
+                forced = mode == "sample" and ep.current in goals[i]
                 if a == 0 or forced or t == self.max_steps:
                     # DUET stops at the visited node with the highest stop probability
                     ep.move(max(ep.stop_scores, key=ep.stop_scores.get))
