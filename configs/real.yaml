@@ -6,6 +6,9 @@
 #   connectivity/{scan}_connectivity.json and scans.txt  (Matterport3DSimulator's connectivity/)
 #   v1/scans/{scan}/matterport_skybox_images/            (the skybox images of the Matterport3D download)
 #   annotations/R2R_{train,val_seen,val_unseen,test}.json (R2R; splits are read from them)
+#   annotations/R4R_{train,val_seen,val_unseen}.json    (google-research's R4R generator run on R2R)
+#   annotations/NDH_{train,val_seen,val_unseen,test}.json (CVDN's tasks/NDH/data/{split}.json, renamed)
+#   annotations/REVERIE_{split}.json and BBoxes.json     (REVERIE's; the evaluator scores them, no agent yet)
 data_dir: data/mp3d
 results_dir: results/real
 work_dir: work/real
