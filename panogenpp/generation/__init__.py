@@ -191,12 +191,9 @@ class EnvironmentGenerator:
 
     def _inpaint_batch(self, items) -> list[np.ndarray]:
         """items: (key, prompt, image uint8, mask float 1=generate), at the frame."""
-        out = self._run(self.inpaint, [i[1] for i in items], [i[0] for i in items],
-                        image=[Image.fromarray(i[2]) for i in items],
-                        mask_image=[Image.fromarray((i[3] * 255).astype(np.uint8), "L") for i in items])
-        if self.cfg["paste_back"]:  # the kept pixels exactly as they were
-            out = [paste_back(o, i[2], i[3]) for o, i in zip(out, items)]
-        return out
+        return self._run(self.inpaint, [i[1] for i in items], [i[0] for i in items],
+                         image=[Image.fromarray(i[2]) for i in items],
+                         mask_image=[Image.fromarray((i[3] * 255).astype(np.uint8), "L") for i in items])
 
     def generate(self, group: list[Panorama]) -> list[np.ndarray]:
         """The 36 generated views (36, H, W, 3) of each panorama of a group, at the views' size."""
@@ -211,7 +208,7 @@ class EnvironmentGenerator:
                     items.append((key, p.captions[ix], resize(p.views[ix], frame), m))
                     masks.append((p.views[ix], resize(m, view, nearest=True)))
             flat = [resize(o, view) for o in self._inpaint_batch(items)]
-            if self.cfg["paste_back"] and frame != view:  # the original's pixels, not their resized copy
+            if self.cfg["paste_back"]:  # the kept pixels exactly as the original has them
                 flat = [paste_back(o, original, m) for o, (original, m) in zip(flat, masks)]
             return [np.stack(flat[i * 36:(i + 1) * 36]) for i in range(len(group))]
         views = [[None] * geometry.N_VIEWS for _ in group]  # at the frame until the end
@@ -238,8 +235,8 @@ class EnvironmentGenerator:
                 items.append(((p.scan, p.viewpoint, dst), p.captions[dst], resize(canvas, frame),
                               resize(mask, frame, nearest=True)))
                 where.append((gi, dst))
-        for (gi, dst), img in zip(where, self._inpaint_batch(items)):
-            views[gi][dst] = img
+        for (gi, dst), img, item in zip(where, self._inpaint_batch(items), items):  # the canvas's kept band back
+            views[gi][dst] = paste_back(img, item[2], item[3]) if self.cfg["paste_back"] else img
 
     def describe(self) -> dict:
         return {"set": self.name, "setting": self.setting, "models": self.models, "schedulers": self.schedulers,
