@@ -191,18 +191,7 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
     shortest = d(start, goal)
     dist = dtw(graph, path, reference)
     nd = ndtw(dist, len(reference), threshold)
-    if "visible_from" in episode:  # REVERIE: success is seeing the target object, then pointing at it
-        seen = set(episode["visible_from"])
-        length = graph.path_length(reference)
-        success = path[-1] in seen
-        grounded = str(pred_objid) == str(episode["objId"])
-        spl = float(success) * length / max(tl, length, 0.01)
-        return {"TL": tl, "NE": ne, "OE": oe, "SR": float(success), "OSR": float(any(p in seen for p in path)),
-                "SPL": spl, "SPL_ref": spl, "nDTW": nd, "SDTW": nd if ne <= threshold else 0.0,
-                "CLS": cls(graph, path, reference, threshold), "GP": shortest - ne, "DTW": dist,
-                "steps": len(path) - 1, "RGS": float(grounded),
-                "RGSPL": float(grounded) * length / max(tl, length, 0.01)}
-    return {
+    out = {
         "TL": tl,
         "NE": ne,
         "OE": oe,
@@ -217,6 +206,14 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
         "DTW": dist,
         "steps": len(path) - 1,
     }
+    if "visible_from" in episode:  # REVERIE: success is seeing the target object, then pointing at it
+        seen = set(episode["visible_from"])
+        length = graph.path_length(reference)
+        reached, grounded = path[-1] in seen, str(pred_objid) == str(episode["objId"])
+        spl = float(reached) * length / max(tl, length, 0.01)
+        out.update(SR=float(reached), OSR=float(any(p in seen for p in path)), SPL=spl, SPL_ref=spl,
+                   RGS=float(grounded), RGSPL=float(grounded) * length / max(tl, length, 0.01))
+    return out
 
 
 # --------------------------------------------------------------------------- whole splits
