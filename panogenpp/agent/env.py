@@ -32,8 +32,8 @@ from ..seeding import rng
 VIEW_HEADINGS, VIEW_ELEVATIONS = view_angles(np.arange(36))
 
 
-def wrap(angle: float) -> float:
-    """Angle in [-pi, pi)."""
+def wrap(angle):
+    """Angle in [-pi, pi): a float, or each element of an array."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 

@@ -5,23 +5,16 @@ saw it)."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, goal_nodes,
-                  start_episode, teacher_next)
+                  start_episode, teacher_next, wrap)
 from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM
 from .text import encode
 
 DIST_SCALE, STEP_SCALE = 30.0, 10.0  # metres and graph steps -> position feature units (DUET's MAX_DIST, MAX_STEP)
-
-
-def wrap_array(angle: np.ndarray) -> np.ndarray:
-    """env.wrap of every element: angles in [-pi, pi)."""
-    return np.mod(angle + math.pi, 2 * math.pi) - math.pi
 
 
 def angle_feats(rel_heading: np.ndarray, rel_elevation: np.ndarray) -> np.ndarray:
@@ -59,7 +52,7 @@ def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.
     t = np.stack([ep.graph.positions[x] for x in nodes]) - ep.graph.positions[ep.current]
     flat = np.hypot(t[:, 0], t[:, 1])
     here = np.array([x == ep.current for x in nodes])
-    rel_heading = np.where(here, 0.0, wrap_array(np.arctan2(t[:, 0], t[:, 1]) - heading))
+    rel_heading = np.where(here, 0.0, wrap(np.arctan2(t[:, 0], t[:, 1]) - heading))
     rel_elevation = np.where(here, 0.0, np.arctan2(t[:, 2], flat))
     return np.column_stack([angle_feats(rel_heading, rel_elevation), np.linalg.norm(t, axis=1) / DIST_SCALE,
                             path_dist / DIST_SCALE, path_steps / STEP_SCALE])
@@ -85,7 +78,7 @@ class Agent:
         headings = np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]])
         elevations = np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])
         return {"feats": np.concatenate([cand_feats[used], pano[rest]]),
-                "angles": angle_feats(wrap_array(headings - heading), elevations).astype(np.float32),
+                "angles": angle_feats(wrap(headings - heading), elevations).astype(np.float32),
                 "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
                 "targets": None if targets is None else targets[views]}
 
