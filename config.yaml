@@ -150,7 +150,7 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
           max_steps: 15, bert_init: null, lxmert_init: null}
   pretrain: {iterations: 150, batch_size: 16, lr: 1.0e-3, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0,
-             tasks: {mlm: 1, mrm: 1, sap: 4},   # SAP-heavy: at this budget SAP iterations drive SR
+             tasks: {mlm: 1, mrm: 1, sap: 4, og: 1},   # SAP-heavy: at this budget SAP iterations drive SR; og: REVERIE's
              sap_samples: {full: 0.2, prefix: 0.4, off_path: 0.4},   # DUET's: its end_vp_pos_ratio 0.2, then on-path and off-path
              generated_prob: 0.5, replace_candidates: true, checkpoint_every: 75, stop_after: null}
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2, lambda_sample: 1.0,

@@ -71,7 +71,7 @@ def main() -> None:
     cfg = load_config(args.config)["agent"]["model"]
     with torch.device("meta"):
         net = DUET({**cfg, "bert_init": None, "lxmert_init": None, "vocab_size": 30522, "max_text": 512,
-                    "feature_dim": 512, "logits_dim": 1000})
+                    "feature_dim": 512, "logits_dim": 1000, "objects": False})
     ours = components(net)
     print(f"| component | panogenpp ({args.config}) | DUET |\n|---|---|---|")
     for name, n in ours.items():

@@ -8,7 +8,7 @@
 #   annotations/R2R_{train,val_seen,val_unseen,test}.json (R2R; splits are read from them)
 #   annotations/R4R_{train,val_seen,val_unseen}.json    (google-research's R4R generator run on R2R)
 #   annotations/NDH_{train,val_seen,val_unseen,test}.json (CVDN's tasks/NDH/data/{split}.json, renamed)
-#   annotations/REVERIE_{split}.json and BBoxes.json     (REVERIE's; the evaluator scores them, no agent yet)
+#   annotations/REVERIE_{split}.json and BBoxes.json     (REVERIE's tasks/REVERIE/data/ files)
 data_dir: data/mp3d
 results_dir: results/real
 work_dir: work/real
@@ -73,7 +73,7 @@ agent:                    # DUET's sizes, the paper's schedules
   tokenizer: {name: bert-base-uncased, vocab_size: 30522, max_length: 200}
   model: {hidden: 768, heads: 12, ffn: 3072, text_layers: 9, pano_layers: 2, cross_layers: 4, dropout: 0.1,
           max_text: 200, bert_init: null, lxmert_init: unc-nlp/lxmert-base-uncased}   # DUET's init_pretrained: lxmert
-  pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, tasks: {mlm: 1, mrm: 1, sap: 1}, checkpoint_every: 2500,
+  pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, tasks: {mlm: 1, mrm: 1, sap: 1, og: 1}, checkpoint_every: 2500,
              lr_schedule: linear, warmup: 10000, weight_decay: 0.01}   # DUET's r2r_pretrain.json
   finetune: {iterations: 40000, batch_size: 8, lr: 1.0e-5, max_steps: 15, eval_every: 1000,
              feat_dropout: 0.4, dropout: 0.5}   # DUET's fine-tuning dropouts

@@ -349,12 +349,13 @@ properties:
           tasks:
             type: object
             additionalProperties: false
-            required: [mlm, mrm, sap]
-            description: sampling weights of the pre-training tasks
+            required: [mlm, mrm, sap, og]
+            description: "sampling weights of the pre-training tasks (og, object grounding: REVERIE's agents only)"
             properties:
               mlm: {type: number, minimum: 0}
               mrm: {type: number, minimum: 0}
               sap: {type: number, minimum: 0}
+              og: {type: number, minimum: 0}
           sap_samples:
             type: object
             additionalProperties: false

@@ -466,28 +466,41 @@ def oracle(graph: ScanGraph, episode: dict) -> list[list]:
 
 
 def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent: str,
-                      seed: int = 0, n_steps: int | None = None) -> list[dict]:
+                      seed: int = 0, n_steps: int | None = None, bboxes: str | Path | None = None) -> list[dict]:
     """Predictions of a sanity agent ("oracle" or "random") for every episode.
 
     The random walk takes `n_steps` moves, by default the reference path's number of edges
     (len(path) - 1), the common baseline choice: it walks as far as a perfect follower would.
     Each episode's generator is seeded from (seed, instr_id), so the walks do not depend on the
-    episodes' order."""
+    episodes' order.  On REVERIE (`bboxes`: its BBoxes.json) the oracle points at the target and
+    the random walk at one of the objects visible where it ends, drawn uniformly (-1 where none is)."""
     from panogenpp.seeding import rng as make_rng
 
     if agent not in ("oracle", "random"):
         raise PanogenError(f"agent {agent!r} is unknown; use 'oracle' or 'random'")
     get = _graph_getter(connectivity)
+    seen_at: dict[tuple[str, str], list[str]] = {}  # (scan, viewpoint) -> the objects visible there
+    for (scan, obj), viewpoints in (load_bboxes(bboxes) if bboxes is not None else {}).items():
+        for vp in viewpoints:
+            seen_at.setdefault((scan, vp), []).append(obj)
     out = []
     for ep in episodes:
         graph = get(ep["scan"])
+        r = make_rng(seed, "random_walk", ep["instr_id"])
         if agent == "oracle":
             trajectory = oracle(graph, ep)
         else:
             steps = len(ep["path"]) - 1 if n_steps is None else n_steps
-            trajectory = random_walk(graph, ep["path"][0], steps, make_rng(seed, "random_walk", ep["instr_id"]),
-                                     ep.get("heading", 0.0))
-        out.append({"instr_id": ep["instr_id"], "trajectory": trajectory})
+            trajectory = random_walk(graph, ep["path"][0], steps, r, ep.get("heading", 0.0))
+        item = {"instr_id": ep["instr_id"], "trajectory": trajectory}
+        if "visible_from" in ep:
+            if bboxes is None:
+                raise PanogenError(f"instr_id {ep['instr_id']!r}: a REVERIE episode; give its BBoxes.json (bboxes) "
+                                   "so the sanity agent can point at an object")
+            here = seen_at.get((ep["scan"], trajectory[-1][0]), [])
+            item["pred_objid"] = int(ep["objId"]) if agent == "oracle" else \
+                (int(here[int(r.integers(len(here)))]) if here else -1)
+        out.append(item)
     return out
 
 

@@ -28,8 +28,10 @@ from .seeding import rng
 COLUMNS = ("TL", "NE", "SR", "SPL")
 SPLITS = ("val_seen", "val_unseen")
 COMPARED = ("SR", "SPL")  # per-episode fractions in episodes.csv, percent in the tables
-# CVDN's table adds goal progress (metres, compared as metres): the paper's CVDN column
-TASK_COLUMNS, TASK_COMPARED = {"CVDN": (*COLUMNS, "GP")}, {"CVDN": (*COMPARED, "GP")}
+# CVDN's table adds goal progress (metres, compared as metres): the paper's CVDN column; REVERIE's
+# is its own table's columns, remote grounding beside navigation
+TASK_COLUMNS = {"CVDN": (*COLUMNS, "GP"), "REVERIE": ("TL", "OSR", "SR", "SPL", "RGS", "RGSPL")}
+TASK_COMPARED = {"CVDN": (*COMPARED, "GP"), "REVERIE": (*COMPARED, "RGS", "RGSPL")}
 METRES = ("TL", "NE", "GP")
 
 

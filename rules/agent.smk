@@ -8,8 +8,11 @@ from panogenpp.experiments import experiments
 EXPERIMENTS = experiments(config)
 SEEDS = config["experiments"]["seeds"]
 PRETRAIN_WITH_GENERATED = config["experiments"]["pretrain_with_generated"]
-AGENT_TASKS = {"R2R": ["val_seen", "val_unseen"], "R4R": ["val_seen", "val_unseen"], "CVDN": ["val_seen", "val_unseen"]}
-TASK_FILE = {"R2R": "R2R", "R4R": "R4R", "CVDN": "NDH"}  # {data}/annotations/{file}_{split}.json
+AGENT_TASKS = {t: ["val_seen", "val_unseen"] for t in ("R2R", "R4R", "CVDN", "REVERIE")}
+TASK_FILE = {"R2R": "R2R", "R4R": "R4R", "CVDN": "NDH", "REVERIE": "REVERIE"}  # {data}/annotations/{file}_{split}.json
+# REVERIE's agents see objects (BBoxes.json, object features) and are pre-trained on REVERIE with
+# object grounding (pretrain_reverie/); the others share the R2R pre-training (pretrain/)
+PRETRAIN_DIR = {"REVERIE": "pretrain_reverie"}
 SELECT = {"CVDN": "GP"}  # the fine-tuned checkpoint kept: the best val_unseen GP on CVDN, SR otherwise
 FINETUNE_VAL = config["agent"]["finetune"]["val_splits"]  # the validation curves' splits
 
@@ -21,7 +24,8 @@ def _alternatives(names):
 wildcard_constraints:
     exp=_alternatives(EXPERIMENTS),
     pset=_alternatives(["none", *GEN_SETS]),
-    task="R2R|R4R|CVDN",
+    task="R2R|R4R|CVDN|REVERIE",
+    pretrain="pretrain|pretrain_reverie",
     seed=r"\d+",
     sanity="random|oracle",
 
@@ -31,9 +35,19 @@ def pretrain_set(exp):
     return s if (s is not None and PRETRAIN_WITH_GENERATED) else "none"
 
 
-def features_for(gen_set):
-    return {"original": f"{WORK}/features/original.hdf5",
-            **({gen_set: f"{WORK}/features/{gen_set}.hdf5"} if gen_set not in (None, "none") else {})}
+def features_for(gen_set, objects=False):
+    """The view feature files of the original and one generated set (named by set), and with
+    objects their object feature files (named obj_{set}) and the boxes."""
+    sets = ["original"] + ([gen_set] if gen_set not in (None, "none") else [])
+    files = {s: f"{WORK}/features/{s}.hdf5" for s in sets}
+    if objects:
+        files |= {f"obj_{s}": f"{WORK}/features/objects/{s}.hdf5" for s in sets}
+        files["bboxes"] = f"{DATA}/annotations/BBoxes.json"
+    return files
+
+
+def pretrain_task(pretrain):
+    return "REVERIE" if pretrain == "pretrain_reverie" else "R2R"
 
 
 rule agent_tokenizer:
@@ -54,11 +68,11 @@ rule agent_tokenizer:
 rule agent_pretrain:
     input:
         unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
-                          "annotations": f"{DATA}/annotations/R2R_train.json",
+                          "annotations": f"{DATA}/annotations/{pretrain_task(w.pretrain)}_train.json",
                           "connectivity": f"{DATA}/connectivity/scans.txt",
-                          **features_for(w.pset)}),
+                          **features_for(w.pset, w.pretrain == "pretrain_reverie")}),
     output:
-        f"{WORK}/agent/pretrain/{{pset}}/seed{{seed}}/model.pt",
+        f"{WORK}/agent/{{pretrain}}/{{pset}}/seed{{seed}}/model.pt",
     params:
         agent=config["agent"],
         connectivity_dir=f"{DATA}/connectivity",
@@ -66,9 +80,9 @@ rule agent_pretrain:
     resources:
         gpu=gpus("agent"),
     log:
-        log_file("agent_pretrain/{pset}/seed{seed}"),
+        log_file("agent_{pretrain}/{pset}/seed{seed}"),
     benchmark:
-        benchmark_file("agent_pretrain/{pset}/seed{seed}")
+        benchmark_file("agent_{pretrain}/{pset}/seed{seed}")
     script:
         "../workflow_scripts/agent_pretrain.py"
 
@@ -76,11 +90,11 @@ rule agent_pretrain:
 rule agent_finetune:
     input:
         unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
-                          "pretrained": f"{WORK}/agent/pretrain/{pretrain_set(w.exp)}/seed{w.seed}/model.pt",
+                          "pretrained": f"{WORK}/agent/{PRETRAIN_DIR.get(w.task, 'pretrain')}/{pretrain_set(w.exp)}/seed{w.seed}/model.pt",
                           "train": f"{DATA}/annotations/{TASK_FILE[w.task]}_train.json",
                           "val": [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in FINETUNE_VAL],
                           "connectivity": f"{DATA}/connectivity/scans.txt",
-                          **features_for(EXPERIMENTS[w.exp]["set"])}),
+                          **features_for(EXPERIMENTS[w.exp]["set"], w.task == "REVERIE")}),
     output:
         f"{WORK}/agent/{{task}}/{{exp}}/seed{{seed}}/best.pt",
         f"{WORK}/agent/{{task}}/{{exp}}/seed{{seed}}/log.csv",  # the validation curve (the tables' figures)
@@ -107,9 +121,9 @@ def eval_splits(task):
 
 rule agent_eval:
     input:
+        unpack(lambda w: features_for(None, w.task == "REVERIE")),
         checkpoint=rules.agent_finetune.output[0],
         tokenizer=rules.agent_tokenizer.output[0],
-        features=f"{WORK}/features/original.hdf5",
         annotations=lambda w: [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in eval_splits(w.task)],
         connectivity=f"{DATA}/connectivity/scans.txt",
     output:
@@ -133,6 +147,7 @@ rule agent_eval:
 
 rule sanity_eval:  # the random walk and the shortest-path oracle: no agent settings, so they rerun on their inputs only
     input:
+        unpack(lambda w: {"bboxes": f"{DATA}/annotations/BBoxes.json"} if w.task == "REVERIE" else {}),
         annotations=lambda w: [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in eval_splits(w.task)],
         connectivity=f"{DATA}/connectivity/scans.txt",
     output:

@@ -32,3 +32,27 @@ rule features:
         benchmark_file("features/{set}")
     script:
         "../workflow_scripts/features.py"
+
+
+rule object_features:  # REVERIE: the objects of BBoxes.json, cropped from the same views (panogenpp.features.objects)
+    input:
+        views=lambda w: [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]],
+        boxes=f"{DATA}/annotations/BBoxes.json",
+        encoder=encoder_input,
+    output:
+        f"{WORK}/features/objects/{{set}}.hdf5",
+    wildcard_constraints:
+        set="|".join(map(re.escape, FEATURE_SETS)),
+    params:
+        scans=lambda w: FEATURE_SETS[w.set],
+        features=config["features"],
+        views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
+    threads: 1
+    resources:
+        gpu=gpus("features"),
+    log:
+        log_file("object_features/{set}"),
+    benchmark:
+        benchmark_file("object_features/{set}")
+    script:
+        "../workflow_scripts/object_features.py"

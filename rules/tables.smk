@@ -4,6 +4,7 @@ from panogenpp.experiments import TABLES, table_comparisons, table_rows
 
 # file name -> (task, rows of panogenpp.experiments.table_rows, with the sanity rows)
 RESULT_TABLES = {"r2r_table": ("R2R", "r2r", True), "r4r_table": ("R4R", "r2r", True), "cvdn_table": ("CVDN", "r2r", True),
+                 "reverie_table": ("REVERIE", "r2r", True),
                  **{f"ablation_{t}": ("R2R", t, False) for t in TABLES if t != "r2r"}}
 
 

@@ -32,6 +32,8 @@ rule world_annotations:
         r2r=expand(f"{DATA}/annotations/R2R_{{split}}.json", split=R2R_SPLITS),
         r4r=expand(f"{DATA}/annotations/R4R_{{split}}.json", split=R4R_SPLITS),
         ndh=expand(f"{DATA}/annotations/NDH_{{split}}.json", split=R2R_SPLITS),
+        reverie=expand(f"{DATA}/annotations/REVERIE_{{split}}.json", split=R2R_SPLITS),
+        bboxes=f"{DATA}/annotations/BBoxes.json",
         splits=f"{DATA}/annotations/splits.json",
         scans=f"{DATA}/connectivity/scans.txt",
     params:

@@ -361,3 +361,153 @@ def test_room_finishes_give_each_room_its_walls_and_floor():
                     checked["wall"].add(room.type)
     assert {"bedroom", "kitchen", "bathroom", "living room"} <= checked["floor"], checked
     assert {"bedroom", "kitchen", "bathroom", "living room"} <= checked["wall"], checked
+
+
+# ----------------------------------------------------------------------------- REVERIE
+
+SPLIT_NAMES = ("train", "val_seen", "val_unseen", "test")
+
+
+@pytest.fixture(scope="module")
+def world_houses(test_config):
+    """The test world's houses as the world drew them (the same seed and config as world_dir's)."""
+    cfg = test_config["world"]
+    return {e["scan"]: generate_house(test_config["seed"], e["split"], e["index"], e["family"], cfg)
+            for e in plan(test_config["seed"], cfg)}
+
+
+def _meta(world_dir, scan):
+    return json.loads(scan_paths(world_dir, scan)["metadata"].read_text())
+
+
+def test_a_placement_gives_one_instance_per_connected_group_of_its_class():
+    """A 5 m bedroom gets the double bed: its four boxes are one bed, its two nightstands two;
+    a 5 m dining room's set is one table (top and legs) and four chairs (seat and back each)."""
+    from panogenpp.world.layout import CLASSES, Room, _Boxes, _furnish
+
+    for room_type, expected in (("bedroom", {"bed": [4], "nightstand": [1, 1], "lamp": [1]}),
+                                ("dining room", {"dining table": [5], "chair": [2, 2, 2, 2]})):
+        boxes = _Boxes()
+        _furnish(np.random.default_rng(0), boxes, [Room(0, room_type, 0, (0.0, 0.0, 5.0, 5.0), 0.0, 2.7)], [])
+        lo, hi, _, cls, _ = boxes.arrays()
+        obj = boxes.box_obj()
+        inst = boxes.instances
+        assert [o["id"] for o in inst] == list(range(len(inst))) and (obj >= 0).all()
+        for c, n_boxes in expected.items():  # the boxes of each instance of the class
+            assert [(obj == o["id"]).sum() for o in inst if o["class"] == c] == n_boxes, (room_type, c)
+        for o in inst:  # an instance is the union of its boxes, all of its class
+            m = obj == o["id"]
+            assert {CLASSES[c] for c in cls[m]} == {o["class"]}
+            assert np.allclose(lo[m].min(0), o["lo"]) and np.allclose(hi[m].max(0), o["hi"])
+
+
+def test_only_furniture_boxes_belong_to_instances(houses):
+    building = [CLASS_ID[c] for c in ("wall", "floor", "ceiling", "door", "window", "stairs", "light")]
+    for h in houses:
+        assert len(h.box_obj) == len(h.lo)
+        assert np.array_equal(h.box_obj < 0, np.isin(h.cls, building)), h.scan
+        beds = [o for o in h.instances if o["class"] == "bed"]
+        assert len(beds) == sum(o["class"] == "bed" for o in h.objects)  # one bed per bed placement
+
+
+def test_reverie_files_load_as_reverie_and_end_where_their_target_is_boxed(world_dir, test_config):
+    """REVERIE_{split}.json and BBoxes.json pass the evaluator's validation (as REVERIE's download
+    would): as many paths per house as R2R, shortest paths as R2R's, each ending at a viewpoint
+    from which its target is boxed; path_ids unique across the splits."""
+    from panogenpp.eval import load_episodes
+
+    graphs = _graphs(world_dir, test_config)
+    ann = world_dir / "annotations"
+    splits = json.loads((ann / "splits.json").read_text())
+    ids = []
+    for split in SPLIT_NAMES:
+        items = load_r2r(ann / f"REVERIE_{split}.json")
+        episodes = load_episodes(ann / f"REVERIE_{split}.json", world_dir / "connectivity")
+        assert len(items) == test_config["world"]["episodes"][split] * len(splits[split]) > 0, split
+        assert len(episodes) == 3 * len(items)
+        for ep in episodes:
+            assert ep["path"][-1] in ep["visible_from"] and ep["instr_id"].startswith(f"{ep['path_id']}_{ep['objId']}_")
+        for it in items:
+            g, path = graphs[it["scan"]], it["path"]
+            assert it["scan"] in splits[split] and it["id"] == f"{it['path_id']}_{it['objId']}"
+            assert 4 <= len(path) <= 7 and g.path_length(path) == pytest.approx(g.distance(path[0], path[-1]), abs=1e-6)
+            assert it["distance"] == pytest.approx(g.distance(path[0], path[-1]), abs=1e-5) and it["distance"] >= 5.0
+            assert len(set(it["instructions"])) == 3 and 0 <= it["heading"] < 2 * math.pi
+            ids.append(it["path_id"])
+    assert len(ids) == len(set(ids))
+    boxes = json.loads((ann / "BBoxes.json").read_text())
+    assert sorted(boxes) == sorted(f"{s}_{v}" for s, g in graphs.items() for v in g.nodes)  # every viewpoint
+
+
+def test_reverie_commands_name_the_target_its_room_and_its_floor(world_dir):
+    for split in SPLIT_NAMES:
+        for it in load_r2r(world_dir / "annotations" / f"REVERIE_{split}.json"):
+            meta = _meta(world_dir, it["scan"])
+            target = meta["instances"][it["objId"]]
+            room = meta["rooms"][target["room"]]
+            start = meta["rooms"][next(v["room"] for v in meta["viewpoints"] if v["image_id"] == it["path"][0])]
+            for text in it["instructions"]:
+                assert target["class"] in text and room["type"] in text, text
+                up = "upstairs" in text or "floor above" in text
+                down = "downstairs" in text or "floor below" in text
+                assert (up, down) == (room["floor"] > start["floor"], room["floor"] < start["floor"]), text
+
+
+def test_boxes_list_what_is_within_3m_and_in_sight(world_dir, world_houses):
+    """Every boxed object's centre is at most 3 m from the camera; re-rendering two viewpoints'
+    36 views at the metadata's size, an object with pixels in a view is boxed there exactly when
+    it is within 3 m (and farther objects in sight exist, so the range matters)."""
+    from panogenpp.world.build import META_SIZE
+
+    far_seen = 0
+    for scan, h in world_houses.items():
+        bboxes = _meta(world_dir, scan)["bboxes"]
+        centres = np.array([np.add(o["lo"], o["hi"]) / 2 for o in h.instances])
+        r = Renderer(h)
+        for i, v in enumerate(h.viewpoints):
+            dist = np.linalg.norm(centres - v.position, axis=1)
+            assert all(dist[int(o)] <= 3.0 for o in bboxes[v.image_id]), (scan, i)
+            if i not in (0, len(h.viewpoints) // 2):
+                continue
+            for ix in range(36):
+                _, _, _, box = r.perspective(i, *map(float, G.view_angles(ix)), *META_SIZE, math.radians(60),
+                                             shade=False, boxes=True)
+                seen = set(h.box_obj[box[box >= 0]]) - {-1}
+                boxed = {int(o) for o, b in bboxes[v.image_id].items() if ix in b["visible_pos"]}
+                assert boxed == {o for o in seen if dist[o] <= 3.0}, (scan, i, ix)
+                far_seen += len(seen - boxed)
+    assert far_seen > 0
+
+
+def test_boxes_cover_their_objects_at_twice_the_resolution(world_dir, world_houses):
+    """Each box of a sample (every fourth viewpoint), scaled to a 128x96 render of its view, holds
+    its object there. The 64x48 box bounds the rays that hit the object; the 128x96 rays lie a
+    quarter of a 64x48 pixel beside those, so a silhouette's edge found between two 64x48 rays
+    shows at most one 128x96 pixel past the box (the 1 px margin), and a side of the box can lose
+    up to one 128x96 pixel, which for the smallest boxes checked (3x3 at 64x48, 6x6 here) makes a
+    4x4 bounding box of the mask: an area ratio of 36/16 = 2.25. Slivers thinner than that slip
+    between the 64x48 rays along their length, so only boxes of 3x3 pixels or more are checked;
+    90 % leaves room for pieces of the object showing through gaps narrower than a pixel."""
+    checked = 0
+    for scan, h in world_houses.items():
+        bboxes = _meta(world_dir, scan)["bboxes"]
+        r = Renderer(h)
+        for i, v in list(enumerate(h.viewpoints))[::4]:
+            by_view = {}
+            for o, b in bboxes[v.image_id].items():
+                for ix, (x, y, w, hh) in zip(b["visible_pos"], b["bbox2d"]):
+                    if w >= 30 and hh >= 30:  # REVERIE's 640x480 pixels: 3x3 of the metadata's
+                        by_view.setdefault(ix, []).append((int(o), np.array([x, y, x + w, y + hh]) / 5))
+            for ix, entries in by_view.items():
+                _, _, _, box = r.perspective(i, *map(float, G.view_angles(ix)), 128, 96, math.radians(60),
+                                             shade=False, boxes=True)
+                obj = np.where(box >= 0, h.box_obj[box], -1)
+                for o, (c0, r0, c1, r1) in entries:
+                    rows, cols = np.nonzero(obj == o)
+                    assert len(rows), (scan, i, ix, o)
+                    inside = (cols >= c0 - 1) & (cols < c1 + 1) & (rows >= r0 - 1) & (rows < r1 + 1)
+                    assert inside.mean() >= 0.9, (scan, i, ix, o, inside.mean())
+                    mask_box = (np.ptp(cols) + 1) * (np.ptp(rows) + 1)
+                    assert (c1 - c0) * (r1 - r0) <= 2.25 * mask_box, (scan, i, ix, o)
+                    checked += 1
+    assert checked >= 100

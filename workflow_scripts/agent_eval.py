@@ -14,7 +14,8 @@ def main():
 
     def predict_split(path, episodes):
         return predict(p.agent, checkpoint=inp.checkpoint, connectivity_dir=p.connectivity_dir,
-                       annotations=path, features_path=inp.features, tokenizer_dir=inp.tokenizer)
+                       annotations=path, features_path=inp.original, tokenizer_dir=inp.tokenizer,
+                       objects_path=inp.get("obj_original"))  # REVERIE's objects
 
     evaluate_agent(predict_split, dict(zip(p.splits, inp.annotations)), p.connectivity_dir,
                    out.scores, out.episodes, out.submission)

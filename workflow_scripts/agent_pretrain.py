@@ -1,4 +1,4 @@
-"""Rule agent_pretrain: DUET pre-training (MLM, MRM, SAP) on the original and one generated set."""
+"""Rule agent_pretrain: DUET pre-training (MLM, MRM, SAP; on REVERIE also OG) on the original and one generated set."""
 from pathlib import Path
 
 from panogenpp.agent import pretrain
@@ -10,12 +10,12 @@ def main():
 
     torch.set_num_threads(snakemake.threads)  # noqa: F821
     inp, p, w = snakemake.input, snakemake.params, snakemake.wildcards  # noqa: F821
-    features = {"original": inp.original}
-    if w.pset != "none":
-        features[w.pset] = inp[w.pset]
+    sets = ["original"] + ([w.pset] if w.pset != "none" else [])
+    features = {s: inp[s] for s in sets}
+    objects = {s: inp[f"obj_{s}"] for s in sets} if "bboxes" in inp.keys() else None  # REVERIE
     pretrain(p.agent, connectivity_dir=p.connectivity_dir, annotations=[inp.annotations], features=features,
-             generated=[k for k in features if k != "original"], tokenizer_dir=inp.tokenizer,
-             out_dir=Path(snakemake.output[0]).parent, seed=int(w.seed))  # noqa: F821
+             generated=sets[1:], tokenizer_dir=inp.tokenizer, out_dir=Path(snakemake.output[0]).parent,  # noqa: F821
+             seed=int(w.seed), objects=objects)
 
 
 run(snakemake, main)  # noqa: F821

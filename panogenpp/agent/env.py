@@ -10,7 +10,8 @@ Features come from HDF5 files through `FeatureReader`.  A visited viewpoint's 36
 replaced by a generated set's (when that set has the viewpoint) with probability p, drawn per step
 (PanoGen) or once per episode (`keep_per_episode`); candidate features follow the replacement
 (`replace_candidates`) or stay original (PanoGen).  Every draw is seeded from
-(seed, stage, iteration, instr_id, step).
+(seed, stage, iteration, instr_id, step).  On REVERIE the viewpoint's objects come from the same set
+as its panorama.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 
 from ..errors import PanogenError
 from ..features import FeatureReader
+from ..features.objects import ObjectReader
 from ..geometry import view_angles
 from ..mp3d import ScanGraph
 from ..seeding import rng
@@ -79,7 +81,8 @@ class Features:
     readers: {"original": path, name: path, ...}; `generated` names the replacement sets."""
 
     def __init__(self, paths: dict, generated=(), replace_prob: float = 0.0, keep_per_episode: bool = False,
-                 replace_candidates: bool = True, seed: int = 0, stage: str = "agent", per_batch: bool = False):
+                 replace_candidates: bool = True, seed: int = 0, stage: str = "agent", per_batch: bool = False,
+                 objects: dict | None = None):
         if "original" not in paths:
             raise PanogenError("agent features: no 'original' feature file given; pass features={'original': path}")
         missing = [g for g in generated if g not in paths]
@@ -104,6 +107,12 @@ class Features:
                 raise PanogenError(f"{paths[name]}: rows have {self.readers[name].dim} columns, the original "
                                    f"features {total}; extract both sets with the same encoder")
         self._keys = {name: set(r.keys()) for name, r in self.readers.items() if name in self.generated}
+        # REVERIE: {"original": path, name: path} of object features (features.objects); a replaced
+        # panorama shows its set's objects
+        self.objects = None if objects is None else {name: ObjectReader(p) for name, p in objects.items()}
+        if self.objects is not None and set(self.objects) != set(paths):
+            raise PanogenError(f"agent features: object features for {sorted(self.objects)} but view features for "
+                               f"{sorted(paths)}; give both for the same sets")
         self.observed = self.replaced = 0  # observations so far, and how many of them came from a generated set
 
     @property
@@ -125,6 +134,11 @@ class Features:
             return "original"
         name = self.generated[pick]
         return name if name in sets else sets[pick % len(sets)]
+
+    def objects_at(self, scan: str, viewpoint: str, name: str):
+        """(features (n, F), object ids (n,), directions (n, 2)) of the objects seen in set `name`."""
+        feats, ids, directions = self.objects[name].get(scan, viewpoint)
+        return feats[:, :self.feature_dim], ids, directions
 
     def observe(self, scan: str, viewpoint: str, instr_id: str, step: int, iteration: int = 0):
         """(pano (36, F), candidate views (36, F), MRM targets (36, L) or None, set name)."""
@@ -152,6 +166,7 @@ class Episode:
     known: nx.Graph = field(default_factory=nx.Graph)
     memory: dict = field(default_factory=dict)     # node -> (sum of embeddings, count), see walk.py
     stop_scores: dict = field(default_factory=dict)  # visited node -> the stop probability there
+    grounded: dict = field(default_factory=dict)  # REVERIE: visited node -> the object pointed at there
     stopped: bool = False
 
     @property
@@ -197,8 +212,8 @@ def start_episode(graph: ScanGraph, ep: dict) -> Episode:
 
 def goal_nodes(episode: dict) -> list[str]:
     """Where an episode succeeds for its teacher: its goal R[-1], or its whole end region (CVDN's
-    end_panos)."""
-    return list(episode.get("end_panos") or [episode["path"][-1]])
+    end_panos, REVERIE's viewpoints that see the target: DUET's gt_end_vps)."""
+    return list(episode.get("end_panos") or episode.get("visible_from") or [episode["path"][-1]])
 
 
 def expert_next(graph: ScanGraph, episode: Episode, goals: list[str]) -> str | None:

@@ -28,19 +28,26 @@ from .training import build_agent, episodes_and_graphs, load_weights, save_state
 
 @torch.no_grad()
 def greedy(agent, episodes: list[dict], batch_size: int) -> list[dict]:
-    """Leaderboard predictions [{instr_id, trajectory: [[vp, heading, elevation], ...]}]."""
+    """Leaderboard predictions [{instr_id, trajectory: [[vp, heading, elevation], ...]}], and on
+    REVERIE `pred_objid`: the object grounded where the agent stopped (-1 where it sees none)."""
     agent.model.eval()
     out = []
     for s in range(0, len(episodes), batch_size):
         _, eps = agent.rollout(episodes[s:s + batch_size], "greedy")
-        out += [{"instr_id": e.instr_id, "trajectory": e.trajectory()} for e in eps]
+        for e in eps:
+            item = {"instr_id": e.instr_id, "trajectory": e.trajectory()}
+            if agent.features.objects is not None:
+                item["pred_objid"] = e.grounded.get(e.current, -1)
+            out.append(item)
     return out
 
 
 def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations: dict, features: dict,
-             generated: list, replace_prob: float, tokenizer_dir, init, out_dir, seed: int, select: str = "SR") -> dict:
+             generated: list, replace_prob: float, tokenizer_dir, init, out_dir, seed: int, select: str = "SR",
+             objects: dict | None = None) -> dict:
     """See panogenpp.agent.  select: the val_unseen metric the kept checkpoint is best at (SR; GP
-    on CVDN, validated beside SR). Returns {"best_iteration", "best_sr" (that metric at the best),
+    on CVDN, validated beside SR). objects: REVERIE's object features, keyed as `features` (RGS
+    is validated beside SR). Returns {"best_iteration", "best_sr" (that metric at the best),
     "val": {metric_split: value at best}}."""
     fcfg = cfg["finetune"]
     episodes, graphs = episodes_and_graphs(train_annotations, connectivity_dir)
@@ -49,7 +56,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         graphs.update(g)
     feats = Features(features, generated, replace_prob if generated else 0.0,
                      keep_per_episode=bool(fcfg["keep_per_episode"]),
-                     replace_candidates=bool(fcfg["replace_candidates"]), seed=seed, stage="finetune")
+                     replace_candidates=bool(fcfg["replace_candidates"]), seed=seed, stage="finetune",
+                     objects=objects)
     # DUET fine-tunes with dropouts of its own (the weights are the same, whatever the dropout)
     agent = build_agent({**cfg, "model": {**cfg["model"], "dropout": fcfg["dropout"]}}, feats, graphs,
                         tokenizer_dir, seed)
@@ -57,8 +65,9 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     if init:
         load_weights(agent.model, init)
     # validation always sees the original environments
-    val_agent = type(agent)(agent.model, agent.tokenizer, Features({"original": features["original"]}),
-                            graphs, agent.max_text, agent.max_steps, agent.device)
+    original = Features({"original": features["original"]},
+                        objects=None if objects is None else {"original": objects["original"]})
+    val_agent = type(agent)(agent.model, agent.tokenizer, original, graphs, agent.max_text, agent.max_steps, agent.device)
     batch_size = min(int(fcfg["batch_size"]), len(episodes))
     lam, lam_sample = float(fcfg["lambda_tf"]), float(fcfg["lambda_sample"])
     eval_batch = int(fcfg["eval_batch_size"])
@@ -75,7 +84,7 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         pid, _ = agent.rollout(batch, "sample", it, gen)
         return {"loss": lam * tf + lam_sample * pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
 
-    metrics = ("SR",) if select == "SR" else ("SR", select)
+    metrics = ("SR",) + ((select,) if select != "SR" else ()) + (("RGS",) if objects else ())
 
     def validate() -> dict:
         out = {}
@@ -97,7 +106,7 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     cfg_run = {**fcfg, "checkpoint_every": fcfg["eval_every"]}  # a checkpoint at each validation
     fp = run_fingerprint({"agent": cfg, "seed": seed, "replace_prob": replace_prob}, connectivity=connectivity_dir,
                          train=train_annotations, val=val_annotations, features=features, generated=generated,
-                         tokenizer=tokenizer_dir, init=init)
+                         tokenizer=tokenizer_dir, init=init, objects=objects)
     # iteration 0, the pre-trained agent, starts the validation curve; only fine-tuned checkpoints are kept
     extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp,
                   before=validate)
@@ -110,9 +119,12 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
             "val": extra["best_val"], "replaced_share": feats.replaced_share}
 
 
-def predict(cfg: dict, *, checkpoint, connectivity_dir, annotations, features_path, tokenizer_dir) -> list[dict]:
-    """Greedy predictions of the agent at `checkpoint` for every episode of `annotations`."""
+def predict(cfg: dict, *, checkpoint, connectivity_dir, annotations, features_path, tokenizer_dir,
+            objects_path=None) -> list[dict]:
+    """Greedy predictions of the agent at `checkpoint` for every episode of `annotations` (with
+    `objects_path`, REVERIE's object features, and pred_objid)."""
     episodes, graphs = episodes_and_graphs([annotations], connectivity_dir)
-    agent = build_agent(cfg, Features({"original": features_path}), graphs, tokenizer_dir)
+    feats = Features({"original": features_path}, objects=None if objects_path is None else {"original": objects_path})
+    agent = build_agent(cfg, feats, graphs, tokenizer_dir)
     load_weights(agent.model, checkpoint)
     return greedy(agent, episodes, int(cfg["finetune"]["eval_batch_size"]))

@@ -11,6 +11,11 @@
     the map (candidate → its node; nodes only reachable by going back get the summed logits of the
     visited candidates, DUET's backtracking logit; stop ← local stop)
 
+REVERIE (cfg objects: true): each viewpoint's objects are tokens of the panorama encoder and the
+local branch beside the views (their own image projection and type embedding, the angle of their
+box centre), never candidates and never part of a map node's mean; the object-grounding head
+scores them (one logit per object token, DUET's og_head).
+
 Heads for pre-training: MLM (the text tokens attend to the map through the global branch's
 cross-attention weights and to the current views through the local branch's, LXMERT-style; the two
 are summed, as DUET's forward_mlm; the decoder tied to the word embeddings, as BERT's), MRM (masked
@@ -28,6 +33,7 @@ from ..errors import PanogenError
 # elevation, straight distance, shortest known path's length and steps); a local token's 14 (the
 # start's 7, then the candidate's own 7, zeros on the other views)
 GLOBAL_POS_DIM, LOCAL_POS_DIM = 7, 14
+OBJECT_TYPE = 3  # the token type of an object (nav types: 0 other view, 1 candidate, 2 stop)
 
 
 def mlp(d_in: int, hidden: int, d_out: int) -> nn.Sequential:
@@ -78,7 +84,8 @@ class CrossLayer(nn.Module):
 class DUET(nn.Module):
     """cfg: hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, vocab_size, feature_dim,
     logits_dim (0: MRM regresses features), max_text, max_steps, bert_init, lxmert_init (a folder or id,
-    or None; at most one: LXMERT gives the text encoder and the cross-modal layers, BERT the text encoder)."""
+    or None; at most one: LXMERT gives the text encoder and the cross-modal layers, BERT the text encoder),
+    objects (REVERIE's object tokens and grounding head)."""
 
     def __init__(self, cfg: dict):
         super().__init__()
@@ -128,16 +135,25 @@ class DUET(nn.Module):
         self.mrm_head = mlp(h, h, cfg["logits_dim"] or cfg["feature_dim"])
         if lxmert is not None:
             copy_lxmert(self, lxmert, cfg["lxmert_init"])
+        if cfg["objects"]:  # created last: the other parameters draw the same initial values as without
+            self.obj_img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
+            self.obj_type = nn.Embedding(1, h)
+            self.og_head = mlp(h, h, 1)
 
     # -- encoders
     def encode_text(self, ids, mask):
         return self.text(input_ids=ids, attention_mask=mask).last_hidden_state
 
     def encode_panorama(self, feats, angles, types, pad):
-        """feats (N, V, F), angles (N, V, 4), types (N, V) long, pad (N, V) bool -> (N, V, H)."""
+        """feats (N, V, F), angles (N, V, 4), types (N, V) long (OBJECT_TYPE on object tokens),
+        pad (N, V) bool -> (N, V, H)."""
         # the text's token-type embedding 1 marks the visual tokens, as DUET's shared one
         visual = self.text.embeddings.token_type_embeddings.weight[1]
-        x = self.img_norm(self.img(feats) + self.angle(angles) + self.nav_type(types) + visual)
+        img, kind = self.img(feats), self.nav_type(types.clamp(max=2))
+        if self.cfg["objects"]:
+            obj = (types == OBJECT_TYPE)[..., None]
+            img, kind = torch.where(obj, self.obj_img(feats), img), torch.where(obj, self.obj_type.weight[0], kind)
+        x = self.img_norm(img + self.angle(angles) + kind + visual)
         return self.pano(x, src_key_padding_mask=pad)
 
     # -- one navigation step
@@ -153,8 +169,10 @@ class DUET(nn.Module):
         g: nodes (B, M, H) (row 0 = stop, zeros), steps (B, M), pos (B, M, 7), dists (B, M, M),
            pad (B, M), visited (B, M) bool.
         l: tokens (B, K, H) (row 0 = stop), pos (B, K, 14), pad (B, K), cand (B, K) bool (stop
-           included), node (B, K) long: the map index of each candidate token (0 elsewhere).
-        Returns global/local/fused logits (masked with -inf), fusion weight, local outputs."""
+           included), node (B, K) long: the map index of each candidate token (0 elsewhere);
+           obj (B, K) bool, the object tokens (REVERIE).
+        Returns global/local/fused logits (masked with -inf), fusion weight, local outputs, and
+        with objects the grounding logits "og" (B, K), -inf off the object tokens."""
         x = self.global_inputs(g)
         bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
         for layer in self.global_layers:
@@ -178,13 +196,16 @@ class DUET(nn.Module):
         mapped = mapped.scatter(1, torch.where(ahead, l["node"], 0), torch.where(ahead, l_raw, back))
         mapped[:, 0] = l_raw[:, 0]
         neg = float("-inf")
-        return {
+        out = {
             "global": g_raw.masked_fill(~g_valid, neg),
             "local": l_raw.masked_fill(~l["cand"], neg),
             "fused": (w * g_raw + (1 - w) * mapped).masked_fill(~g_valid, neg),
             "weight": w.squeeze(-1),
             "local_out": y,
         }
+        if "obj" in l:
+            out["og"] = self.og_head(y).squeeze(-1).masked_fill(~l["obj"], neg)
+        return out
 
     def mlm(self, txt, txt_pad, g, l):
         """Masked-token logits: the text states attend to the map (global layers) and to the current

@@ -14,6 +14,9 @@ pre-training draws them:
   off the path (target: the pseudo interactive demonstrator's choice toward the goal, globally the
   unvisited map node j minimising d(current, j) + d(j, goal), locally the candidate doing so).
   CE on the global, local and fused logits.
+* OG (REVERIE, where the agent has object features): the whole path; CE of the object-grounding
+  logits at its end toward the target object (DUET's object grounding task).  Without objects the
+  task is left out of the draw, so R2R's batches are those of mlm/mrm/sap alone.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from .env import Features, expert_next, token_count
 from ..io import run_fingerprint
 from .training import build_agent, episodes_and_graphs, save_state, train
 
-TASKS = ("mlm", "mrm", "sap")
+TASKS = ("mlm", "mrm", "sap", "og")
 
 
 def mask_tokens(ids: torch.Tensor, attention: torch.Tensor, tokenizer, r: np.random.Generator, prob=0.15):
@@ -117,6 +120,10 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
         return F.cross_entropy(logits.flatten(0, 1), labels.flatten(), ignore_index=-100)
     ids, att = ids.to(d), att.to(d)
     pad = att == 0
+    if task == "og":
+        g, l, maps, eps, obs = agent.history(batch, ts, it)
+        res = model(model.encode_text(ids, att), pad, g, l)
+        return agent.grounding_loss(batch, eps, obs, res["og"], [[e["path"][-1]] for e in batch]) / len(batch)
     if task == "mrm":
         masks = [view_mask(token_count(agent.graphs[e["scan"]], e["path"][t]), r) for e, t in zip(batch, ts)]
         g, l, maps, eps, obs = agent.history(batch, ts, it, mrm_masks=masks)
@@ -136,8 +143,9 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
 
 
 def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, generated: list, tokenizer_dir,
-             out_dir, seed: int) -> dict:
-    """See panogenpp.agent.  Returns {"iterations", "stopped"} (stopped: ended by stop_after)."""
+             out_dir, seed: int, objects: dict | None = None) -> dict:
+    """See panogenpp.agent (objects: REVERIE's object features, keyed as `features`; they add the
+    OG task).  Returns {"iterations", "stopped"} (stopped: ended by stop_after)."""
     pcfg = cfg["pretrain"]
     weights = {k: float(v) for k, v in pcfg["tasks"].items()}
     if not weights or set(weights) - set(TASKS) or sum(weights.values()) <= 0:
@@ -146,12 +154,15 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
     if set(sap_ratios) != set(SAP_SAMPLES) or sum(sap_ratios.values()) <= 0:
         raise PanogenError(f"agent.pretrain.sap_samples: {sap_ratios}: give ratios for {', '.join(SAP_SAMPLES)} "
                            "(DUET's: 0.2, 0.4, 0.4), some positive")
-    names = sorted(weights)
-    probs = np.array([weights[k] for k in names]) / sum(weights.values())
+    names = sorted(k for k in weights if objects is not None or k != "og")
+    if sum(weights[k] for k in names) <= 0:
+        raise PanogenError(f"agent.pretrain.tasks: {weights}: only og is positive, and these annotations have no "
+                           "objects (og is REVERIE's); give mlm, mrm or sap a positive ratio")
+    probs = np.array([weights[k] for k in names]) / sum(weights[k] for k in names)
     episodes, graphs = episodes_and_graphs(annotations, connectivity_dir)
     feats = Features(features, generated, float(pcfg["generated_prob"]) if generated else 0.0,
                      replace_candidates=bool(pcfg["replace_candidates"]), seed=seed,
-                     stage="pretrain", per_batch=True)
+                     stage="pretrain", per_batch=True, objects=objects)
     agent = build_agent(cfg, feats, graphs, tokenizer_dir, seed)
     batch_size = min(int(pcfg["batch_size"]), len(episodes))
 
@@ -164,7 +175,7 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
 
     out_dir = Path(out_dir)
     fp = run_fingerprint({"agent": cfg, "seed": seed}, connectivity=connectivity_dir, annotations=annotations,
-                         features=features, generated=generated, tokenizer=tokenizer_dir)
+                         features=features, generated=generated, tokenizer=tokenizer_dir, objects=objects)
     extra = train("pretrain", pcfg, agent.model, seed, out_dir, step, fingerprint=fp)
     if extra is None:
         return {"iterations": None, "stopped": True}

@@ -31,7 +31,7 @@ from .walk import Agent
 def model_config(cfg: dict, tokenizer, features: Features) -> dict:
     """The `agent.model` section with the sizes the files decide (vocabulary, feature widths)."""
     return {**cfg["model"], "vocab_size": len(tokenizer), "feature_dim": features.feature_dim,
-            "logits_dim": features.logits_dim}
+            "logits_dim": features.logits_dim, "objects": features.objects is not None}
 
 
 def episodes_and_graphs(paths, connectivity_dir) -> tuple[list[dict], dict]:

@@ -11,7 +11,7 @@ import torch.nn.functional as F
 
 from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, goal_nodes,
                   start_episode, teacher_next, wrap)
-from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM
+from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM, OBJECT_TYPE
 from .text import encode
 
 DIST_SCALE, STEP_SCALE = 30.0, 10.0  # metres and graph steps -> position feature units (DUET's MAX_DIST, MAX_STEP)
@@ -69,7 +69,7 @@ class Agent:
     def observe(self, ep: Episode, step: int, iteration: int) -> dict:
         """The current panorama as DUET's view tokens: one per candidate (its view's feature, its
         own angle), then every view no candidate uses."""
-        pano, cand_feats, targets, _ = self.features.observe(ep.scan, ep.current, ep.instr_id, step, iteration)
+        pano, cand_feats, targets, name = self.features.observe(ep.scan, ep.current, ep.instr_id, step, iteration)
         heading = ep.headings[-1]
         cands = candidates(ep.graph, ep.current)
         used = [c.view_index for c in cands]
@@ -77,10 +77,17 @@ class Agent:
         views = used + rest
         headings = np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]])
         elevations = np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])
-        return {"feats": np.concatenate([cand_feats[used], pano[rest]]),
-                "angles": angle_feats(wrap(headings - heading), elevations).astype(np.float32),
-                "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
-                "targets": None if targets is None else targets[views]}
+        ob = {"feats": np.concatenate([cand_feats[used], pano[rest]]),
+              "angles": angle_feats(wrap(headings - heading), elevations).astype(np.float32),
+              "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
+              "targets": None if targets is None else targets[views], "n_views": len(views)}
+        if self.features.objects is not None:  # REVERIE: the objects follow the views
+            feats, ids, directions = self.features.objects_at(ep.scan, ep.current, name)
+            ob.update(feats=np.concatenate([ob["feats"], feats]), types=ob["types"] + [OBJECT_TYPE] * len(ids),
+                      angles=np.concatenate([ob["angles"], angle_feats(wrap(directions[:, 0] - heading),
+                                                                       directions[:, 1]).astype(np.float32)]),
+                      objects=[int(x) for x in ids])
+        return ob
 
     def encode_panos(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> list[torch.Tensor]:
         n, v = len(obs), max(len(o["types"]) for o in obs)
@@ -90,8 +97,10 @@ class Agent:
         for i, o in enumerate(obs):
             k = len(o["types"])
             f = torch.from_numpy(o["feats"])
-            if masks is not None and masks[i] is not None:
-                f = f.masked_fill(torch.from_numpy(masks[i])[:, None], 0.0)  # MRM: masked views are zeroed
+            if masks is not None and masks[i] is not None:  # MRM: masked views are zeroed (never objects)
+                m = np.zeros(k, bool)
+                m[:len(masks[i])] = masks[i]
+                f = f.masked_fill(torch.from_numpy(m)[:, None], 0.0)
             feats[i, :k], angles[i, :k] = f, torch.from_numpy(o["angles"])
             types[i, :k], pad[i, :k] = torch.tensor(o["types"]), False
         d = self.device  # inputs are built on the CPU, then moved once
@@ -103,7 +112,8 @@ class Agent:
 
     @staticmethod
     def update_map(ep: Episode, ob: dict, out: torch.Tensor) -> None:
-        ep.memory[ep.current] = (out.mean(0), 1)  # a visited node is rewritten with its panorama's mean
+        # a visited node is rewritten with the mean of its panorama's view tokens (objects left out)
+        ep.memory[ep.current] = (out[:ob["n_views"]].mean(0), 1)
         for k, node in enumerate(ob["nodes"]):
             if node not in ep.visited:
                 s, c = ep.memory.get(node, (0.0, 0))
@@ -143,6 +153,8 @@ class Agent:
             at = [index[node] for node in ob["nodes"]]
             l["node"][i, 1:c + 1] = np.add(at, 1)
             l["pos"][i, 1:c + 1, GLOBAL_POS_DIM:] = pos[at]
+            if "objects" in ob:
+                l.setdefault("obj", np.zeros((b, k), bool))[i, 1 + ob["n_views"]:1 + len(ob["types"])] = True
         g = {name: torch.from_numpy(x).to(self.device) for name, x in g.items()}
         l = {name: torch.from_numpy(x).to(self.device) for name, x in l.items()}
         g["nodes"] = torch.nn.utils.rnn.pad_sequence(nodes_rows, batch_first=True)
@@ -176,6 +188,8 @@ class Agent:
             g, l, maps = self.step_inputs([eps[i] for i in active], obs, outs)
             res = self.model(txt[active], txt_pad[active], g, l)
             logits = res["fused"]
+            if "og" in res:
+                self.ground([eps[i] for i in active], obs, res["og"])
             if mode != "greedy":
                 experts = [teacher_next(self.graphs[eps[i].scan], eps[i], episodes[i]["path"], t, goals[i])
                            if mode == "teacher"
@@ -183,6 +197,9 @@ class Agent:
                 target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
                                       device=self.device)
                 loss = loss + F.cross_entropy(logits, target, reduction="sum") / len(episodes)
+                if "og" in res:
+                    loss = loss + self.grounding_loss([episodes[i] for i in active], [eps[i] for i in active],
+                                                      obs, res["og"], goals=[goals[i] for i in active]) / len(episodes)
             if mode == "teacher":
                 action = target
             elif mode == "sample":
@@ -203,6 +220,29 @@ class Agent:
                 else:
                     ep.move(maps[j][a - 1])
         return (None if mode == "greedy" else loss), eps
+
+    @staticmethod
+    def ground(eps: list[Episode], obs: list[dict], og: torch.Tensor) -> None:
+        """Record at each current node the object its grounding logits point at (DUET: the answer
+        is the one recorded at the node it stops at)."""
+        best = og.detach().argmax(-1)
+        for ep, ob, j in zip(eps, obs, best.tolist()):
+            if ob["objects"]:
+                ep.grounded[ep.current] = ob["objects"][j - 1 - ob["n_views"]]
+
+    def grounding_loss(self, episodes: list[dict], eps: list[Episode], obs: list[dict], og: torch.Tensor,
+                       goals: list[list[str]]) -> torch.Tensor:
+        """Summed CE of the grounding logits toward the target object, at the steps where the agent
+        stands where the target is seen (one of `goals`) and it is among the objects there (DUET's
+        _teacher_object); other rows are left out (their logits may all be -inf)."""
+        rows, targets = [], []
+        for j, (e, ep, ob) in enumerate(zip(episodes, eps, obs)):
+            if ep.current in goals[j] and int(e["objId"]) in ob["objects"]:
+                rows.append(j)
+                targets.append(1 + ob["n_views"] + ob["objects"].index(int(e["objId"])))
+        if not rows:
+            return og.new_zeros(())
+        return F.cross_entropy(og[rows], torch.tensor(targets, device=og.device), reduction="sum")
 
     def history(self, episodes: list[dict], ts: list[int], iteration: int, mrm_masks=None):
         """Walk each episode's reference path to its point ts[i] (the teacher's history) and

@@ -2,8 +2,10 @@
 
     {data}/connectivity/{scan}_connectivity.json, scans.txt
     {data}/v1/scans/{scan}/matterport_skybox_images/{pano}_skybox{0..5}_sami.jpg (+ _skybox_small.jpg)
-    {data}/v1/scans/{scan}/world_metadata.json   rooms, objects, style, per-view metadata
-    {data}/annotations/R2R_{split}.json, R4R_{split}.json, splits.json
+    {data}/v1/scans/{scan}/world_metadata.json   rooms, objects and their instances, style, per-view
+                                                 metadata, each viewpoint's object boxes
+    {data}/annotations/R2R_{split}.json, R4R_{split}.json, NDH_{split}.json, REVERIE_{split}.json
+    {data}/annotations/BBoxes.json (REVERIE's object boxes), splits.json
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from ..errors import PanogenError, exit_on_error
 from ..io import atomic_dir, write_json
 from ..mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
 from ..seeding import rng as make_rng
-from .episodes import make_ndh, make_r2r, make_r4r
+from .episodes import make_ndh, make_r2r, make_r4r, make_reverie
 from .layout import House, generate_house, scan_id
 from .render import Renderer, class_fractions
 
@@ -29,6 +31,8 @@ SPLITS = ("train", "val_unseen", "test")
 EPISODE_SPLITS = ("train", "val_seen", "val_unseen", "test")
 R4R_SPLITS = ("train", "val_seen", "val_unseen")
 META_SIZE = (64, 48)  # per-view metadata is measured on a small render of each of the 36 views
+REVERIE_SIZE = (640, 480)  # REVERIE's boxes are in pixels of its 640x480 views: 10x the metadata's
+BOX_RANGE = 3.0  # metres from the camera to an object's centre: REVERIE boxes only objects this close
 
 
 def plan(seed: int, wcfg: dict) -> list[dict]:
@@ -69,18 +73,32 @@ def _connectivity(house: House) -> list[Viewpoint]:
 
 
 def _house_meta(house: House, renderer: Renderer) -> dict:
-    views = {}
+    views, bboxes = {}, {}
     w, h = META_SIZE
+    px = REVERIE_SIZE[0] // w  # REVERIE pixels per metadata pixel
+    centres = np.array([np.add(o["lo"], o["hi"]) / 2 for o in house.instances]).reshape(-1, 3)
     for i, v in enumerate(house.viewpoints):
-        per_view = []
+        per_view, boxes = [], {}
+        near = np.linalg.norm(centres - v.position, axis=1) <= BOX_RANGE
         for ix in range(geometry.N_VIEWS):
             hd, el = geometry.view_angles(ix)
-            _, cls, room = renderer.perspective(i, float(hd), float(el), w, h, math.radians(60), shade=False)
+            _, cls, room, box = renderer.perspective(i, float(hd), float(el), w, h, math.radians(60), shade=False,
+                                                     boxes=True)
             objects, rooms = class_fractions(cls, room, house)
             per_view.append({"view": ix, "room": house.rooms[v.room].type,
                              "objects": {k: f for k, f in sorted(objects.items(), key=lambda kv: -kv[1]) if f >= 0.002},
                              "rooms": rooms})
+            obj = np.where(box >= 0, house.box_obj[box], -1)
+            for o in np.unique(obj[obj >= 0]):
+                if near[o]:  # REVERIE's box of the object in this view: its pixels' bounds, [x, y, w, h]
+                    rows, cols = np.nonzero(obj == o)
+                    entry = boxes.setdefault(int(o), {"name": house.instances[o]["class"], "visible_pos": [],
+                                                      "bbox2d": []})
+                    entry["visible_pos"].append(ix)
+                    entry["bbox2d"].append([int(px * cols.min()), int(px * rows.min()),
+                                            int(px * (np.ptp(cols) + 1)), int(px * (np.ptp(rows) + 1))])
         views[v.image_id] = per_view
+        bboxes[v.image_id] = {str(o): boxes[o] for o in sorted(boxes)}
     return {
         "scan": house.scan,
         "split": house.split,
@@ -89,9 +107,12 @@ def _house_meta(house: House, renderer: Renderer) -> dict:
         "rooms": [{"index": r.index, "type": r.type, "floor": r.floor, "rect": [round(x, 4) for x in r.rect],
                    "z0": r.z0, "z1": r.z1} for r in house.rooms],
         "objects": house.objects,
+        "instances": [{**o, "lo": [round(x, 4) for x in o["lo"]], "hi": [round(x, 4) for x in o["hi"]]}
+                      for o in house.instances],
         "viewpoints": [{"image_id": v.image_id, "position": [round(float(x), 6) for x in v.position],
                         "floor_z": v.floor_z, "room": v.room, "doorway": v.doorway} for v in house.viewpoints],
         "views": views,
+        "bboxes": bboxes,
         "meta": house.meta,
     }
 
@@ -117,8 +138,26 @@ def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progres
     write_connectivity(paths["connectivity"], _connectivity(house))
 
 
+def _per_house(seed: int, entries: list[dict], n_paths: dict, stream: str, make) -> dict[str, list[dict]]:
+    """Items of every split from make(scan, n, rng, exclude), each house drawing from its own
+    stream (seed, stream, scan): train and then val_seen (other (start, goal) pairs) in the
+    training houses, val_unseen and test in theirs."""
+    out = {s: [] for s in EPISODE_SPLITS}
+    for e in entries:
+        scan = e["scan"]
+        rng = make_rng(seed, stream, scan)
+        if e["split"] == "train":
+            train = make(scan, n_paths["train"], rng, frozenset())
+            out["train"] += train
+            out["val_seen"] += make(scan, n_paths["val_seen"], rng, {(it["path"][0], it["path"][-1]) for it in train})
+        else:
+            out[e["split"]] += make(scan, n_paths[e["split"]], rng, frozenset())
+    return out
+
+
 def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
-    """R2R, R4R and CVDN/NDH episodes for every split, plus scans.txt and splits.json."""
+    """R2R, R4R, CVDN/NDH and REVERIE episodes for every split, REVERIE's BBoxes.json, scans.txt
+    and splits.json."""
     import json
 
     data_dir = Path(data_dir)
@@ -129,17 +168,8 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
         graphs[e["scan"]] = ScanGraph(load_connectivity(p["connectivity"]), scan=e["scan"])
         metas[e["scan"]] = json.loads(p["metadata"].read_text())
     n_paths = wcfg["episodes"]
-    r2r = {s: [] for s in EPISODE_SPLITS}
-    for e in entries:
-        scan = e["scan"]
-        rng = make_rng(seed, "episodes", scan)
-        if e["split"] == "train":
-            train = make_r2r(graphs[scan], metas[scan], n_paths["train"], rng)
-            used = {(it["path"][0], it["path"][-1]) for it in train}
-            r2r["train"] += train
-            r2r["val_seen"] += make_r2r(graphs[scan], metas[scan], n_paths["val_seen"], rng, exclude=used)
-        else:
-            r2r[e["split"]] += make_r2r(graphs[scan], metas[scan], n_paths[e["split"]], rng)
+    r2r = _per_house(seed, entries, n_paths, "episodes",
+                     lambda scan, n, rng, used: make_r2r(graphs[scan], metas[scan], n, rng, exclude=used))
     path_id = 0
     for split in EPISODE_SPLITS:
         for it in r2r[split]:
@@ -168,6 +198,17 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
             it.update(inst_idx=game, game_idx=game)
             game += 1
         write_r2r(ann / f"NDH_{split}.json", ndh[split])
+    # REVERIE: as many paths per house as R2R, from a stream of its own (R2R's files stay as they were)
+    reverie = _per_house(seed, entries, n_paths, "reverie",
+                         lambda scan, n, rng, used: make_reverie(graphs[scan], metas[scan], n, rng, exclude=used))
+    path_id = 0  # unique across the splits, as REVERIE's are
+    for split in EPISODE_SPLITS:
+        for it in reverie[split]:
+            it.update(path_id=path_id, id=f"{path_id}_{it['objId']}")
+            path_id += 1
+        write_r2r(ann / f"REVERIE_{split}.json", reverie[split])
+    write_json(ann / "BBoxes.json", {f"{e['scan']}_{v['image_id']}": metas[e["scan"]]["bboxes"][v["image_id"]]
+                                     for e in entries for v in metas[e["scan"]]["viewpoints"]})
     write_scans(data_dir / "connectivity" / "scans.txt", [e["scan"] for e in entries])
     splits = {s: [e["scan"] for e in entries if e["split"] == s] for s in SPLITS}
     splits["val_seen"] = splits["train"]

@@ -1,4 +1,4 @@
-"""R2R-format episodes for the synthetic world, R4R made from them, and CVDN's NDH items.
+"""R2R-format episodes for the synthetic world, R4R made from them, CVDN's NDH items and REVERIE's.
 
 Paths are shortest paths of 4-7 viewpoints and at least 5 m. Instructions come from templates
 that name the rooms and objects along the path, the turns (from the headings), the stairs and
@@ -9,11 +9,17 @@ room; the goal is that room (every viewpoint of it is an end pano), not a viewpo
 shortest path from where the game began, each exchange is a question and the oracle's answer
 naming the next stretch of it (two moves, in the instructions' words); the item starts where the
 last answer's stretch starts, so the dialog says where to go next but not where the room ends.
+
+A REVERIE item (make_reverie) is an R2R-like path that ends where a target object instance is
+boxed (BBoxes.json: within 3 m and in sight), with three high-level commands that name the
+target's room (and its floor, when that differs from the start's), the object and the nearest
+other object of its room as a landmark, never the route.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 
@@ -238,4 +244,77 @@ def make_ndh(graph: ScanGraph, house_meta: dict, n_items: int, rng: np.random.Ge
                       "start_pano": {"heading": round(heading, 6), "elevation": 0.0, "pano": start},
                       "end_panos": ends, "dialog_history": dialog, "player_path": full[:cuts[k] + 1],
                       "planner_nav_steps": graph.path(start, min(ends, key=lambda e: graph.distance(start, e)))})
+    return items
+
+
+# What one does with an object of each class, loosely; other classes are found.
+_VERBS = {
+    ("bed",): ("make", "tidy"), ("sofa", "armchair", "chair", "bench"): ("sit on", "clean"),
+    ("lamp", "tv", "computer"): ("turn on", "switch off"), ("stove",): ("turn off", "clean"),
+    ("refrigerator", "wardrobe", "cabinet"): ("open", "clean"),
+    ("nightstand", "bookshelf", "shelves"): ("dust", "tidy"),
+    ("sink", "toilet", "bathtub", "mirror", "counter"): ("clean", "wipe"),
+    ("coffee table", "dining table", "desk"): ("wipe", "clear"), ("plant",): ("water",), ("picture",): ("straighten",),
+    ("rug",): ("vacuum",), ("washing machine", "dryer"): ("empty", "turn on"),
+}
+VERBS = {c: v for classes, v in _VERBS.items() for c in classes}
+BESIDE = ("beside", "next to", "near", "by")
+UP, DOWN = ("upstairs", "on the floor above"), ("downstairs", "on the floor below")
+COMMANDS = ("Go to {room} and {act}.", "{act} in {room}.", "In {room}, {act}.", "Head into {room} and {act} there.",
+            "Please {act}; it is in {room}.", "Find {room} and {act}.")
+
+
+def _centre(o: dict) -> np.ndarray:
+    return (np.array(o["lo"]) + np.array(o["hi"])) / 2
+
+
+def reverie_instruction(target: str, landmark: str | None, room: str, floors_up: int, rng: np.random.Generator) -> str:
+    """One command: the target's class, its room, the landmark beside it, up- or downstairs."""
+    act = f"{rng.choice(VERBS.get(target, ('find',)))} the {target}"
+    if landmark:
+        act += f" {rng.choice(BESIDE)} the {landmark}"
+    where = _the(room) + (f" {rng.choice(UP if floors_up > 0 else DOWN)}" if floors_up else "")
+    text = str(rng.choice(COMMANDS)).format(room=where, act=act)
+    return text[0].upper() + text[1:]
+
+
+def make_reverie(graph: ScanGraph, house_meta: dict, n_items: int, rng: np.random.Generator,
+                 exclude: set[tuple[str, str]] = frozenset()) -> list[dict]:
+    """REVERIE items (path_id and id left to the caller) for up to n_items distinct (start, goal)
+    pairs: a shortest path as R2R's (candidate_pairs) to a goal from which the target instance
+    (objId) is boxed. Targets whose class is alone in their room come first (their command is
+    unambiguous), then goals inside the target's room; the order is random otherwise."""
+    objs, rooms = house_meta["instances"], house_meta["rooms"]
+    room_of = {v["image_id"]: v["room"] for v in house_meta["viewpoints"]}
+    count = Counter((o["room"], o["class"]) for o in objs)
+    triples = [(s, g, objs[int(o)]) for s, g in candidate_pairs(graph) if (s, g) not in exclude
+               for o in house_meta["bboxes"][g]]
+
+    def rank(k):
+        _, g, o = triples[k]
+        return count[o["room"], o["class"]] > 1, room_of[g] != o["room"]
+
+    items, used = [], set()
+    for k in sorted(rng.permutation(len(triples)), key=rank):  # stable: random within each rank
+        s, g, obj = triples[k]
+        if len(items) == n_items:
+            break
+        if (s, g) in used:
+            continue
+        used.add((s, g))
+        others = [o for o in objs if o["room"] == obj["room"] and o["class"] != obj["class"]]
+        landmark = min(others, key=lambda o: np.linalg.norm(_centre(o) - _centre(obj)), default=None)
+        room = rooms[obj["room"]]
+        heading = float(rng.uniform(0, 2 * math.pi))
+        instructions = []
+        for _ in range(50):  # three different wordings
+            text = reverie_instruction(obj["class"], landmark["class"] if landmark else None, room["type"],
+                                       room["floor"] - rooms[room_of[s]]["floor"], rng)
+            if text not in instructions:
+                instructions.append(text)
+            if len(instructions) == 3:
+                break
+        items.append({"distance": round(graph.distance(s, g), 6), "scan": graph.scan, "path_id": -1,
+                      "objId": obj["id"], "path": graph.path(s, g), "heading": round(heading, 6),
+                      "instructions": instructions, "id": ""})
     return items

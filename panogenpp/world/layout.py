@@ -86,10 +86,12 @@ class House:
     mat: np.ndarray  # (B,) material id
     cls: np.ndarray  # (B,) class id
     box_room: np.ndarray  # (B,) room index or -1
-    objects: list[dict]  # furniture instances: class, room, centre
+    objects: list[dict]  # furniture placements by class: class, room, centre
     viewpoints: list[ViewpointSpec]
     unobstructed: np.ndarray  # (N, N) bool
     visible: np.ndarray  # (N, N) bool
+    box_obj: np.ndarray  # (B,) object instance id, -1 for the building (walls, floors, doors, windows, stairs, lights)
+    instances: list[dict]  # object instances (REVERIE's objects): id, class, room, lo, hi (their boxes' bounds)
     floors: int = 1
     meta: dict = field(default_factory=dict)
 
@@ -97,17 +99,40 @@ class House:
 class _Boxes:
     def __init__(self):
         self.rows: list[tuple] = []
+        self.instances: list[dict] = []
 
-    def add(self, lo, hi, mat: str, cls: str, room: int = -1):
+    def add(self, lo, hi, mat: str, cls: str, room: int = -1, obj: int = -1):
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         if np.all(hi - lo > 1e-6):
-            self.rows.append((lo, hi, MATERIAL_ID[mat], CLASS_ID[cls], room))
+            self.rows.append((lo, hi, MATERIAL_ID[mat], CLASS_ID[cls], room, obj))
+
+    def add_furniture(self, parts, room: int):
+        """A placed template's parts (class, material, lo, hi): each group of same-class parts that
+        touch (within 1 mm) is one object instance, so a bed's frame, mattress, pillow and headboard
+        are one bed and its two nightstands two; ids count up in the order of creation."""
+        lo, hi = np.array([p[2] for p in parts]), np.array([p[3] for p in parts])
+        group = list(range(len(parts)))
+        for i in range(len(parts)):
+            for j in range(i):
+                if parts[i][0] == parts[j][0] and np.all(lo[i] <= hi[j] + 1e-3) and np.all(lo[j] <= hi[i] + 1e-3):
+                    old = group[i]  # join i's group to j's
+                    group = [group[j] if g == old else g for g in group]
+        ids = {g: len(self.instances) + k for k, g in enumerate(dict.fromkeys(group))}
+        for g, obj in ids.items():
+            m = np.array(group) == g
+            self.instances.append({"id": obj, "class": parts[group.index(g)][0], "room": room,
+                                   "lo": lo[m].min(0).tolist(), "hi": hi[m].max(0).tolist()})
+        for (cls, mat, a, b), g in zip(parts, group):
+            self.add(a, b, mat, cls, room, ids[g])
 
     def arrays(self):
         lo = np.array([r[0] for r in self.rows], dtype=np.float64)
         hi = np.array([r[1] for r in self.rows], dtype=np.float64)
         return lo, hi, np.array([r[2] for r in self.rows]), np.array([r[3] for r in self.rows]), \
             np.array([r[4] for r in self.rows])
+
+    def box_obj(self) -> np.ndarray:
+        return np.array([r[5] for r in self.rows])
 
 
 def _hex_id(*keys) -> str:
@@ -445,8 +470,8 @@ def _furnish(rng, boxes, rooms, doors):
                 parts, fp = placed
                 if t.mount == "floor":
                     blocked[r.index].append(fp)
-                for cls, mat, lo, hi in parts:
-                    boxes.add((lo[0], lo[1], r.z0 + lo[2]), (hi[0], hi[1], r.z0 + hi[2]), mat, cls, r.index)
+                boxes.add_furniture([(cls, mat, (lo[0], lo[1], r.z0 + lo[2]), (hi[0], hi[1], r.z0 + hi[2]))
+                                     for cls, mat, lo, hi in parts], r.index)
                 main = t.parts[0][0]
                 objects.append({"class": main, "room": r.index,
                                 "centre": [round((fp[0] + fp[2]) / 2, 3), round((fp[1] + fp[3]) / 2, 3), r.z0]})
@@ -593,7 +618,7 @@ def generate_house(seed: int, split: str, k: int, family: str, cfg: dict) -> Hou
             vps.append(ViewpointSpec(_hex_id(seed, scan, n), pos[n], float(floor_z[n]), s[3], rot, s[4]))
         style = draw_style(make_rng(seed, "style", scan), family, finishes)
         return House(scan, split, style, rooms, lo, hi, mat, cls, box_room, objects, vps,
-                     unobstructed, visible, floors=2 if two_floor else 1,
+                     unobstructed, visible, boxes.box_obj(), boxes.instances, floors=2 if two_floor else 1,
                      meta={"footprint": [round(float(v), 3) for v in footprint], "attempt": attempt})
     raise PanogenError(
         f"world: could not draw a valid house for scan {scan} with viewpoints in {cfg['viewpoints']}; "

@@ -168,8 +168,9 @@ class Renderer:
         emit |= sel("light")
         return np.clip(col * f[:, None], 0, 1), emit
 
-    def render(self, origin: np.ndarray, dirs: np.ndarray, shade: bool = True):
-        """dirs (H, W, 3) world rays -> (rgb uint8 (H, W, 3) or None, class id (H, W), room (H, W))."""
+    def render(self, origin: np.ndarray, dirs: np.ndarray, shade: bool = True, boxes: bool = False):
+        """dirs (H, W, 3) world rays -> (rgb uint8 (H, W, 3) or None, class id (H, W), room (H, W)),
+        and with `boxes` the index of the box each ray hit (H, W) (-1 for none) fourth."""
         box, t, axis = self.cast(origin, dirs)
         hitm = box >= 0
         cls = np.where(hitm, self.house.cls[np.maximum(box, 0)], NONE)
@@ -184,8 +185,9 @@ class Renderer:
         room_of = np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
         room = np.full(box.shape, -1)
         room.reshape(-1)[hitm.ravel()] = room_of
+        labels = (cls, room, box) if boxes else (cls, room)
         if not shade:
-            return None, cls, room
+            return None, *labels
         albedo, emit = self._albedo(b, p, ax)
         st = self.house.style
         light = self.lights[np.maximum(room_of, 0)]
@@ -200,7 +202,7 @@ class Renderer:
         lit = np.where(emit[:, None], albedo, lit)
         rgb = np.zeros(box.shape + (3,))
         rgb.reshape(-1, 3)[hitm.ravel()] = lit
-        return (np.clip(rgb, 0, 1) ** (1 / 1.6) * 255 + 0.5).astype(np.uint8), cls, room
+        return (np.clip(rgb, 0, 1) ** (1 / 1.6) * 255 + 0.5).astype(np.uint8), *labels
 
     # ------------------------------------------------------------------ cameras
     def skybox(self, vp: int, size: int, supersample: int = 1) -> list[np.ndarray]:
@@ -214,11 +216,12 @@ class Renderer:
         return faces
 
     def perspective(self, vp: int, heading: float, elevation: float, width: int, height: int,
-                    vfov: float, supersample: int = 1, shade: bool = True):
+                    vfov: float, supersample: int = 1, shade: bool = True, boxes: bool = False):
+        """A view (rgb at width x height; labels, and with `boxes` box indices, at the supersampled size)."""
         v = self.house.viewpoints[vp]
         dirs = geometry.perspective_rays(heading, elevation, width * supersample, height * supersample, vfov)
-        rgb, cls, room = self.render(v.position, dirs, shade)
-        return (_downsample(rgb, supersample) if rgb is not None else None), cls, room
+        rgb, *labels = self.render(v.position, dirs, shade, boxes)
+        return ((_downsample(rgb, supersample) if rgb is not None else None), *labels)
 
     def equirect(self, vp: int, width: int, height: int):
         """World-aligned equirectangular panorama (geometry.equirect_rays: centre column = heading 0)."""

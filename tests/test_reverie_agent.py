@@ -1,0 +1,233 @@
+"""REVERIE: object features (crops of BBoxes.json's boxes, DUET's layout), DUET's object tokens and
+grounding head, the OG pre-training task, pred_objid predictions and the sanity agents' grounding,
+on the tiny test world's REVERIE files."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from panogenpp.agent import finetune, pretrain
+from panogenpp.agent.env import Features
+from panogenpp.agent.model import DUET
+from panogenpp.agent.training import build_agent, episodes_and_graphs
+from panogenpp.eval import agent_predictions, aggregate, load_episodes, score_predictions
+from panogenpp.features.objects import BOX_FRAME, ObjectReader, box_direction, crop, encode_objects
+from panogenpp.seeding import rng
+from test_agent_model import FEATURE_DIM, LOGITS_DIM, TINY, agent_world  # noqa: F401  (agent_world: fixture)
+from test_agent_train import CFG
+
+
+class MeanColour:
+    """An encoder stand-in whose row is the mean colour of the image (and its size), so a crop's
+    features say which pixels it took."""
+
+    dim, dtype = 5, torch.float32
+
+    def encode(self, images):
+        images = np.asarray(images, np.float32)
+        return np.array([[*im.reshape(-1, 3).mean(0), im.shape[1], im.shape[0]] for im in images], np.float32)
+
+    def attrs(self):
+        return {"encoder": "mean-colour", "feature_dim": 5, "logits_dim": 0}
+
+
+def test_box_direction_by_hand():
+    vfov = math.radians(60)
+    # the image centre of view 13 (heading 30 degrees, level) looks along the view's own axis
+    h, e = box_direction(13, [300, 220, 40, 40], vfov)
+    assert math.isclose(h, math.radians(30), abs_tol=1e-9) and math.isclose(e, 0.0, abs_tol=1e-9)
+    # the middle of the right edge of view 12 (heading 0): x = (W/H) tan 30, so atan(4/3 * tan 30)
+    h, e = box_direction(12, [630, 230, 20, 20], vfov)
+    assert math.isclose(h, math.atan(4 / 3 * math.tan(vfov / 2)), abs_tol=1e-9) and abs(e) < 1e-9
+    # the top edge of a level view is 30 degrees up; a view looking 30 degrees down (ix 0) sees level there
+    _, e = box_direction(12, [310, -10, 20, 20], vfov)
+    assert math.isclose(e, vfov / 2, abs_tol=1e-9)
+    _, e = box_direction(0, [310, -10, 20, 20], vfov)
+    assert abs(e) < 1e-9
+
+
+def test_crop_scales_the_640x480_box_to_the_view():
+    view = np.zeros((48, 64, 3), np.uint8)
+    view[12:24, 16:32] = 200  # the box [160, 120, 160, 120] at a tenth of the size
+    part = crop(view, [160, 120, 160, 120])
+    assert part.shape == (12, 16, 3) and (part == 200).all()
+    assert crop(view, [639, 479, 0.5, 0.5]).shape == (1, 1, 3)  # at least one pixel, inside the view
+
+
+def test_object_features_crop_each_box_where_it_is_largest(tmp_path):
+    from panogenpp.views import view_path
+
+    views = {"format": "png", "width": 64, "height": 48, "vfov": 60}
+    folder = tmp_path / "views" / "scanA"
+    from PIL import Image
+
+    for vp, colour in (("a" * 32, 50), ("b" * 32, 90)):
+        for ix in range(36):
+            im = np.full((48, 64, 3), colour, np.uint8)
+            if vp[0] == "a" and ix == 14:
+                im[24:48, 32:64] = 250  # object 7's larger box, in view 14
+            p = view_path(folder, vp, ix, "png")
+            p.parent.mkdir(parents=True, exist_ok=True)
+            Image.fromarray(im).save(p)
+    boxes = {f"scanA_{'a' * 32}": {"7": {"name": "lamp", "visible_pos": [13, 14],
+                                         "bbox2d": [[0, 0, 10, 10], [320, 240, 320, 240]]},
+                                   "3": {"name": "bed", "visible_pos": [], "bbox2d": []}},
+             f"scanA_{'b' * 32}": {}}
+    (tmp_path / "BBoxes.json").write_text(json.dumps(boxes))
+    n = encode_objects(MeanColour(), {"scanA": folder}, tmp_path / "BBoxes.json", tmp_path / "obj.h5", views, False)
+    assert n == 2
+    with h5py.File(tmp_path / "obj.h5") as f:
+        a = f[f"scanA_{'a' * 32}"]
+        assert a.shape == (1, 5) and list(a.attrs["obj_ids"]) == [7] and list(a.attrs["views"]) == [14]
+        assert np.allclose(a[0], [250, 250, 250, 32, 24])  # the crop of view 14's box, 32 x 24 pixels
+        assert np.allclose(a.attrs["bboxes"], [[320, 240, 320, 240]]) and np.allclose(a.attrs["sizes"], [[320, 240]])
+        assert np.allclose(a.attrs["directions"], [box_direction(14, [320, 240, 320, 240], math.radians(60))])
+        assert f[f"scanA_{'b' * 32}"].shape == (0, 5)  # nothing visible: an empty dataset, still there
+    feats, ids, directions = ObjectReader(tmp_path / "obj.h5").get("scanA", "a" * 32)
+    assert feats.shape == (1, 5) and ids.tolist() == [7] and directions.shape == (1, 2)
+    assert BOX_FRAME == (640, 480)
+
+
+# -------------------------------------------------------------------------- the agent
+
+CLASS_DIM = FEATURE_DIM + LOGITS_DIM
+
+
+@pytest.fixture(scope="module")
+def reverie_world(agent_world, tmp_path_factory):
+    """Object features of the test world's BBoxes.json: a fixed vector per class plus noise (so
+    the instruction's object word can be matched to its object), for the original set and "gen"."""
+    world = agent_world["world"]
+    boxes = json.loads((world / "annotations" / "BBoxes.json").read_text())
+    out = tmp_path_factory.mktemp("objects")
+    paths = {}
+    for name, path in agent_world["features"].items():
+        with h5py.File(path) as src:
+            keys = list(src)
+        paths[name] = out / f"{name}.h5"
+        with h5py.File(paths[name], "w") as f:
+            for k in keys:
+                objs = [(int(o), b) for o, b in boxes.get(k, {}).items() if b["visible_pos"]]
+                rows = [rng(0, "class", b["name"]).normal(size=CLASS_DIM) * 2
+                        + rng(0, "noise", name, k, o).normal(size=CLASS_DIM) * 0.3 for o, b in objs]
+                ds = f.create_dataset(k, data=np.array(rows, np.float32).reshape(-1, CLASS_DIM))
+                ds.attrs["obj_ids"] = np.array([o for o, _ in objs], np.int64)
+                ds.attrs["directions"] = np.array([[math.radians(30 * b["visible_pos"][0] % 360), 0.0]
+                                                   for _, b in objs], np.float32).reshape(-1, 2)
+    return {**agent_world, "objects": paths}
+
+
+def reverie_agent(world, cfg=TINY, split="train"):
+    episodes, graphs = episodes_and_graphs([world["world"] / "annotations" / f"REVERIE_{split}.json"],
+                                           world["world"] / "connectivity")
+    feats = Features(world["features"], objects=world["objects"])
+    return build_agent(cfg, feats, graphs, world["tok"]), episodes
+
+
+def test_objects_leave_the_other_weights_as_they_were(reverie_world):
+    agent, _ = reverie_agent(reverie_world)
+    plain = build_agent(TINY, Features(reverie_world["features"]), agent.graphs, reverie_world["tok"])
+    theirs = plain.model.state_dict()
+    ours = agent.model.state_dict()
+    extra = set(ours) - set(theirs)
+    assert extra and all(k.split(".")[0] in {"obj_img", "obj_type", "og_head"} for k in extra)
+    assert all(torch.equal(ours[k], theirs[k]) for k in theirs)  # created last: the same initial draws
+
+
+def test_object_tokens_follow_the_views_and_only_they_get_grounding_logits(reverie_world):
+    agent, episodes = reverie_agent(reverie_world)
+    agent.model.eval()
+    batch = episodes[:4]
+    ts = [len(e["path"]) - 1 for e in batch]
+    g, l, maps, eps, obs = agent.history(batch, ts, 0)
+    ids, att = agent.text(batch)
+    res = agent.model(agent.model.encode_text(ids, att), att == 0, g, l)
+    for i, ob in enumerate(obs):
+        n_obj = len(ob["objects"])
+        assert n_obj > 0  # the path ends where the target is seen
+        assert int(batch[i]["objId"]) in ob["objects"]
+        og = res["og"][i]
+        on = torch.isfinite(og).nonzero().squeeze(1).tolist()
+        assert on == list(range(1 + ob["n_views"], 1 + ob["n_views"] + n_obj))
+        assert not l["cand"][i, 1 + ob["n_views"]:].any()  # objects are never navigable
+    # a node's map embedding is the mean of its view tokens only
+    out = agent.encode_panos(obs[:1])[0]
+    assert torch.allclose(eps[0].memory[eps[0].current][0], agent.encode_panos(obs[:1])[0][:obs[0]["n_views"]].mean(0))
+    assert out.shape[0] == obs[0]["n_views"] + len(obs[0]["objects"])
+
+
+def test_og_pretraining_and_finetuning_teach_the_agent_to_point_at_the_target(reverie_world, tmp_path):
+    """The grounding head trained: on the training episodes, the object it points at, standing at
+    the path's end, is the target far more often than a uniform guess among the objects there."""
+    world = reverie_world
+    ann = world["world"] / "annotations"
+    cfg = copy.deepcopy(CFG)
+    cfg["pretrain"].update(iterations=60, batch_size=8, checkpoint_every=60, tasks={"mlm": 0, "mrm": 0, "sap": 1, "og": 3})
+    pretrain(cfg, connectivity_dir=world["world"] / "connectivity", annotations=[ann / "REVERIE_train.json"],
+             features=world["features"], generated=["gen"], tokenizer_dir=world["tok"], out_dir=tmp_path / "pre",
+             seed=0, objects=world["objects"])
+    agent, episodes = reverie_agent(world, cfg)
+    from panogenpp.agent.training import load_weights
+
+    def accuracy():
+        agent.model.eval()
+        hits, chance = [], []
+        with torch.no_grad():
+            for s in range(0, len(episodes), 16):
+                batch = episodes[s:s + 16]
+                g, l, maps, eps, obs = agent.history(batch, [len(e["path"]) - 1 for e in batch], 0)
+                ids, att = agent.text(batch)
+                og = agent.model(agent.model.encode_text(ids, att), att == 0, g, l)["og"]
+                for e, ob, row in zip(batch, obs, og):
+                    hits.append(ob["objects"][int(row.argmax()) - 1 - ob["n_views"]] == int(e["objId"]))
+                    chance.append(1 / len(ob["objects"]))
+        return float(np.mean(hits)), float(np.mean(chance))
+
+    before, chance = accuracy()
+    load_weights(agent.model, tmp_path / "pre" / "model.pt")
+    after, _ = accuracy()
+    print(f"grounding accuracy at the path's end: {before:.3f} untrained, {after:.3f} pre-trained, chance {chance:.3f}")
+    assert chance < 0.7 and after > chance + 0.15 and after > before, (before, after, chance)
+
+    res = finetune(cfg, connectivity_dir=world["world"] / "connectivity", train_annotations=[ann / "REVERIE_train.json"],
+                   val_annotations={"val_unseen": ann / "REVERIE_val_unseen.json"}, features=world["features"],
+                   generated=["gen"], replace_prob=0.5, tokenizer_dir=world["tok"], init=tmp_path / "pre" / "model.pt",
+                   out_dir=tmp_path / "ft", seed=0, objects=world["objects"])
+    assert "rgs_val_unseen" in res["val"]
+    log = (tmp_path / "ft" / "log.csv").read_text().splitlines()
+    assert {"sr_val_unseen", "rgs_val_unseen"} <= set(log[0].split(","))  # RGS validated beside SR
+
+
+def test_predictions_carry_pred_objid_and_score_rgs(reverie_world):
+    from panogenpp.agent.finetune import greedy
+
+    agent, episodes = reverie_agent(reverie_world, split="val_unseen")
+    preds = greedy(agent, episodes, 8)
+    assert all(isinstance(p["pred_objid"], int) for p in preds)
+    target = {e["instr_id"]: e["objId"] for e in episodes}
+    rows = score_predictions(preds, episodes, reverie_world["world"] / "connectivity")
+    assert {r["instr_id"]: r["RGS"] for r in rows} == \
+        {p["instr_id"]: float(p["pred_objid"] == target[p["instr_id"]]) for p in preds}
+    assert "RGS" in aggregate(rows)
+
+
+def test_the_sanity_agents_point_at_objects(world_dir):
+    conn, ann = world_dir / "connectivity", world_dir / "annotations"
+    episodes = load_episodes(ann / "REVERIE_val_unseen.json", conn)
+    oracle = aggregate(score_predictions(agent_predictions(episodes, conn, "oracle", bboxes=ann / "BBoxes.json"),
+                                         episodes, conn))
+    assert oracle["SR"] == 100.0 and oracle["RGS"] == 100.0 and oracle["RGSPL"] == 100.0
+    preds = agent_predictions(episodes, conn, "random", seed=3, bboxes=ann / "BBoxes.json")
+    boxes = json.loads((ann / "BBoxes.json").read_text())
+    for e, p in zip(episodes, preds):  # one of the objects seen where the walk ends, or -1 where none is
+        seen = [int(o) for o, b in boxes[f"{e['scan']}_{p['trajectory'][-1][0]}"].items() if b["visible_pos"]]
+        assert p["pred_objid"] in (seen or [-1])
+    with pytest.raises(Exception, match="BBoxes.json"):
+        agent_predictions(episodes, conn, "random")
