@@ -3,8 +3,9 @@ and SPL as mean ± std over the seeds (sample std, n - 1; a single seed shows th
 the paired comparisons of rows with their 95 % intervals.
 
 Inputs are the per-split score files of `agent_eval` (one row per split: the `panogenpp.eval`
-aggregate) and its per-episode files. SPL is the official R2R definition (SR * d(s, g) /
-max(TL, d(s, g))); the header says so.
+aggregate) and its per-episode files. SPL is each benchmark's official definition (R2R's SR *
+d(s, g) / max(TL, d(s, g)); CVDN's by the end region; REVERIE's by the annotated path's length, as
+docs/FORMATS.md gives them); the header says so.
 
 Comparisons are paired: two rows ran on the same episodes with the same seeds, so the difference
 of a metric is taken episode by episode and seed by seed, and its interval comes from a paired

@@ -116,7 +116,7 @@ rule agent_finetune:
 
 
 def eval_splits(task):
-    return AGENT_TASKS[task] + (["test"] if task == "R2R" else [])
+    return AGENT_TASKS[task] + (["test"] if task in ("R2R", "REVERIE") else [])  # the leaderboards
 
 
 rule agent_eval:

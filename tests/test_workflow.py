@@ -140,6 +140,47 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     assert "rule agent_finetune:" in jobs and "rule sanity_eval:" not in jobs, jobs[-3000:]
 
 
+def test_the_reverie_table_after_the_pipeline(generated_run, tmp_path):
+    """results/reverie_table.csv on a copy of the shared run (its times kept, so only REVERIE's jobs
+    run): object features, REVERIE pre-training with OG, fine-tuning, evaluation with pred_objid."""
+    import shutil
+
+    import h5py
+    import pandas as pd
+
+    base, config, _ = generated_run
+    run_dir = tmp_path / "run"
+    for top in ("data", "work", "results"):
+        shutil.copytree(base / top, run_dir / top, symlinks=True)
+    cfg = yaml.safe_load(config.read_text())
+    cfg.update(data_dir=str(run_dir / "data"), results_dir=str(run_dir / "results"), work_dir=str(run_dir / "work"))
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    target = str(run_dir / "results" / "reverie_table.csv")
+    plan = _snakemake(target, "--cores", "2", "-n", "--configfile", str(run_dir / "config.yaml"))
+    assert plan.returncode == 0, plan.stderr[-3000:]
+    assert "rule generate:" not in plan.stdout + plan.stderr and "rule agent_pretrain:" in plan.stdout + plan.stderr
+    run = _snakemake(target, "--cores", "2", "--configfile", str(run_dir / "config.yaml"))
+    assert run.returncode == 0, run.stderr[-3000:]
+    table = pd.read_csv(target).set_index("method")
+    assert list(table.index) == ["DUET", "PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting",
+                                 "random walk", "shortest-path oracle"]
+    for col in ("TL", "OSR", "SR", "SPL", "RGS", "RGSPL"):
+        assert f"val_unseen {col}" in table.columns
+    oracle = table.loc["shortest-path oracle"]
+    assert float(oracle["val_unseen SR"]) == 100.0 and float(oracle["val_unseen RGS"]) == 100.0
+    diffs = pd.read_csv(run_dir / "results" / "reverie_table_differences.csv")
+    assert {"SR", "SPL", "RGS", "RGSPL"} <= set(diffs["metric"])
+    sub = json.loads((run_dir / "results" / "agent" / "REVERIE" / "none" / "seed0" / "submission.json").read_text())
+    assert sub and all(isinstance(t["pred_objid"], int) for t in sub)
+    with h5py.File(run_dir / "work" / "features" / "objects" / "original.hdf5") as f:
+        boxes = json.loads((run_dir / "data" / "annotations" / "BBoxes.json").read_text())
+        assert set(f) == set(boxes)  # every viewpoint, empty where nothing is boxed
+        k = next(k for k in f if f[k].shape[0])
+        assert list(f[k].attrs["obj_ids"]) == [int(o) for o, b in boxes[k].items() if b["visible_pos"]]
+    log = (run_dir / "work" / "agent" / "REVERIE" / "none" / "seed0" / "log.csv").read_text().splitlines()[0]
+    assert "rgs_val_unseen" in log.split(",")
+
+
 CHROMIUM = "/usr/bin/chromium"  # Debian's; tests/run.sh installs it
 
 
