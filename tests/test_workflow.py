@@ -164,7 +164,7 @@ def test_the_reverie_table_after_the_pipeline(generated_run, tmp_path):
     table = pd.read_csv(target).set_index("method")
     assert list(table.index) == ["DUET", "PanoGen", "PanoGen++ inpainting", "PanoGen++ outpainting",
                                  "random walk", "shortest-path oracle"]
-    for col in ("TL", "OSR", "SR", "SPL", "RGS", "RGSPL"):
+    for col in ("TL", "OSR", "SR", "SPL[official]", "RGS", "RGSPL"):  # REVERIE's SPL is its official one
         assert f"val_unseen {col}" in table.columns
     oracle = table.loc["shortest-path oracle"]
     assert float(oracle["val_unseen SR"]) == 100.0 and float(oracle["val_unseen RGS"]) == 100.0
