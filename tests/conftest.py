@@ -107,3 +107,19 @@ def generated_run(tmp_path_factory, test_config, tiny_bases):
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-3000:]
     return base, config, output_hashes(base)
+
+
+@pytest.fixture
+def run_copy(generated_run, tmp_path):
+    """(folder, config) of a copy of the shared run (modification times kept) with its own folders:
+    a later target built there runs only its own jobs and leaves the shared run's bytes alone."""
+    import shutil
+
+    base, config, _ = generated_run
+    copy = tmp_path / "run"
+    for top in ("data", "work", "results"):
+        shutil.copytree(base / top, copy / top, symlinks=True)
+    cfg = yaml.safe_load(config.read_text())
+    cfg.update(data_dir=str(copy / "data"), results_dir=str(copy / "results"), work_dir=str(copy / "work"))
+    (copy / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return copy, copy / "config.yaml"

@@ -365,21 +365,6 @@ def test_stage_cli(case, tmp_path, world_dir, sliced):
 # finished; only the rule's own reading stands between the bad input and a result.
 
 
-@pytest.fixture
-def run_copy(generated_run, tmp_path):
-    """(folder, config) of a copy of the shared run (modification times kept) with its own folders."""
-    import yaml
-
-    base, config, _ = generated_run
-    copy = tmp_path / "run"
-    for top in ("data", "work", "results"):
-        shutil.copytree(base / top, copy / top, symlinks=True)
-    cfg = yaml.safe_load(config.read_text())
-    cfg.update(data_dir=str(copy / "data"), results_dir=str(copy / "results"), work_dir=str(copy / "work"))
-    (copy / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    return copy, copy / "config.yaml"
-
-
 def spoil(path: Path, change) -> None:
     """change(path) rewrites the file; its times are put back (see above)."""
     times = path.stat()

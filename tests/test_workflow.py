@@ -140,21 +140,14 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     assert "rule agent_finetune:" in jobs and "rule sanity_eval:" not in jobs, jobs[-3000:]
 
 
-def test_the_reverie_table_after_the_pipeline(generated_run, tmp_path):
-    """results/reverie_table.csv on a copy of the shared run (its times kept, so only REVERIE's jobs
-    run): object features, REVERIE pre-training with OG, fine-tuning, evaluation with pred_objid."""
-    import shutil
-
+def test_the_reverie_table_after_the_pipeline(run_copy):
+    """results/reverie_table.csv on a copy of the shared run (conftest.run_copy, after the test
+    above: only REVERIE's jobs run): object features, REVERIE pre-training with OG, fine-tuning,
+    evaluation with pred_objid."""
     import h5py
     import pandas as pd
 
-    base, config, _ = generated_run
-    run_dir = tmp_path / "run"
-    for top in ("data", "work", "results"):
-        shutil.copytree(base / top, run_dir / top, symlinks=True)
-    cfg = yaml.safe_load(config.read_text())
-    cfg.update(data_dir=str(run_dir / "data"), results_dir=str(run_dir / "results"), work_dir=str(run_dir / "work"))
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    run_dir, _ = run_copy
     target = str(run_dir / "results" / "reverie_table.csv")
     plan = _snakemake(target, "--cores", "2", "-n", "--configfile", str(run_dir / "config.yaml"))
     assert plan.returncode == 0, plan.stderr[-3000:]
