@@ -73,13 +73,17 @@ def check_models(cfg: dict, where: str = "config", root: str | Path = ".") -> No
 
     A value reads as a local path when it is a file, is absolute, starts with "." or "~", has more
     than two parts, or its first part is a folder here (models/tiny-sd: models/ exists); otherwise
-    as a hub id, which only loading can check. quality.inception_weights, when given, must be a file."""
+    as a hub id, which only loading can check. A folder must hold what its key needs, of the right
+    architecture (panogenpp.model_folders). quality.inception_weights, when given, must be a file."""
+    from .model_folders import check_folder
+
     root = Path(root)
     for key, value in model_references(cfg).items():
         path = Path(value).expanduser()
         if not path.is_absolute():
             path = root / path
         if path.is_dir():
+            check_folder(key, path, cfg)
             continue
         first = value.split("/", 1)[0]
         local = (path.exists() or not HUB_ID.fullmatch(value) or value.startswith((".", "~"))
