@@ -89,7 +89,7 @@ def main():
                 if setting == "text2img":
                     imgs[name] = gen._run(gen.text2img, prompts, keys)
                 else:
-                    imgs[name] = gen._inpaint_batch(list(zip(keys, prompts, real, masks)))
+                    imgs[name] = gen.inpaint_batch(list(zip(keys, prompts, real, masks)))
             e_own = encoder.embed_images(np.stack(imgs["own"]))
             e_other = encoder.embed_images(np.stack(imgs["other"]))
             d = 100 * (cos(e_own, text) - cos(e_other, text))

@@ -31,37 +31,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository r
 import torch
 
 from panogenpp import adapt as A
-from tools import tiny_sd as tiny
+from tools import standins
 from panogenpp.devices import torch_dtype
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# stabilityai/stable-diffusion-2-1-base's architecture (its unet/vae/text_encoder config.json files)
-SD21 = {
-    "vae": {"block_out_channels": [128, 256, 512, 512], "layers_per_block": 2, "latent_channels": 4,
-            "norm_num_groups": 32, "mid_block_add_attention": True},
-    "unet": {"block_out_channels": [320, 640, 1280, 1280], "layers_per_block": 2,
-             "down_block_types": ["CrossAttnDownBlock2D"] * 3 + ["DownBlock2D"],
-             "up_block_types": ["UpBlock2D"] + ["CrossAttnUpBlock2D"] * 3,
-             "attention_head_dim": [5, 10, 20, 20], "norm_num_groups": 32, "sample_size": 64},
-    "text": {"hidden_size": 1024, "intermediate_size": 4096, "num_hidden_layers": 23,
-             "num_attention_heads": 16, "max_length": 77, "vocab_size": 49408},
-}
-
-
 def build(kind: str, dtype: torch.dtype, device: str) -> A.Models:
-    """Frozen SD-2.1-size components in `dtype`, as adapt.load_models returns them."""
+    """Frozen SD-2.1-size components (tools.standins: the published architecture) in `dtype`, as
+    adapt.load_models returns them, with the training scheduler."""
     from diffusers import DDPMScheduler
-    from transformers import CLIPTokenizer
 
-    tok = CLIPTokenizer.from_pretrained(ROOT / "models/tiny-sd/text2img/tokenizer", model_max_length=77)
     torch.manual_seed(0)
-    unet = tiny.build_unet(SD21["unet"], cross_attention_dim=1024, in_channels=9 if kind == "inpaint" else 4)
-    text = tiny.build_text_encoder(SD21["text"])
-    vae = tiny.build_vae(SD21["vae"], scaling_factor=0.18215)
-    sched = DDPMScheduler(beta_start=0.00085, beta_end=0.012, beta_schedule="scaled_linear",
-                          prediction_type="epsilon")
-    m = A.Models(tok, text, vae, unet, sched)
+    c = standins.sd_components("2", inpainting=kind == "inpaint")
+    sched = DDPMScheduler.from_config(c["scheduler"].config)
+    m = A.Models(c["tokenizer"], c["text_encoder"], c["vae"], c["unet"], sched)
     for mod in (m.text_encoder, m.vae, m.unet):
         mod.requires_grad_(False)
         mod.to(device, dtype)

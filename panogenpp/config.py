@@ -83,7 +83,7 @@ def check_models(cfg: dict, where: str = "config", root: str | Path = ".") -> No
         if not path.is_absolute():
             path = root / path
         if path.is_dir():
-            check_folder(key, path, cfg)
+            check_folder(key, path, cfg, where)
             continue
         first = value.split("/", 1)[0]
         local = (path.exists() or not HUB_ID.fullmatch(value) or value.startswith((".", "~"))

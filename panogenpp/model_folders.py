@@ -75,9 +75,16 @@ def _model_type(folder: Path, key: str, expected: str, what: str) -> dict:
     return config
 
 
-def check_folder(key: str, folder: str | Path, cfg: dict) -> None:
-    """One PanogenError when the folder named by config key `key` cannot be what the key needs."""
-    folder = Path(folder)
+def check_folder(key: str, folder: str | Path, cfg: dict, where: str = "config") -> None:
+    """One PanogenError, prefixed with `where` (the config's name), when the folder named by config key
+    `key` cannot be what the key needs."""
+    try:
+        _check(key, Path(folder), cfg)
+    except PanogenError as exc:
+        raise PanogenError(f"{where}: {exc}") from None
+
+
+def _check(key: str, folder: Path, cfg: dict) -> None:
     if key.startswith("diffusion.") or key.startswith("generate.sets."):
         stable_diffusion(folder, key, inpainting=key.endswith("inpaint"))
     elif key == "captions.model":

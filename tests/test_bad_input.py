@@ -8,6 +8,7 @@ import pytest
 
 from panogenpp.errors import PanogenError
 from panogenpp.mp3d import check_dataset
+from conftest import ROOT
 
 
 def _check(folder):
@@ -392,7 +393,8 @@ def test_a_model_reference_that_can_be_neither_folder_nor_hub_id_is_named(tmp_pa
 
     from panogenpp.config import check_models
 
-    (tmp_path / "models" / "tiny-sd" / "text2img").mkdir(parents=True)
+    shutil.copytree(ROOT / "models/tiny-sd/text2img", tmp_path / "models/tiny-sd/text2img",  # its JSON files
+                    ignore=lambda d, names: [n for n in names if n.endswith(".safetensors")])
     (tmp_path / "weights.pth").write_bytes(b"x")
     cfg = copy.deepcopy(test_config)
     cfg["diffusion"].update(text2img="models/tiny-sd/text2img", inpaint="stabilityai/stable-diffusion-2-inpainting")
@@ -431,7 +433,7 @@ def test_a_model_reference_that_can_be_neither_folder_nor_hub_id_is_named(tmp_pa
 @pytest.mark.workflow  # snakemake on the shared generated run
 def test_a_mistyped_model_folder_stops_before_a_finished_adapter_is_touched(generated_run, tmp_path):
     import yaml
-    from conftest import ROOT, SNAKEMAKE, output_hashes
+    from conftest import SNAKEMAKE, output_hashes
 
     base, config, _ = generated_run
     before = output_hashes(base)

@@ -121,11 +121,10 @@ def _scheduler():
                          prediction_type="epsilon", set_alpha_to_one=False, skip_prk_steps=True, steps_offset=1)
 
 
-def stable_diffusion(out: Path, version: str, inpainting: bool, small: bool) -> None:
-    """version "2": SD 2.x (OpenCLIP ViT-H text tower, 1024-wide cross-attention, linear projections);
-    "1.5": SD 1.5 (CLIP ViT-L/14 text tower, 768, 8-dim heads)."""
-    from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
-
+def sd_components(version: str, inpainting: bool, small: bool = False) -> dict:
+    """A Stable Diffusion pipeline's parts, keyed as its folder's subfolders. version "2": SD 2.x (OpenCLIP
+    ViT-H text tower, 1024-wide cross-attention, linear projections); "1.5": SD 1.5 (CLIP ViT-L/14
+    text tower, 768, 8-dim heads)."""
     if version == "2":
         tok = clip_tokenizer(pad_token="!")
         text = _text_encoder(tok, 1024, 4096, 23, 16, "gelu", 512, small)
@@ -134,9 +133,15 @@ def stable_diffusion(out: Path, version: str, inpainting: bool, small: bool) -> 
         tok = clip_tokenizer()
         text = _text_encoder(tok, 768, 3072, 12, 12, "quick_gelu", 768, small)
         unet = _unet(9 if inpainting else 4, 768, 8, False, small)
+    return {"vae": _vae(small), "text_encoder": text, "tokenizer": tok, "unet": unet, "scheduler": _scheduler()}
+
+
+def stable_diffusion(out: Path, version: str, inpainting: bool, small: bool) -> None:
+    from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
+
     cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
-    pipe = cls(vae=_vae(small), text_encoder=text, tokenizer=tok, unet=unet, scheduler=_scheduler(),
-               safety_checker=None, feature_extractor=None, requires_safety_checker=False)
+    pipe = cls(**sd_components(version, inpainting, small), safety_checker=None, feature_extractor=None,
+               requires_safety_checker=False)
     pipe.save_pretrained(out, safe_serialization=True)
 
 
@@ -231,8 +236,9 @@ BUILDERS = {
 }
 
 
-def build(out: str | Path, only=None, small: bool = False, seed: int = 0) -> list[Path]:
-    """Write the stand-ins under out/<id> (each atomically; an existing folder is kept); their paths."""
+def build(out: str | Path, only=None, small: bool = False, seed: int = 0, dtype: str = "float32") -> list[Path]:
+    """Write the stand-ins under out/<id> (each atomically; an existing folder is kept), their weights
+    stored in `dtype`; their paths."""
     from panogenpp.io import atomic_dir
 
     out, written = Path(out), []
@@ -242,8 +248,12 @@ def build(out: str | Path, only=None, small: bool = False, seed: int = 0) -> lis
         folder = out / name
         if not folder.is_dir():
             torch.manual_seed(seed + i)
-            with atomic_dir(folder) as tmp:
-                BUILDERS[name](tmp, small)
+            torch.set_default_dtype(getattr(torch, dtype))  # the modules are created, and saved, in dtype
+            try:
+                with atomic_dir(folder) as tmp:
+                    BUILDERS[name](tmp, small)
+            finally:
+                torch.set_default_dtype(torch.float32)
         written.append(folder)
     return written
 
@@ -253,8 +263,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("out", help="folder to write OUT/<hub id>/ into (configs/rehearsal.yaml: models/standins)")
     ap.add_argument("--only", action="append", help="one model id (repeatable); default all")
     ap.add_argument("--small", action="store_true", help="every stack one layer deep, widths as published")
+    ap.add_argument("--dtype", default="float32", choices=("float32", "bfloat16", "float16"),
+                    help="the stored weights' dtype (the hubs' main branches: float32)")
     args = ap.parse_args(argv)
-    for path in build(args.out, args.only, args.small):
+    for path in build(args.out, args.only, args.small, dtype=args.dtype):
         print(path)
 
 

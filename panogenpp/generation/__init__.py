@@ -189,7 +189,7 @@ class EnvironmentGenerator:
             out += [np.clip(np.rint(r * 255), 0, 255).astype(np.uint8) for r in res]
         return out
 
-    def _inpaint_batch(self, items) -> list[np.ndarray]:
+    def inpaint_batch(self, items) -> list[np.ndarray]:
         """items: (key, prompt, image uint8, mask float 1=generate), at the frame."""
         return self._run(self.inpaint, [i[1] for i in items], [i[0] for i in items],
                          image=[Image.fromarray(i[2]) for i in items],
@@ -207,7 +207,7 @@ class EnvironmentGenerator:
                     m = make_mask(self.cfg["mask_strategy"], self.height, self.width, g)
                     items.append((key, p.captions[ix], resize(p.views[ix], frame), m))
                     masks.append((p.views[ix], resize(m, view, nearest=True)))
-            flat = [resize(o, view) for o in self._inpaint_batch(items)]
+            flat = [resize(o, view) for o in self.inpaint_batch(items)]
             if self.cfg["paste_back"]:  # the kept pixels exactly as the original has them
                 flat = [paste_back(o, original, m) for o, (original, m) in zip(flat, masks)]
             return [np.stack(flat[i * 36:(i + 1) * 36]) for i in range(len(group))]
@@ -235,7 +235,7 @@ class EnvironmentGenerator:
                 items.append(((p.scan, p.viewpoint, dst), p.captions[dst], resize(canvas, frame),
                               resize(mask, frame, nearest=True)))
                 where.append((gi, dst))
-        for (gi, dst), img, item in zip(where, self._inpaint_batch(items), items):  # the canvas's kept band back
+        for (gi, dst), img, item in zip(where, self.inpaint_batch(items), items):  # the canvas's kept band back
             views[gi][dst] = paste_back(img, item[2], item[3]) if self.cfg["paste_back"] else img
 
     def describe(self) -> dict:
