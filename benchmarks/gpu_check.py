@@ -16,7 +16,8 @@ project's own loaders, in configs/real.yaml's dtypes and batch sizes:
     python benchmarks/gpu_check.py --out benchmarks/out/gpu_check.json          # on the GPU machine
     python benchmarks/gpu_check.py --device cpu --small --out /tmp/check.json  # its code on a CPU, in minutes
 
---small uses the one-layer stand-ins, 64 x 64 frames and fewer iterations: it checks the script, not speed.
+--small uses the one-layer stand-ins, 64 x 64 frames, 2 views a call and fewer iterations: it checks the
+script, not speed.
 """
 import argparse
 import copy
@@ -165,7 +166,7 @@ def main():
         res = 64 if small else 512
         fig = {"device": torch.cuda.get_device_name() if dev.startswith("cuda") else platform.processor() or platform.machine(),
                "torch": torch.__version__, "small": small, "standins_build_s": round(built)}
-        fig.update(inpainting(models / SD2INP, dev, res, 36, 2 if small else 10))
+        fig.update(inpainting(models / SD2INP, dev, res, 2 if small else 36, 2 if small else 10))
         fig.update(lora(models / SD2INP, dev, res, 8, 3 if small else 8, tmp))
         fig.update(features(models / CLIP, models / VIT, dev, 64 if small else 1024))
         fig.update(duet(models / BERT, models / LXMERT, dev, small, 2 if small else 10, 2 if small else 5, tmp))

@@ -22,7 +22,7 @@ def benchmarks(results: Path) -> dict[str, list[dict]]:
     out = defaultdict(list)
     base = results / "logs" / "benchmarks"
     for f in sorted(base.rglob("*.tsv")):
-        rule = f.relative_to(base).parts[0]
+        rule = f.relative_to(base).parts[0].removesuffix(".tsv")  # {rule}.tsv or {rule}/{wildcards}.tsv
         rule = "agent_pretrain" if rule.startswith("agent_pretrain") else rule
         with open(f) as fh:
             for row in csv.DictReader(fh, delimiter="\t"):

@@ -10,7 +10,8 @@ jobs: 100                      # submitted at once
 latency-wait: 60               # shared file systems show a job's outputs late
 max-status-checks-per-second: 1
 
-# Sizes for configs/real.yaml (640x480 views, BLIP-2 FlanT5-xxl, SD 2.1 at 512x512, one 80 GB GPU).
+# Sizes for configs/real.yaml (640x480 views, BLIP-2 FlanT5-xxl, SD 2.1 at 512x512, one 80 GB GPU); the
+# rehearsal's measured host memory and CPU times beside them: benchmarks/RESULTS.md, "The rehearsal".
 # runtime in minutes. Threads (--cpus-per-task) come from the config (diffusion.threads, ...).
 # GPUs: the GPU rules ask for `gpu: 1` themselves when their device in the config is cuda; the
 # plugin turns that into `--gpus=1` (use `gpu_model` or `gres` in set-resources for a GPU type).
@@ -18,7 +19,7 @@ default-resources:
   mem_mb: 4000
   runtime: 60
 set-resources:
-  views: {mem_mb: 8000, runtime: 60}
+  views: {mem_mb: 2000, runtime: 60}          # rehearsal: 0.64 GB a scan; ~25 min a group of 10 scans (RESULTS.md)
   panoramas: {mem_mb: 8000, runtime: 60}
   captions: {mem_mb: 64000, runtime: 240}     # BLIP-2 FlanT5-xxl in bf16: ~25 GB of weights
   adapt: {mem_mb: 64000, runtime: 720}        # 40,000 steps; a job that runs out of time resumes from its checkpoint
