@@ -20,7 +20,6 @@ from pathlib import Path
 from .errors import PanogenError
 
 SD_PARTS = ("unet", "vae", "text_encoder", "tokenizer", "scheduler")
-TOKENIZER_FILES = ("tokenizer_config.json",)
 
 
 def _json(folder: Path, name: str, key: str, what: str) -> dict:
@@ -68,11 +67,11 @@ def stable_diffusion(folder: Path, key: str, inpainting: bool) -> None:
 
 
 def _model_type(folder: Path, key: str, expected: str, what: str) -> dict:
-    config = _json(folder, "config.json", key, f"{what}'s configuration")
-    if config.get("model_type") != expected:
-        raise PanogenError(f"{key}: {folder} holds a {config.get('model_type')!r} model where {what} "
+    meta = _json(folder, "config.json", key, f"{what}'s configuration")
+    if meta.get("model_type") != expected:
+        raise PanogenError(f"{key}: {folder} holds a {meta.get('model_type')!r} model where {what} "
                            f"(model_type {expected!r}) is expected; give {what} folder")
-    return config
+    return meta
 
 
 def check_folder(key: str, folder: str | Path, cfg: dict, where: str = "config") -> None:
@@ -96,8 +95,8 @@ def _check(key: str, folder: Path, cfg: dict) -> None:
         _model_type(folder, key, "clip", "a CLIP")
         _json(folder, "preprocessor_config.json", key, "CLIP's image processor")
     elif key == "features.logits_model":
-        config = _json(folder, "config.json", key, "the classifier's configuration")
-        if not config.get("id2label"):
+        meta = _json(folder, "config.json", key, "the classifier's configuration")
+        if not meta.get("id2label"):
             raise PanogenError(f"{key}: {folder}: its config.json has no id2label; give an image classifier "
                                "(e.g. google/vit-base-patch16-224) for features.logits imagenet")
         _json(folder, "preprocessor_config.json", key, "the classifier's image processor")
@@ -105,10 +104,10 @@ def _check(key: str, folder: Path, cfg: dict) -> None:
         _has_tokenizer(folder, key, "a tokenizer")
     elif key in ("agent.model.bert_init", "agent.model.lxmert_init"):
         kind = "bert" if key.endswith("bert_init") else "lxmert"
-        config = _model_type(folder, key, kind, f"a {kind.upper()}")
+        meta = _model_type(folder, key, kind, f"a {kind.upper()}")
         hidden = cfg["agent"]["model"]["hidden"]
-        if config.get("hidden_size") != hidden:
-            raise PanogenError(f"{key}: {folder}: hidden size {config.get('hidden_size')} against agent.model.hidden "
+        if meta.get("hidden_size") != hidden:
+            raise PanogenError(f"{key}: {folder}: hidden size {meta.get('hidden_size')} against agent.model.hidden "
                                f"{hidden}; size agent.model as the checkpoint is")
 
 
