@@ -14,7 +14,7 @@ project's own loaders, in configs/real.yaml's dtypes and batch sizes:
      512 + 1000 features -> seconds per iteration.
 
     python benchmarks/gpu_check.py --out benchmarks/out/gpu_check.json          # on the GPU machine
-    python benchmarks/gpu_check.py --device cpu --small --out /tmp/check.json  # its code on a CPU, in minutes
+    python benchmarks/gpu_check.py --device cpu --small --dtype float32 --out /tmp/check.json  # its code on a CPU
 
 --small uses the one-layer stand-ins, 64 x 64 frames, 2 views a call and fewer iterations: it checks the
 script, not speed.
@@ -48,10 +48,10 @@ def reset_peak(dev: str) -> None:
         torch.cuda.reset_peak_memory_stats()
 
 
-def inpainting(folder: Path, dev: str, res: int, views: int, steps: int) -> dict:
+def inpainting(folder: Path, dev: str, dtype: str, res: int, views: int, steps: int) -> dict:
     from panogenpp.diffusion.pipelines import load_pipeline
 
-    pipe = load_pipeline(str(folder), True, dev, "bfloat16", "sdpa", False)
+    pipe = load_pipeline(str(folder), True, dev, dtype, "sdpa", False)
     image = Image.fromarray(np.random.default_rng(0).integers(0, 256, (res, res, 3), dtype=np.uint8))
     mask = Image.fromarray(np.full((res, res), 255, np.uint8), "L")
     call = dict(prompt=["a photo of a living room with a sofa"] * views, image=[image] * views, mask_image=[mask] * views,
@@ -68,7 +68,7 @@ def inpainting(folder: Path, dev: str, res: int, views: int, steps: int) -> dict
             "inpaint_images_per_s_per_step": round(views * steps / s, 2), "inpaint_peak_mb": round(peak_mb(dev))}
 
 
-def lora(folder: Path, dev: str, res: int, batch: int, steps: int, tmp: Path) -> dict:
+def lora(folder: Path, dev: str, dtype: str, res: int, batch: int, steps: int, tmp: Path) -> dict:
     from panogenpp import adapt
 
     rng = np.random.default_rng(0)
@@ -77,11 +77,11 @@ def lora(folder: Path, dev: str, res: int, batch: int, steps: int, tmp: Path) ->
         p = tmp / f"view{i}.jpg"
         Image.fromarray(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)).save(p)
         pairs.append((p, "a photo of a kitchen with a stove"))
-    m = adapt.load_models(str(folder), "bfloat16", dev)
+    m = adapt.load_models(str(folder), dtype, dev)
     stamps = timed_calls(m.unet)
-    cfg = {"device": dev, "dtype": "bfloat16", "rank": 64, "alpha": 64, "dropout": 0.0, "text_encoder": True,
+    cfg = {"device": dev, "dtype": dtype, "rank": 64, "alpha": 64, "dropout": 0.0, "text_encoder": True,
            "lr": 1e-7, "weight_decay": 0.0, "batch_size": batch, "grad_accum": 1, "steps": steps, "resolution": [res, res],
-           "mixed_precision": "bf16", "gradient_checkpointing": True, "min_snr_gamma": None, "noise_offset": 0.0,
+           "mixed_precision": "bf16" if dtype == "bfloat16" else "no", "gradient_checkpointing": True, "min_snr_gamma": None, "noise_offset": 0.0,
            "mask_strategy": "PRM", "checkpoint_every": 10**9}
     reset_peak(dev)
     adapt.fit(m, "inpaint", pairs, cfg, tmp / "adapter", seed=0, progress=False)
@@ -153,6 +153,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cuda")
     ap.add_argument("--small", action="store_true", help="one-layer stand-ins, 64 px, few iterations: a check of the script")
+    ap.add_argument("--dtype", default="bfloat16", help="diffusion dtype; float32 for a CPU without bf16 units "
+                    "(AVX2 only: bf16 is emulated there, tens of times slower)")
     ap.add_argument("--models", help="stand-ins folder to reuse (default: built in a temporary folder)")
     ap.add_argument("--out", required=True, help="JSON file for the figures")
     args = ap.parse_args()
@@ -165,9 +167,9 @@ def main():
         built = time.perf_counter() - t0
         res = 64 if small else 512
         fig = {"device": torch.cuda.get_device_name() if dev.startswith("cuda") else platform.processor() or platform.machine(),
-               "torch": torch.__version__, "small": small, "standins_build_s": round(built)}
-        fig.update(inpainting(models / SD2INP, dev, res, 2 if small else 36, 2 if small else 10))
-        fig.update(lora(models / SD2INP, dev, res, 8, 3 if small else 8, tmp))
+               "torch": torch.__version__, "small": small, "diffusion_dtype": args.dtype, "standins_build_s": round(built)}
+        fig.update(inpainting(models / SD2INP, dev, args.dtype, res, 2 if small else 36, 2 if small else 10))
+        fig.update(lora(models / SD2INP, dev, args.dtype, res, 8, 3 if small else 8, tmp))
         fig.update(features(models / CLIP, models / VIT, dev, 64 if small else 1024))
         fig.update(duet(models / BERT, models / LXMERT, dev, small, 2 if small else 10, 2 if small else 5, tmp))
     fig["total_s"] = round(time.perf_counter() - t0)

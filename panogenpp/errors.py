@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import sys
+import threading
+from contextlib import contextmanager
 from pathlib import Path
 
 ID_PATTERN = re.compile(r"^[A-Za-z0-9]+$")
 INTERRUPTED = 130  # the shell's status for a process ended by Ctrl-C (128 + SIGINT)
+INTERRUPT_GRACE_S = 5  # how long Ctrl-C waits for the usual KeyboardInterrupt before ending the process
 
 
 class PanogenError(Exception):
@@ -42,6 +47,46 @@ def error_line(exc: BaseException) -> str | None:
     return None
 
 
+@contextmanager
+def prompt_interrupt(*streams):
+    """Ctrl-C ends the process within INTERRUPT_GRACE_S seconds, also inside one long native call.
+
+    Python raises KeyboardInterrupt only between bytecodes, so a denoising step of a real-size UNet
+    on a CPU (minutes) would run to its end first. The signal's byte also reaches a pipe
+    (signal.set_wakeup_fd) that a watcher thread reads: if the main thread has not left this block
+    within the grace time (the usual way: KeyboardInterrupt, temporaries removed, the one line),
+    the watcher writes the one line to `streams` and ends the process with the same status. That is
+    safe because every output is written under a temporary name and renamed into place; the rerun
+    removes the stale temporaries and resumes."""
+    if threading.current_thread() is not threading.main_thread():  # set_wakeup_fd is the main thread's
+        yield
+        return
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    previous = signal.set_wakeup_fd(write_end)
+    left = threading.Event()
+
+    def watch():
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # delivered here, it could not interrupt a sleep
+        with open(read_end, "rb", buffering=0) as pipe:
+            while data := pipe.read(64):  # b"" once the write end is closed
+                if signal.SIGINT in data and not left.wait(INTERRUPT_GRACE_S):
+                    sys.stdout.flush()  # what the job printed so far stays in its log
+                    for stream in streams:
+                        print(error_line(KeyboardInterrupt()), file=stream, flush=True)
+                    os._exit(INTERRUPTED)
+
+    watcher = threading.Thread(target=watch, name="prompt_interrupt", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        left.set()
+        signal.set_wakeup_fd(previous)
+        os.close(write_end)
+        watcher.join()
+
+
 def exit_status(exc: BaseException) -> int:
     return INTERRUPTED if isinstance(exc, KeyboardInterrupt) else 1
 
@@ -49,7 +94,8 @@ def exit_status(exc: BaseException) -> int:
 def exit_on_error(main):
     """Run `main()`; an error with an error_line becomes that line on stderr and a non-zero exit status."""
     try:
-        return main()
+        with prompt_interrupt(sys.stderr):
+            return main()
     except (Exception, KeyboardInterrupt) as exc:
         line = error_line(exc)
         if line is None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import traceback
 
-from .errors import error_line, exit_status
+from .errors import error_line, exit_status, prompt_interrupt
 from .io import remove_stale_temps
 
 
@@ -21,7 +21,8 @@ def run(snakemake, main) -> None:
     try:
         # a rerun after a kill: the killed job's half-written temporaries go, not only its outputs
         remove_stale_temps(getattr(snakemake, "output", []))
-        main()
+        with prompt_interrupt(*([log, terminal] if log else [terminal])):
+            main()
     except (Exception, KeyboardInterrupt) as exc:
         line = error_line(exc)
         if line is None:

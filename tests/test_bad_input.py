@@ -378,6 +378,60 @@ def test_stage_cli_error_is_one_line(capsys, error, line, status):
     assert len(err) == 1 and err[0].startswith(line), err
 
 
+# A process that stands for a job inside one long native call (a real-size UNet step on a CPU): SIGINT is
+# blocked in its main thread, so the kernel hands Ctrl-C to another thread (one stands for torch's
+# workers) and the main thread never sees it; without the watcher of errors.prompt_interrupt it would
+# sleep its 120 s out. "python" ends it in Python code instead, where KeyboardInterrupt comes at once.
+INTERRUPTED_JOB = """
+import ctypes, pathlib, signal, sys, threading, time
+from types import SimpleNamespace
+from panogenpp.errors import exit_on_error
+from panogenpp.workflow import run
+
+entry, where, log, ready = sys.argv[1:]
+
+def main():
+    print("started", flush=True)
+    if where == "native":
+        threading.Thread(target=time.sleep, args=(300,), daemon=True).start()
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    pathlib.Path(ready).touch()
+    ctypes.CDLL(None).sleep(120) if where == "native" else time.sleep(120)
+    print("finished")
+
+exit_on_error(main) if entry == "cli" else run(SimpleNamespace(log=[log]), main)
+"""
+
+
+@pytest.mark.parametrize("where", ["native", "python"])
+@pytest.mark.parametrize("entry", ["cli", "rule"])
+def test_ctrl_c_ends_a_job_promptly_with_one_line(tmp_path, entry, where):
+    import signal
+    import time
+
+    from panogenpp.errors import INTERRUPT_GRACE_S
+
+    script, log, ready = tmp_path / "job.py", tmp_path / "job.log", tmp_path / "ready"
+    script.write_text(INTERRUPTED_JOB)
+    job = subprocess.Popen([sys.executable, str(script), entry, where, str(log), str(ready)], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    give_up = time.monotonic() + 60
+    while not ready.exists():
+        assert time.monotonic() < give_up and job.poll() is None, job.communicate()
+        time.sleep(0.05)
+    sent = time.monotonic()
+    job.send_signal(signal.SIGINT)
+    out, err = job.communicate(timeout=60)
+    took = time.monotonic() - sent
+    line = "panogenpp: interrupted; run the same command again to resume (finished work is kept)"
+    assert job.returncode == 130
+    assert err.splitlines() == [line]
+    printed = log.read_text() if entry == "rule" else out
+    assert printed.splitlines() == (["started", line] if entry == "rule" else ["started"])
+    # the watcher gives the usual way out its grace time, then ends the process; Python code needs no wait
+    assert (INTERRUPT_GRACE_S - 0.5 < took < INTERRUPT_GRACE_S + 10) if where == "native" else took < INTERRUPT_GRACE_S
+
+
 def test_stage_cli_with_an_output_folder_it_cannot_create(world_dir, tmp_path):
     # a file where the output's parent folder should be (chmod would not stop root, who runs some tests)
     blocker = tmp_path / "blocker"
