@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from .devices import torch_device
 from .diffusion.pipelines import torch_dtype
 from .errors import PanogenError
-from .io import atomic_path, run_fingerprint, write_torch
+from .io import atomic_path, library_bars_on_terminal_only, progress_bar, run_fingerprint, write_torch
 from .masks import make_mask
 from .seeding import derive_seed, rng
 
@@ -53,6 +53,7 @@ def load_models(base: str, dtype: str = "float32", device: str = "cpu") -> Model
     from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
     from transformers import CLIPTextModel, CLIPTokenizer
 
+    library_bars_on_terminal_only()
     dt = torch_dtype(dtype)
     device = torch_device(device, "diffusion.device")  # before the models load: a CPU-only torch is one line
     try:
@@ -194,7 +195,6 @@ def train_adapter(base: str, kind: str, pairs, cfg: dict, out_dir: str | Path, s
 
 def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, progress: bool = True) -> dict:
     """The training loop on loaded models (adapters are added here); see train_adapter."""
-    from tqdm import tqdm
 
     out_dir = Path(out_dir)
     device = torch_device(cfg["device"], "diffusion.device")
@@ -212,6 +212,8 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
                           "captions": [c for _, c in pairs]},
                          base=m.unet.config.get("_name_or_path"), views=[p for p, _ in pairs])
     start, history = _resume(ckpt_dir, m, opt, fp)
+    if 0 < start < cfg["steps"]:  # in the log: a resumed job says where it starts again
+        print(f"adapt {kind}: resuming with {start} of {cfg['steps']} steps done before", file=sys.stderr)
     width, height = cfg["resolution"]
     f = 2 ** (len(m.vae.config.block_out_channels) - 1)  # the VAE's downsampling factor
     if width % f or height % f:
@@ -221,7 +223,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
                          enabled=cfg["mixed_precision"] == "bf16")
     m.unet.train()
     m.text_encoder.train(cfg["text_encoder"])
-    for step in tqdm(range(start, steps), desc=f"adapt {kind}", disable=not progress, initial=start, total=steps):
+    for step in progress_bar(range(start, steps), desc=f"adapt {kind}", progress=progress, initial=start, total=steps):
         opt.zero_grad(set_to_none=True)
         total = 0.0
         for micro in range(accum):

@@ -10,6 +10,8 @@ import threading
 from contextlib import contextmanager
 from pathlib import Path
 
+from .io import library_bars_on_terminal_only
+
 ID_PATTERN = re.compile(r"^[A-Za-z0-9]+$")
 INTERRUPTED = 130  # the shell's status for a process ended by Ctrl-C (128 + SIGINT)
 INTERRUPT_GRACE_S = 5  # how long Ctrl-C waits for the usual KeyboardInterrupt before ending the process
@@ -93,6 +95,7 @@ def exit_status(exc: BaseException) -> int:
 
 def exit_on_error(main):
     """Run `main()`; an error with an error_line becomes that line on stderr and a non-zero exit status."""
+    library_bars_on_terminal_only()
     try:
         with prompt_interrupt(sys.stderr):
             return main()

@@ -56,6 +56,32 @@ def remove_stale_temps(paths) -> list[Path]:
     return removed
 
 
+def progress_bar(iterable=None, *, progress: bool, **kwargs):
+    """tqdm's bar, drawn on a terminal only (tqdm's disable=None): in a rule's log or a pipe its
+    redraws are noise, and a bar stopped by an error would stand before the error's one line."""
+    from tqdm import tqdm
+
+    return tqdm(iterable, disable=None if progress else True, **kwargs)
+
+
+LIBRARY_BARS = (("huggingface_hub.utils", "disable_progress_bars"), ("transformers.utils.logging", "disable_progress_bar"),
+                ("diffusers.utils.logging", "disable_progress_bar"))
+
+
+def library_bars_on_terminal_only() -> None:
+    """The model libraries' own bars (transformers' "Loading weights", diffusers' "Loading pipeline
+    components") follow progress_bar's rule. huggingface_hub reads HF_HUB_DISABLE_PROGRESS_BARS on
+    import and transformers follows it; diffusers does not, so its loaders call this again once it
+    is imported. A user's own HF_HUB_DISABLE_PROGRESS_BARS stands."""
+    if sys.stderr.isatty():
+        return
+    os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")
+    if os.environ["HF_HUB_DISABLE_PROGRESS_BARS"] == "1":
+        for module, disable in LIBRARY_BARS:
+            if module in sys.modules:
+                getattr(sys.modules[module], disable)()
+
+
 def write_json(path: str | Path, obj, indent: int | None = None) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(obj, indent=indent) + "\n")

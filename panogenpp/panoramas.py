@@ -59,10 +59,9 @@ def stitch_scan(views_dir, out_dir, width: int, height: int, vfov_deg: float, fm
     from pathlib import Path
 
     from PIL import Image
-    from tqdm import tqdm
 
     from .errors import PanogenError
-    from .io import atomic_path, commit_dir, partial_dir, run_fingerprint
+    from .io import atomic_path, commit_dir, partial_dir, progress_bar, run_fingerprint
     from .views import read_views
 
     views_dir = Path(views_dir)
@@ -71,7 +70,7 @@ def stitch_scan(views_dir, out_dir, width: int, height: int, vfov_deg: float, fm
     stage = partial_dir(out_dir, run_fingerprint({"width": width, "height": height, "vfov": vfov_deg, "format": fmt},
                                                  views=views_dir))
     done = 0
-    for vp in tqdm(sorted(p.name for p in views_dir.iterdir() if p.is_dir()), desc="stitch", disable=not progress):
+    for vp in progress_bar(sorted(p.name for p in views_dir.iterdir() if p.is_dir()), desc="stitch", progress=progress):
         target = stage / f"{vp}.png"
         if target.exists():
             continue

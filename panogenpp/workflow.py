@@ -6,7 +6,7 @@ import sys
 import traceback
 
 from .errors import error_line, exit_status, prompt_interrupt
-from .io import remove_stale_temps
+from .io import library_bars_on_terminal_only, remove_stale_temps
 
 
 def run(snakemake, main) -> None:
@@ -18,6 +18,7 @@ def run(snakemake, main) -> None:
     log = open(snakemake.log[0], "w") if snakemake.log else None
     if log:
         sys.stdout = sys.stderr = log
+    library_bars_on_terminal_only()  # a rule's log is never a terminal
     try:
         # a rerun after a kill: the killed job's half-written temporaries go, not only its outputs
         remove_stale_temps(getattr(snakemake, "output", []))

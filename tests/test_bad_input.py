@@ -378,6 +378,24 @@ def test_stage_cli_error_is_one_line(capsys, error, line, status):
     assert len(err) == 1 and err[0].startswith(line), err
 
 
+def test_progress_bars_are_drawn_on_a_terminal_only():
+    """In a rule's log or a pipe no bar: its redraws would stand before an error's one line."""
+    import io
+
+    from panogenpp.io import progress_bar
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    for out, drawn in ((io.StringIO(), False), (Terminal(), True)):
+        assert list(progress_bar(range(3), desc="views scanA", progress=True, file=out)) == [0, 1, 2]
+        assert ("views scanA: 100%" in out.getvalue()) == drawn, out.getvalue()
+    off = Terminal()
+    assert list(progress_bar(range(3), desc="views scanA", progress=False, file=off)) == [0, 1, 2]
+    assert off.getvalue() == ""
+
+
 # A process that stands for a job inside one long native call (a real-size UNet step on a CPU): SIGINT is
 # blocked in its main thread, so the kernel hands Ctrl-C to another thread (one stands for torch's
 # workers) and the main thread never sees it; without the watcher of errors.prompt_interrupt it would

@@ -8,7 +8,6 @@ no finished output changed.
     inconsistent  well-formed, but disagreeing with another input (an id the other input does not have)
 """
 import json
-import re
 import shutil
 import subprocess
 import sys
@@ -332,14 +331,11 @@ STAGE_CASES = [world_unreadable, world_malformed, world_inconsistent,
                features_unreadable, features_malformed_view, features_malformed_shard, features_inconsistent]
 
 
-PROGRESS = re.compile(r"^[^:]+: +\d+%\|.*\| \d+/\d+ \[")  # a tqdm bar: "views out:   0%|    | 0/20 [00:00<?, ?it/s]"
-
-
 def one_line(run, *words) -> str:
-    """The run's one error line: exit status 1, no traceback, and it names every word. A stage's
-    progress bar (tqdm, on stderr, stopped where the error came) is not another line."""
+    """The run's one error line: exit status 1, no traceback, and it names every word (no progress
+    bar either: bars are drawn on a terminal only)."""
     assert "Traceback" not in run.stderr, run.stderr
-    lines = [line for line in run.stderr.splitlines() if line.strip() and not PROGRESS.match(line)]
+    lines = [line for line in run.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, run.stderr
     assert run.returncode == 1, (run.returncode, run.stderr)
     assert lines[0].startswith("panogenpp: error: "), lines[0]
@@ -394,7 +390,7 @@ def rule_fails(base: Path, config: Path, target: str, log: str, *words) -> str:
     log_file = base / "results" / "logs" / f"{log}.log"
     text = log_file.read_text()
     assert "Traceback" not in text, text
-    lines = [line for line in text.splitlines() if line.strip() and not PROGRESS.match(line)]
+    lines = [line for line in text.splitlines() if line.strip()]
     line = lines[-1]
     assert line.startswith("panogenpp: error: ") and [l for l in lines if l.startswith("panogenpp: ")] == [line], text
     for w in words:

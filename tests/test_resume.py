@@ -77,8 +77,8 @@ def _finished_files(work: Path, rerun: list[Path]) -> dict[Path, int]:
 
 
 def _first_progress(log: Path, label: str) -> int:
-    """Where the restarted job's progress bar started (tqdm's `initial`: the work it kept)."""
-    m = re.search(rf"{label}[^|]*\|[^|]*\|\s*(\d+)/(\d+)", log.read_text())
+    """Where the restarted job started again, as its log says (the work it kept)."""
+    m = re.search(rf"^{label}[^:]*: resuming with (\d+) of (\d+) ", log.read_text(), re.M)
     assert m, log.read_text()[-2000:]
     return int(m[1])
 

@@ -236,10 +236,7 @@ def test_a_staging_folder_of_other_settings_is_not_resumed(tmp_path, house):
 
 
 def _cli(*args):
-    run = subprocess.run([sys.executable, "-m", "panogenpp.views", *args], capture_output=True, text=True)
-    # what is left of stderr once the progress bar's lines are dropped
-    run.stderr = "\n".join(ln for ln in run.stderr.splitlines() if "it/s]" not in ln and ln.strip())
-    return run
+    return subprocess.run([sys.executable, "-m", "panogenpp.views", *args], capture_output=True, text=True)
 
 
 @pytest.mark.parametrize("damage", ["missing", "corrupt", "size"])

@@ -69,7 +69,7 @@ def bert_tokenizer(max_length: int = 512):
 
     chars = sorted(set("abcdefghijklmnopqrstuvwxyz0123456789.,;:!?'\"-()"))
     vocab = ["[PAD]"] + [f"[unused{i}]" for i in range(99)] + ["[UNK]", "[CLS]", "[SEP]", "[MASK]"]
-    vocab += chars + ["##" + c for c in chars] + sorted(set(WORDS))
+    vocab += chars + ["##" + c for c in chars] + sorted(set(WORDS) - set(chars))  # "a" is a word and a character
     vocab += [f"[unused{i}]" for i in range(99, 99 + 30522 - len(vocab))]
     tok = Tokenizer(models.WordPiece({t: i for i, t in enumerate(vocab)}, unk_token="[UNK]"))
     tok.normalizer, tok.pre_tokenizer = normalizers.BertNormalizer(lowercase=True), pre_tokenizers.BertPreTokenizer()

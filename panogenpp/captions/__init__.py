@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Protocol
 
 from ..errors import PanogenError, check_id
-from ..io import claim_partial, run_fingerprint, write_json, write_text
+from ..io import claim_partial, progress_bar, run_fingerprint, write_json, write_text
 from .jsonl import (N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, recaption_hint,
                     write_final)
 
@@ -152,7 +152,6 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     an existing file of another captioner is captioned again.
     Returns {"scan", "views", "done_before", "captioned"}.
     """
-    from tqdm import tqdm
 
     items = list_views(views_dir, scan)
     out = Path(out_jsonl)
@@ -186,12 +185,14 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
             done[(r["viewpoint"], r["view"])] = r
     todo = [it for it in items if (it.viewpoint, it.view) not in done]
     counts = {"scan": scan, "views": len(items), "done_before": len(items) - len(todo), "captioned": len(todo)}
+    if todo and counts["done_before"]:  # in the log: a resumed job says where it starts again
+        print(f"captions {scan}: resuming with {counts['done_before']} of {len(items)} views done before", file=sys.stderr)
     if todo and hasattr(captioner, "prepare"):
         captioner.prepare(scan)  # e.g. the world backend loads (and checks) the scan's metadata
     if todo:
         with PartialWriter(part, keep_bytes=keep) as w, \
-                tqdm(total=len(items), initial=counts["done_before"], desc=f"captions {scan}",
-                     disable=not progress) as bar:
+                progress_bar(total=len(items), initial=counts["done_before"], desc=f"captions {scan}",
+                             progress=progress) as bar:
             for i in range(0, len(todo), batch_size):
                 batch = todo[i:i + batch_size]
                 caps = captioner.caption(batch)

@@ -11,6 +11,7 @@ import torch
 
 from ..devices import torch_device, torch_dtype
 from ..errors import PanogenError
+from ..io import library_bars_on_terminal_only
 
 
 def load_pipeline(model: str, inpainting: bool, device: str, dtype: str, attention: str, vae_slicing: bool):
@@ -22,6 +23,7 @@ def load_pipeline(model: str, inpainting: bool, device: str, dtype: str, attenti
     """
     from diffusers import StableDiffusionInpaintPipeline, StableDiffusionPipeline
 
+    library_bars_on_terminal_only()
     cls = StableDiffusionInpaintPipeline if inpainting else StableDiffusionPipeline
     device = torch_device(device, "diffusion.device")  # before the model loads
     try:

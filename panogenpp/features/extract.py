@@ -12,11 +12,10 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from ..errors import PanogenError, check_id
 from ..geometry import N_VIEWS
-from ..io import partial_dir, run_fingerprint
+from ..io import partial_dir, progress_bar, run_fingerprint
 from ..views import read_rgb, view_path
 from . import merge_shards, write_shard
 from .encoders import ClipEncoder
@@ -64,7 +63,7 @@ def encode_scan(encoder: ClipEncoder, folder: str | Path, scan: str, out: str | 
     fix = f"regenerate {folder}"
 
     def items():
-        for vp in tqdm(vps, desc=f"features {scan}", disable=not progress):
+        for vp in progress_bar(vps, desc=f"features {scan}", progress=progress):
             pano = read_panorama(folder, vp, views["format"], views["width"], views["height"], fix)
             yield scan, vp, encoder.encode(pano)
 

@@ -19,11 +19,10 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from tqdm import tqdm
 
 from ..errors import PanogenError, check_id
 from ..geometry import camera_basis, heading_elevation, view_angles
-from ..io import atomic_path, partial_dir, run_fingerprint
+from ..io import atomic_path, partial_dir, progress_bar, run_fingerprint
 from ..mp3d import load_bboxes
 from . import key
 from .extract import read_panorama, viewpoint_folders
@@ -93,7 +92,7 @@ def encode_objects(encoder, folders: dict[str, str | Path], boxes_path, out, vie
         shard = stage / f"{check_id(scan, 'scan', folder)}.hdf5"
         if not shard.exists():
             with atomic_path(shard) as tmp, h5py.File(tmp, "w") as f:
-                for vp in tqdm(viewpoint_folders(folder), desc=f"objects {scan}", disable=not progress):
+                for vp in progress_bar(viewpoint_folders(folder), desc=f"objects {scan}", progress=progress):
                     pano = read_panorama(folder, vp, views["format"], views["width"], views["height"],
                                          f"regenerate {folder}")
                     feats, attrs = viewpoint_objects(boxes.get(f"{scan}_{vp}", {}), pano, encoder,

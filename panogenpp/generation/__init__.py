@@ -46,7 +46,7 @@ from .. import geometry
 from ..captions.jsonl import recaption_hint
 from ..diffusion.pipelines import load_pipeline
 from ..errors import PanogenError
-from ..io import atomic_dir, commit_dir, partial_dir, partial_path, run_fingerprint
+from ..io import atomic_dir, commit_dir, partial_dir, partial_path, progress_bar, run_fingerprint
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
 from ..views import bilinear, read_views
@@ -323,7 +323,6 @@ def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], c
     commit=False leaves the finished scan in its staging folder (commit_scan moves it): a job of
     several scans commits them together, so a failed job (whose declared outputs Snakemake
     deletes) keeps every finished panorama staged for the restart."""
-    from tqdm import tqdm
 
     inpaint = gen.setting == "inpaint"
     stage = partial_dir(out_dir, run_fingerprint(
@@ -333,7 +332,7 @@ def generate_scan(gen: EnvironmentGenerator, scan: str, viewpoints: list[str], c
     size = gen.cfg["group_size"]
     groups = [viewpoints[i:i + size] for i in range(0, len(viewpoints), size)]
     done = 0
-    for group in tqdm(groups, desc=f"{gen.name} {scan}", disable=not progress):
+    for group in progress_bar(groups, desc=f"{gen.name} {scan}", progress=progress):
         todo = [vp for vp in group if not (stage / vp / "generation.json").exists()]
         if not todo:
             continue

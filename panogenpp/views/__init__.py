@@ -187,9 +187,8 @@ def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: 
     Resumable: viewpoints are staged in a partial folder, each written atomically, and finished
     ones are skipped on restart; the folder is renamed to out_dir at the end. Returns the number
     of viewpoints sliced in this call."""
-    from tqdm import tqdm
 
-    from ..io import atomic_dir, commit_dir, partial_dir, run_fingerprint
+    from ..io import atomic_dir, commit_dir, partial_dir, progress_bar, run_fingerprint
 
     if source not in SOURCES:
         raise PanogenError(f"views.source: {source!r} is not one of {', '.join(SOURCES)}")
@@ -199,7 +198,7 @@ def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: 
         {"source": source, "width": width, "height": height, "vfov": vfov, "format": fmt,
          "viewpoints": [[v.image_id, np.asarray(v.rotation).tolist()] for v in viewpoints if v.included]}))
     done = 0
-    for vp in tqdm([v for v in viewpoints if v.included], desc=f"views {Path(out_dir).name}", disable=not progress):
+    for vp in progress_bar([v for v in viewpoints if v.included], desc=f"views {Path(out_dir).name}", progress=progress):
         if (stage / vp.image_id).is_dir():
             continue
         if source == "equirect":

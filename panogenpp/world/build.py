@@ -16,11 +16,10 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
-from tqdm import tqdm
 
 from .. import geometry
 from ..errors import PanogenError, exit_on_error
-from ..io import atomic_dir, write_json
+from ..io import atomic_dir, progress_bar, write_json
 from ..mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
 from ..seeding import rng as make_rng
 from .episodes import make_ndh, make_r2r, make_r4r, make_reverie
@@ -126,7 +125,7 @@ def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progres
     renderer = Renderer(house)
     sky = wcfg["skybox"]
     with atomic_dir(paths["skybox"]) as tmp:
-        for i, v in enumerate(tqdm(house.viewpoints, desc=f"render {house.scan}", disable=not progress)):
+        for i, v in enumerate(progress_bar(house.viewpoints, desc=f"render {house.scan}", progress=progress)):
             faces = renderer.skybox(i, sky["size"], sky["supersample"])
             for f, img in enumerate(faces):
                 Image.fromarray(img).save(tmp / f"{v.image_id}_skybox{f}_sami.jpg", quality=sky["jpeg_quality"])
