@@ -35,6 +35,12 @@ def check_id(value: object, what: str, where: str | Path) -> str:
     return value
 
 
+def rebuild_command(output: str | Path) -> str:
+    """The command that rebuilds a spoilt output of a rule. Snakemake does not rerun a job whose
+    output exists and is newer than its inputs, so a plain rerun would stop at the same file."""
+    return f"snakemake --cores 2 -f {output} (your --configfile after it)"
+
+
 def error_line(exc: BaseException) -> str | None:
     """The one line for bad input (PanogenError), Ctrl-C, or a file the system refused (an
     unwritable output folder, a full disk); None for anything else, a bug, whose traceback is wanted."""

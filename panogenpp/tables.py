@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import PanogenError
+from .errors import PanogenError, rebuild_command
 from .io import atomic_path
 from .seeding import rng
 
@@ -42,10 +42,11 @@ def read_table(path: str | Path, kind: str, columns: Sequence[str]) -> pd.DataFr
     try:
         frame = pd.read_csv(path)
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise PanogenError(f"{path}: cannot be read as {kind} ({exc}); rerun its agent_eval job") from None
+        raise PanogenError(f"{path}: cannot be read as {kind} ({exc}); evaluate the agent again: "
+                           f"{rebuild_command(path)}") from None
     missing = [c for c in columns if c not in frame.columns]
     if missing:
-        raise PanogenError(f"{path}: columns {missing} are missing; rerun its agent_eval job")
+        raise PanogenError(f"{path}: columns {missing} are missing; evaluate the agent again: {rebuild_command(path)}")
     return frame
 
 
@@ -67,7 +68,8 @@ def build_table(rows: Sequence[tuple[str, str]], score_path, seeds: Sequence[int
             frame = read_table(path, "a score table", ("split", *columns)).set_index("split")
             for split in splits:
                 if split not in frame.index:
-                    raise PanogenError(f"{path}: no row for split {split}; rerun its agent_eval job")
+                    raise PanogenError(f"{path}: no row for split {split}; evaluate the agent again: "
+                                       f"{rebuild_command(path)}")
                 long.append({"method": label, "experiment": exp, "seed": seed, "split": split,
                              **frame.loc[split].to_dict()})
     long_df = pd.DataFrame(long)

@@ -106,20 +106,51 @@ def generated_run(tmp_path_factory, test_config, tiny_bases):
     run = subprocess.run([*SNAKEMAKE, *GENERATED_TARGETS, "--cores", "2", "--configfile", str(config)], cwd=ROOT,
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-3000:]
+    # as it is now, for run_copy: the pipeline (pipeline_run) goes on in this folder
+    _copy_run(base, base.parent / "generated_only")
     return base, config, output_hashes(base)
+
+
+def pipeline_targets(base: Path) -> tuple[str, ...]:
+    """The rest of the pipeline after GENERATED_TARGETS, to the R2R table."""
+    return ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated",
+            "all_features", "fid_table", str(base / "results" / "r2r_table.csv"))
+
+
+@pytest.fixture(scope="session")
+def pipeline_run(generated_run):
+    """The shared run taken on to the R2R table (test_workflow checks it; the catalogue spoils copies
+    of it): (folder, config, the snakemake run)."""
+    base, config, _ = generated_run
+    run = subprocess.run([*SNAKEMAKE, *pipeline_targets(base), "--cores", "2", "--configfile", str(config)], cwd=ROOT,
+                         capture_output=True, text=True)
+    return base, config, run
+
+
+def _copy_run(base: Path, copy: Path) -> Path:
+    """A copy of a run's folders (modification times kept), with the config of base/config.yaml
+    pointed at them; the copy's config."""
+    import shutil
+
+    for top in ("data", "work", "results"):
+        shutil.copytree(base / top, copy / top, symlinks=True)
+    cfg = yaml.safe_load((base / "config.yaml").read_text())
+    cfg.update(data_dir=str(copy / "data"), results_dir=str(copy / "results"), work_dir=str(copy / "work"))
+    (copy / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return copy / "config.yaml"
 
 
 @pytest.fixture
 def run_copy(generated_run, tmp_path):
-    """(folder, config) of a copy of the shared run (modification times kept) with its own folders:
+    """(folder, config) of a copy of the shared run as all_generated left it, with its own folders:
     a later target built there runs only its own jobs and leaves the shared run's bytes alone."""
-    import shutil
+    base, _, _ = generated_run
+    return tmp_path / "run", _copy_run(base.parent / "generated_only", tmp_path / "run")
 
-    base, config, _ = generated_run
-    copy = tmp_path / "run"
-    for top in ("data", "work", "results"):
-        shutil.copytree(base / top, copy / top, symlinks=True)
-    cfg = yaml.safe_load(config.read_text())
-    cfg.update(data_dir=str(copy / "data"), results_dir=str(copy / "results"), work_dir=str(copy / "work"))
-    (copy / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    return copy, copy / "config.yaml"
+
+@pytest.fixture
+def pipeline_copy(pipeline_run, tmp_path):
+    """(folder, config) of a copy of the shared run taken on to the R2R table (pipeline_run)."""
+    base, _, run = pipeline_run
+    assert run.returncode == 0, run.stderr[-3000:]
+    return tmp_path / "run", _copy_run(base, tmp_path / "run")

@@ -520,3 +520,34 @@ def test_a_mistyped_model_folder_stops_before_a_finished_adapter_is_touched(gene
     assert run.returncode != 0 and "Traceback" not in out
     assert f"diffusion.text2img: '{cfg['diffusion']['text2img']}' does not exist" in out, out
     assert adapter.is_file() and output_hashes(base) == before
+
+
+def test_agent_weights_that_do_not_load_are_one_line(tmp_path):
+    """load_weights: a file that is not torch's, a pickle of something else, another model's size, a
+    missing file; each names the file, and the unreadable ones the command that trains it again."""
+    import torch
+
+    from panogenpp.agent.training import load_weights
+
+    model = torch.nn.Linear(3, 2)
+    cases = {"garbage.pt": (bytes(range(128, 256)) * 4, "not a torch file of agent weights (", True),
+             "list.pt": ([1, 2], "not a state dict of agent weights", True),
+             "wider.pt": ({"weight": torch.zeros(2, 4), "bias": torch.zeros(2)},
+                          "weights of another model size (1 tensors differ, e.g. weight (2, 4) against the configured (2, 3))",
+                          False),
+             "fewer.pt": ({"weight": torch.zeros(2, 3)}, "(1 missing, 0 unexpected, e.g. bias)", False),
+             "missing.pt": (None, "agent weights missing", True)}
+    for name, (content, says, command) in cases.items():
+        path = tmp_path / name
+        if isinstance(content, bytes):
+            path.write_bytes(content)
+        elif content is not None:
+            torch.save(content, path)
+        with pytest.raises(PanogenError) as err:
+            load_weights(model, path)
+        assert str(err.value).startswith(f"{path}: ") and says in str(err.value), str(err.value)
+        assert (f"snakemake --cores 2 -f {path}" in str(err.value)) == command, str(err.value)
+    before = model.weight.detach().clone()
+    torch.save(torch.nn.Linear(3, 2).state_dict(), tmp_path / "ok.pt")
+    load_weights(model, tmp_path / "ok.pt")
+    assert not torch.equal(model.weight, before)

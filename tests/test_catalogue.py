@@ -480,3 +480,85 @@ def test_rule_fid_table_with_a_generated_view_of_another_size(run_copy):
     spoil(view, lambda p: resize(p, (32, 24)))
     rule_fails(base, config, str(base / "results" / "fid_table.csv"), "fid_table", str(view), "32x24", "64x48",
                f"; regenerate {folder}")
+
+
+# The agent, table and figure rules read what the pipeline's later stages wrote: copies of the shared
+# run taken on to the R2R table (conftest.pipeline_copy), each case's target a job not built there or
+# one whose outputs are removed first (as if never run: what rule_fails compares is what is left).
+
+
+def remove_outputs(*paths: Path) -> None:
+    for path in paths:
+        path.unlink()
+
+
+@pytest.mark.workflow
+def test_rule_agent_pretrain_with_an_unreadable_feature_file(pipeline_copy):
+    import yaml
+
+    base, config = pipeline_copy
+    features = base / "work" / "features" / "panogen.hdf5"
+    spoil(features, lambda p: p.write_bytes(GARBAGE))
+    cfg = yaml.safe_load(config.read_text())
+    cfg["experiments"]["seeds"] = [0, 1]  # a second seed: its pre-training is not built yet
+    config.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    rule_fails(base, config, str(base / "work" / "agent" / "pretrain" / "panogen" / "seed1" / "model.pt"),
+               "agent_pretrain/panogen/seed1", str(features), "not a readable HDF5 feature file")
+
+
+@pytest.mark.workflow
+def test_rule_agent_finetune_with_an_unreadable_pretrained_checkpoint(pipeline_copy):
+    base, config = pipeline_copy
+    pretrained = base / "work" / "agent" / "pretrain" / "outpaint" / "seed0" / "model.pt"
+    spoil(pretrained, lambda p: p.write_bytes(GARBAGE))
+    # an ablation's agent (replacement 10 %), fine-tuned from that pre-training: not built yet
+    rule_fails(base, config, str(base / "work" / "agent" / "R2R" / "outpaint-p10" / "seed0" / "best.pt"),
+               "agent_finetune/R2R/outpaint-p10/seed0", str(pretrained), "not a torch file of agent weights",
+               f"snakemake --cores 2 -f {pretrained}")
+
+
+@pytest.mark.workflow
+def test_rule_agent_eval_with_a_checkpoint_of_another_model_size(pipeline_copy):
+    import torch
+
+    base, config = pipeline_copy
+    best = base / "work" / "agent" / "R2R" / "none" / "seed0" / "best.pt"
+
+    def narrower(path):  # as a checkpoint of an agent with another width would be
+        state = torch.load(path, weights_only=True)
+        key = next(k for k, v in state.items() if v.ndim == 2)
+        state[key] = state[key][:, :-1].clone()
+        torch.save(state, path)
+
+    spoil(best, narrower)
+    out = base / "results" / "agent" / "R2R" / "none" / "seed0"
+    remove_outputs(out / "scores.csv", out / "episodes.csv", out / "submission.json")
+    rule_fails(base, config, str(out / "scores.csv"), "agent_eval/R2R/none/seed0", str(best),
+               "weights of another model size", "agent.model")
+
+
+@pytest.mark.workflow
+def test_rule_table_with_a_score_file_without_a_column(pipeline_copy):
+    import pandas as pd
+
+    base, config = pipeline_copy
+    scores = base / "results" / "agent" / "R2R" / "panogen-p30" / "seed0" / "scores.csv"
+    spoil(scores, lambda p: pd.read_csv(p).drop(columns=["SR"]).to_csv(p, index=False))
+    results = base / "results"
+    remove_outputs(*(results / f"r2r_table{end}.csv" for end in ("", "_scores", "_differences", "_finetune")),
+                   results / "figures" / "r2r_table_differences.png", results / "figures" / "r2r_table_finetune.png")
+    rule_fails(base, config, str(results / "r2r_table.csv"), "tables/r2r_table", str(scores), "['SR'] are missing",
+               f"snakemake --cores 2 -f {scores}")
+
+
+@pytest.mark.workflow
+def test_rule_generation_figure_with_an_unreadable_panorama(pipeline_copy):
+    base, config = pipeline_copy
+    figure = base / "results" / "figures" / "generation_comparison.png"
+    if figure.exists():
+        figure.unlink()
+    folder = base / "work" / "panoramas" / "inpaint" / train_scan(base)
+    pano = sorted(folder.glob("*.png"))[0]  # the figure's first row
+    spoil(pano, lambda p: p.write_bytes(GARBAGE))
+    rule_fails(base, config, str(figure), "generation_figure", str(pano), "not a readable image",
+               f"snakemake --cores 2 -f {folder}")

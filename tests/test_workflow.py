@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import SNAKEMAKE
+from conftest import SNAKEMAKE, pipeline_targets
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.workflow  # every test here runs snakemake or a CLI: the slow tier
@@ -34,17 +34,11 @@ def _snakemake(*args):
     return subprocess.run([*SNAKEMAKE, *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def _pipeline_targets(base):
-    return ("world", "all_views", "all_panoramas", "all_captions", "all_adapters", "all_generated",
-            "all_features", "fid_table", str(base / "results" / "r2r_table.csv"))
-
-
-def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_config):
+def test_the_pipeline_so_far_and_a_second_run_does_nothing(pipeline_run, test_config):
     # the run of all_generated shared with test_resume and test_slurm (conftest; random super-tiny
     # base models stand in for models/tiny-sd there, to keep it fast), then the rest of the pipeline
-    tmp_path, cfg, _ = generated_run
-    targets = _pipeline_targets(tmp_path)
-    run = _snakemake(*targets, "--cores", "2", "--configfile", str(cfg))
+    tmp_path, cfg, run = pipeline_run
+    targets = pipeline_targets(tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
     data = tmp_path / "data"
     scans = (data / "connectivity" / "scans.txt").read_text().split()
@@ -140,14 +134,14 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(generated_run, test_c
     assert "rule agent_finetune:" in jobs and "rule sanity_eval:" not in jobs, jobs[-3000:]
 
 
-def test_the_reverie_table_after_the_pipeline(run_copy):
-    """results/reverie_table.csv on a copy of the shared run (conftest.run_copy, after the test
-    above: only REVERIE's jobs run): object features, REVERIE pre-training with OG, fine-tuning,
-    evaluation with pred_objid."""
+def test_the_reverie_table_after_the_pipeline(pipeline_copy):
+    """results/reverie_table.csv on a copy of the shared run taken on to the R2R table
+    (conftest.pipeline_copy: only REVERIE's jobs run): object features, REVERIE pre-training with
+    OG, fine-tuning, evaluation with pred_objid."""
     import h5py
     import pandas as pd
 
-    run_dir, _ = run_copy
+    run_dir, _ = pipeline_copy
     target = str(run_dir / "results" / "reverie_table.csv")
     plan = _snakemake(target, "--cores", "2", "-n", "--configfile", str(run_dir / "config.yaml"))
     assert plan.returncode == 0, plan.stderr[-3000:]
@@ -200,16 +194,14 @@ def _rendered_report(report: Path, tmp_path: Path) -> dict:
     return json.loads(html.unescape(found[-1]))
 
 
-def test_the_report_shows_every_table_and_figure_built(generated_run, tmp_path):
+def test_the_report_shows_every_table_and_figure_built(pipeline_run, tmp_path):
     """README, Report: `snakemake --report results/report.html`, no target named, on the folder of
     the shared run (the tables of the test above), opened in headless Chromium: it shows every
     result table and figure that was built (and no other), and a plain `snakemake` has nothing to
     do there."""
     from PIL import Image
 
-    base, cfg, _ = generated_run
-    # what the test above built; nothing to do after it, and built here when this test runs alone
-    built = _snakemake(*_pipeline_targets(base), "--cores", "2", "--configfile", str(cfg))
+    base, cfg, built = pipeline_run
     assert built.returncode == 0, built.stderr[-3000:]
     report = tmp_path / "report.html"  # not in the shared run's folder: its results are compared elsewhere
     run = _snakemake("--report", str(report), "--configfile", str(cfg))

@@ -13,12 +13,13 @@ from __future__ import annotations
 import csv
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import torch
 
 from ..devices import torch_device
-from ..errors import PanogenError
+from ..errors import PanogenError, rebuild_command
 from ..io import atomic_path, write_torch
 from ..eval import load_episodes
 from ..mp3d import load_graph
@@ -59,15 +60,33 @@ def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed
 
 
 def load_weights(model: torch.nn.Module, path) -> None:
+    """A pre-trained model.pt or fine-tuned best.pt into `model`, or one line naming the file: one that
+    is not a torch state dict (cut short, another file), or the weights of another agent.model."""
+    retrain = f"train it again: {rebuild_command(path)}"
+    if not Path(path).is_file():
+        raise PanogenError(f"{path}: agent weights missing; {retrain}")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError) as exc:
-        raise PanogenError(f"{path}: cannot load the agent weights ({str(exc).splitlines()[0]}); rerun its training") from None
-    missing, unexpected = model.load_state_dict(state, strict=False)
+        with warnings.catch_warnings():  # a file not torch's own warns about its "pickle protocol" first
+            warnings.simplefilter("ignore")
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises whatever its unpickler meets in a file not its own
+        raise PanogenError(f"{path}: not a torch file of agent weights ({type(exc).__name__}); {retrain}") from None
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise PanogenError(f"{path}: not a state dict of agent weights; {retrain}")
+    own = model.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
     if missing or unexpected:
         raise PanogenError(f"{path}: weights do not fit the configured model ({len(missing)} missing, "
                            f"{len(unexpected)} unexpected, e.g. {(missing + unexpected)[0]}); "
                            "use the same agent.model config as the run that wrote them")
+    shaped = [k for k in own if tuple(state[k].shape) != tuple(own[k].shape)]
+    if shaped:
+        k = shaped[0]
+        raise PanogenError(f"{path}: weights of another model size ({len(shaped)} tensors differ, e.g. {k} "
+                           f"{tuple(state[k].shape)} against the configured {tuple(own[k].shape)}); "
+                           "use the same agent.model config as the run that wrote them")
+    model.load_state_dict(state)
 
 
 def save_state(path, state: dict) -> None:

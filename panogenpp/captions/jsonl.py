@@ -12,7 +12,7 @@ import json
 import os
 from pathlib import Path
 
-from ..errors import PanogenError, check_id
+from ..errors import PanogenError, check_id, rebuild_command
 from ..io import atomic_path
 
 N_VIEWS = 36
@@ -81,9 +81,8 @@ def parse(path: str | Path, allow_truncated_tail: bool = False) -> tuple[list[di
 
 
 def recaption_hint(path: str | Path) -> str:
-    """The fix for a caption file that lacks a view's caption. Snakemake does not rerun a job whose
-    output exists, so a plain rerun would stop at the same caption: the file's job must be forced."""
-    return (f"caption the scan again: snakemake --cores 2 -f {path} (your --configfile after it), "
+    """The fix for a caption file that lacks a view's caption (errors.rebuild_command)."""
+    return (f"caption the scan again: {rebuild_command(path)}, "
             "or python -m panogenpp.captions into the same --out; then rerun your command")
 
 

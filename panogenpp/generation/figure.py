@@ -5,13 +5,22 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from PIL import Image, UnidentifiedImageError
 
-from ..errors import PanogenError
+from ..errors import PanogenError, rebuild_command
 from ..io import atomic_path
 
 LABELS = {"original": "original", "panogen": "PanoGen", "inpaint": "PanoGen++ inpainting",
           "outpaint": "PanoGen++ outpainting"}
+
+
+def read_rgba(path: Path, output: Path) -> np.ndarray:
+    """A stitched panorama as floats in [0, 1], alpha kept (0 where no view covers it)."""
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGBA")).astype(float) / 255
+    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+        raise PanogenError(f"{path}: not a readable image ({exc}); stitch it again: {rebuild_command(output)}") from None
 
 
 def comparison_figure(panoramas_dir: str | Path, sets: list[str], scans: list[str], rows: int, out: str | Path) -> None:
@@ -32,7 +41,7 @@ def comparison_figure(panoramas_dir: str | Path, sets: list[str], scans: list[st
     fig, axes = plt.subplots(len(picks), len(sets), figsize=(3.2 * len(sets), 1.8 * len(picks)), squeeze=False)
     for r, (scan, vp) in enumerate(picks):
         for c, s in enumerate(sets):
-            rgba = np.asarray(Image.open(root / s / scan / f"{vp}.png").convert("RGBA")).astype(float) / 255
+            rgba = read_rgba(root / s / scan / f"{vp}.png", root / s / scan)
             # uncovered bands (alpha 0) shown in grey
             rgb = rgba[..., :3] * rgba[..., 3:] + 0.5 * (1 - rgba[..., 3:])
             ax = axes[r][c]
