@@ -407,6 +407,7 @@ from panogenpp.errors import exit_on_error
 from panogenpp.workflow import run
 
 entry, where, log, ready = sys.argv[1:]
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as at a terminal: a background shell may ignore SIGINT
 
 def main():
     print("started", flush=True)
