@@ -29,7 +29,7 @@ import torch.nn.functional as F
 
 from .devices import torch_device
 from .diffusion.pipelines import torch_dtype
-from .errors import PanogenError
+from .errors import PanogenError, rebuild_command
 from .io import atomic_path, library_bars_on_terminal_only, progress_bar, run_fingerprint, write_torch
 from .masks import make_mask
 from .seeding import derive_seed, rng
@@ -118,7 +118,7 @@ def load_batch(pairs, idx, width: int, height: int) -> tuple[torch.Tensor, list[
 
     imgs = []
     for i in idx:
-        a = read_rgb(pairs[i][0], "re-run the views rule")
+        a = read_rgb(pairs[i][0], f"rebuild the scan's views: {rebuild_command(Path(pairs[i][0]).parents[1])}")
         if a.shape[:2] != (height, width):
             a = np.asarray(Image.fromarray(a).resize((width, height), Image.BICUBIC))
         imgs.append(a)

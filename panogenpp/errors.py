@@ -35,10 +35,10 @@ def check_id(value: object, what: str, where: str | Path) -> str:
     return value
 
 
-def rebuild_command(output: str | Path) -> str:
-    """The command that rebuilds a spoilt output of a rule. Snakemake does not rerun a job whose
+def rebuild_command(*outputs: str | Path) -> str:
+    """The command that rebuilds spoilt outputs of rules. Snakemake does not rerun a job whose
     output exists and is newer than its inputs, so a plain rerun would stop at the same file."""
-    return f"snakemake --cores 2 -f {output} (your --configfile after it)"
+    return f"snakemake --cores 2 -f {' '.join(map(str, outputs))} (your --configfile after it)"
 
 
 def error_line(exc: BaseException) -> str | None:

@@ -494,7 +494,16 @@ def load_bboxes(path: str | Path) -> dict[tuple[str, str], list[str]]:
         for obj_id, box in objects.items():
             if not isinstance(box, dict) or not isinstance(box.get("visible_pos"), list):
                 raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: field 'visible_pos' must be a list "
-                                   f"of view indices (got {describe_value(box)}); {fix}")
+                                   f"of view indices (got {describe_value(box.get('visible_pos') if isinstance(box, dict) else box)}); {fix}")
+            views, boxes = box["visible_pos"], box.get("bbox2d")
+            bad = next((v for v in views if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 36), None)
+            if bad is not None:
+                raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: visible_pos holds {describe_value(bad)}, "
+                                   f"not a view index 0..35; {fix}")
+            if (not isinstance(boxes, list) or len(boxes) != len(views)
+                    or not all(isinstance(b, list) and len(b) == 4 and all(map(is_number, b)) for b in boxes)):
+                raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: field 'bbox2d' must hold one box "
+                                   f"[x, y, w, h] per view of visible_pos ({len(views)}); {fix}")
             if box["visible_pos"]:
                 out.setdefault((scan, str(obj_id)), []).append(viewpoint)
     return out

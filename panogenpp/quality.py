@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy import linalg
 
-from .errors import PanogenError
+from .errors import PanogenError, rebuild_command
 from .seeding import rng as make_rng
 
 INCEPTION_FILE = "pt_inception-2015-12-05-6726825d.pth"  # the name pytorch-fid downloads to
@@ -276,7 +276,7 @@ def _read(items, fmt: str, views_cfg: dict) -> np.ndarray:
     out = []
     for _, vp, ix, folder in items:
         path = view_path(folder, vp, ix, fmt)
-        fix = f"regenerate {folder}"
+        fix = f"regenerate it: {rebuild_command(folder)}"
         im = read_rgb(path, fix)
         if im.shape[:2] != (views_cfg["height"], views_cfg["width"]):
             raise PanogenError(f"{path}: view is {im.shape[1]}x{im.shape[0]}, expected "
@@ -322,7 +322,7 @@ def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor
                "FID_std": fid_bootstrap_std(feats, [(s, v) for s, v, _, _ in items], real["_feats"],
                                             qcfg["fid_bootstrap"], seed, name),
                "KID": k, "KID_std": k_std, "colour FD": frechet_distance(thumbs, real["_thumbs"])}
-    seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate {f}"),
+    seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate it: {rebuild_command(f)}"),
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
             "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs,

@@ -41,8 +41,9 @@ def read_table(path: str | Path, kind: str, columns: Sequence[str]) -> pd.DataFr
     path = Path(path)
     try:
         frame = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise PanogenError(f"{path}: cannot be read as {kind} ({exc}); evaluate the agent again: "
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        why = " ".join(str(exc).split())
+        raise PanogenError(f"{path}: cannot be read as {kind} ({why}); evaluate the agent again: "
                            f"{rebuild_command(path)}") from None
     missing = [c for c in columns if c not in frame.columns]
     if missing:

@@ -405,7 +405,8 @@ def test_missing_and_corrupt_images(world_setup, tmp_path):
     missing.unlink()
     with pytest.raises(PanogenError) as e:
         caption_scan(captioner, SCAN, views, out, 8, progress=False)
-    assert str(missing) in str(e.value) and "views rule" in str(e.value)
+    # a plain rerun would not rewrite a file of a finished views folder: the line gives the command that does
+    assert str(missing) in str(e.value) and f"snakemake --cores 2 -f {views / SCAN} " in str(e.value)
 
     Image.new("RGB", (4, 4)).save(missing)
     bad = views / SCAN / "vpB" / "7.png"

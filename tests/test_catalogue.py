@@ -8,6 +8,7 @@ no finished output changed.
     inconsistent  well-formed, but disagreeing with another input (an id the other input does not have)
 """
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -354,211 +355,676 @@ def test_stage_cli(case, tmp_path, world_dir, sliced):
 
 
 # --------------------------------------------------------------------------- the rules
-# One family a case, where its script reads an input the command lines above do not: each on a copy
-# of the shared finished run (conftest.generated_run, whose bytes other tests compare), its target a
-# job not built there, so what the run finished is all there before and must be all there after. A
-# spoilt file keeps its modification time: Snakemake sees no changed input and reruns nothing
-# finished; only the rule's own reading stands between the bad input and a result.
+# Every rule with an unreadable, a malformed and an inconsistent input of its own, through Snakemake
+# on copies of the shared run taken on to the R2R table (conftest.pipeline_run): one copy per kind,
+# its cases in five Snakemake runs (`-k`: the cases' jobs fail side by side, each on its own input).
+# A case spoils files of the copy and names a target: a job not built there, or one whose outputs it
+# removes first (as if never run). A spoilt file keeps its modification time: Snakemake sees no
+# changed input and reruns nothing finished; only the rule's own reading stands between the bad
+# input and a result. A run's cases are independent (no target waits for another case's, none reads
+# another's spoilt file) and the copy is put back as it was after each run; the runs go from the
+# last rules to the first, so no later run's jobs need an output an earlier run's failed job touched.
+# world_scan reads no file (its input is the config, checked before any job: test_bad_input).
 
 
-def spoil(path: Path, change) -> None:
-    """change(path) rewrites the file; its times are put back (see above)."""
-    times = path.stat()
-    change(path)
-    import os
+class Run:
+    """A copy of the shared run: its folders, its three scans, and what the cases changed."""
 
-    os.utime(path, ns=(times.st_atime_ns, times.st_mtime_ns))
+    def __init__(self, base: Path, config: Path):
+        self.base, self.config = base, config
+        splits = json.loads((base / "data" / "annotations" / "splits.json").read_text())
+        self.train, self.unseen, self.test = splits["train"][0], splits["val_unseen"][0], splits["test"][0]
+        self._saved: list[tuple[Path, Path]] = []  # (path, its saved copy), put back in reverse order
+
+    def data(self, *parts) -> Path:
+        return self.base.joinpath("data", *parts)
+
+    def work(self, *parts) -> Path:
+        return self.base.joinpath("work", *parts)
+
+    def results(self, *parts) -> Path:
+        return self.base.joinpath("results", *parts)
+
+    def _save(self, path: Path, move: bool) -> None:
+        saved = self.base.parent / "saved" / str(len(self._saved))
+        saved.parent.mkdir(exist_ok=True)
+        if move:
+            path.rename(saved)
+        elif path.is_dir():
+            shutil.copytree(path, saved, symlinks=True)
+        else:
+            shutil.copy2(path, saved)
+        self._saved.append((path, saved))
+
+    def spoil(self, path: Path, change) -> Path:
+        """change(path) rewrites the file (or folder); its times are put back (see above)."""
+        self._save(path, move=False)
+        times = path.stat()
+        change(path)
+        os.utime(path, ns=(times.st_atime_ns, times.st_mtime_ns))
+        return path
+
+    def remove(self, *paths: Path) -> None:
+        for path in paths:
+            self._save(path, move=True)
+
+    def put_back(self) -> None:
+        for path, saved in reversed(self._saved):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+            path.parent.mkdir(parents=True, exist_ok=True)  # a failed job's empty folders may be gone
+            saved.rename(path)
+        self._saved.clear()
+
+    def view(self, folder: Path, ix: int, k: int = 0) -> Path:
+        """View ix of the k-th viewpoint folder (sorted) of a views or generated folder."""
+        return sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))[k] / f"{ix}.png"
+
+    def eval_outputs(self, task: str, name: str) -> list[Path]:
+        out = self.results("agent", task, name, "seed0")
+        return [out / "scores.csv", out / "episodes.csv", out / "submission.json"]
 
 
-def train_scan(base: Path) -> str:
-    [captions] = (base / "work" / "captions").glob("*.jsonl")
-    return captions.stem
+def garbage(path: Path) -> None:
+    path.write_bytes(GARBAGE)
 
 
-def rule_fails(base: Path, config: Path, target: str, log: str, *words) -> str:
-    """snakemake TARGET fails, its job's log ends with the one error line (no traceback in it), the
-    line names every word, and every file the run had finished is as it was; returns the line."""
-    from conftest import SNAKEMAKE, output_hashes
-
-    def hashes():  # results/config.yaml aside: every run rewrites it, the resolved config of the latest run
-        return {k: v for k, v in output_hashes(base).items() if k != "results/config.yaml"}
-
-    before = hashes()
-    run = subprocess.run([*SNAKEMAKE, target, "--cores", "1", "--configfile", str(config)], cwd=ROOT,
-                         capture_output=True, text=True)
-    assert run.returncode != 0, run.stdout[-2000:] + run.stderr[-2000:]
-    log_file = base / "results" / "logs" / f"{log}.log"
-    text = log_file.read_text()
-    assert "Traceback" not in text, text
-    lines = [line for line in text.splitlines() if line.strip()]
-    line = lines[-1]
-    assert line.startswith("panogenpp: error: ") and [l for l in lines if l.startswith("panogenpp: ")] == [line], text
-    for w in words:
-        assert w in line, (w, line)
-    assert line in run.stderr  # on the terminal too, beside Snakemake's pointer to the log
-    after = hashes()
-    assert {k: after.get(k) for k in before} == before  # nothing finished is changed or lost
-    # and nothing new but staging folders (".name.partial", kept for a resumed run)
-    assert all(any(part.startswith(".") for part in Path(k).parts) for k in set(after) - set(before)), \
-        sorted(set(after) - set(before))
-    return line
+def jsonl_edit(path: Path, change) -> None:
+    """change(records) edits the caption file's records in place (a list of dicts)."""
+    records = [json.loads(line) for line in path.read_text().splitlines()]
+    change(records)
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
 
 
-@pytest.mark.workflow
-def test_rule_adapt_with_a_malformed_caption_file(run_copy):
-    base, config = run_copy
-    captions = base / "work" / "captions" / f"{train_scan(base)}.jsonl"
+def torch_edit(path: Path, change) -> None:
+    import torch
 
-    def drop_a_key(path):
-        lines = path.read_text().splitlines()
-        lines[3] = json.dumps({k: v for k, v in json.loads(lines[3]).items() if k != "caption"})
-        path.write_text("\n".join(lines) + "\n")
-
-    spoil(captions, drop_a_key)
-    # the adapter of the one-panorama ablation (experiments.ablations.max_panoramas: [1]): not built yet
-    rule_fails(base, config, str(base / "work" / "adapters" / "n1" / "inpaint" / "adapter.json"), "adapt/n1/inpaint",
-               f"{captions}: line 4", "expected an object with keys")
+    state = torch.load(path, weights_only=True)
+    torch.save(change(state), path)
 
 
-@pytest.mark.workflow
-def test_rule_generate_with_captions_that_miss_a_view(run_copy):
+def hdf5_edit(path: Path, change) -> None:
+    import h5py
+
+    with h5py.File(path, "r+") as f:
+        change(f)
+
+
+def narrower(state: dict) -> dict:  # as a checkpoint of an agent of another width would be
+    key = next(k for k, v in state.items() if v.ndim == 2)
+    return {**state, key: state[key][:, :-1].clone()}
+
+
+def viewpoint_folders(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
+
+
+RULE_CASES: dict[str, list] = {"unreadable": [], "malformed": [], "inconsistent": []}
+
+
+def rule_case(kind: str, stage: int):
+    """A rule case: a function of the Run that spoils its input and returns (target, the job's log
+    name under results/logs, words its one line names); `stage`: which of the copy's runs it joins."""
+    def register(make):
+        make.kind, make.stage = kind, stage
+        RULE_CASES[kind].append(make)
+        return make
+    return register
+
+
+# -- run 1: the result table and generation of a set not generated yet (the SRM mask ablation)
+
+def _table_job(r: Run):
+    r.remove(*(r.results(f"r2r_table{end}.csv") for end in ("", "_scores", "_differences", "_finetune")),
+             r.results("figures", "r2r_table_differences.png"), r.results("figures", "r2r_table_finetune.png"))
+    return str(r.results("r2r_table.csv")), "tables/r2r_table"
+
+
+@rule_case("unreadable", 1)
+def rule_table_unreadable(r):
+    scores = r.spoil(r.eval_outputs("R2R", "panogen-p30")[0], garbage)
+    return (*_table_job(r), [str(scores), "cannot be read", f"snakemake --cores 2 -f {scores}"])
+
+
+@rule_case("malformed", 1)
+def rule_table_malformed(r):  # a score file without a column
+    import pandas as pd
+
+    scores = r.spoil(r.eval_outputs("R2R", "panogen-p30")[0],
+                     lambda p: pd.read_csv(p).drop(columns=["SR"]).to_csv(p, index=False))
+    return (*_table_job(r), [str(scores), "['SR'] are missing", f"snakemake --cores 2 -f {scores}"])
+
+
+@rule_case("inconsistent", 1)
+def rule_table_inconsistent(r):  # a row scored on other episodes than the baseline
+    import pandas as pd
+
+    def other_episodes(p):
+        frame = pd.read_csv(p)
+        frame["instr_id"] = frame["instr_id"].astype(str) + "9"
+        frame.to_csv(p, index=False)
+
+    episodes = r.spoil(r.eval_outputs("R2R", "panogen-p30")[1], other_episodes)
+    return (*_table_job(r), ["panogen-p30", "other episodes"])
+
+
+def _generate_job(r: Run):
+    return str(r.work("generated", "inpaint-SRM", r.train)), f"generate/inpaint-SRM/{r.train}"
+
+
+@rule_case("unreadable", 1)
+def rule_generate_unreadable(r):  # the inpainting adapter's weights
+    weights = r.spoil(r.work("adapters", "inpaint", "pytorch_lora_weights.safetensors"), garbage)
+    return (*_generate_job(r), [str(weights)])
+
+
+@rule_case("malformed", 1)
+def rule_generate_malformed(r):  # the adapter's record without its kind
+    record = r.spoil(r.work("adapters", "inpaint", "adapter.json"), lambda p: edit_json(p, lambda d: d.pop("kind")))
+    return (*_generate_job(r), [str(record)])
+
+
+@rule_case("inconsistent", 1)
+def rule_generate_inconsistent(r):  # captions that miss a view of a viewpoint it generates
     import yaml
 
     from panogenpp.generation import select_viewpoints
     from panogenpp.mp3d import load_connectivity
 
-    base, config = run_copy
-    cfg = yaml.safe_load(config.read_text())
-    scan = train_scan(base)
-    included = [v.image_id for v in load_connectivity(base / "data" / "connectivity" / f"{scan}_connectivity.json")
+    cfg = yaml.safe_load(r.config.read_text())
+    included = [v.image_id for v in load_connectivity(r.data("connectivity", f"{r.train}_connectivity.json"))
                 if v.included]
-    vp = select_viewpoints(included, cfg["generate"]["max_per_scan"], cfg["seed"], scan)[0]  # one it generates
-    captions = base / "work" / "captions" / f"{scan}.jsonl"
-    keep = [line for line in captions.read_text().splitlines(keepends=True)
-            if (json.loads(line)["viewpoint"], json.loads(line)["view"]) != (vp, 4)]
-    spoil(captions, lambda p: p.write_text("".join(keep)))
-    # an ablation's set (the SRM mask strategy): not generated yet; its inputs are checked before any model loads
-    rule_fails(base, config, str(base / "work" / "generated" / "inpaint-SRM" / scan), f"generate/inpaint-SRM/{scan}",
-               str(captions), f"viewpoint {vp} view 4", "snakemake --cores 2 -f")
+    vp = select_viewpoints(included, cfg["generate"]["max_per_scan"], cfg["seed"], r.train)[0]
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"),
+                       lambda p: jsonl_edit(p, lambda rs: rs.remove(next(x for x in rs if (x["viewpoint"], x["view"]) == (vp, 4)))))
+    return (*_generate_job(r), [str(captions), f"viewpoint {vp} view 4", "snakemake --cores 2 -f"])
 
 
-def generated_view(base: Path, gen_set: str, ix: int) -> Path:
-    """View ix of the first generated viewpoint of the training scan in a set of the run."""
-    folder = base / "work" / "generated" / gen_set / train_scan(base)
-    return folder / sorted(p.name for p in folder.iterdir() if p.is_dir())[0] / f"{ix}.png"
+# -- run 2: an agent's evaluation and Table 6
+
+def _agent_eval_job(r: Run):
+    r.remove(*r.eval_outputs("R2R", "none"))
+    return str(r.eval_outputs("R2R", "none")[0]), "agent_eval/R2R/none/seed0"
+
+
+@rule_case("unreadable", 2)
+def rule_agent_eval_unreadable(r):
+    best = r.spoil(r.work("agent", "R2R", "none", "seed0", "best.pt"), garbage)
+    return (*_agent_eval_job(r), [str(best), "not a torch file of agent weights", f"snakemake --cores 2 -f {best}"])
+
+
+@rule_case("malformed", 2)
+def rule_agent_eval_malformed(r):  # a checkpoint without one of its tensors
+    best = r.spoil(r.work("agent", "R2R", "none", "seed0", "best.pt"),
+                   lambda p: torch_edit(p, lambda s: dict(list(s.items())[1:])))
+    return (*_agent_eval_job(r), [str(best), "1 missing"])
+
+
+@rule_case("inconsistent", 2)
+def rule_agent_eval_inconsistent(r):  # a checkpoint of an agent of another width than the config's
+    best = r.spoil(r.work("agent", "R2R", "none", "seed0", "best.pt"), lambda p: torch_edit(p, narrower))
+    return (*_agent_eval_job(r), [str(best), "weights of another model size", "agent.model"])
+
+
+def _fid_table_job(r: Run):
+    r.remove(r.results("fid_table.csv"), r.results("fid_table_differences.csv"),
+             r.results("figures", "fid_table_differences.png"))
+    return str(r.results("fid_table.csv")), "fid_table"
+
+
+@rule_case("unreadable", 2)
+def rule_fid_table_unreadable(r):
+    view = r.spoil(r.view(r.work("generated", "outpaint", r.train), 20), garbage)
+    return (*_fid_table_job(r), [str(view), "not a readable image"])
+
+
+@rule_case("malformed", 2)
+def rule_fid_table_malformed(r):  # a generated view of another size
+    folder = r.work("generated", "outpaint", r.train)
+    view = r.spoil(r.view(folder, 20), lambda p: resize(p, (32, 24)))
+    return (*_fid_table_job(r), [str(view), "32x24", "64x48", f"snakemake --cores 2 -f {folder} "])
+
+
+@rule_case("inconsistent", 2)
+def rule_fid_table_inconsistent(r):  # a generated viewpoint the original views do not have
+    folder = r.work("generated", "outpaint", r.train)
+    first = viewpoint_folders(folder)[0]
+    r.spoil(folder, lambda p: first.rename(p / ("f" * 32)))
+    return (*_fid_table_job(r), ["f" * 32, "outpaint"])
+
+
+# -- run 3: the rules nothing later in the pipeline waits for here, side by side
+
+def _adapt_job(r: Run):  # the one-panorama ablation's adapter (experiments.ablations.max_panoramas: [1])
+    return str(r.work("adapters", "n1", "inpaint", "adapter.json")), "adapt/n1/inpaint"
+
+
+@rule_case("unreadable", 3)
+def rule_adapt_unreadable(r):
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"), garbage)
+    return (*_adapt_job(r), [str(captions), "the file is corrupt"])
+
+
+@rule_case("malformed", 3)
+def rule_adapt_malformed(r):  # a caption line without its caption
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"), lambda p: jsonl_edit(p, lambda rs: rs[3].pop("caption")))
+    return (*_adapt_job(r), [f"{captions}: line 4", "expected an object with keys"])
+
+
+@rule_case("inconsistent", 3)
+def rule_adapt_inconsistent(r):  # a caption of a viewpoint the views folder does not have, in place of one it has
+    captions = r.work("captions", f"{r.train}.jsonl")
+    first = json.loads(captions.read_text().splitlines()[0])
+    r.spoil(captions, lambda p: jsonl_edit(p, lambda rs: rs[0].update(viewpoint="f" * 32)))
+    return (*_adapt_job(r), [str(captions), f"viewpoint {first['viewpoint']} view {first['view']}"])
+
+
+def _features_job(r: Run):
+    r.remove(r.work("features", "inpaint.hdf5"))
+    return str(r.work("features", "inpaint.hdf5")), "features/inpaint"
+
+
+@rule_case("unreadable", 3)
+def rule_features_unreadable(r):
+    view = r.spoil(r.view(r.work("generated", "inpaint", r.train), 7), garbage)
+    return (*_features_job(r), [str(view), "not a readable image"])
+
+
+@rule_case("malformed", 3)
+def rule_features_malformed(r):  # a generated view of another size than the config's
+    view = r.spoil(r.view(r.work("generated", "inpaint", r.train), 7), lambda p: resize(p, (32, 24)))
+    return (*_features_job(r), [str(view), "32x24", "64x48"])
+
+
+@rule_case("inconsistent", 3)
+def rule_features_inconsistent(r):  # a viewpoint folder with 35 of the 36 views its siblings have
+    view = r.view(r.work("generated", "inpaint", r.train), 35)
+    r.remove(view)
+    return (*_features_job(r), [str(view)])
+
+
+def _generation_figure_job(r: Run):
+    r.remove(r.results("figures", "generation_comparison.png"))
+    return str(r.results("figures", "generation_comparison.png")), "generation_figure"
+
+
+def _first_panorama(r: Run, gen_set: str) -> Path:
+    return sorted(r.work("panoramas", gen_set, r.train).glob("*.png"))[0]  # the figure's first row
+
+
+@rule_case("unreadable", 3)
+def rule_generation_figure_unreadable(r):
+    pano = r.spoil(_first_panorama(r, "inpaint"), garbage)
+    return (*_generation_figure_job(r), [str(pano), "not a readable image",
+                                     f"snakemake --cores 2 -f {pano.parent}"])
+
+
+@rule_case("malformed", 3)
+def rule_generation_figure_malformed(r):  # a panorama of another size than the original's
+    pano = r.spoil(_first_panorama(r, "outpaint"), lambda p: resize(p, (64, 64)))
+    return (*_generation_figure_job(r), [str(pano), "64x64", "128x64", f"snakemake --cores 2 -f {pano.parent}"])
+
+
+@rule_case("inconsistent", 3)
+def rule_generation_figure_inconsistent(r):  # one set's panoramas of other viewpoints than the others'
+    folder = r.work("panoramas", "outpaint", r.train)
+    r.spoil(folder, lambda d: [p.rename(p.with_name(p.name.replace(p.stem, p.stem[::-1]))) for p in d.glob("*.png")])
+    return (*_generation_figure_job(r), [str(r.work("panoramas")), "outpaint", "snakemake --cores 2 -f"])
+
+
+def _panoramas_job(r: Run):
+    r.remove(r.work("panoramas", "original", r.test))
+    return str(r.work("panoramas", "original", r.test)), f"panoramas/original/{r.test}"
+
+
+@rule_case("unreadable", 3)
+def rule_panoramas_unreadable(r):
+    view = r.spoil(r.view(r.work("views", r.test), 5), garbage)
+    return (*_panoramas_job(r), [str(view), "not a readable image", f"snakemake --cores 2 -f {view.parents[1]}"])
+
+
+@rule_case("malformed", 3)
+def rule_panoramas_malformed(r):  # one view of another size than its 35 siblings
+    view = r.spoil(r.view(r.work("views", r.test), 5), lambda p: resize(p, (32, 24)))
+    return (*_panoramas_job(r), [str(view), "32x24"])
+
+
+@rule_case("inconsistent", 3)
+def rule_panoramas_inconsistent(r):  # a viewpoint folder with 35 of the 36 views
+    view = r.view(r.work("views", r.test), 35)
+    r.remove(view)
+    return (*_panoramas_job(r), [str(view), "missing"])
+
+
+def _captions_job(r: Run):  # the captions of a scan outside the captioned splits: a job not built
+    return str(r.work("captions", f"{r.unseen}.jsonl")), f"captions/{r.unseen}"
+
+
+@rule_case("unreadable", 3)
+def rule_captions_unreadable(r):
+    view = r.spoil(r.view(r.work("views", r.unseen), 5), garbage)
+    return (*_captions_job(r), [str(view), "corrupt view image", f"snakemake --cores 2 -f {view.parents[1]}"])
+
+
+@rule_case("malformed", 3)
+def rule_captions_malformed(r):  # the world's metadata of the scan cut short
+    meta = r.spoil(r.data("v1", "scans", r.unseen, "world_metadata.json"), lambda p: p.write_text(p.read_text()[:-100]))
+    return (*_captions_job(r), [str(meta), "corrupt world metadata", f"snakemake --cores 2 -f {meta}"])
+
+
+@rule_case("inconsistent", 3)
+def rule_captions_inconsistent(r):  # the metadata of another scan in the scan's place
+    meta = r.data("v1", "scans", r.unseen, "world_metadata.json")
+    other = r.data("v1", "scans", r.test, "world_metadata.json")
+    r.spoil(meta, lambda p: p.write_bytes(other.read_bytes()))
+    return (*_captions_job(r), [str(meta), f"metadata of scan {r.test}, not of {r.unseen}"])
+
+
+def _object_features_job(r: Run):  # REVERIE's object features of a set: not built for the R2R table
+    return str(r.work("features", "objects", "panogen.hdf5")), "object_features/panogen"
+
+
+@rule_case("unreadable", 3)
+def rule_object_features_unreadable(r):
+    boxes = r.spoil(r.data("annotations", "BBoxes.json"), garbage)
+    return (*_object_features_job(r), [str(boxes), "cannot be read"])
+
+
+@rule_case("malformed", 3)
+def rule_object_features_malformed(r):  # an object without its visible views
+    boxes = r.data("annotations", "BBoxes.json")
+    key = next(k for k, objs in json.loads(boxes.read_text()).items() if objs)
+    r.spoil(boxes, lambda p: edit_json(p, lambda d: next(iter(d[key].values())).pop("visible_pos")))
+    return (*_object_features_job(r), [str(boxes), key, "visible_pos"])
+
+
+@rule_case("inconsistent", 3)
+def rule_object_features_inconsistent(r):  # boxes of a view index the views do not have
+    boxes = r.data("annotations", "BBoxes.json")
+    key = next(k for k, objs in json.loads(boxes.read_text()).items()
+               if k.startswith(r.train) and any(o["visible_pos"] for o in objs.values()))
+
+    def view_36(d):
+        box = next(o for o in d[key].values() if o["visible_pos"])
+        box["visible_pos"][0] = 36
+
+    r.spoil(boxes, lambda p: edit_json(p, view_36))
+    return (*_object_features_job(r), [str(boxes), key, "36"])
+
+
+def _sanity_eval_job(r: Run):
+    r.remove(*r.eval_outputs("R2R", "random"))
+    return str(r.eval_outputs("R2R", "random")[0]), "sanity_eval/R2R/random/seed0"
+
+
+@rule_case("unreadable", 3)
+def rule_sanity_eval_unreadable(r):
+    ann = r.spoil(r.data("annotations", "R2R_test.json"), garbage)
+    return (*_sanity_eval_job(r), [str(ann), "cannot be read"])
+
+
+@rule_case("malformed", 3)
+def rule_sanity_eval_malformed(r):  # an episode without its path
+    ann = r.spoil(r.data("annotations", "R2R_test.json"), lambda p: edit_json(p, lambda d: d[0].pop("path")))
+    return (*_sanity_eval_job(r), [str(ann), "item 0", "path"])
+
+
+@rule_case("inconsistent", 3)
+def rule_sanity_eval_inconsistent(r):  # a path through a viewpoint the scan's connectivity does not have
+    ann = r.spoil(r.data("annotations", "R2R_test.json"), lambda p: edit_json(p, lambda d: d[0]["path"].__setitem__(1, "f" * 32)))
+    return (*_sanity_eval_job(r), [str(ann), "item 0", "f" * 32])
+
+
+def _agent_pretrain_job(r: Run):
+    r.remove(r.work("agent", "pretrain", "panogen", "seed0", "model.pt"))
+    return str(r.work("agent", "pretrain", "panogen", "seed0", "model.pt")), "agent_pretrain/panogen/seed0"
+
+
+@rule_case("unreadable", 3)
+def rule_agent_pretrain_unreadable(r):
+    features = r.spoil(r.work("features", "panogen.hdf5"), garbage)
+    return (*_agent_pretrain_job(r), [str(features), "not a readable HDF5 feature file"])
+
+
+@rule_case("malformed", 3)
+def rule_agent_pretrain_malformed(r):  # a viewpoint's features without their 36 rows
+    features = r.work("features", "panogen.hdf5")
+
+    def cut(f):
+        key = sorted(f.keys())[0]
+        data = f[key][:35]
+        attrs = dict(f[key].attrs)
+        del f[key]
+        f.create_dataset(key, data=data).attrs.update(attrs)
+
+    r.spoil(features, lambda p: hdf5_edit(p, cut))
+    return (*_agent_pretrain_job(r), [str(features), "(35,"])
+
+
+@rule_case("inconsistent", 3)
+def rule_agent_pretrain_inconsistent(r):  # a set's features of another width than the original features
+    features = r.work("features", "panogen.hdf5")
+
+    def wider(f):
+        for key in list(f.keys()):
+            data, attrs = f[key][:], dict(f[key].attrs)
+            del f[key]
+            f.create_dataset(key, data=__import__("numpy").pad(data, ((0, 0), (0, 1)))).attrs.update(attrs)
+
+    r.spoil(features, lambda p: hdf5_edit(p, wider))
+    return (*_agent_pretrain_job(r), [str(features), "columns", "the same encoder"])
+
+
+def _agent_finetune_job(r: Run):  # an ablation's agent (replacement 10 %): not built for the R2R table
+    return str(r.work("agent", "R2R", "outpaint-p10", "seed0", "best.pt")), "agent_finetune/R2R/outpaint-p10/seed0"
+
+
+@rule_case("unreadable", 3)
+def rule_agent_finetune_unreadable(r):
+    pretrained = r.spoil(r.work("agent", "pretrain", "outpaint", "seed0", "model.pt"), garbage)
+    return (*_agent_finetune_job(r), [str(pretrained), "not a torch file of agent weights",
+                                  f"snakemake --cores 2 -f {pretrained}"])
+
+
+@rule_case("malformed", 3)
+def rule_agent_finetune_malformed(r):  # a torch file that is not a state dict
+    pretrained = r.spoil(r.work("agent", "pretrain", "outpaint", "seed0", "model.pt"),
+                         lambda p: torch_edit(p, lambda s: list(s.values())))
+    return (*_agent_finetune_job(r), [str(pretrained), "not a state dict"])
+
+
+@rule_case("inconsistent", 3)
+def rule_agent_finetune_inconsistent(r):  # pre-trained weights of another model width
+    pretrained = r.spoil(r.work("agent", "pretrain", "outpaint", "seed0", "model.pt"), lambda p: torch_edit(p, narrower))
+    return (*_agent_finetune_job(r), [str(pretrained), "weights of another model size"])
+
+
+# -- run 4: captions.json, the views of a scan, the agent's tokenizer
+
+def _captions_json_job(r: Run):
+    r.remove(r.work("captions", "captions.json"))
+    return str(r.work("captions", "captions.json")), "captions/captions_json"
+
+
+@rule_case("unreadable", 4)
+def rule_captions_json_unreadable(r):
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"), garbage)
+    return (*_captions_json_job(r), [str(captions), "the file is corrupt"])
+
+
+@rule_case("malformed", 4)
+def rule_captions_json_malformed(r):  # a caption that is not a string
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"), lambda p: jsonl_edit(p, lambda rs: rs[5].update(caption=5)))
+    return (*_captions_json_job(r), [f"{captions}: line 6", "bad field types"])
+
+
+@rule_case("inconsistent", 4)
+def rule_captions_json_inconsistent(r):  # one view captioned twice, differently
+    captions = r.work("captions", f"{r.train}.jsonl")
+    r.spoil(captions, lambda p: jsonl_edit(p, lambda rs: rs.append({**rs[2], "caption": "another caption"})))
+    first = json.loads(captions.read_text().splitlines()[2])
+    return (*_captions_json_job(r), [str(captions), f"{first['scan']}_{first['viewpoint']}_{first['view']}",
+                                 "captioned differently"])
+
+
+def _views_job(r: Run):
+    r.remove(r.work("views", r.test))
+    return str(r.work("views", r.test)), f"views/{r.test}"
+
+
+def _face(r: Run, scan: str, face: int) -> Path:
+    from panogenpp.mp3d import load_connectivity
+
+    vp = next(v.image_id for v in load_connectivity(r.data("connectivity", f"{scan}_connectivity.json")) if v.included)
+    return r.data("v1", "scans", scan, "matterport_skybox_images", f"{vp}_skybox{face}_sami.jpg")
+
+
+@rule_case("unreadable", 4)
+def rule_views_unreadable(r):
+    face = r.spoil(_face(r, r.test, 0), garbage)
+    return (*_views_job(r), [str(face), "not a readable image"])
+
+
+@rule_case("malformed", 4)
+def rule_views_malformed(r):  # one face smaller than the others
+    face = r.spoil(_face(r, r.test, 2), lambda p: resize(p, (32, 32)))
+    return (*_views_job(r), [str(face), "face is 32x32", "expected 64x64"])
+
+
+@rule_case("inconsistent", 4)
+def rule_views_inconsistent(r):  # the connectivity of another scan in the scan's place
+    face = _face(r, r.unseen, 0).name
+    other = r.data("connectivity", f"{r.unseen}_connectivity.json")
+    r.spoil(r.data("connectivity", f"{r.test}_connectivity.json"), lambda p: p.write_bytes(other.read_bytes()))
+    return (*_views_job(r), [face, "missing"])
+
+
+def _agent_tokenizer_job(r: Run):
+    r.remove(r.work("agent", "tokenizer"))
+    return str(r.work("agent", "tokenizer")), "agent_tokenizer"
+
+
+@rule_case("unreadable", 4)
+def rule_agent_tokenizer_unreadable(r):
+    ann = r.spoil(r.data("annotations", "R2R_train.json"), garbage)
+    return (*_agent_tokenizer_job(r), [str(ann), "cannot be read"])
+
+
+@rule_case("malformed", 4)
+def rule_agent_tokenizer_malformed(r):  # an episode without its instructions
+    ann = r.spoil(r.data("annotations", "R2R_train.json"), lambda p: edit_json(p, lambda d: d[1].pop("instructions")))
+    return (*_agent_tokenizer_job(r), [str(ann), "item 1", "instructions"])
+
+
+@rule_case("inconsistent", 4)
+def rule_agent_tokenizer_inconsistent(r):  # instructions with more distinct characters than the vocabulary's size
+    ann = r.spoil(r.data("annotations", "R2R_train.json"),
+                  lambda p: edit_json(p, lambda d: d[0]["instructions"].__setitem__(0, "".join(map(chr, range(0x4E00, 0x5300))))))
+    return (*_agent_tokenizer_job(r), ["agent.tokenizer.vocab_size", "distinct"])
+
+
+# -- run 5: the world's annotations (every agent job waits for them)
+
+def _world_annotations_job(r: Run):
+    ann = r.data("annotations")
+    r.remove(*sorted(ann.glob("*.json")), r.data("connectivity", "scans.txt"))
+    return str(r.data("annotations", "splits.json")), "world_annotations"
+
+
+@rule_case("unreadable", 5)
+def rule_world_annotations_unreadable(r):
+    conn = r.data("connectivity", f"{r.unseen}_connectivity.json")
+    r.spoil(conn, garbage)
+    return (*_world_annotations_job(r), [str(conn), "cannot be read"])
+
+
+@rule_case("malformed", 5)
+def rule_world_annotations_malformed(r):  # the metadata without its per-view part
+    meta = r.spoil(r.data("v1", "scans", r.unseen, "world_metadata.json"), lambda p: edit_json(p, lambda d: d.pop("views")))
+    return (*_world_annotations_job(r), [str(meta), "corrupt world metadata", "views", f"snakemake --cores 2 -f {meta}"])
+
+
+@rule_case("inconsistent", 5)
+def rule_world_annotations_inconsistent(r):  # the metadata of another scan in the scan's place
+    meta = r.data("v1", "scans", r.unseen, "world_metadata.json")
+    other = r.data("v1", "scans", r.test, "world_metadata.json")
+    r.spoil(meta, lambda p: p.write_bytes(other.read_bytes()))
+    return (*_world_annotations_job(r), [str(meta), f"metadata of scan {r.test}, not of {r.unseen}"])
+
+
+def _hashes(base: Path) -> dict[str, str]:
+    """The run's outputs (conftest.output_hashes) but results/config.yaml, the resolved config of
+    the latest run, which every run rewrites."""
+    from conftest import output_hashes
+
+    return {k: v for k, v in output_hashes(base).items() if k != "results/config.yaml"}
+
+
+@pytest.fixture(scope="session")
+def rule_runs(pipeline_run, tmp_path_factory):
+    """For each kind, its cases run on their own copy of the shared run, run by run: {case name:
+    (the snakemake run, the job's log, its words, what the run changed or added)}."""
+    from conftest import SNAKEMAKE, _copy_run
+
+    base, _, run = pipeline_run
+    assert run.returncode == 0, run.stderr[-3000:]
+    done: dict[str, dict] = {}
+
+    def of(kind: str) -> dict:
+        if kind not in done:
+            folder = tmp_path_factory.mktemp(kind)
+            r = Run(folder / "run", _copy_run(base, folder / "run"))
+            results = {}
+            for stage in sorted({c.stage for c in RULE_CASES[kind]}):
+                cases = [c for c in RULE_CASES[kind] if c.stage == stage]
+                made = {c.__name__: c(r) for c in cases}
+                before = _hashes(r.base)
+                snake = subprocess.run([*SNAKEMAKE, *(t for t, _, _ in made.values()), "-k", "--cores", "2",
+                                        "--configfile", str(r.config)], cwd=ROOT, capture_output=True, text=True)
+                after = _hashes(r.base)
+                changed = sorted(k for k in before if after.get(k) != before[k])
+                # nothing new but staging files (".name.partial" folders, "name.partial" files: kept for a resumed run)
+                added = sorted(k for k in set(after) - set(before)
+                       if not (k.endswith(".partial") or any(p.startswith(".") for p in Path(k).parts)))
+                for name, (target, log, words) in made.items():
+                    log_file = r.results("logs", f"{log}.log")
+                    results[name] = (snake, log_file.read_text() if log_file.exists() else None, words,
+                                     changed + added)
+                r.put_back()
+            done[kind] = results
+        return done[kind]
+
+    return of
+
+
+ALL_RULE_CASES = [c for kind in RULE_CASES.values() for c in kind]
 
 
 @pytest.mark.workflow
-def test_rule_features_with_an_unreadable_generated_view(run_copy):
-    base, config = run_copy
-    view = generated_view(base, "inpaint", 7)
-    spoil(view, lambda p: p.write_bytes(GARBAGE))
-    rule_fails(base, config, str(base / "work" / "features" / "inpaint.hdf5"), "features/inpaint",
-               str(view), "not a readable image")
+@pytest.mark.parametrize("case", ALL_RULE_CASES, ids=lambda c: c.__name__.removeprefix("rule_").replace("_", "-"))
+def test_rule(case, rule_runs):
+    """The job fails, its log ends with the one error line (no traceback in it), the line names
+    every word and is on the terminal too, and every file the run had finished is as it was."""
+    snake, text, words, changed = rule_runs(case.kind)[case.__name__]
+    assert snake.returncode != 0, snake.stdout[-2000:] + snake.stderr[-2000:]
+    assert text is not None, snake.stderr[-3000:]  # the job ran: no other case's job held it back
+    assert "Traceback" not in text, text
+    lines = [line for line in text.splitlines() if line.strip()]
+    line = lines[-1]
+    assert line.startswith("panogenpp: error: ") and [x for x in lines if x.startswith("panogenpp: ")] == [line], text
+    for w in words:
+        assert w in line, (w, line)
+    assert line in snake.stderr  # on the terminal too, beside Snakemake's pointer to the log
+    assert not changed, changed  # nothing finished is changed or lost, by any job of the run
 
 
-@pytest.mark.workflow
-def test_rule_sanity_eval_with_an_annotation_that_disagrees_with_the_connectivity(run_copy):
-    from conftest import SNAKEMAKE
+def test_every_rule_has_a_case_of_each_kind():
+    import re
 
-    base, config = run_copy
-    # the shared run wrote the training scan's world only: the rest of it, which the evaluation reads
-    world = subprocess.run([*SNAKEMAKE, "world", "--cores", "2", "--configfile", str(config)], cwd=ROOT,
-                           capture_output=True, text=True)
-    assert world.returncode == 0, world.stderr[-3000:]
-    ann = base / "data" / "annotations" / "R2R_val_unseen.json"
-    spoil(ann, lambda p: edit_json(p, lambda d: d[0]["path"].__setitem__(1, "f" * 32)))
-    rule_fails(base, config, str(base / "results" / "agent" / "R2R" / "random" / "seed0" / "scores.csv"),
-               "sanity_eval/R2R/random/seed0", str(ann), "item 0", "f" * 32)
-
-
-@pytest.mark.workflow
-def test_rule_fid_table_with_a_generated_view_of_another_size(run_copy):
-    base, config = run_copy
-    view = generated_view(base, "outpaint", 20)
-    folder = view.parent.parent
-    spoil(view, lambda p: resize(p, (32, 24)))
-    rule_fails(base, config, str(base / "results" / "fid_table.csv"), "fid_table", str(view), "32x24", "64x48",
-               f"; regenerate {folder}")
-
-
-# The agent, table and figure rules read what the pipeline's later stages wrote: copies of the shared
-# run taken on to the R2R table (conftest.pipeline_copy), each case's target a job not built there or
-# one whose outputs are removed first (as if never run: what rule_fails compares is what is left).
-
-
-def remove_outputs(*paths: Path) -> None:
-    for path in paths:
-        path.unlink()
-
-
-@pytest.mark.workflow
-def test_rule_agent_pretrain_with_an_unreadable_feature_file(pipeline_copy):
-    import yaml
-
-    base, config = pipeline_copy
-    features = base / "work" / "features" / "panogen.hdf5"
-    spoil(features, lambda p: p.write_bytes(GARBAGE))
-    cfg = yaml.safe_load(config.read_text())
-    cfg["experiments"]["seeds"] = [0, 1]  # a second seed: its pre-training is not built yet
-    config.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    rule_fails(base, config, str(base / "work" / "agent" / "pretrain" / "panogen" / "seed1" / "model.pt"),
-               "agent_pretrain/panogen/seed1", str(features), "not a readable HDF5 feature file")
-
-
-@pytest.mark.workflow
-def test_rule_agent_finetune_with_an_unreadable_pretrained_checkpoint(pipeline_copy):
-    base, config = pipeline_copy
-    pretrained = base / "work" / "agent" / "pretrain" / "outpaint" / "seed0" / "model.pt"
-    spoil(pretrained, lambda p: p.write_bytes(GARBAGE))
-    # an ablation's agent (replacement 10 %), fine-tuned from that pre-training: not built yet
-    rule_fails(base, config, str(base / "work" / "agent" / "R2R" / "outpaint-p10" / "seed0" / "best.pt"),
-               "agent_finetune/R2R/outpaint-p10/seed0", str(pretrained), "not a torch file of agent weights",
-               f"snakemake --cores 2 -f {pretrained}")
-
-
-@pytest.mark.workflow
-def test_rule_agent_eval_with_a_checkpoint_of_another_model_size(pipeline_copy):
-    import torch
-
-    base, config = pipeline_copy
-    best = base / "work" / "agent" / "R2R" / "none" / "seed0" / "best.pt"
-
-    def narrower(path):  # as a checkpoint of an agent with another width would be
-        state = torch.load(path, weights_only=True)
-        key = next(k for k, v in state.items() if v.ndim == 2)
-        state[key] = state[key][:, :-1].clone()
-        torch.save(state, path)
-
-    spoil(best, narrower)
-    out = base / "results" / "agent" / "R2R" / "none" / "seed0"
-    remove_outputs(out / "scores.csv", out / "episodes.csv", out / "submission.json")
-    rule_fails(base, config, str(out / "scores.csv"), "agent_eval/R2R/none/seed0", str(best),
-               "weights of another model size", "agent.model")
-
-
-@pytest.mark.workflow
-def test_rule_table_with_a_score_file_without_a_column(pipeline_copy):
-    import pandas as pd
-
-    base, config = pipeline_copy
-    scores = base / "results" / "agent" / "R2R" / "panogen-p30" / "seed0" / "scores.csv"
-    spoil(scores, lambda p: pd.read_csv(p).drop(columns=["SR"]).to_csv(p, index=False))
-    results = base / "results"
-    remove_outputs(*(results / f"r2r_table{end}.csv" for end in ("", "_scores", "_differences", "_finetune")),
-                   results / "figures" / "r2r_table_differences.png", results / "figures" / "r2r_table_finetune.png")
-    rule_fails(base, config, str(results / "r2r_table.csv"), "tables/r2r_table", str(scores), "['SR'] are missing",
-               f"snakemake --cores 2 -f {scores}")
-
-
-@pytest.mark.workflow
-def test_rule_generation_figure_with_an_unreadable_panorama(pipeline_copy):
-    base, config = pipeline_copy
-    figure = base / "results" / "figures" / "generation_comparison.png"
-    if figure.exists():
-        figure.unlink()
-    folder = base / "work" / "panoramas" / "inpaint" / train_scan(base)
-    pano = sorted(folder.glob("*.png"))[0]  # the figure's first row
-    spoil(pano, lambda p: p.write_bytes(GARBAGE))
-    rule_fails(base, config, str(figure), "generation_figure", str(pano), "not a readable image",
-               f"snakemake --cores 2 -f {folder}")
+    rules = set(re.findall(r"^rule (\w+):", "".join(p.read_text() for p in (ROOT / "rules").glob("*.smk")), re.M))
+    scripted = {r for r in rules if r not in ("world", "world_scan")}  # world: a target; world_scan reads no file
+    for kind, cases in RULE_CASES.items():
+        covered = {c.__name__.removeprefix("rule_").rsplit(f"_{kind}", 1)[0] for c in cases}
+        assert covered == scripted, (kind, sorted(scripted - covered), sorted(covered - scripted))

@@ -370,4 +370,5 @@ def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record
     msg = str(err.value).replace(str(tiny_bases / "text2img"), "TEXT2IMG")
     assert "\n" not in msg and msg.startswith(f"{folder / 'adapter.json'}: ")
     assert re.search(says, msg), msg
-    assert msg.endswith(f"give the inpaint adapter's folder, or retrain it on {tiny_bases / 'inpaint'} (the adapt rule)")
+    assert msg.endswith(f"give the inpaint adapter's folder, or retrain it on {tiny_bases / 'inpaint'}: "
+                        f"snakemake --cores 2 -f {folder / 'adapter.json'} (your --configfile after it)")

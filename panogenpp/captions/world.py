@@ -10,12 +10,11 @@ view always gets the same words, different views different ones.
 from __future__ import annotations
 
 import colorsys
-import json
 from pathlib import Path
 
-from ..errors import PanogenError
+from ..errors import PanogenError, rebuild_command
 from ..seeding import rng as make_rng
-from ..world.build import scan_paths
+from ..world.build import load_metadata, scan_paths
 from ..world.styles import WET_ROOMS
 
 STRUCTURE = {"wall", "floor", "ceiling", "light"}  # not "objects" when describing a scene
@@ -165,16 +164,7 @@ class WorldCaptioner:
 
     def metadata(self, scan: str) -> tuple[Path, dict]:
         if scan not in self._meta:
-            path = scan_paths(self.data_dir, scan)["metadata"]
-            if not path.is_file():
-                raise PanogenError(f"{path}: world metadata not found; run the world rule "
-                                   "(python -m panogenpp.world) or pass the right --data-dir")
-            try:
-                meta = json.loads(path.read_text())
-                meta["views"], meta["style"]  # noqa: B018 - presence check
-            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
-                raise PanogenError(f"{path}: corrupt world metadata; re-run the world rule for scan {scan}") from None
-            self._meta[scan] = (path, meta)
+            self._meta[scan] = (scan_paths(self.data_dir, scan)["metadata"], load_metadata(self.data_dir, scan, keys=("style", "views")))
         return self._meta[scan]
 
     def prepare(self, scan: str) -> None:
@@ -191,7 +181,8 @@ class WorldCaptioner:
             views = meta["views"].get(it.viewpoint)
             if views is None or not 0 <= it.view < len(views):
                 raise PanogenError(f"{path}: no metadata for viewpoint {it.viewpoint} view {it.view}; "
-                                   "the views folder and the world disagree: re-run the world and views rules")
+                                   "the views folder and the world disagree: rebuild both: "
+                                   f"{rebuild_command(path, Path(it.image_path).parents[1])}")
             rng = make_rng(self.seed, "captions", it.scan, it.viewpoint, it.view)
             out.append(world_caption(views[it.view], meta["style"], rng, self.prompt))
         return out

@@ -125,9 +125,12 @@ class FeatureReader:
             self._cache.move_to_end(k)
             return self._cache[k]
         f = self._h5()
+        rebuild = "delete it and rerun the features rule"
         if k not in f:
-            raise PanogenError(f"{self.path}: no features for {k}; regenerate the features of scan {scan}")
+            raise PanogenError(f"{self.path}: no features for {k}; {rebuild}")
         a = f[k][...].astype(np.float32)
+        if a.shape != (N_VIEWS, self.dim):  # row i is view i
+            raise PanogenError(f"{self.path}: features of {k} have shape {a.shape}, expected ({N_VIEWS}, {self.dim}); {rebuild}")
         self._cache[k] = a
         if len(self._cache) > self._size:
             self._cache.popitem(last=False)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PanogenError, check_id
+from ..errors import PanogenError, check_id, rebuild_command
 from ..geometry import N_VIEWS
 from ..io import partial_dir, progress_bar, run_fingerprint
 from ..views import read_rgb, view_path
@@ -59,8 +59,8 @@ def encode_scan(encoder: ClipEncoder, folder: str | Path, scan: str, out: str | 
     check_id(scan, "scan", folder)
     vps = viewpoint_folders(folder)
     if not vps:
-        raise PanogenError(f"{folder}: no viewpoint folders; rerun the rule that writes it")
-    fix = f"regenerate {folder}"
+        raise PanogenError(f"{folder}: no viewpoint folders; rebuild it: {rebuild_command(folder)}")
+    fix = f"regenerate it: {rebuild_command(folder)}"
 
     def items():
         for vp in progress_bar(vps, desc=f"features {scan}", progress=progress):

@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..errors import PanogenError, check_id
+from ..errors import PanogenError, check_id, rebuild_command
 from ..geometry import camera_basis, heading_elevation, view_angles
 from ..io import atomic_path, partial_dir, progress_bar, run_fingerprint
 from ..mp3d import load_bboxes
@@ -94,7 +94,7 @@ def encode_objects(encoder, folders: dict[str, str | Path], boxes_path, out, vie
             with atomic_path(shard) as tmp, h5py.File(tmp, "w") as f:
                 for vp in progress_bar(viewpoint_folders(folder), desc=f"objects {scan}", progress=progress):
                     pano = read_panorama(folder, vp, views["format"], views["width"], views["height"],
-                                         f"regenerate {folder}")
+                                         f"regenerate it: {rebuild_command(folder)}")
                     feats, attrs = viewpoint_objects(boxes.get(f"{scan}_{vp}", {}), pano, encoder,
                                                      math.radians(views["vfov"]))
                     ds = f.create_dataset(key(scan, vp), data=feats)
@@ -128,7 +128,7 @@ class ObjectReader:
             if self._file is None:
                 self._file = h5py.File(self.path, "r")
             if k not in self._file:
-                raise PanogenError(f"{self.path}: no objects for {k}; rerun the object_features rule")
+                raise PanogenError(f"{self.path}: no objects for {k}; rebuild it: {rebuild_command(self.path)}")
             ds = self._file[k]
             self._cache[k] = (ds[...].astype(np.float32), ds.attrs["obj_ids"].astype(np.int64),
                               ds.attrs["directions"].astype(np.float32).reshape(-1, 2))

@@ -45,7 +45,7 @@ from PIL import Image
 from .. import geometry
 from ..captions.jsonl import recaption_hint
 from ..diffusion.pipelines import load_pipeline
-from ..errors import PanogenError
+from ..errors import PanogenError, rebuild_command
 from ..io import atomic_dir, commit_dir, partial_dir, partial_path, progress_bar, run_fingerprint
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
@@ -266,7 +266,7 @@ def _load_adapter(pipe, folder: str, kind: str, model: str) -> None:
     if not path.exists():
         raise PanogenError(f"{path}: adapter missing; run the adapt rule")
     record_file = Path(folder) / "adapter.json"
-    fix = f"give the {kind} adapter's folder, or retrain it on {model} (the adapt rule)"
+    fix = f"give the {kind} adapter's folder, or retrain it on {model}: {rebuild_command(record_file)}"
     try:
         record = json.loads(record_file.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -281,7 +281,7 @@ def _load_adapter(pipe, folder: str, kind: str, model: str) -> None:
         pipe.load_lora_weights(folder)
     except (RuntimeError, ValueError, KeyError, OSError) as exc:
         raise PanogenError(f"{path}: does not fit the model {model} ({' '.join(str(exc).split())[:200]}); "
-                           "retrain the adapter on this base model") from None
+                           f"retrain it on this base model: {rebuild_command(record_file)}") from None
 
 
 def _same_model(a: str, b: str) -> bool:
@@ -301,7 +301,8 @@ def check_inputs(scan: str, viewpoints: list[str], captions: dict, views_dir, vi
             if need_views:
                 f = Path(views_dir) / scan / vp / f"{ix}.{views_fmt}"
                 if not f.exists():
-                    raise PanogenError(f"{f}: view image missing; re-run the views rule for this scan")
+                    raise PanogenError(f"{f}: view image missing; rebuild the scan's views: "
+                                       f"{rebuild_command(Path(views_dir) / scan)}")
 
 
 def select_viewpoints(viewpoints: list[str], limit: int | None, seed: int, scan: str) -> list[str]:

@@ -37,11 +37,18 @@ def comparison_figure(panoramas_dir: str | Path, sets: list[str], scans: list[st
         picks += [(scan, vp) for vp in sorted(common)]
     picks = picks[:rows]
     if not picks:
-        raise PanogenError(f"{root}: no panorama present in every set ({', '.join(sets)}); run the generate rules")
+        raise PanogenError(f"{root}: no panorama present in every set ({', '.join(sets)}) of scans {', '.join(scans)}; "
+                           f"stitch them again: {rebuild_command(*(root / s / scan for s in sets for scan in scans))}")
     fig, axes = plt.subplots(len(picks), len(sets), figsize=(3.2 * len(sets), 1.8 * len(picks)), squeeze=False)
     for r, (scan, vp) in enumerate(picks):
         for c, s in enumerate(sets):
             rgba = read_rgba(root / s / scan / f"{vp}.png", root / s / scan)
+            if c == 0:
+                size = rgba.shape[:2]
+            elif rgba.shape[:2] != size:  # a row compares one place: the sets' panoramas share the first's size
+                raise PanogenError(f"{root / s / scan / f'{vp}.png'}: panorama is {rgba.shape[1]}x{rgba.shape[0]}, "
+                                   f"the {sets[0]} one is {size[1]}x{size[0]}; stitch it again: "
+                                   f"{rebuild_command(root / s / scan)}")
             # uncovered bands (alpha 0) shown in grey
             rgb = rgba[..., :3] * rgba[..., 3:] + 0.5 * (1 - rgba[..., 3:])
             ax = axes[r][c]

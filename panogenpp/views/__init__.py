@@ -15,7 +15,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from .. import geometry
-from ..errors import PanogenError
+from ..errors import PanogenError, rebuild_command
 
 SOURCES = ("skybox", "skybox_small", "equirect")
 
@@ -168,7 +168,7 @@ def view_path(folder: str | Path, viewpoint: str, ix: int, fmt: str) -> Path:
 
 def read_views(folder: str | Path, viewpoint: str, fmt: str) -> np.ndarray:
     """The 36 views (36, H, W, 3) of one viewpoint from the views layout, all of view 0's size."""
-    fix = "re-run the views rule for this scan"
+    fix = f"rebuild the scan's views: {rebuild_command(folder)}"
     views = []
     for ix in range(geometry.N_VIEWS):
         path = view_path(folder, viewpoint, ix, fmt)

@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image
 
 from .. import geometry
-from ..errors import PanogenError, exit_on_error
+from ..errors import PanogenError, exit_on_error, rebuild_command
 from ..io import atomic_dir, progress_bar, write_json
 from ..mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
 from ..seeding import rng as make_rng
@@ -52,6 +52,39 @@ def scan_paths(data_dir: str | Path, scan: str) -> dict[str, Path]:
         "skybox": d / "v1" / "scans" / scan / "matterport_skybox_images",
         "metadata": d / "v1" / "scans" / scan / "world_metadata.json",
     }
+
+
+META_KEYS = ("style", "rooms", "objects", "instances", "viewpoints", "views", "bboxes")
+
+
+def load_metadata(data_dir: str | Path, scan: str, viewpoints: list[Viewpoint] | None = None,
+                  keys: tuple[str, ...] = META_KEYS) -> dict:
+    """A scan's world_metadata.json, checked: readable JSON with the keys its reader uses, of this
+    scan, and (given the scan's connectivity) describing its viewpoints, so a spoilt file is one
+    line that names it and the command that writes it again, not a KeyError further on."""
+    import json
+
+    path = scan_paths(data_dir, scan)["metadata"]
+    if not path.is_file():
+        raise PanogenError(f"{path}: world metadata not found; run the world rule "
+                           "(python -m panogenpp.world) or pass the right --data-dir")
+    rebuild = rebuild_command(path)
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise PanogenError(f"{path}: corrupt world metadata (not JSON); rebuild it: {rebuild}") from None
+    missing = [k for k in ("scan", *keys) if k not in meta] if isinstance(meta, dict) else ["scan", *keys]
+    if missing:
+        raise PanogenError(f"{path}: corrupt world metadata (no {', '.join(missing)}); rebuild it: {rebuild}")
+    if meta["scan"] != scan:
+        raise PanogenError(f"{path}: the world metadata of scan {meta['scan']}, not of {scan}; rebuild it: {rebuild}")
+    if viewpoints is not None:
+        known = {v["image_id"] for v in meta["viewpoints"] if isinstance(v, dict) and "image_id" in v}
+        unknown = sorted(v.image_id for v in viewpoints if v.image_id not in known)
+        if unknown:
+            raise PanogenError(f"{path}: no metadata for viewpoint {unknown[0]} of the scan's connectivity "
+                               f"({len(unknown)} in all); the world's files disagree: rebuild it: {rebuild}")
+    return meta
 
 
 def _connectivity(house: House) -> list[Viewpoint]:
@@ -157,15 +190,13 @@ def _per_house(seed: int, entries: list[dict], n_paths: dict, stream: str, make)
 def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
     """R2R, R4R, CVDN/NDH and REVERIE episodes for every split, REVERIE's BBoxes.json, scans.txt
     and splits.json."""
-    import json
-
     data_dir = Path(data_dir)
     entries = plan(seed, wcfg)
     graphs, metas = {}, {}
     for e in entries:
-        p = scan_paths(data_dir, e["scan"])
-        graphs[e["scan"]] = ScanGraph(load_connectivity(p["connectivity"]), scan=e["scan"])
-        metas[e["scan"]] = json.loads(p["metadata"].read_text())
+        viewpoints = load_connectivity(scan_paths(data_dir, e["scan"])["connectivity"])
+        graphs[e["scan"]] = ScanGraph(viewpoints, scan=e["scan"])
+        metas[e["scan"]] = load_metadata(data_dir, e["scan"], viewpoints)
     n_paths = wcfg["episodes"]
     r2r = _per_house(seed, entries, n_paths, "episodes",
                      lambda scan, n, rng, used: make_r2r(graphs[scan], metas[scan], n, rng, exclude=used))
