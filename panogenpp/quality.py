@@ -306,10 +306,11 @@ def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor
     if not panos:
         raise PanogenError(f"quality: set {name} has no panoramas in {sorted(map(str, folders.values()))}")
     items = sample_views([(s, v, ix, f) for s, v, f in panos for ix in range(36)], qcfg["n_views"], seed, name)
-    missing = [(s, v, ix) for s, v, ix, _ in items if (s, v, ix) not in captions]
-    if missing:
-        s, v, ix = missing[0]
-        raise PanogenError(f"quality: no caption for {s}_{v}_{ix} (set {name}); run the captions rule for scan {s}")
+    missing = [(s, v, ix, f) for s, v, ix, f in items if (s, v, ix) not in captions]
+    if missing:  # the captions are the original views': a generated viewpoint must be one of them
+        s, v, ix, f = missing[0]
+        raise PanogenError(f"{f / v}: no caption for view {ix} (set {name}): a set's viewpoints must be captioned "
+                           f"views of scan {s}; regenerate the set: {rebuild_command(f)}")
     own = isinstance(extractor, EncoderExtractor)
     emb, thumbs, *other = _embed(items, fmt, views_cfg,
                                  [encoder.embed_images, thumbnail_features] + ([] if own else [extractor]))

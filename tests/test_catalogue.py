@@ -1,11 +1,12 @@
-"""The catalogue of bad input (issue 32): every stage's command line and every rule family, each with
-an unreadable, a malformed and an inconsistent input of its own. Each ends in one line on stderr
+"""The catalogue of bad input (issue 32): every stage's command line and every rule, each with an
+unreadable, a malformed and an inconsistent input of its own. Each ends in one line on stderr
 naming the file (or key), a non-zero exit status, no traceback, the rule's log holding the line, and
 no finished output changed.
 
     unreadable    the file cannot be read as what it should be (binary bytes, not an image, not HDF5)
     malformed     the right kind of file with wrong content (bad JSON, a missing key, a wrong size or shape)
-    inconsistent  well-formed, but disagreeing with another input (an id the other input does not have)
+    inconsistent  well-formed, but disagreeing with another input, the config or itself (an id the other
+                  input does not have, more characters than the configured vocabulary, a view captioned twice)
 """
 import json
 import os
@@ -592,7 +593,7 @@ def rule_fid_table_inconsistent(r):  # a generated viewpoint the original views 
     folder = r.work("generated", "outpaint", r.train)
     first = viewpoint_folders(folder)[0]
     r.spoil(folder, lambda p: first.rename(p / ("f" * 32)))
-    return (*_fid_table_job(r), ["f" * 32, "outpaint"])
+    return (*_fid_table_job(r), [str(folder / ("f" * 32)), "set outpaint", f"snakemake --cores 2 -f {folder} "])
 
 
 # -- run 3: the rules nothing later in the pipeline waits for here, side by side
@@ -866,7 +867,7 @@ def rule_captions_json_inconsistent(r):  # one view captioned twice, differently
     r.spoil(captions, lambda p: jsonl_edit(p, lambda rs: rs.append({**rs[2], "caption": "another caption"})))
     first = json.loads(captions.read_text().splitlines()[2])
     return (*_captions_json_job(r), [str(captions), f"{first['scan']}_{first['viewpoint']}_{first['view']}",
-                                 "captioned differently"])
+                                 "captioned twice, differently", f"line 3 of {captions}"])
 
 
 def _views_job(r: Run):
@@ -922,7 +923,7 @@ def rule_agent_tokenizer_malformed(r):  # an episode without its instructions
 def rule_agent_tokenizer_inconsistent(r):  # instructions with more distinct characters than the vocabulary's size
     ann = r.spoil(r.data("annotations", "R2R_train.json"),
                   lambda p: edit_json(p, lambda d: d[0]["instructions"].__setitem__(0, "".join(map(chr, range(0x4E00, 0x5300))))))
-    return (*_agent_tokenizer_job(r), ["agent.tokenizer.vocab_size", "distinct"])
+    return (*_agent_tokenizer_job(r), ["agent.tokenizer.vocab_size 1000", f"instructions of {ann}", "distinct"])
 
 
 # -- run 5: the world's annotations (every agent job waits for them)

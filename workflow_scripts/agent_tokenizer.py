@@ -14,7 +14,7 @@ def main():
             load_tokenizer(tcfg["name"], tcfg["max_length"]).save_pretrained(tmp)
         return
     instructions = [text for item in load_r2r(snakemake.input[0]) for text in item["instructions"]]  # noqa: F821
-    build_tokenizer(instructions, cfg, out)
+    build_tokenizer(instructions, cfg, out, source=snakemake.input[0])  # noqa: F821
 
 
 run(snakemake, main)  # noqa: F821

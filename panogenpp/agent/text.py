@@ -5,13 +5,15 @@ and pre-tokeniser), saved as a transformers `BertTokenizerFast` folder, so both 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..errors import PanogenError
 from ..io import atomic_dir
 
 SPECIAL = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]
 
 
-def build_tokenizer(instructions: list[str], cfg: dict, out_dir) -> None:
+def build_tokenizer(instructions: list[str], cfg: dict, out_dir, source: str | Path = "the training annotations") -> None:
     """A lower-cased BERT WordPiece vocabulary for `instructions`, saved as a BertTokenizerFast folder
     at `out_dir` (atomically): the special tokens, every character seen (alone and as a "##"
     continuation, so that no word becomes [UNK]), then whole words by descending count (ties in
@@ -28,7 +30,7 @@ def build_tokenizer(instructions: list[str], cfg: dict, out_dir) -> None:
     from transformers import BertTokenizerFast
 
     if not instructions:
-        raise PanogenError("build_tokenizer: no instructions to train the vocabulary on; check the train annotations")
+        raise PanogenError(f"{source}: no instructions to train the vocabulary on; check the train annotations")
     tcfg = cfg["tokenizer"]
     size, min_freq = int(tcfg["vocab_size"]), int(tcfg["min_frequency"])
     normalizer, pre = normalizers.BertNormalizer(lowercase=True), pre_tokenizers.BertPreTokenizer()
@@ -36,8 +38,8 @@ def build_tokenizer(instructions: list[str], cfg: dict, out_dir) -> None:
     chars = sorted({c for w in counts for c in w})
     vocab = SPECIAL + chars + ["##" + c for c in chars]
     if len(vocab) > size:
-        raise PanogenError(f"agent.tokenizer.vocab_size {size}: the instructions alone have {len(chars)} distinct "
-                           f"characters, which need {len(vocab)} entries; raise vocab_size")
+        raise PanogenError(f"agent.tokenizer.vocab_size {size}: the instructions of {source} alone have {len(chars)} "
+                           f"distinct characters, which need {len(vocab)} entries; raise vocab_size")
     known = set(vocab)
     words = [w for w, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])) if n >= min_freq and w not in known]
     vocab += words[:size - len(vocab)]

@@ -221,13 +221,15 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
 def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
     """PanoGen's captions.json: {"{scan}_{viewpoint}_{view}": [caption]}, in file order."""
     merged: dict[str, list[str]] = {}
+    first: dict[str, str] = {}  # where a key's caption came from, for the error
     for p in jsonl_paths:
-        for r in read_captions(p):
+        for line, r in enumerate(read_captions(p), start=1):
             key = f"{r['scan']}_{r['viewpoint']}_{r['view']}"
             if key in merged and merged[key] != [r["caption"]]:
-                raise PanogenError(f"{p}: {key} is captioned differently in another file; "
-                                   "give each scan's caption file once")
+                raise PanogenError(f"{p}: line {line}: {key} is captioned twice, differently (first at {first[key]}); "
+                                   f"give each scan's caption file once, or caption the scan again: {rebuild_command(p)}")
             merged[key] = [r["caption"]]
+            first.setdefault(key, f"line {line} of {p}")
     write_json(out_json, merged)
     return merged
 
