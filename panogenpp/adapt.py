@@ -29,7 +29,7 @@ import torch.nn.functional as F
 
 from .devices import torch_device
 from .diffusion.pipelines import torch_dtype
-from .errors import PanogenError, rebuild_command
+from .errors import PanogenError
 from .io import atomic_path, library_bars_on_terminal_only, progress_bar, run_fingerprint, write_torch
 from .masks import make_mask
 from .seeding import derive_seed, rng
@@ -113,12 +113,12 @@ def training_pairs(views_dir: str | Path, caption_files: list[str | Path], max_p
 
 def load_batch(pairs, idx, width: int, height: int) -> tuple[torch.Tensor, list[str]]:
     """Images in [-1, 1] (B, 3, H, W) resized to the training resolution, and their captions."""
-    from .views import read_rgb
+    from .views import read_rgb, rebuild_views
     from PIL import Image
 
     imgs = []
     for i in idx:
-        a = read_rgb(pairs[i][0], f"rebuild the scan's views: {rebuild_command(Path(pairs[i][0]).parents[1])}")
+        a = read_rgb(pairs[i][0], rebuild_views(Path(pairs[i][0]).parents[1]))
         if a.shape[:2] != (height, width):
             a = np.asarray(Image.fromarray(a).resize((width, height), Image.BICUBIC))
         imgs.append(a)

@@ -21,6 +21,7 @@ import networkx as nx
 import numpy as np
 
 from panogenpp.errors import PanogenError, check_id
+from panogenpp.geometry import N_VIEWS
 from panogenpp.io import atomic_path, write_json, write_text
 
 CONNECTIVITY_FIX = "fix or regenerate the file"
@@ -496,10 +497,10 @@ def load_bboxes(path: str | Path) -> dict[tuple[str, str], list[str]]:
                 raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: field 'visible_pos' must be a list "
                                    f"of view indices (got {describe_value(box.get('visible_pos') if isinstance(box, dict) else box)}); {fix}")
             views, boxes = box["visible_pos"], box.get("bbox2d")
-            bad = next((v for v in views if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 36), None)
+            bad = next((v for v in views if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < N_VIEWS), None)
             if bad is not None:
                 raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: visible_pos holds {describe_value(bad)}, "
-                                   f"not a view index 0..35; {fix}")
+                                   f"not a view index 0..{N_VIEWS - 1}; {fix}")
             if (not isinstance(boxes, list) or len(boxes) != len(views)
                     or not all(isinstance(b, list) and len(b) == 4 and all(map(is_number, b)) for b in boxes)):
                 raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: field 'bbox2d' must hold one box "

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Protocol
 
 from ..errors import PanogenError, check_id, rebuild_command
+from ..views import rebuild_views
 from ..io import claim_partial, progress_bar, run_fingerprint, write_json, write_text
 from .jsonl import (N_VIEWS, PartialWriter, make_record, parse, partial_path, read_captions, recaption_hint,
                     write_final)
@@ -44,11 +45,6 @@ class Captioner(Protocol):
     def caption(self, items: list[ViewItem]) -> list[str]: ...
 
 
-def _rebuild_views(scan_folder: Path) -> str:
-    """The fix for a spoilt file in a scan's views folder: a plain rerun would not rewrite it."""
-    return f"rebuild the scan's views: {rebuild_command(scan_folder)}"
-
-
 def load_image(path: str | Path):
     """An RGB PIL image, or one PanogenError naming the file and the fix."""
     from PIL import Image, UnidentifiedImageError
@@ -59,10 +55,10 @@ def load_image(path: str | Path):
             im.load()
             return im.convert("RGB")
     except FileNotFoundError:
-        raise PanogenError(f"{path}: view image not found; {_rebuild_views(path.parent.parent)}") from None
+        raise PanogenError(f"{path}: view image not found; {rebuild_views(path.parent.parent)}") from None
     except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as exc:
         why = " ".join(str(exc).split()) or type(exc).__name__
-        raise PanogenError(f"{path}: corrupt view image ({why}); {_rebuild_views(path.parent.parent)}") from None
+        raise PanogenError(f"{path}: corrupt view image ({why}); {rebuild_views(path.parent.parent)}") from None
 
 
 def list_scans(views_dir: str | Path) -> list[str]:
@@ -85,14 +81,14 @@ def list_views(views_dir: str | Path, scan: str) -> list[ViewItem]:
         raise PanogenError(f"{d}: views of scan {scan} not found; run the views rule for this scan")
     viewpoints = sorted(p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
     if not viewpoints:
-        raise PanogenError(f"{d}: no viewpoint folders; {_rebuild_views(d)}")
+        raise PanogenError(f"{d}: no viewpoint folders; {rebuild_views(d)}")
     items = []
     for vp in viewpoints:
         check_id(vp, "viewpoint", d / vp)
         for ix in range(N_VIEWS):
             path = next((d / vp / f"{ix}{ext}" for ext in IMAGE_EXTS if (d / vp / f"{ix}{ext}").is_file()), None)
             if path is None:
-                raise PanogenError(f"{d / vp / f'{ix}.png'}: view image not found; {_rebuild_views(d)}")
+                raise PanogenError(f"{d / vp / f'{ix}.png'}: view image not found; {rebuild_views(d)}")
             items.append(ViewItem(scan, vp, ix, path))
     return items
 

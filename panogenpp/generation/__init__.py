@@ -49,7 +49,7 @@ from ..errors import PanogenError, rebuild_command
 from ..io import atomic_dir, commit_dir, partial_dir, partial_path, progress_bar, run_fingerprint
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
-from ..views import bilinear, read_views
+from ..views import bilinear, read_views, rebuild_views
 
 SETTINGS = ("inpaint", "outpaint")
 FIRST_VIEW = 12
@@ -301,8 +301,7 @@ def check_inputs(scan: str, viewpoints: list[str], captions: dict, views_dir, vi
             if need_views:
                 f = Path(views_dir) / scan / vp / f"{ix}.{views_fmt}"
                 if not f.exists():
-                    raise PanogenError(f"{f}: view image missing; rebuild the scan's views: "
-                                       f"{rebuild_command(Path(views_dir) / scan)}")
+                    raise PanogenError(f"{f}: view image missing; {rebuild_views(Path(views_dir) / scan)}")
 
 
 def select_viewpoints(viewpoints: list[str], limit: int | None, seed: int, scan: str) -> list[str]:

@@ -162,13 +162,18 @@ def _sample_faces(packed: np.ndarray, face: np.ndarray, S: int, x: np.ndarray, y
     return _lerp(top, bot, wy)
 
 
+def rebuild_views(scan_folder: str | Path) -> str:
+    """The fix for a spoilt file in a scan's finished views folder: a plain rerun would not rewrite it."""
+    return f"rebuild the scan's views: {rebuild_command(scan_folder)}"
+
+
 def view_path(folder: str | Path, viewpoint: str, ix: int, fmt: str) -> Path:
     return Path(folder) / viewpoint / f"{ix}.{fmt}"
 
 
 def read_views(folder: str | Path, viewpoint: str, fmt: str) -> np.ndarray:
     """The 36 views (36, H, W, 3) of one viewpoint from the views layout, all of view 0's size."""
-    fix = f"rebuild the scan's views: {rebuild_command(folder)}"
+    fix = rebuild_views(folder)
     views = []
     for ix in range(geometry.N_VIEWS):
         path = view_path(folder, viewpoint, ix, fmt)
