@@ -163,7 +163,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         models = Path(args.models) if args.models else tmp / "standins"
-        standins.build(models, [SD2INP, CLIP, VIT, BERT, LXMERT], small=small)
+        standins.build(models, [SD2INP, CLIP, VIT, BERT, LXMERT], size="small" if small else "full")
         built = time.perf_counter() - t0
         res = 64 if small else 512
         fig = {"device": torch.cuda.get_device_name() if dev.startswith("cuda") else platform.processor() or platform.machine(),

@@ -1,8 +1,11 @@
 """The real config's code paths on the real architectures: configs/real.yaml's caption, adaptation and
-generation settings (bfloat16, BLIP-2 beam search, rank-64 LoRA with bf16 mixed precision and gradient
-checkpointing, guidance) run on tools.standins' small stand-ins (every width published, every stack one
-layer deep) for one viewpoint's views (one view generated), by the functions the rules call; and a model folder of another
-architecture, or with a part missing, stopped at start-up with one line."""
+generation settings (BLIP-2 beam search, rank-64 LoRA with gradient checkpointing, guidance) run on
+tools.standins' small stand-ins (every width published, every stack one layer deep) in float32, and
+its bfloat16 settings (bf16 weights, bf16 mixed precision) on the tiny stand-ins (the same classes,
+narrow widths), for one viewpoint's views (one view generated), by the functions the rules call; and a
+model folder of another architecture, or with a part missing, stopped at start-up with one line. The
+bf16 run is tiny because a CPU without bf16 units emulates bfloat16 about 7x slower than float32
+(the published widths took 440 s in bf16 against 70 s in float32 on an AVX2-only CPU)."""
 
 import json
 import shutil
@@ -28,7 +31,14 @@ SCAN, VP = "scanA", "vp0"
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     out = tmp_path_factory.mktemp("standins")
-    standins.build(out, [SD21, SD2INP, BLIP2], small=True, dtype="bfloat16")
+    standins.build(out, [SD21, SD2INP, BLIP2], size="small")
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny_standins")
+    standins.build(out, [SD21, SD2INP, BLIP2], size="tiny", dtype="bfloat16")
     return out
 
 
@@ -50,20 +60,34 @@ def write_views(folder: Path) -> None:
         Image.fromarray(g.integers(0, 256, (480, 640, 3), dtype=np.uint8)).save(folder / SCAN / VP / f"{ix}.jpg")
 
 
+FLOAT32 = {"captions": {"dtype": "float32"}, "diffusion": {"dtype": "float32"}, "adapt": {"mixed_precision": "no"}}
+
+
 @pytest.mark.workflow
 def test_the_real_paths_run_on_the_real_architectures(small, tmp_path):
+    cfg = real_config(small, tmp_path)
+    assert cfg["captions"]["dtype"] == cfg["diffusion"]["dtype"] == "bfloat16" and cfg["adapt"]["mixed_precision"] == "bf16"
+    run_the_real_paths(merge(cfg, FLOAT32), tmp_path, torch.float32)
+
+
+def test_the_real_bf16_paths_run(tiny, tmp_path):
+    run_the_real_paths(real_config(tiny, tmp_path), tmp_path, torch.bfloat16)
+
+
+def run_the_real_paths(cfg: dict, tmp_path: Path, dtype: torch.dtype) -> None:
+    """The captions, both adapters and one generated view of configs/real.yaml's settings in cfg, its
+    models in `dtype`, as the rules make them."""
     from panogenpp.adapt import train_adapter, training_pairs
     from panogenpp.captions import caption_scan, captioner_fingerprint, make_captioner, read_captions
     from panogenpp.generation import EnvironmentGenerator
 
-    cfg = real_config(small, tmp_path)
-    assert cfg["captions"]["dtype"] == cfg["diffusion"]["dtype"] == "bfloat16" and cfg["adapt"]["mixed_precision"] == "bf16"
     assert cfg["adapt"]["rank"] == 64 and cfg["adapt"]["gradient_checkpointing"] and cfg["views"]["format"] == "jpg"
+    assert cfg["captions"]["num_beams"] == 5 and cfg["generate"]["guidance_scale"] == 7.5
     check_models(cfg)  # the stand-ins pass the start-up checks the real folders get
     views = tmp_path / "views"
     write_views(views)
 
-    # captions: the blip2 backend, bf16, 5 beams, as the captions rule makes them
+    # captions: the blip2 backend, 5 beams, as the captions rule makes them
     c = cfg["captions"]
     captions = tmp_path / "captions" / f"{SCAN}.jsonl"
     counts = caption_scan(make_captioner(c, cfg["seed"], None), SCAN, views, captions, c["batch_size"], progress=False,
@@ -72,28 +96,28 @@ def test_the_real_paths_run_on_the_real_architectures(small, tmp_path):
     rows = read_captions(captions)
     assert len(rows) == 36 and all(r["caption"].strip() for r in rows)
 
-    # adaptation: both adapters, rank 64, bf16 weights with bf16 mixed precision, gradient checkpointing
+    # adaptation: both adapters, rank 64, the config's weights and mixed precision, gradient checkpointing
     acfg = {**cfg["adapt"], "device": cfg["diffusion"]["device"], "dtype": cfg["diffusion"]["dtype"]}
     pairs = training_pairs(views, [captions], acfg["max_panoramas"], cfg["seed"])
     assert len(pairs) == 36
     adapters = {}
-    for kind, base in (("text2img", SD21), ("inpaint", SD2INP)):
+    for kind in ("text2img", "inpaint"):
         out = tmp_path / "adapters" / kind
-        info = train_adapter(str(small / base), kind, pairs, acfg, out, cfg["seed"], progress=False)
+        info = train_adapter(cfg["diffusion"][kind], kind, pairs, acfg, out, cfg["seed"], progress=False)
         assert info["steps"] == 1 and np.isfinite(info["final_loss"])
         assert (out / "pytorch_lora_weights.safetensors").stat().st_size > 0
         adapters[kind] = str(out)
 
-    # generation: PanoGen++ outpainting's models (both pipelines, both adapters) in bf16, one view through the
+    # generation: PanoGen++ outpainting's models (both pipelines, both adapters), one view through the
     # inpainting pipeline with guidance, as every outpainting and inpainting step draws it (a whole panorama
-    # is 36 such views: minutes on this CPU, where bf16 is emulated)
+    # is 36 such views)
     from panogenpp.masks import make_mask
 
     spec = cfg["generate"]["sets"]["outpaint"]
     gen = EnvironmentGenerator("outpaint", spec["setting"], cfg["diffusion"], adapters, cfg["generate"], cfg["views"],
                                cfg["seed"])
     assert gen.describe()["guidance_scale"] == 7.5 and set(gen.adapters) == {"text2img", "inpaint"}
-    assert gen.inpaint.unet.dtype == gen.text2img.unet.dtype == torch.bfloat16
+    assert gen.inpaint.unet.dtype == gen.text2img.unet.dtype == gen.text2img.text_encoder.dtype == dtype
     view = np.asarray(Image.open(views / SCAN / VP / "0.jpg").resize((64, 64)))
     mask = make_mask("PRM", 64, 64, np.random.default_rng(0))
     (img,) = gen.inpaint_batch([((SCAN, VP, 0), rows[0]["caption"], view, mask)])
@@ -119,7 +143,7 @@ def test_the_agent_tokenizer_fits_lxmert(tmp_path):
     from panogenpp.agent.model import DUET
     from panogenpp.agent.text import load_tokenizer
 
-    standins.build(tmp_path, ["bert-base-uncased", "unc-nlp/lxmert-base-uncased"], small=True)
+    standins.build(tmp_path, ["bert-base-uncased", "unc-nlp/lxmert-base-uncased"], size="small")
     cfg = load_config(ROOT / "configs/real.yaml")["agent"]
     tok = load_tokenizer(tmp_path / "bert-base-uncased", cfg["model"]["max_text"])
     assert len(tok) == 30522
