@@ -21,7 +21,7 @@ import os
 
 from snakemake.exceptions import WorkflowError
 
-from panogenpp.config import check_config, check_models, dump_config
+from panogenpp.config import check_config, check_models, dump_config, read_yaml
 from panogenpp.errors import PanogenError
 
 # config.yaml holds every key; a --configfile is an overlay of what differs, merged onto it by
@@ -30,6 +30,8 @@ configfile: "config.yaml"
 
 try:  # one clear line naming the key; the schema requires every key, so nothing is filled in silently
     CONFIG_NAME = " + ".join(["config.yaml", *map(str, workflow.overwrite_configfiles)])
+    for path in ["config.yaml", *workflow.overwrite_configfiles]:
+        read_yaml(path)  # Snakemake's YAML reader keeps the last of a key written twice; ours stops on it
     check_config(config, CONFIG_NAME)
     check_models(config, CONFIG_NAME)  # before any job is planned: a mistyped model path loses no finished output
 except PanogenError as exc:

@@ -6,6 +6,7 @@ every key, so the library reads keys and never keeps a default of its own."""
 from __future__ import annotations
 
 import copy
+import math
 import re
 from pathlib import Path
 
@@ -23,8 +24,27 @@ def _key(path) -> str:
     return ".".join(str(p) for p in path) or "(top level)"
 
 
+def _non_finite(value, path=()):
+    """The path of the first NaN or infinite number in a config, or None. The schema cannot see them:
+    NaN fails every comparison, so a `minimum` never fires on it."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return path
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, item in items:
+        found = _non_finite(item, (*path, key))
+        if found is not None:
+            return found
+    return None
+
+
 def check_config(cfg: dict, where: str = "config") -> dict:
     """Raise one PanogenError naming the first bad key and what was expected."""
+    bad = _non_finite(cfg)
+    if bad is not None:
+        value = cfg
+        for key in bad:
+            value = value[key]
+        raise PanogenError(f"{where}: {_key(bad)}: {value} is not a finite number; give a number")
     schema = yaml.safe_load(SCHEMA_PATH.read_text())
     validator = jsonschema.Draft202012Validator(schema)
     error = jsonschema.exceptions.best_match(validator.iter_errors(cfg))
@@ -109,11 +129,31 @@ def merge(base: dict, overlay: dict) -> dict:
     return out
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that a key written twice in one mapping is an error: the plain
+    loader keeps the last one silently (a second `views:` replaces the first whole)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise _DuplicateKey(key, seen[key], key_node.start_mark.line + 1)
+            seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep)
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key, first: int, second: int):
+        super().__init__(key, first, second)
+        self.key, self.first, self.second = key, first, second
+
+
 def read_yaml(path: str | Path) -> dict:
     """A YAML mapping from a config file, or one PanogenError naming the file."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
     except FileNotFoundError:
         raise PanogenError(f"{path}: config file not found") from None
     except IsADirectoryError:
@@ -124,6 +164,9 @@ def read_yaml(path: str | Path) -> dict:
         raise PanogenError(f"{path}: config file cannot be read ({exc.strerror}); check its permissions") from None
     except yaml.YAMLError as exc:
         raise PanogenError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    except _DuplicateKey as exc:
+        raise PanogenError(f"{path}: key {exc.key!r} is written twice in one mapping (lines {exc.first} and "
+                           f"{exc.second}); keep one (YAML would keep the last silently)") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -151,6 +194,9 @@ def add_config_argument(ap) -> None:
                          "options given on the command line take precedence")
 
 
-def with_options(section: dict, **options) -> dict:
-    """A config section with the command-line options that were given (not None) put in."""
-    return {**section, **{k: v for k, v in options.items() if v is not None}}
+def with_options(cfg: dict, section: str, **options) -> dict:
+    """cfg's section with the command-line options that were given (not None) put in, checked as the
+    config is (a NaN or out-of-range option is one line naming it)."""
+    given = {k: v for k, v in options.items() if v is not None}
+    checked = check_config(merge(cfg, {section: given}), "command line")
+    return checked[section]

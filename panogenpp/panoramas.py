@@ -102,8 +102,8 @@ def main(argv: list[str] | None = None) -> None:
 
     def run():
         cfg = load_config(*args.config)
-        p = with_options(cfg["panoramas"], width=args.width, height=args.height)
-        v = with_options(cfg["views"], vfov=args.vfov, format=args.format)
+        p = with_options(cfg, "panoramas", width=args.width, height=args.height)
+        v = with_options(cfg, "views", vfov=args.vfov, format=args.format)
         stitch_scan(args.views, args.out, p["width"], p["height"], v["vfov"], v["format"])
 
     exit_on_error(run)

@@ -238,6 +238,8 @@ def test_the_report_shows_every_table_and_figure_built(pipeline_run, tmp_path):
     ({"world.skybox.size": None}, ["world.skybox.size", "None is not of type 'integer'"]),
     ({"world.colour": 3}, ["unknown key", "world.colour"]),
     ({"world.two_floor_prob": 2}, ["world.two_floor_prob", "[0, 1]"]),
+    ({"views.vfov": float("nan")}, ["views.vfov", "nan is not a finite number"]),  # passes every `minimum`
+    ({"adapt.lr": float("inf")}, ["adapt.lr", "inf is not a finite number"]),
 ])
 def test_bad_config_stops_with_the_key_named(tmp_path, test_config, change, words):
     cfg = _config(tmp_path, test_config, **change)
@@ -251,6 +253,50 @@ def test_bad_config_stops_with_the_key_named(tmp_path, test_config, change, word
     assert cli.returncode == 1 and "Traceback" not in cli.stderr
     lines = [ln for ln in cli.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and all(w in lines[0] for w in words), cli.stderr
+
+
+def test_a_key_written_twice_stops_the_workflow_and_the_tools(tmp_path):
+    """YAML keeps the last of a key written twice; the workflow and the command-line tools stop on it,
+    naming the file, the key and both lines, before any job."""
+    overlay = tmp_path / "twice.yaml"
+    overlay.write_text("views: {vfov: 50}\nseed: 1\nviews: {width: 64}\n")
+    run = _snakemake("world", "-n", "--configfile", str(overlay))
+    out = run.stdout + run.stderr
+    assert run.returncode != 0 and f"{overlay}: key 'views' is written twice in one mapping (lines 1 and 3)" in out, out
+    cli = subprocess.run([sys.executable, "-m", "panogenpp.world", "--config", str(overlay)], capture_output=True,
+                         text=True, cwd=ROOT)
+    lines = [ln for ln in cli.stderr.splitlines() if ln.strip()]
+    assert cli.returncode == 1 and len(lines) == 1 and "'views' is written twice" in lines[0], cli.stderr
+
+
+def test_every_number_of_the_config_is_checked_finite(test_config):
+    """NaN and infinities in every numeric key of the schema (as config.yaml has them), one at a time:
+    one line naming that key, though a NaN passes every `minimum` and `maximum` of the schema."""
+    import copy
+    import math
+
+    from panogenpp.config import check_config
+    from panogenpp.errors import PanogenError
+
+    def numbers(node, path=()):
+        items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+        for key, value in items:
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                yield (*path, key)
+            else:
+                yield from numbers(value, (*path, key))
+
+    keys = list(numbers(test_config))
+    assert len(keys) > 100 and ("views", "vfov") in keys and ("agent", "finetune", "lr") in keys
+    for n, key in enumerate(keys):
+        cfg = copy.deepcopy(test_config)
+        node = cfg
+        for k in key[:-1]:
+            node = node[k]
+        node[key[-1]] = (math.nan, math.inf, -math.inf)[n % 3]
+        with pytest.raises(PanogenError) as err:
+            check_config(cfg)
+        assert str(err.value).startswith(f"config: {'.'.join(map(str, key))}: ") and "not a finite number" in str(err.value)
 
 
 def test_a_key_missing_from_the_merge_is_named(test_config):

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> None:
     def run():
         scans = args.scan or list_scans(args.views)
         config = load_config(*args.config)
-        cfg = with_options(config["captions"], backend=args.backend, model=args.model, prompt=args.prompt,
+        cfg = with_options(config, "captions", backend=args.backend, model=args.model, prompt=args.prompt,
                            batch_size=args.batch_size, dtype=args.dtype, device=args.device,
                            max_new_tokens=args.max_new_tokens, num_beams=args.num_beams)
         seed = config["seed"] if args.seed is None else args.seed

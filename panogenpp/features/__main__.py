@@ -45,11 +45,11 @@ def main(argv: list[str] | None = None) -> None:
         from .extract import encode_scan, encoder_from_config
 
         cfg = load_config(*a.config)
-        enc = encoder_from_config(with_options(cfg["features"], encoder=a.encoder, pre_projection=a.pre_projection,
+        enc = encoder_from_config(with_options(cfg, "features", encoder=a.encoder, pre_projection=a.pre_projection,
                                                logits=a.logits, logits_model=a.logits_model, device=a.device,
                                                dtype=a.dtype, batch_size=a.batch_size, crops=a.crops))
         views = Path(a.views)
-        n = encode_scan(enc, views, views.name, a.out, with_options(cfg["views"], format=a.format, width=a.width,
+        n = encode_scan(enc, views, views.name, a.out, with_options(cfg, "views", format=a.format, width=a.width,
                                                                     height=a.height, vfov=a.vfov))
         print(f"{a.out}: {n} viewpoints, rows of {enc.dim} ({enc.feature_dim} features + {enc.logits_dim} logits)")
 

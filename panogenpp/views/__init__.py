@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
 
     def run():
-        v = with_options(load_config(*args.config)["views"], source=args.source, width=args.width,
+        v = with_options(load_config(*args.config), "views", source=args.source, width=args.width,
                          height=args.height, vfov=args.vfov, format=args.format)
         slice_scan(load_connectivity(args.connectivity), args.images, args.out, v["source"], v["width"], v["height"],
                    v["vfov"], v["format"])
