@@ -150,10 +150,18 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
           max_steps: 15, bert_init: null, lxmert_init: null}
   pretrain: {iterations: 150, batch_size: 16, lr: 1.0e-3, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0,
+             betas: [0.9, 0.98],   # DUET's r2r_pretrain.json
              tasks: {mlm: 1, mrm: 1, sap: 4, og: 1},   # SAP-heavy: at this budget SAP iterations drive SR; og: REVERIE's
-             sap_samples: {full: 0.2, prefix: 0.4, off_path: 0.4},   # DUET's: its end_vp_pos_ratio 0.2, then on-path and off-path
+             sap_samples: {full: 0.2, prefix: 0.4, off_path: 0.4},   # DUET's SapDataset: end_vp_pos_ratio 0.2, < 0.6, the rest
+             # what an off_path draw is, per pre-training: DUET's R2RTextPathData makes it another prefix, its
+             # ReverieTextPathData the shortest walk to a viewpoint off the path
+             sap_off_path: {r2r: prefix, reverie: walk},
+             extra_instructions: [],   # R2R pre-training's extra JSONL files in DUET's layout (PREVALENT's: configs/real.yaml)
              generated_prob: 0.5, replace_candidates: true, checkpoint_every: 75, stop_after: null}
-  finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2, lambda_sample: 1.0,
-             feat_dropout: 0.0, dropout: 0.0,   # DUET's 0.4 and 0.5 in configs/real.yaml
-             max_steps: 10, eval_every: 10, eval_batch_size: 64, val_splits: [val_seen, val_unseen], keep_per_episode: false,
+  finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0,
+             betas: [0.9, 0.999],   # DUET's fine-tuning: torch AdamW's defaults
+             lambda_tf: 0.2, lambda_sample: 1.0,
+             feat_dropout: 0.0,   # DUET's 0.4 in configs/real.yaml; the model keeps agent.model.dropout (DUET: 0.1)
+             max_steps: 10,   # DUET's max_action_len: at most max_steps - 1 moves, then a forced stop
+             eval_every: 10, eval_batch_size: 64, val_splits: [val_seen, val_unseen], keep_per_episode: false,
              replace_candidates: false, stop_after: null}   # candidates keep their original features, as in PanoGen's code

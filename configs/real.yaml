@@ -71,9 +71,15 @@ agent:                    # DUET's sizes, the paper's schedules
   threads: 4
   device: cuda
   tokenizer: {name: bert-base-uncased, vocab_size: 30522, max_length: 200}
-  model: {hidden: 768, heads: 12, ffn: 3072, text_layers: 9, pano_layers: 2, cross_layers: 4, dropout: 0.1,
+  model: {hidden: 768, heads: 12, ffn: 3072, text_layers: 9, pano_layers: 2, cross_layers: 4, dropout: 0.1,  # bert-base's
           max_text: 200, bert_init: null, lxmert_init: unc-nlp/lxmert-base-uncased}   # DUET's init_pretrained: lxmert
   pretrain: {iterations: 100000, batch_size: 64, lr: 5.0e-5, tasks: {mlm: 1, mrm: 1, sap: 1, og: 1}, checkpoint_every: 2500,
-             lr_schedule: linear, warmup: 10000, weight_decay: 0.01}   # DUET's r2r_pretrain.json
+             lr_schedule: linear, warmup: 10000, weight_decay: 0.01, betas: [0.9, 0.98], grad_clip: 5.0,   # r2r_pretrain.json
+             # DUET's R2R pre-training reads PREVALENT's augmented instructions beside R2R_train (r2r_pretrain.json):
+             # put DUET's R2R_prevalent_aug_train_enc.jsonl (bert-base-uncased ids) here
+             extra_instructions: [data/mp3d/pretrain/R2R_prevalent_aug_train_enc.jsonl]}
+  # DUET's fine-tuning (scripts/run_r2r.sh, agent_base.py): torch AdamW's defaults (its --decay is never passed to
+  # the optimiser), the gradient clipped at 40, --feat_dropout 0.4; its --dropout 0.5 reaches only the Critic, unused
+  # by dagger training: the model keeps model.dropout 0.1
   finetune: {iterations: 40000, batch_size: 8, lr: 1.0e-5, max_steps: 15, eval_every: 1000,
-             feat_dropout: 0.4, dropout: 0.5}   # DUET's fine-tuning dropouts
+             betas: [0.9, 0.999], weight_decay: 0.01, grad_clip: 40.0, feat_dropout: 0.4}

@@ -329,15 +329,15 @@ properties:
           text_layers: {type: integer, minimum: 1}
           pano_layers: {type: integer, minimum: 1}
           cross_layers: {type: integer, minimum: 1}
-          dropout: {type: number, minimum: 0, maximum: 1}
+          dropout: {type: number, minimum: 0, maximum: 1, description: "hidden and attention dropout in pre-training and fine-tuning (DUET: bert-base-uncased's 0.1)"}
           max_text: {type: integer, minimum: 8}
-          max_steps: {type: integer, minimum: 1, description: "moves per episode at inference"}
+          max_steps: {type: integer, minimum: 1, description: "the step embeddings' range (at least finetune.max_steps)"}
           bert_init: {type: [string, "null"], description: "BERT folder or id for the text encoder (hidden must match)"}
           lxmert_init: {type: [string, "null"], description: "LXMERT folder or id for the text encoder and the cross-modal layers, as DUET's pre-training (bert_init null then)"}
       pretrain:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, tasks, sap_samples, generated_prob, replace_candidates, checkpoint_every, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, betas, tasks, sap_samples, sap_off_path, extra_instructions, generated_prob, replace_candidates, checkpoint_every, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -346,6 +346,7 @@ properties:
           warmup: {type: integer, minimum: 0, description: "iterations of linear warm-up from 0 (DUET's pre-training: 10,000)"}
           weight_decay: {type: number, minimum: 0}
           grad_clip: {type: number, exclusiveMinimum: 0}
+          betas: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0, exclusiveMaximum: 1}, description: "AdamW's betas (DUET's pre-training: 0.9, 0.98)"}
           tasks:
             type: object
             additionalProperties: false
@@ -365,6 +366,15 @@ properties:
               full: {type: number, minimum: 0}
               prefix: {type: number, minimum: 0}
               off_path: {type: number, minimum: 0}
+          sap_off_path:
+            type: object
+            additionalProperties: false
+            required: [r2r, reverie]
+            description: "what an off_path draw is in the R2R and the REVERIE pre-training: prefix (DUET's R2RTextPathData) or walk, the shortest walk to a viewpoint off the path (DUET's ReverieTextPathData)"
+            properties:
+              r2r: {enum: [prefix, walk]}
+              reverie: {enum: [prefix, walk]}
+          extra_instructions: {type: array, items: {type: string}, description: "JSON Lines files in DUET's pre-training layout (instr_id, scan, path, heading, instr_encoding) added to R2R's pre-training, e.g. PREVALENT's R2R_prevalent_aug_train_enc.jsonl (DUET's r2r_pretrain.json)"}
           generated_prob: {type: number, minimum: 0, maximum: 1, description: "a batch's features from the generated set"}
           replace_candidates: {type: boolean}
           checkpoint_every: {type: integer, minimum: 1}
@@ -372,7 +382,7 @@ properties:
       finetune:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, val_splits, keep_per_episode, replace_candidates, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, betas, lambda_tf, lambda_sample, feat_dropout, max_steps, eval_every, eval_batch_size, val_splits, keep_per_episode, replace_candidates, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -380,12 +390,12 @@ properties:
           lr_schedule: {enum: [constant, linear]}
           warmup: {type: integer, minimum: 0}
           weight_decay: {type: number, minimum: 0}
-          grad_clip: {type: number, exclusiveMinimum: 0}
+          grad_clip: {type: number, exclusiveMinimum: 0, description: "DUET's fine-tuning: 40"}
+          betas: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0, exclusiveMaximum: 1}, description: "AdamW's betas (DUET's fine-tuning: torch's 0.9, 0.999)"}
           lambda_tf: {type: number, minimum: 0, description: "weight of teacher forcing beside the pseudo interactive demonstrator"}
           lambda_sample: {type: number, minimum: 0, description: "weight of the sampled rollout (the pseudo interactive demonstrator); 0: teacher forcing alone"}
           feat_dropout: {type: number, minimum: 0, exclusiveMaximum: 1, description: "dropout on the view features in fine-tuning rollouts (DUET: 0.4)"}
-          dropout: {type: number, minimum: 0, exclusiveMaximum: 1, description: "the model's dropout while fine-tuning (DUET: 0.5); pre-training keeps agent.model.dropout"}
-          max_steps: {type: integer, minimum: 1}
+          max_steps: {type: integer, minimum: 1, description: "DUET's max_action_len: decisions per episode, the last a forced stop (at most max_steps - 1 moves)"}
           eval_every: {type: integer, minimum: 1}
           eval_batch_size: {type: integer, minimum: 1}
           val_splits: {type: array, minItems: 1, uniqueItems: true, items: {enum: [val_seen, val_unseen]},

@@ -70,6 +70,9 @@ rule agent_pretrain:
         unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
                           "annotations": f"{DATA}/annotations/{pretrain_task(w.pretrain)}_train.json",
                           "connectivity": f"{DATA}/connectivity/scans.txt",
+                          # R2R's pre-training reads agent.pretrain.extra_instructions too (PREVALENT's)
+                          **({"extra": config["agent"]["pretrain"]["extra_instructions"]}
+                             if w.pretrain == "pretrain" and config["agent"]["pretrain"]["extra_instructions"] else {}),
                           **features_for(w.pset, w.pretrain == "pretrain_reverie")}),
     output:
         f"{WORK}/agent/{{pretrain}}/{{pset}}/seed{{seed}}/model.pt",

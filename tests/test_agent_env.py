@@ -129,9 +129,10 @@ def test_replacement_probability_zero_and_one(feats):
     for vp in LINE:
         assert set(seen(never, vp)) == {"original"}
         assert set(seen(always, vp)) == ({"gen"} if vp in ("S", "B") else {"original"})
-    pano, cand, targets, _ = always.observe(SCAN, "S", "1_0", 0)
-    assert pano.shape == (36, 4) and targets.shape == (36, 2)
-    assert (pano == 1).all() and (cand == 1).all() and (targets == 1).all()
+    pano, cand, targets, name = always.observe(SCAN, "S", "1_0", 0)
+    assert pano.shape == (36, 4) and targets.shape == (36, 2) and name == "gen"
+    # the generated set's features, the original's class targets (PanoGen's MRM under augmentation)
+    assert (pano == 1).all() and (cand == 1).all() and (targets == 0).all()
     kept = Features(feats, ["gen"], replace_prob=1.0, replace_candidates=False)
     pano, cand, _, _ = kept.observe(SCAN, "S", "1_0", 0)
     assert (pano == 1).all() and (cand == 0).all()  # PanoGen's behaviour: candidate views stay original

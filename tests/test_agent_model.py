@@ -127,18 +127,49 @@ def test_sap_samples_come_in_duets_proportions(agent_world):
     r = rng(0, "sap-test")
     kinds = []
     for _ in range(100):
-        kinds += sap_samples(episodes, agent.graphs, DUET_SAP, r)[2]
+        kinds += sap_samples(episodes, agent.graphs, DUET_SAP, r, "walk")[2]
     n = len(kinds)
     for kind, p in DUET_SAP.items():  # binomial: within 4 standard deviations
         assert abs(kinds.count(kind) / n - p) < 4 * np.sqrt(p * (1 - p) / n), (kind, kinds.count(kind), n)
-    only = sap_samples(episodes, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, r)[2]
+    only = sap_samples(episodes, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, r, "walk")[2]
     assert set(only) == {"off_path"}
+
+
+def test_r2r_sap_draws_full_paths_and_prefixes_as_duet(agent_world):
+    """DUET's R2RTextPathData: neg_in_gt_path and neg_others both end at a node of path[:-1] drawn
+    uniformly, so R2R's SAP is 0.2 whole paths (target stop) and 0.8 prefixes (target: the path's
+    next node, globally and locally)."""
+    agent, episodes = make_agent(agent_world)
+    r = rng(0, "sap-r2r")
+    kinds, ends = [], {}
+    for _ in range(100):
+        walks, ts, ks = sap_samples(episodes, agent.graphs, DUET_SAP, r, "prefix")
+        kinds += ks
+        for e, w, t, k in zip(episodes, walks, ts, ks):
+            assert w is e                                           # never a walk off the path
+            assert t == len(e["path"]) - 1 if k == "full" else 0 <= t <= len(e["path"]) - 2
+            if k == "prefix":
+                ends.setdefault(len(e["path"]), []).append(t)
+    n = len(kinds)
+    assert set(kinds) == {"full", "prefix"}
+    assert abs(kinds.count("full") / n - 0.2) < 4 * np.sqrt(0.2 * 0.8 / n)
+    for length, t in ends.items():  # uniform over the path's first length - 1 nodes
+        counts = np.bincount(t, minlength=length - 1)
+        assert len(counts) == length - 1 and counts.min() > 0.5 * len(t) / (length - 1), (length, counts)
+    batch = episodes[:8]
+    walks, ts, kinds = sap_samples(batch, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, rng(2, "sap"), "prefix")
+    g, l, maps, eps, obs = agent.history(walks, ts, 0)
+    gt, lt = sap_targets(batch, walks, ts, kinds, maps, obs, eps, agent.graphs)
+    for i, (e, t) in enumerate(zip(batch, ts)):
+        assert kinds[i] == "prefix" and eps[i].path == e["path"][:t + 1]
+        assert maps[i][gt[i] - 1] == e["path"][t + 1] and obs[i]["nodes"][lt[i] - 1] == e["path"][t + 1]
 
 
 def test_off_path_sap_walks_away_and_is_labelled_toward_the_goal(agent_world):
     agent, episodes = make_agent(agent_world)
     batch = episodes[:8]
-    walks, ts, kinds = sap_samples(batch, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, rng(1, "sap-test"))
+    walks, ts, kinds = sap_samples(batch, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, rng(1, "sap-test"),
+                                   "walk")
     g, l, maps, eps, obs = agent.history(walks, ts, 0)
     gt, lt = sap_targets(batch, walks, ts, kinds, maps, obs, eps, agent.graphs)
     for i, (e, w, t, ep) in enumerate(zip(batch, walks, ts, eps)):
@@ -167,14 +198,51 @@ def test_fusion_maps_local_logits_onto_the_map(agent_world):
     glob, loc, fused = res["global"][0], res["local"][0], res["fused"][0]
     nodes, ob = maps[0], obs[0]
     back = sum(loc[k + 1] for k, n in enumerate(ob["nodes"]) if n in eps[0].visited)
+    # DUET's heads: global and local already scaled by w and 1 - w, the fused logits their mapped sum
     for j, n in enumerate(nodes, start=1):
         if n in eps[0].visited:
             assert fused[j] == -np.inf
         elif n in ob["nodes"]:
-            assert fused[j] == pytest.approx(float(w * glob[j] + (1 - w) * loc[ob["nodes"].index(n) + 1]), abs=1e-5)
+            assert fused[j] == pytest.approx(float(glob[j] + loc[ob["nodes"].index(n) + 1]), abs=1e-5)
         else:
-            assert fused[j] == pytest.approx(float(w * glob[j] + (1 - w) * back), abs=1e-5)
-    assert fused[0] == pytest.approx(float(w * glob[0] + (1 - w) * loc[0]), abs=1e-5)
+            assert fused[j] == pytest.approx(float(glob[j] + back), abs=1e-5)
+    assert fused[0] == pytest.approx(float(glob[0] + loc[0]), abs=1e-5)
+    assert 0 < w < 1
+
+
+def test_global_and_local_logits_are_scaled_by_the_fusion_weight(agent_world):
+    """pretrain_cmt.py forward_sap: global_sap_head(...) * w and local_sap_head(...) * (1 - w), each
+    given its own loss: with w pushed to 1 the local logits vanish, with w at 0 the global ones."""
+    agent, episodes = make_agent(agent_world)
+    e = episodes[0]
+    g, l, maps, eps, obs = agent.history([e], [1], 0)
+    ids, att = agent.text([e])
+    out = {}
+    with torch.no_grad():
+        for name, bias in (("global only", 40.0), ("local only", -40.0)):
+            agent.model.fuse[-1].bias.fill_(bias)
+            out[name] = agent.model(agent.model.encode_text(ids, att), att == 0, g, l)
+    glob, loc = out["global only"]["global"][0], out["global only"]["local"][0]
+    assert out["global only"]["weight"][0] == pytest.approx(1.0)
+    assert torch.isfinite(loc).sum() > 1 and (loc[torch.isfinite(loc)].abs() < 1e-9).all()
+    assert torch.isfinite(glob).sum() > 1 and glob[torch.isfinite(glob)].abs().max() > 1e-4
+    glob = out["local only"]["global"][0]
+    assert (glob[torch.isfinite(glob)].abs() < 1e-9).all()
+
+
+def test_the_stop_token_is_its_positions_alone(agent_world):
+    """vilmodel.py: the [stop] row of both branches is zeros plus the position (and step 0)
+    embeddings; nav type 2 is the object type, never the stop token's."""
+    agent, episodes = make_agent(agent_world)
+    model = agent.model
+    g, l, *_ = agent.history(episodes[:2], [1, 0], 0)
+    with torch.no_grad():
+        gin, lin = model.global_inputs(g), model.local_inputs(l)
+        assert torch.allclose(gin[:, 0], model.step.weight[0] + model.gpos(g["pos"][:, 0]))
+        assert torch.allclose(lin[:, 0], model.lpos(l["pos"][:, 0]))
+        assert torch.allclose(lin[:, 1:], l["tokens"][:, 1:] + model.lpos(l["pos"][:, 1:]))
+    assert (g["nodes"][:, 0] == 0).all() and (l["tokens"][:, 0] == 0).all()
+    assert model.nav_type.num_embeddings == 3
 
 
 def test_mlm_reads_both_branches_through_the_tied_decoder(agent_world):
@@ -344,7 +412,7 @@ def test_model_overfits_a_single_batch(agent_world):
     opt = torch.optim.AdamW(agent.model.parameters(), lr=3e-3)
     losses = []
     for it in range(40):
-        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"), DUET_SAP)  # the same samples every time
+        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"), DUET_SAP, "walk")  # the same samples every time
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -410,8 +478,8 @@ def test_the_default_text_length_reads_every_instruction_whole(world_dir, tmp_pa
 
 def test_a_sampled_training_walk_stops_at_its_goal(agent_world):
     """DUET's training rollouts end at the goal: an untrained agent samples its way about, and no
-    walk that reaches its goal visits anything after it."""
-    agent, episodes = make_agent(agent_world)
+    walk that reaches its goal visits anything after it (12 decisions: random walks get there)."""
+    agent, episodes = make_agent(agent_world, merge(TINY, {"finetune": {"max_steps": 12}}))
     reached = 0
     for k in range(8):
         _, walks = agent.rollout(episodes, "sample", 0, torch.Generator().manual_seed(k))
@@ -434,3 +502,25 @@ def test_feature_dropout_acts_only_while_the_model_trains(agent_world):
     torch.manual_seed(0)
     dropped = agent.encode_panos(obs)
     assert not all(torch.equal(a, b) for a, b in zip(plain, dropped))
+
+
+def test_a_rollout_makes_at_most_max_steps_minus_one_moves(agent_world, monkeypatch):
+    """DUET's rollout stops every walk at t == max_action_len - 1: max_steps decisions, the last a
+    forced stop, so at most max_steps - 1 moves (14 at DUET's 15), even for an agent that never stops."""
+    agent, episodes = make_agent(agent_world, merge(TINY, {"finetune": {"max_steps": 4}}))
+    forward, calls = agent.model.forward, []
+
+    def never_stop(*args):
+        res = forward(*args)
+        calls.append(1)
+        fused = res["fused"].clone()
+        movable = torch.isfinite(fused[:, 1:]).any(1)
+        fused[movable, 0] = float("-inf")  # stop only where no unvisited node is left
+        return {**res, "fused": fused}
+
+    monkeypatch.setattr(agent.model, "forward", never_stop)
+    with torch.no_grad():
+        _, eps = agent.rollout(episodes[:6], "greedy")
+    moves = [len(ep.visited) - 1 for ep in eps]  # each move goes to an unvisited map node
+    assert max(moves) == 3 and all(m <= 3 for m in moves) and len(calls) == 4
+    assert all(ep.stopped for ep in eps)

@@ -32,9 +32,10 @@ def run_pretrain(world, out, seed=0, tok=None, **over):
                     generated=["gen"], tokenizer_dir=tok or world["tok"], out_dir=out, seed=seed)
 
 
-def run_finetune(world, out, init=None, **over):
+def run_finetune(world, out, init=None, model=None, **over):
     cfg = copy.deepcopy(CFG)
     cfg["finetune"].update(over)
+    cfg["model"].update(model or {})
     ann = world["world"] / "annotations"
     return finetune(cfg, connectivity_dir=world["world"] / "connectivity", train_annotations=[ann / "R2R_train.json"],
                     val_annotations={"val_seen": ann / "R2R_val_seen.json", "val_unseen": ann / "R2R_val_unseen.json"},
@@ -116,7 +117,7 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     assert [r["iteration"] for r in evaluated] == ["0", "2", "4"]  # 0: the pre-trained agent, not a candidate
     assert rows[0]["loss"] == ""
     srs = [float(r["sr_val_unseen"]) for r in evaluated[1:]]
-    best = 2 if srs[0] >= srs[1] else 4                       # a tie keeps the earlier
+    best = 2 if srs[0] > srs[1] else 4                        # a tie keeps the later (DUET's >=)
     assert result["best_iteration"] == best and result["best_sr"] == max(srs)
 
     run_finetune(agent_world, tmp_path / "killed", init=init, stop_after=2)
@@ -154,7 +155,7 @@ def test_cvdn_finetuning_keeps_the_best_goal_progress_and_scores_the_region(agen
         rows = [r for r in csv.DictReader(f) if r["gp_val_unseen"]]
     assert [r["iteration"] for r in rows] == ["0", "2", "4"] and all(r["sr_val_unseen"] for r in rows)
     gps = [float(r["gp_val_unseen"]) for r in rows[1:]]
-    assert result["best_sr"] == max(gps) and result["best_iteration"] == (2 if gps[0] >= gps[1] else 4)
+    assert result["best_sr"] == max(gps) and result["best_iteration"] == (2 if gps[0] > gps[1] else 4)
     episodes = load_episodes(ann / "NDH_val_unseen.json", conn)
     preds = predict(cfg, checkpoint=tmp_path / "ft" / "best.pt", connectivity_dir=conn,
                     annotations=ann / "NDH_val_unseen.json", features_path=agent_world["features"]["original"],
@@ -196,8 +197,9 @@ def test_finetune_dropouts_are_seeded_and_each_changes_training(agent_world, tmp
     one alone trains other weights than none (the pre-trained weights load whatever the dropout)."""
     run_pretrain(agent_world, tmp_path / "pre", iterations=2)
     init = tmp_path / "pre" / "model.pt"
-    runs = {"none": {}, "both": {"feat_dropout": 0.4, "dropout": 0.5}, "again": {"feat_dropout": 0.4, "dropout": 0.5},
-            "feat": {"feat_dropout": 0.4}, "model": {"dropout": 0.5}}
+    runs = {"none": {}, "both": {"feat_dropout": 0.4, "model": {"dropout": 0.1}},
+            "again": {"feat_dropout": 0.4, "model": {"dropout": 0.1}},
+            "feat": {"feat_dropout": 0.4}, "model": {"model": {"dropout": 0.1}}}
     last = {}
     for name, over in runs.items():
         run_finetune(agent_world, tmp_path / name, init=init, **over)
@@ -205,3 +207,96 @@ def test_finetune_dropouts_are_seeded_and_each_changes_training(agent_world, tmp
     assert same(last["both"], last["again"])
     for name in ("both", "feat", "model"):
         assert not same(last[name], last["none"]), name
+
+
+def test_finetuning_keeps_the_model_dropout_and_duets_optimiser(agent_world, tmp_path, monkeypatch):
+    """DUET's --dropout reaches only its Critic: fine-tuning runs every hidden and attention dropout
+    at agent.model.dropout (bert-base's 0.1), feat_dropout on the features; AdamW with the stage's
+    betas and weight decay (DUET's fine-tuning: torch's defaults)."""
+    from panogenpp.agent import finetune as ft_module
+
+    built = []
+    build = ft_module.build_agent
+    monkeypatch.setattr(ft_module, "build_agent", lambda *a, **k: built.append(build(*a, **k)) or built[-1])
+    run_finetune(agent_world, tmp_path / "ft", model={"dropout": 0.1}, feat_dropout=0.4, iterations=2,
+                 betas=[0.9, 0.999], weight_decay=0.01)
+    model = built[0].model
+    ps = [m.p for m in model.modules() if isinstance(m, torch.nn.Dropout)]
+    ps += [m.dropout for m in model.modules() if isinstance(m, torch.nn.MultiheadAttention)]
+    assert len(ps) > 10 and set(ps) == {0.1}
+    assert model.text.config.hidden_dropout_prob == model.text.config.attention_probs_dropout_prob == 0.1
+    assert built[0].feat_dropout == 0.4
+    group = weights(tmp_path / "ft" / "ckpt" / "last.pt")["optimizer"]["param_groups"][0]
+    assert tuple(group["betas"]) == (0.9, 0.999) and group["weight_decay"] == 0.01
+
+
+def test_r2r_pretraining_draws_sap_by_its_own_off_path_setting(agent_world, tmp_path, monkeypatch):
+    from panogenpp.agent import pretrain as pre_module
+
+    seen = []
+    draw = pre_module.sap_samples
+    monkeypatch.setattr(pre_module, "sap_samples", lambda *a: seen.append(a[-1]) or draw(*a))
+    run_pretrain(agent_world, tmp_path / "pre", iterations=1, tasks={"mlm": 0, "mrm": 0, "sap": 1})
+    assert seen == ["prefix"]  # config.yaml's sap_off_path.r2r: DUET's R2RTextPathData
+    with pytest.raises(PanogenError, match=r"agent.pretrain.sap_off_path: 'back': give one of prefix, walk"):
+        run_pretrain(agent_world, tmp_path / "bad", sap_off_path={"r2r": "back", "reverie": "walk"})
+
+
+def write_extra(path, world, tok_dir, lines=None):
+    """A small file in DUET's pre-training layout (R2R_*_enc.jsonl) from the world's R2R_train paths."""
+    import json
+
+    from panogenpp.agent.text import load_tokenizer
+
+    tok = load_tokenizer(tok_dir, 80)
+    episodes = expand_episodes(load_r2r(world / "annotations" / "R2R_train.json"))[:3]
+    items = [{"instr_id": f"aug_{k}", "scan": e["scan"], "path": e["path"], "heading": e["heading"],
+              "instr_encoding": tok(e["instruction"])["input_ids"]} for k, e in enumerate(episodes)]
+    path.write_text("\n".join(lines if lines is not None else [json.dumps(x) for x in items]) + "\n")
+    return episodes, items, tok
+
+
+def test_extra_instructions_in_duets_pretraining_layout_join_r2r_pretraining(agent_world, tmp_path, monkeypatch):
+    from panogenpp.agent import pretrain as pre_module
+    from panogenpp.agent.extra import load_extra_instructions
+
+    conn = agent_world["world"] / "connectivity"
+    episodes, items, tok = write_extra(tmp_path / "aug.jsonl", agent_world["world"], agent_world["tok"])
+    loaded = load_extra_instructions(tmp_path / "aug.jsonl", conn, tok)
+    assert [e["instr_id"] for e in loaded] == ["aug_0", "aug_1", "aug_2"]
+    for e, x, original in zip(loaded, items, episodes):
+        assert (e["scan"], e["path"], e["heading"]) == (x["scan"], x["path"], x["heading"])
+        assert tok(e["instruction"])["input_ids"] == x["instr_encoding"]  # decoded, encoded again: the same ids
+    batches = []
+    monkeypatch.setattr(pre_module, "task_loss", lambda agent, task, batch, *a: batches.append(batch) or
+                        torch.zeros((), requires_grad=True))
+    run_pretrain(agent_world, tmp_path / "pre", iterations=30, extra_instructions=[str(tmp_path / "aug.jsonl")])
+    drawn = {e["instr_id"] for b in batches for e in b}
+    assert {"aug_0", "aug_1", "aug_2"} & drawn and drawn - {"aug_0", "aug_1", "aug_2"}
+
+
+@pytest.mark.parametrize("line, message", [
+    ('[{"path_id": 1}]', r"line 1: not a JSON object"),                       # R2R's JSON list layout
+    ('{"instr_id": "a", "scan": "SCAN", "path": [], "heading": 0}', r"line 1: field 'instr_encoding' is missing"),
+    ('{"instr_id": "a", "scan": "SCAN", "path": "x", "heading": 0, "instr_encoding": [2]}',
+     r"line 1: field 'path' is str, not list"),
+    ('{"instr_id": "a", "scan": "nope", "path": ["x"], "heading": 0, "instr_encoding": [2]}',
+     r"line 1: field 'scan' 'nope' is not in .*scans.txt"),
+    ('{"instr_id": "a", "scan": "SCAN", "path": ["START", "FAR"], "heading": 0, "instr_encoding": [2]}',
+     r"line 1: field 'path\[1\]' .* is not a neighbour of path\[0\]"),
+    ('{"instr_id": "a", "scan": "SCAN", "path": ["START"], "heading": 0, "instr_encoding": [99999]}',
+     r"line 1: field 'instr_encoding' holds 99999, not a token id of the agent's tokenizer"),
+])
+def test_an_extra_instructions_file_of_another_layout_is_one_line(agent_world, tmp_path, line, message):
+    from panogenpp.agent.extra import load_extra_instructions
+    from panogenpp.agent.text import load_tokenizer
+    from panogenpp.mp3d import load_graph
+
+    conn = agent_world["world"] / "connectivity"
+    item = expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))[0]
+    graph = load_graph(conn, item["scan"])
+    far = next(v for v in graph.viewpoints if v != item["path"][0] and v not in graph.neighbours(item["path"][0]))
+    line = line.replace("SCAN", item["scan"]).replace("START", item["path"][0]).replace("FAR", far)
+    (tmp_path / "bad.jsonl").write_text(line + "\n")
+    with pytest.raises(PanogenError, match=rf"{tmp_path / 'bad.jsonl'}: {message}"):
+        load_extra_instructions(tmp_path / "bad.jsonl", conn, load_tokenizer(agent_world["tok"], 80))

@@ -137,7 +137,8 @@ def test_objects_leave_the_other_weights_as_they_were(reverie_world):
     theirs = plain.model.state_dict()
     ours = agent.model.state_dict()
     extra = set(ours) - set(theirs)
-    assert extra and all(k.split(".")[0] in {"obj_img", "obj_type", "og_head"} for k in extra)
+    # DUET's objects share the views' image projection (one feature width) and take nav type 2
+    assert extra and all(k.split(".")[0] == "og_head" for k in extra)
     assert all(torch.equal(ours[k], theirs[k]) for k in theirs)  # created last: the same initial draws
 
 

@@ -20,7 +20,7 @@ pretrain(cfg, *, connectivity_dir, annotations, features, generated, tokenizer_d
 finetune(cfg, *, connectivity_dir, train_annotations, val_annotations, features, generated,
          replace_prob, tokenizer_dir, init, out_dir, seed, select="SR", objects=None) -> dict
     val_annotations: {split: path}; init: a pretrain model.pt or None.  Writes out_dir/best.pt
-    (best val_unseen SR, the earlier on a tie), out_dir/log.csv (iteration, losses, sr_{split}),
+    (best val_unseen SR, the later on a tie, as DUET's >=), out_dir/log.csv (iteration, losses, sr_{split}),
     out_dir/ckpt/last.pt.  Returns {"best_iteration", "best_sr", "val": {sr_split: SR}}.
 predict(cfg, *, checkpoint, connectivity_dir, annotations, features_path, tokenizer_dir, objects_path=None) -> list[dict]
     Greedy predictions in the leaderboard format [{instr_id, trajectory: [[vp, heading, elevation]]}]
@@ -32,7 +32,7 @@ cfg is the `agent:` config section, every key present (config.yaml's, overlaid):
 max_steps, bert_init, lxmert_init), pretrain (iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, tasks
 {mlm, mrm, sap, og} (ratios; one task per batch; og only with objects), sap_samples {full, prefix, off_path} (ratios), generated_prob, replace_candidates,
 checkpoint_every, stop_after), finetune (iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip,
-lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every (validation and checkpoint), eval_batch_size,
+lambda_tf, lambda_sample, feat_dropout, max_steps, eval_every (validation and checkpoint), eval_batch_size,
 keep_per_episode, replace_candidates, stop_after).  `stop_after: N` ends a run after N
 iterations at a checkpoint, as a kill or a cluster time limit would; rerunning resumes it.
 """

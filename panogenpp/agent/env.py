@@ -141,14 +141,16 @@ class Features:
         return feats[:, :self.feature_dim], ids, directions
 
     def observe(self, scan: str, viewpoint: str, instr_id: str, step: int, iteration: int = 0):
-        """(pano (36, F), candidate views (36, F), MRM targets (36, L) or None, set name)."""
+        """(pano (36, F), candidate views (36, F), MRM targets (36, L) or None, set name).  A generated
+        set replaces the feature columns only: the MRM targets stay the original views' class logits,
+        as PanoGen's pretrain_src/data/dataset.py overwrites view_fts[:, :image_feat_size] alone."""
         name = self.choose(scan, viewpoint, instr_id, step, iteration)
         self.observed += 1
         self.replaced += name != "original"
-        row = self.readers[name].get(scan, viewpoint)
-        pano, targets = row[:, :self.feature_dim], row[:, self.feature_dim:] if self.logits_dim else None
-        cand = pano if (name == "original" or self.replace_candidates) else \
-            self.readers["original"].get(scan, viewpoint)[:, :self.feature_dim]
+        original = self.readers["original"].get(scan, viewpoint)
+        row = original if name == "original" else self.readers[name].get(scan, viewpoint)
+        pano, targets = row[:, :self.feature_dim], original[:, self.feature_dim:] if self.logits_dim else None
+        cand = pano if (name == "original" or self.replace_candidates) else original[:, :self.feature_dim]
         return pano, cand, targets, name
 
 

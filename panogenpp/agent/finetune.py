@@ -4,13 +4,14 @@ Each iteration: a teacher-forced rollout (the agent follows the annotated path, 
 is not the shortest one) weighted by lambda_tf, plus, weighted by lambda_sample (DUET's 1), a
 rollout whose actions are sampled from the agent's fused logits with the pseudo interactive
 demonstrator's choice as the target at every step (j minimising d(current, j) + d(j, goal)); it
-stops at the goal, as DUET's training rollouts do.  DUET's fine-tuning dropouts: feat_dropout on
-the view features, dropout in the model (pre-training keeps agent.model.dropout; validation has
-neither).  Visited viewpoints' features are replaced by a generated set's with probability
+stops at the goal, as DUET's training rollouts do.  Dropout: feat_dropout on the view features
+(DUET's --feat_dropout) and agent.model.dropout in the model, as in pre-training (DUET's
+--dropout reaches only its Critic, which dagger training never uses; its navigation model keeps
+bert-base-uncased's 0.1); validation has neither.  Visited viewpoints' features are replaced by a generated set's with probability
 replace_prob.  Every eval_every iterations the agent is scored greedily on the
 validation splits with panogenpp.eval, and once before the first iteration (the log's iteration 0:
 where the curve starts); the fine-tuned checkpoint with the best val_unseen SR (GP on CVDN) is kept
-(on a tie, the earlier one).
+(on a tie, the later one: DUET's and PanoGen's `>=`).
 """
 
 from __future__ import annotations
@@ -58,9 +59,7 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
                      keep_per_episode=bool(fcfg["keep_per_episode"]),
                      replace_candidates=bool(fcfg["replace_candidates"]), seed=seed, stage="finetune",
                      objects=objects)
-    # DUET fine-tunes with dropouts of its own (the weights are the same, whatever the dropout)
-    agent = build_agent({**cfg, "model": {**cfg["model"], "dropout": fcfg["dropout"]}}, feats, graphs,
-                        tokenizer_dir, seed)
+    agent = build_agent(cfg, feats, graphs, tokenizer_dir, seed)
     agent.feat_dropout = float(fcfg["feat_dropout"])
     if init:
         load_weights(agent.model, init)
@@ -98,7 +97,7 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
             return
         row.update(validate())
         score = row.get(f"{select.lower()}_{split_key}", 0.0)  # no validation split: the first checkpoint is kept
-        if "best_sr" not in extra or score > extra["best_sr"]:
+        if "best_sr" not in extra or score >= extra["best_sr"]:  # a tie keeps the later, as DUET's
             extra.update(best_sr=score, best_iteration=it,
                          best_val={k: v for k, v in row.items() if k.split("_")[0] in {m.lower() for m in metrics}})
             save_state(out_dir / "best.pt", agent.model.state_dict())

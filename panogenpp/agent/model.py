@@ -12,9 +12,15 @@
     visited candidates, DUET's backtracking logit; stop ← local stop)
 
 REVERIE (cfg objects: true): each viewpoint's objects are tokens of the panorama encoder and the
-local branch beside the views (their own image projection and type embedding, the angle of their
-box centre), never candidates and never part of a map node's mean; the object-grounding head
-scores them (one logit per object token, DUET's og_head).
+local branch beside the views (the views' image projection, as DUET's when both features have one
+width; nav type 2, DUET's object type; the angle of their box centre), never candidates and never
+part of a map node's mean; the object-grounding head scores them (one logit per object token,
+DUET's og_head).
+
+The stop token (row 0 of both branches) has no image and no type of its own: zeros plus the
+branch's position embedding (and the global branch's step 0), as DUET's vilmodel.py builds it.
+The global and local logits are the heads' outputs scaled by w and 1 - w (DUET's navigation and
+SAP heads), so the fused logits are their mapped sum.
 
 Heads for pre-training: MLM (the text tokens attend to the map through the global branch's
 cross-attention weights and to the current views through the local branch's, LXMERT-style; the two
@@ -33,7 +39,7 @@ from ..errors import PanogenError
 # elevation, straight distance, shortest known path's length and steps); a local token's 14 (the
 # start's 7, then the candidate's own 7, zeros on the other views)
 GLOBAL_POS_DIM, LOCAL_POS_DIM = 7, 14
-OBJECT_TYPE = 3  # the token type of an object (nav types: 0 other view, 1 candidate, 2 stop)
+OBJECT_TYPE = 2  # DUET's nav types: 0 other view, 1 candidate, 2 object
 
 
 def mlp(d_in: int, hidden: int, d_out: int) -> nn.Sequential:
@@ -117,8 +123,9 @@ class DUET(nn.Module):
                 hidden_dropout_prob=drop, attention_probs_dropout_prob=drop), add_pooling_layer=False)
         self.img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
         self.angle = nn.Sequential(nn.Linear(4, h), nn.LayerNorm(h))
-        self.nav_type = nn.Embedding(3, h)  # 0 other view, 1 navigable candidate, 2 stop
-        self.img_norm = nn.LayerNorm(h)  # DUET's image embedding ends in a LayerNorm
+        self.nav_type = nn.Embedding(3, h)  # 0 other view, 1 navigable candidate, 2 object
+        self.img_norm = nn.LayerNorm(h)  # DUET's image embedding ends in a LayerNorm and a dropout
+        self.img_drop = nn.Dropout(drop)
         self.pano = nn.TransformerEncoder(  # DUET's: pre-norm layers and a final LayerNorm
             nn.TransformerEncoderLayer(h, heads, ffn, drop, activation="gelu", batch_first=True, norm_first=True),
             cfg["pano_layers"], norm=nn.LayerNorm(h), enable_nested_tensor=False)
@@ -136,8 +143,6 @@ class DUET(nn.Module):
         if lxmert is not None:
             copy_lxmert(self, lxmert, cfg["lxmert_init"])
         if cfg["objects"]:  # created last: the other parameters draw the same initial values as without
-            self.obj_img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
-            self.obj_type = nn.Embedding(1, h)
             self.og_head = mlp(h, h, 1)
 
     # -- encoders
@@ -149,20 +154,15 @@ class DUET(nn.Module):
         pad (N, V) bool -> (N, V, H)."""
         # the text's token-type embedding 1 marks the visual tokens, as DUET's shared one
         visual = self.text.embeddings.token_type_embeddings.weight[1]
-        img, kind = self.img(feats), self.nav_type(types.clamp(max=2))
-        if self.cfg["objects"]:
-            obj = (types == OBJECT_TYPE)[..., None]
-            img, kind = torch.where(obj, self.obj_img(feats), img), torch.where(obj, self.obj_type.weight[0], kind)
-        x = self.img_norm(img + self.angle(angles) + kind + visual)
+        x = self.img_drop(self.img_norm(self.img(feats) + self.angle(angles) + self.nav_type(types) + visual))
         return self.pano(x, src_key_padding_mask=pad)
 
-    # -- one navigation step
-    def with_stop(self, x):
-        """Row 0 of both branches is the stop token: a learned embedding (nav type 2)."""
-        return torch.cat([x[:, :1] + self.nav_type.weight[2], x[:, 1:]], 1)
-
+    # -- one navigation step (row 0 of both branches' inputs, the stop token, is zeros before its positions)
     def global_inputs(self, g):
-        return self.with_stop(g["nodes"] + self.step(g["steps"]) + self.gpos(g["pos"]))
+        return g["nodes"] + self.step(g["steps"]) + self.gpos(g["pos"])
+
+    def local_inputs(self, l):
+        return l["tokens"] + self.lpos(l["pos"])
 
     def forward(self, txt, txt_pad, g, l):
         """txt (B, L, H), txt_pad (B, L) bool (True = padding).
@@ -177,14 +177,14 @@ class DUET(nn.Module):
         bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
         for layer in self.global_layers:
             x = layer(x, g["pad"], txt, txt_pad, bias)
-        y = self.with_stop(l["tokens"] + self.lpos(l["pos"]))
+        y = self.local_inputs(l)
         for layer in self.local_layers:
             y = layer(y, l["pad"], txt, txt_pad)
         g_valid = ~g["pad"] & ~g["visited"]
         g_valid[:, 0] = True
-        g_raw = self.global_head(x).squeeze(-1)
-        l_raw = self.local_head(y).squeeze(-1)
         w = torch.sigmoid(self.fuse(torch.cat([x[:, 0], y[:, 0]], -1)))  # (B, 1)
+        g_raw = w * self.global_head(x).squeeze(-1)
+        l_raw = (1 - w) * self.local_head(y).squeeze(-1)
         # local logits onto the map: unvisited candidates to their node, the rest of the
         # unvisited map gets the backtracking logit (sum over visited candidates), stop to stop
         node_visited = torch.gather(g["visited"], 1, l["node"])
@@ -199,7 +199,7 @@ class DUET(nn.Module):
         out = {
             "global": g_raw.masked_fill(~g_valid, neg),
             "local": l_raw.masked_fill(~l["cand"], neg),
-            "fused": (w * g_raw + (1 - w) * mapped).masked_fill(~g_valid, neg),
+            "fused": (g_raw + mapped).masked_fill(~g_valid, neg),
             "weight": w.squeeze(-1),
             "local_out": y,
         }
@@ -210,7 +210,7 @@ class DUET(nn.Module):
     def mlm(self, txt, txt_pad, g, l):
         """Masked-token logits: the text states attend to the map (global layers) and to the current
         views (local layers), layer by layer; the two branches' text states are summed."""
-        vis, views = self.global_inputs(g), self.with_stop(l["tokens"] + self.lpos(l["pos"]))
+        vis, views = self.global_inputs(g), self.local_inputs(l)
         txt_g = txt_l = txt
         for layer in self.global_layers:
             txt_g = layer.language(txt_g, txt_pad, vis, g["pad"])

@@ -8,15 +8,21 @@ pre-training draws them:
 * MRM: the whole path; 15% of the last panorama's view tokens (at least one) zeroed; the local
   branch's outputs there predict the region classes: KL(softmax(target logits) || prediction),
   or the view features by regression when the feature file has no logits.
-* SAP: per episode one of DUET's three samples, by the ratios of pretrain.sap_samples (DUET:
-  0.2 / 0.4 / 0.4): `full`, the whole path (target: stop); `prefix`, the path up to a node before
-  its end (target: the path's next node); `off_path`, the shortest walk from the start to a node
-  off the path (target: the pseudo interactive demonstrator's choice toward the goal, globally the
-  unvisited map node j minimising d(current, j) + d(j, goal), locally the candidate doing so).
-  CE on the global, local and fused logits.
+* SAP: per episode one of DUET's three samples, by the ratios of pretrain.sap_samples (DUET's
+  SapDataset: 0.2 / 0.4 / 0.4): `full`, the whole path (target: stop); `prefix`, the path up to a
+  node before its end, drawn uniformly (target: the path's next node); `off_path`, by
+  pretrain.sap_off_path: `prefix` again (DUET's R2RTextPathData, whose neg_others is a prefix:
+  R2R's pre-training draws 0.2 full, 0.8 prefixes) or `walk`, the shortest walk from the start to
+  a node off the path (DUET's ReverieTextPathData; target: the pseudo interactive demonstrator's
+  choice toward the goal, globally the unvisited map node j minimising d(current, j) + d(j, goal),
+  locally the candidate doing so).  CE on the global, local and fused logits, the first two
+  scaled by the fusion weight as DUET's pretrain_cmt.py forward_sap scales them (model.py).
 * OG (REVERIE, where the agent has object features): the whole path; CE of the object-grounding
   logits at its end toward the target object (DUET's object grounding task).  Without objects the
   task is left out of the draw, so R2R's batches are those of mlm/mrm/sap alone.
+
+R2R's pre-training (no objects) also reads pretrain.extra_instructions, files in DUET's pre-training
+layout (agent/extra.py: PREVALENT's augmented instructions in DUET's r2r_pretrain.json).
 """
 
 from __future__ import annotations
@@ -29,8 +35,11 @@ import torch.nn.functional as F
 
 from ..errors import PanogenError
 from ..seeding import rng
-from .env import Features, expert_next, token_count
 from ..io import run_fingerprint
+from ..mp3d import load_graph
+from .env import Features, expert_next, token_count
+from .extra import load_extra_instructions
+from .text import load_tokenizer
 from .training import build_agent, episodes_and_graphs, save_state, train
 
 TASKS = ("mlm", "mrm", "sap", "og")
@@ -63,27 +72,27 @@ def view_mask(n: int, r: np.random.Generator, prob=0.15) -> np.ndarray:
 
 
 SAP_SAMPLES = ("full", "prefix", "off_path")
+OFF_PATH = ("prefix", "walk")  # what an off_path draw is (pretrain.sap_off_path)
 
 
-def sap_samples(batch: list[dict], graphs: dict, ratios: dict, r: np.random.Generator):
+def sap_samples(batch: list[dict], graphs: dict, ratios: dict, r: np.random.Generator, off_path: str):
     """One SAP sample per episode (see the module docstring): (walks, ts, kinds), where walks[i]
-    is the episode with `path` the walk to be replayed and ts[i] its last step.  A path of one node
-    has no prefix, a scan whose every node lies on the path no off-path node: those become `full`
-    and `prefix` (DUET's fallback)."""
+    is the episode with `path` the walk to be replayed and ts[i] its last step.  off_path "prefix"
+    makes an off_path draw a prefix (DUET's R2R).  A path of one node has no prefix, a scan whose
+    every node lies on the path no off-path node: those become `full` and `prefix`."""
     p = np.array([float(ratios[k]) for k in SAP_SAMPLES])
     walks, ts, kinds = [], [], []
     for e in batch:
         kind, path = SAP_SAMPLES[int(r.choice(len(SAP_SAMPLES), p=p / p.sum()))], e["path"]
-        if kind == "off_path":
+        if kind == "off_path" and off_path == "walk":
             graph, on = graphs[e["scan"]], set(path)
             others = [v for v in graph.nodes if v not in on and graph.distance(path[0], v) < float("inf")]
             if others:
                 walk = graph.path(path[0], others[int(r.integers(len(others)))])
                 walks.append({**e, "path": walk}), ts.append(len(walk) - 1), kinds.append(kind)
                 continue
-            kind = "prefix"
-        if kind == "prefix" and len(path) > 1:
-            walks.append(e), ts.append(int(r.integers(len(path) - 1))), kinds.append(kind)
+        if kind != "full" and len(path) > 1:
+            walks.append(e), ts.append(int(r.integers(len(path) - 1))), kinds.append("prefix")
         else:
             walks.append(e), ts.append(len(path) - 1), kinds.append("full")
     return walks, ts, kinds
@@ -108,7 +117,7 @@ def sap_targets(episodes, walks, ts, kinds, maps, obs, eps, graphs):
 
 
 def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generator,
-              sap_ratios: dict) -> torch.Tensor:
+              sap_ratios: dict, off_path: str) -> torch.Tensor:
     model = agent.model
     d = agent.device
     ts = [len(e["path"]) - 1 for e in batch]  # MLM and MRM: the whole path
@@ -135,7 +144,7 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
             return F.kl_div(F.log_softmax(preds, -1), target.to(d), reduction="batchmean")
         target = torch.cat([torch.from_numpy(ob["feats"][m]) for ob, m in zip(obs, masks)]).to(d)
         return F.mse_loss(preds, target)
-    walks, ts, kinds = sap_samples(batch, agent.graphs, sap_ratios, r)
+    walks, ts, kinds = sap_samples(batch, agent.graphs, sap_ratios, r, off_path)
     g, l, maps, eps, obs = agent.history(walks, ts, it)
     res = model(model.encode_text(ids, att), pad, g, l)
     gt, lt = (x.to(d) for x in sap_targets(batch, walks, ts, kinds, maps, obs, eps, agent.graphs))
@@ -154,12 +163,21 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
     if set(sap_ratios) != set(SAP_SAMPLES) or sum(sap_ratios.values()) <= 0:
         raise PanogenError(f"agent.pretrain.sap_samples: {sap_ratios}: give ratios for {', '.join(SAP_SAMPLES)} "
                            "(DUET's: 0.2, 0.4, 0.4), some positive")
+    off_path = pcfg["sap_off_path"]["reverie" if objects is not None else "r2r"]
+    if off_path not in OFF_PATH:
+        raise PanogenError(f"agent.pretrain.sap_off_path: {off_path!r}: give one of {', '.join(OFF_PATH)}")
     names = sorted(k for k in weights if objects is not None or k != "og")
     if sum(weights[k] for k in names) <= 0:
         raise PanogenError(f"agent.pretrain.tasks: {weights}: only og is positive, and these annotations have no "
                            "objects (og is REVERIE's); give mlm, mrm or sap a positive ratio")
     probs = np.array([weights[k] for k in names]) / sum(weights[k] for k in names)
     episodes, graphs = episodes_and_graphs(annotations, connectivity_dir)
+    extra = list(pcfg["extra_instructions"]) if objects is None else []  # DUET's R2R: + PREVALENT's
+    if extra:
+        tokenizer = load_tokenizer(tokenizer_dir, cfg["model"]["max_text"])
+        for path in extra:
+            episodes += load_extra_instructions(path, connectivity_dir, tokenizer)
+        graphs.update({s: load_graph(connectivity_dir, s) for s in sorted({e["scan"] for e in episodes} - set(graphs))})
     feats = Features(features, generated, float(pcfg["generated_prob"]) if generated else 0.0,
                      replace_candidates=bool(pcfg["replace_candidates"]), seed=seed,
                      stage="pretrain", per_batch=True, objects=objects)
@@ -170,12 +188,13 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         r = rng(seed, "pretrain", it)
         task = names[int(r.choice(len(names), p=probs))]
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
-        loss = task_loss(agent, task, batch, it, r, sap_ratios)
+        loss = task_loss(agent, task, batch, it, r, sap_ratios, off_path)
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
     fp = run_fingerprint({"agent": cfg, "seed": seed}, connectivity=connectivity_dir, annotations=annotations,
-                         features=features, generated=generated, tokenizer=tokenizer_dir, objects=objects)
+                         features=features, generated=generated, tokenizer=tokenizer_dir, objects=objects,
+                         extra_instructions=extra)
     extra = train("pretrain", pcfg, agent.model, seed, out_dir, step, fingerprint=fp)
     if extra is None:
         return {"iterations": None, "stopped": True}

@@ -1,5 +1,5 @@
 """What pre-training and fine-tuning share: building the agent from files, the seeded, resumable
-optimisation loop (AdamW, betas (0.9, 0.98)) and atomic checkpoints.
+optimisation loop (AdamW with the stage's betas, weight_decay and grad_clip) and atomic checkpoints.
 
 Resuming: every iteration draws its batch and reseeds torch from (seed, stage, iteration), and a
 checkpoint holds the model, the optimiser and the log (no RNG state), so a run killed after a
@@ -125,7 +125,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
     early (as a kill would; the next run resumes)."""
     out_dir = Path(out_dir)
     ckpt = out_dir / "ckpt" / "last.pt"
-    opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=(0.9, 0.98),
+    opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=tuple(map(float, scfg["betas"])),
                             weight_decay=float(scfg["weight_decay"]))
     sched = lr_scheduler(opt, scfg)
     start, rows, extra = 0, [], {}

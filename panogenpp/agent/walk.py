@@ -171,13 +171,14 @@ class Agent:
         """mode 'teacher' (follow the annotated path: env.teacher_next), 'sample' (sample from the
         fused logits, the demonstrator's choice the target, a forced stop at the goal) or 'greedy'
         (argmax, no loss).  Returns (loss summed over steps, averaged over episodes; None when
-        greedy) and the finished Episodes."""
+        greedy) and the finished Episodes.  At most max_steps - 1 moves: DUET stops every walk at
+        t == max_action_len - 1 (its r2r/agent.py rollout)."""
         ids, mask = (x.to(self.device) for x in self.text(episodes))
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
         eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
         goals = [goal_nodes(e) for e in episodes]
         loss = torch.zeros((), device=self.device)
-        for t in range(self.max_steps + 1):
+        for t in range(self.max_steps):  # DUET's max_action_len: decision max_steps - 1 is a forced stop
             active = [i for i, e in enumerate(eps) if not e.stopped]
             if not active:
                 break
@@ -213,7 +214,7 @@ class Agent:
                 # as in DUET, a sampled training walk stops at its goal: past it the demonstrator
                 # could only lead away (a visited node is no action), teaching the agent not to stop there
                 forced = mode == "sample" and ep.current in goals[i]
-                if a == 0 or forced or t == self.max_steps:
+                if a == 0 or forced or t == self.max_steps - 1:
                     # DUET stops at the visited node with the highest stop probability
                     ep.move(max(ep.stop_scores, key=ep.stop_scores.get))
                     ep.stopped = True
