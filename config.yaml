@@ -156,6 +156,7 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
              # what an off_path draw is, per pre-training: DUET's R2RTextPathData makes it another prefix, its
              # ReverieTextPathData the shortest walk to a viewpoint off the path
              sap_off_path: {r2r: prefix, reverie: walk},
+             mrm_whole_path: {r2r: 0.2, reverie: 1.0},   # MRM on the whole path, else a prefix: DUET's MrcDataset ratios
              extra_instructions: [],   # R2R pre-training's extra JSONL files in DUET's layout (PREVALENT's: configs/real.yaml)
              generated_prob: 0.5, replace_candidates: true, checkpoint_every: 75, stop_after: null}
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0,

@@ -337,7 +337,7 @@ properties:
       pretrain:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, betas, tasks, sap_samples, sap_off_path, extra_instructions, generated_prob, replace_candidates, checkpoint_every, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, betas, tasks, sap_samples, sap_off_path, mrm_whole_path, extra_instructions, generated_prob, replace_candidates, checkpoint_every, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -374,6 +374,14 @@ properties:
             properties:
               r2r: {enum: [prefix, walk]}
               reverie: {enum: [prefix, walk]}
+          mrm_whole_path:
+            type: object
+            additionalProperties: false
+            required: [r2r, reverie]
+            description: "the share of MRM samples on the whole path, the rest on a prefix ending at a node of path[:-1] (DUET's MrcDataset end_vp_pos_ratio: R2R 0.2, REVERIE 1)"
+            properties:
+              r2r: {type: number, minimum: 0, maximum: 1}
+              reverie: {type: number, minimum: 0, maximum: 1}
           extra_instructions: {type: array, items: {type: string}, description: "JSON Lines files in DUET's pre-training layout (instr_id, scan, path, heading, instr_encoding) added to R2R's pre-training, e.g. PREVALENT's R2R_prevalent_aug_train_enc.jsonl (DUET's r2r_pretrain.json)"}
           generated_prob: {type: number, minimum: 0, maximum: 1, description: "a batch's features from the generated set"}
           replace_candidates: {type: boolean}

@@ -15,7 +15,8 @@ import yaml
 from panogenpp.agent import build_tokenizer, load_tokenizer
 from panogenpp.agent.env import Features
 from panogenpp.agent.env import expert_next, start_episode
-from panogenpp.agent.pretrain import SAP_SAMPLES, mask_tokens, sap_samples, sap_targets, task_loss, view_mask
+from panogenpp.agent.pretrain import (SAP_SAMPLES, mask_tokens, path_ends, sap_samples, sap_targets, task_loss,
+                                      view_mask)
 from panogenpp.agent.training import build_agent, episodes_and_graphs
 from panogenpp.config import load_config, merge
 from panogenpp.errors import PanogenError
@@ -412,7 +413,7 @@ def test_model_overfits_a_single_batch(agent_world):
     opt = torch.optim.AdamW(agent.model.parameters(), lr=3e-3)
     losses = []
     for it in range(40):
-        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"), DUET_SAP, "walk")  # the same samples every time
+        loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"), DUET_SAP, "walk", 1.0)  # the same samples every time
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -524,3 +525,15 @@ def test_a_rollout_makes_at_most_max_steps_minus_one_moves(agent_world, monkeypa
     moves = [len(ep.visited) - 1 for ep in eps]  # each move goes to an unvisited map node
     assert max(moves) == 3 and all(m <= 3 for m in moves) and len(calls) == 4
     assert all(ep.stopped for ep in eps)
+
+
+def test_mrm_ends_on_the_whole_path_or_a_prefix_as_duets_mrc_dataset():
+    """MrcDataset: end_vp_pos_ratio (R2R's 0.2) of the samples on the whole path, the rest at a
+    node of path[:-1] drawn uniformly; a one-node path is whole."""
+    batch = [{"path": list("ABCDE")}] * 2000 + [{"path": ["A"]}]
+    assert path_ends(batch, 1.0, rng(0, "mrm")) == [4] * 2000 + [0]
+    prefix = path_ends(batch, 0.0, rng(0, "mrm"))
+    assert prefix[-1] == 0 and set(prefix[:-1]) == {0, 1, 2, 3}
+    assert np.bincount(prefix[:-1]).min() > 400  # about 500 each
+    whole = np.array(path_ends(batch, 0.2, rng(1, "mrm"))[:-1]) == 4
+    assert abs(whole.mean() - 0.2) < 4 * np.sqrt(0.2 * 0.8 / 2000)

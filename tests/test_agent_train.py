@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import importlib
 
 import pytest
 import torch
@@ -213,7 +214,7 @@ def test_finetuning_keeps_the_model_dropout_and_duets_optimiser(agent_world, tmp
     """DUET's --dropout reaches only its Critic: fine-tuning runs every hidden and attention dropout
     at agent.model.dropout (bert-base's 0.1), feat_dropout on the features; AdamW with the stage's
     betas and weight decay (DUET's fine-tuning: torch's defaults)."""
-    from panogenpp.agent import finetune as ft_module
+    ft_module = importlib.import_module("panogenpp.agent.finetune")  # the module, not the function
 
     built = []
     build = ft_module.build_agent
@@ -231,7 +232,7 @@ def test_finetuning_keeps_the_model_dropout_and_duets_optimiser(agent_world, tmp
 
 
 def test_r2r_pretraining_draws_sap_by_its_own_off_path_setting(agent_world, tmp_path, monkeypatch):
-    from panogenpp.agent import pretrain as pre_module
+    pre_module = importlib.import_module("panogenpp.agent.pretrain")
 
     seen = []
     draw = pre_module.sap_samples
@@ -257,7 +258,7 @@ def write_extra(path, world, tok_dir, lines=None):
 
 
 def test_extra_instructions_in_duets_pretraining_layout_join_r2r_pretraining(agent_world, tmp_path, monkeypatch):
-    from panogenpp.agent import pretrain as pre_module
+    pre_module = importlib.import_module("panogenpp.agent.pretrain")
     from panogenpp.agent.extra import load_extra_instructions
 
     conn = agent_world["world"] / "connectivity"

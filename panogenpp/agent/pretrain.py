@@ -5,7 +5,9 @@ Each task sees a walked history (the nodes visited, as the agent's map holds the
 pre-training draws them:
 * MLM: the whole path; 15% of the instruction's tokens (never special or padding), 80% [MASK],
   10% a random token, 10% kept; predicted from text states that attend to the map.
-* MRM: the whole path; 15% of the last panorama's view tokens (at least one) zeroed; the local
+* MRM: the whole path with probability pretrain.mrm_whole_path, else the path up to a node before
+  its end, drawn uniformly (DUET's MrcDataset: R2R's end_vp_pos_ratio 0.2, REVERIE's 1); 15% of the
+  last panorama's view tokens (at least one) zeroed; the local
   branch's outputs there predict the region classes: KL(softmax(target logits) || prediction),
   or the view features by regression when the feature file has no logits.
 * SAP: per episode one of DUET's three samples, by the ratios of pretrain.sap_samples (DUET's
@@ -116,11 +118,18 @@ def sap_targets(episodes, walks, ts, kinds, maps, obs, eps, graphs):
     return torch.tensor(g), torch.tensor(l)
 
 
+def path_ends(batch: list[dict], whole: float, r: np.random.Generator) -> list[int]:
+    """MRM's last step per episode: the whole path with probability `whole`, else a node of
+    path[:-1] drawn uniformly (DUET's MrcDataset: end_vp_pos_ratio, else neg_in_gt_path)."""
+    return [len(e["path"]) - 1 if len(e["path"]) == 1 or r.random() < whole else int(r.integers(len(e["path"]) - 1))
+            for e in batch]
+
+
 def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generator,
-              sap_ratios: dict, off_path: str) -> torch.Tensor:
+              sap_ratios: dict, off_path: str, mrm_whole: float) -> torch.Tensor:
     model = agent.model
     d = agent.device
-    ts = [len(e["path"]) - 1 for e in batch]  # MLM and MRM: the whole path
+    ts = [len(e["path"]) - 1 for e in batch]  # MLM and OG: the whole path
     ids, att = agent.text(batch)
     if task == "mlm":
         inputs, labels = (x.to(d) for x in mask_tokens(ids, att, agent.tokenizer, r))
@@ -134,6 +143,7 @@ def task_loss(agent, task: str, batch: list[dict], it: int, r: np.random.Generat
         res = model(model.encode_text(ids, att), pad, g, l)
         return agent.grounding_loss(batch, eps, obs, res["og"], [[e["path"][-1]] for e in batch]) / len(batch)
     if task == "mrm":
+        ts = path_ends(batch, mrm_whole, r)
         masks = [view_mask(token_count(agent.graphs[e["scan"]], e["path"][t]), r) for e, t in zip(batch, ts)]
         g, l, maps, eps, obs = agent.history(batch, ts, it, mrm_masks=masks)
         res = model(model.encode_text(ids, att), pad, g, l)
@@ -163,7 +173,8 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
     if set(sap_ratios) != set(SAP_SAMPLES) or sum(sap_ratios.values()) <= 0:
         raise PanogenError(f"agent.pretrain.sap_samples: {sap_ratios}: give ratios for {', '.join(SAP_SAMPLES)} "
                            "(DUET's: 0.2, 0.4, 0.4), some positive")
-    off_path = pcfg["sap_off_path"]["reverie" if objects is not None else "r2r"]
+    kind = "reverie" if objects is not None else "r2r"
+    off_path, mrm_whole = pcfg["sap_off_path"][kind], float(pcfg["mrm_whole_path"][kind])
     if off_path not in OFF_PATH:
         raise PanogenError(f"agent.pretrain.sap_off_path: {off_path!r}: give one of {', '.join(OFF_PATH)}")
     names = sorted(k for k in weights if objects is not None or k != "og")
@@ -188,7 +199,7 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         r = rng(seed, "pretrain", it)
         task = names[int(r.choice(len(names), p=probs))]
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
-        loss = task_loss(agent, task, batch, it, r, sap_ratios, off_path)
+        loss = task_loss(agent, task, batch, it, r, sap_ratios, off_path, mrm_whole)
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
