@@ -158,7 +158,8 @@ def test_r2r_sap_draws_full_paths_and_prefixes_as_duet(agent_world):
         counts = np.bincount(t, minlength=length - 1)
         assert len(counts) == length - 1 and counts.min() > 0.5 * len(t) / (length - 1), (length, counts)
     batch = episodes[:8]
-    walks, ts, kinds = sap_samples(batch, agent.graphs, {"full": 0, "prefix": 0, "off_path": 1}, rng(2, "sap"), "prefix")
+    only_off = {"full": 0, "prefix": 0, "off_path": 1}
+    walks, ts, kinds = sap_samples(batch, agent.graphs, only_off, rng(2, "sap"), "prefix")
     g, l, maps, eps, obs = agent.history(walks, ts, 0)
     gt, lt = sap_targets(batch, walks, ts, kinds, maps, obs, eps, agent.graphs)
     for i, (e, t) in enumerate(zip(batch, ts)):

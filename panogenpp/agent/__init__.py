@@ -30,12 +30,13 @@ predict(cfg, *, checkpoint, connectivity_dir, annotations, features_path, tokeni
 cfg is the `agent:` config section, every key present (config.yaml's, overlaid): threads, device
 (cpu | cuda), tokenizer (vocab_size, min_frequency, max_length), model (hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, max_text,
 max_steps, bert_init, lxmert_init), pretrain (iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip,
-betas, tasks {mlm, mrm, sap, og} (ratios; one task per batch; og only with objects), sap_samples {full, prefix, off_path}
-(ratios), sap_off_path and mrm_whole_path {r2r, reverie}, extra_instructions (R2R's; agent/extra.py), generated_prob,
-replace_candidates, checkpoint_every, stop_after), finetune (iterations, batch_size, lr, lr_schedule, warmup,
-weight_decay, grad_clip, betas, lambda_tf, lambda_sample, feat_dropout, max_steps, eval_every (validation and checkpoint), eval_batch_size,
-keep_per_episode, replace_candidates, stop_after).  `stop_after: N` ends a run after N
-iterations at a checkpoint, as a kill or a cluster time limit would; rerunning resumes it.
+betas, tasks {mlm, mrm, sap, og} (ratios; one task per batch; og only with objects), sap_samples
+{full, prefix, off_path} (ratios), sap_off_path and mrm_whole_path {r2r, reverie}, extra_instructions (R2R's;
+agent/extra.py), generated_prob, replace_candidates, checkpoint_every, stop_after), finetune (iterations, batch_size,
+lr, lr_schedule, warmup, weight_decay, grad_clip, betas, lambda_tf, lambda_sample, feat_dropout, max_steps,
+eval_every (validation and checkpoint), eval_batch_size, keep_per_episode, replace_candidates, stop_after).
+`stop_after: N` ends a run after N iterations at a checkpoint, as a kill or a cluster time limit would; rerunning
+resumes it.
 """
 
 from .finetune import finetune, predict

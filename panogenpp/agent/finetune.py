@@ -7,8 +7,8 @@ demonstrator's choice as the target at every step (j minimising d(current, j) + 
 stops at the goal, as DUET's training rollouts do.  Dropout: feat_dropout on the view features
 (DUET's --feat_dropout) and agent.model.dropout in the model, as in pre-training (DUET's
 --dropout reaches only its Critic, which dagger training never uses; its navigation model keeps
-bert-base-uncased's 0.1); validation has neither.  Visited viewpoints' features are replaced by a generated set's with probability
-replace_prob.  Every eval_every iterations the agent is scored greedily on the
+bert-base-uncased's 0.1); validation has neither.  Visited viewpoints' features are replaced by a
+generated set's with probability replace_prob.  Every eval_every iterations the agent is scored greedily on the
 validation splits with panogenpp.eval, and once before the first iteration (the log's iteration 0:
 where the curve starts); the fine-tuned checkpoint with the best val_unseen SR (GP on CVDN) is kept
 (on a tie, the later one: DUET's and PanoGen's `>=`).
