@@ -80,20 +80,27 @@ generate:                 # new environments (Section 3.3); each set is a rule o
   group_size: 4           # panoramas generated together (their views batched)
   frame: null             # [width, height] the pipelines draw at, each view resized to the views' size after;
                           # null: the views' size (the default's models and adapters are trained at it)
-  keep: 0.5               # outpainting: share of each canvas kept from its source view
-  canvas: reproject       # outpainting canvases: reproject (the source seen from the target camera) | shift (PanoGen's)
-  loop_closure: true      # outpainting: the last horizon view sees both neighbours
-  paste_back: true        # inpainting: kept pixels pasted back exactly
+  # outpainting as PanoGen's image_outpainting.py makes it (the paper's Fig. 2: PanoGen++ outpainting follows it
+  # "for fair comparison"); a set may set canvas, loop_closure, paste_back and schedulers itself
+  keep: 0.5               # outpainting: share of each canvas kept from its source view (PanoGen: 256 of 512)
+  canvas: shift           # outpainting canvases: shift (PanoGen's: the source slid by `keep`, the rest white) |
+                          # reproject (the source seen from the target camera)
+  loop_closure: false     # outpainting: the last horizon view sees both neighbours (PanoGen's does not)
+  paste_back: false       # false: each view as the pipeline drew it, kept band included (PanoGen saves the raw
+                          # output); true: the kept pixels pasted back exactly
   mask_strategy: PRM      # inpainting masks: PRM | SRM | ERM | HIM (Table 4)
-  schedulers: {text2img: null, inpaint: null}   # a diffusers scheduler class per model kind; null: the model's own
-  sets:                   # name: setting, with or without the LoRA adapters, and the generate keys it sets itself
-    # the PanoGen baseline as PanoGen made it (its image_outpainting.py): the source shifted by half,
-    # the freed half white and masked, no reprojection and no loop closure, the text-to-image model
-    # with Euler; its own inpainting model (SD 1.5's) in configs/real.yaml, the one tiny model here
-    panogen: {setting: outpaint, adapters: false, canvas: shift, loop_closure: false,
-              schedulers: {text2img: EulerDiscreteScheduler}, label: "PanoGen"}
-    inpaint: {setting: inpaint, adapters: true, label: "PanoGen++ inpainting"}        # PanoGen++, inpainting setting
-    outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}      # PanoGen++, outpainting setting
+  schedulers: {text2img: EulerDiscreteScheduler, inpaint: null}   # a diffusers scheduler class per model kind;
+                          # null: the model's own. PanoGen: Euler for SD 2.1-base's first view, the inpainting model's own
+  sets:                   # the tables' rows: name: setting, with or without the LoRA adapters, and the generate keys it sets
+    # PanoGen and PanoGen++ outpainting differ by the adapters alone here; in configs/real.yaml also by the base
+    # inpainting model (PanoGen's SD 1.5 inpainting, PanoGen++'s SD 2 inpainting)
+    panogen: {setting: outpaint, adapters: false, label: "PanoGen"}
+    inpaint: {setting: inpaint, adapters: true, paste_back: true, label: "PanoGen++ inpainting"}   # PRM's crop exact
+    outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}
+  extra_sets:             # sets in no table, built when a target names them (work/generated/reproject/..., an experiment
+                          # reproject-p50); the same layout as sets
+    reproject: {setting: outpaint, adapters: true, canvas: reproject, loop_closure: true, paste_back: true,
+                label: "PanoGen++ outpainting (reprojected canvases)"}
 
 # ---- features and quality (issue 6): rules/features.smk, rules/quality.smk
 features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout

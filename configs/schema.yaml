@@ -107,7 +107,7 @@ properties:
     type: object
     additionalProperties: false
     required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, frame, keep, canvas,
-               loop_closure, paste_back, mask_strategy, schedulers, sets]
+               loop_closure, paste_back, mask_strategy, schedulers, sets, extra_sets]
     description: environment generation (inpainting and outpainting settings)
     properties:
       splits:
@@ -138,11 +138,11 @@ properties:
         properties:
           text2img: {type: [string, "null"]}
           inpaint: {type: [string, "null"]}
-      sets:
+      sets: &sets
         type: object
         minProperties: 1
         propertyNames: {pattern: "^[A-Za-z0-9]+$", not: {const: original}}
-        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, label, and the generate keys it sets itself: mask_strategy, canvas, loop_closure, schedulers, models}"
+        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, label, and the generate keys it sets itself: mask_strategy, canvas, loop_closure, paste_back, schedulers, models}"
         additionalProperties:
           type: object
           additionalProperties: false
@@ -153,6 +153,7 @@ properties:
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
             canvas: *canvas
             loop_closure: {type: boolean}
+            paste_back: {type: boolean}
             schedulers: *schedulers
             models:
               type: object
@@ -162,6 +163,10 @@ properties:
                 text2img: {type: string}
                 inpaint: {type: string}
             label: {type: string, description: "its row name in the tables, e.g. PanoGen++ inpainting"}
+      extra_sets:
+        <<: *sets
+        minProperties: 0
+        description: "sets in no table, built when a target names them; the layout of generate.sets"
   world:
     type: [object, "null"]
     description: the procedural Matterport3D-format world of the embedded default (null for real data under data_dir)

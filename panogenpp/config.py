@@ -56,8 +56,9 @@ def model_references(cfg: dict) -> dict[str, str]:
         refs["captions.model"] = cfg["captions"]["model"]
     if cfg["features"]["logits"] == "imagenet":
         refs["features.logits_model"] = cfg["features"]["logits_model"]
-    for name, spec in cfg["generate"]["sets"].items():  # a set's own base models (PanoGen's inpainting model)
-        refs.update({f"generate.sets.{name}.models.{kind}": m for kind, m in spec.get("models", {}).items()})
+    for where in ("sets", "extra_sets"):  # a set's own base models (PanoGen's inpainting model)
+        for name, spec in cfg["generate"][where].items():
+            refs.update({f"generate.{where}.{name}.models.{kind}": m for kind, m in spec.get("models", {}).items()})
     if cfg["agent"]["tokenizer"]["name"] is not None:
         refs["agent.tokenizer.name"] = cfg["agent"]["tokenizer"]["name"]
     for key in ("bert_init", "lxmert_init"):

@@ -9,7 +9,8 @@ an ordinary chain of files (adapters -> generated views -> features -> agent -> 
 Snakemake builds, reruns and resumes like the main rows.
 
 Names (they become paths and wildcards, so they are [A-Za-z0-9-] only):
-  generated set      the config's sets, plus "{base}-{MASK}" (mask ablation, e.g. inpaint-SRM),
+  generated set      the config's sets (generate.sets, the tables' rows, and generate.extra_sets, built
+                     only when a target asks for one), plus "{base}-{MASK}" (mask ablation, e.g. inpaint-SRM),
                      "{base}-r{rank}" and "{base}-n{panoramas}" (adapter ablations, e.g. outpaint-r4)
   adapter variant    "r{rank}" / "n{panoramas}": adapters trained with that one setting changed
   experiment         "none" (no generated set) or "{set}-p{percent}", e.g. outpaint-p50
@@ -38,28 +39,40 @@ def adapter_variants(cfg: dict) -> dict[str, dict]:
     return out
 
 
-SET_OVERRIDES = ("mask_strategy", "canvas", "loop_closure")  # generate.* keys a set may give its own value
+SET_OVERRIDES = ("mask_strategy", "canvas", "loop_closure", "paste_back")  # generate.* keys a set may set itself
+
+
+def configured_sets(cfg: dict) -> dict[str, dict]:
+    """generate.sets (the tables' rows) and generate.extra_sets (built on request), by name."""
+    main, extra = cfg["generate"]["sets"], cfg["generate"]["extra_sets"]
+    both = sorted(set(main) & set(extra))
+    if both:
+        raise PanogenError(f"config: generate.extra_sets: {', '.join(both)} is also in generate.sets; "
+                           "name each set in one of them")
+    return {**main, **extra}
 
 
 def set_settings(cfg: dict, spec: dict) -> tuple[dict, dict]:
     """A generated set's (generate section, diffusion section): config.yaml's, with what the set
-    overrides (generate.sets.NAME: mask_strategy, canvas, loop_closure, schedulers per model kind,
-    models per kind, e.g. PanoGen's own inpainting model)."""
+    overrides (generate.sets.NAME: mask_strategy, canvas, loop_closure, paste_back, schedulers per
+    model kind, models per kind, e.g. PanoGen's own inpainting model)."""
     gen = {**cfg["generate"], **{k: spec[k] for k in SET_OVERRIDES if k in spec}}
     gen["schedulers"] = {**cfg["generate"]["schedulers"], **spec.get("schedulers", {})}
     return gen, {**cfg["diffusion"], **spec.get("models", {})}
 
 
 def generated_sets(cfg: dict) -> dict[str, dict]:
-    """Every generated set a target can ask for: the configured ones first (in config order), then
-    the ablation sets. Each spec has setting, adapters, label, and optionally mask_strategy and
-    adapter (a variant name)."""
+    """Every generated set a target can ask for: the configured ones first (in config order, the
+    extra sets after the tables'), then the ablation sets. Each spec has setting, adapters, label,
+    and optionally the generate keys it sets itself and adapter (a variant name)."""
     main = cfg["generate"]["sets"]
-    for name, spec in main.items():  # an adapter fits the base model it was trained on (diffusion.*) only
+    configured = configured_sets(cfg)
+    for name, spec in configured.items():  # an adapter fits the base model it was trained on (diffusion.*) only
         if spec["adapters"] and "models" in spec:
-            raise PanogenError(f"config: generate.sets.{name}: an adapted set generates with the adapted base models "
+            where = "sets" if name in main else "extra_sets"
+            raise PanogenError(f"config: generate.{where}.{name}: an adapted set generates with the adapted base models "
                                "(diffusion.text2img / diffusion.inpaint); remove its models or set adapters: false")
-    sets = {name: {"label": name, **spec} for name, spec in main.items()}
+    sets = {name: {"label": name, **spec} for name, spec in configured.items()}
     ab = cfg["experiments"]["ablations"]
     base = ab["set"]
     if base not in main or not main[base]["adapters"]:
@@ -82,13 +95,17 @@ def experiment_id(gen_set: str | None, p: float) -> str:
     return "none" if gen_set is None else f"{gen_set}-p{percent(p)}"
 
 
+def set_experiment(cfg: dict, gen_set: str) -> str:
+    """The experiment of a set fine-tuned at its own p (experiments.augment) or experiments.replace_prob."""
+    return experiment_id(gen_set, augment(cfg, gen_set).get("replace_prob", cfg["experiments"]["replace_prob"]))
+
+
 def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
     """(row label, experiment id) of one table, in row order."""
     ex, sets = cfg["experiments"], generated_sets(cfg)
     ab, p = ex["ablations"], ex["replace_prob"]
-    if table == "r2r":  # a set fine-tuned at its own p (experiments.augment) has it in its id
-        return [("DUET", "none")] + [(sets[s]["label"], experiment_id(s, augment(cfg, s).get("replace_prob", p)))
-                                     for s in cfg["generate"]["sets"]]
+    if table == "r2r":
+        return [("DUET", "none")] + [(sets[s]["label"], set_experiment(cfg, s)) for s in cfg["generate"]["sets"]]
     if table == "replace":
         return [(f"p = {q:g}", experiment_id(ab["set"], q)) for q in ab["replace_prob"]]
     if table == "mask":  # a mask the inpainting adapter never trained on says so in its row
@@ -129,22 +146,23 @@ def augment(cfg: dict, gen_set: str) -> dict:
     """The fine-tuning augmentation a generated set is applied with where it differs from
     agent.finetune's (experiments.augment.SET: replace_prob, replace_candidates, keep_per_episode;
     config.yaml's PanoGen set: PanoGen's own, p = 0.3)."""
-    sets = cfg["generate"]["sets"]
+    sets = configured_sets(cfg)
     for name in cfg["experiments"]["augment"]:
         if name not in sets:
-            raise PanogenError(f"config: experiments.augment.{name}: no such set in generate.sets "
-                               f"({', '.join(sets)}); name one of them or remove it")
+            raise PanogenError(f"config: experiments.augment.{name}: no such set in generate.sets or "
+                               f"generate.extra_sets ({', '.join(sets)}); name one of them or remove it")
     return cfg["experiments"]["augment"].get(gen_set, {})
 
 
 def experiments(cfg: dict) -> dict[str, dict]:
     """Experiment id -> {"set": generated set or None, "replace_prob": p, "finetune": the set's
-    agent.finetune overrides (experiments.augment, p aside: it is in the id)} for every table's rows."""
+    agent.finetune overrides (experiments.augment, p aside: it is in the id)} for every table's rows,
+    and for each extra set (generate.extra_sets) at its p: a target, in no table."""
+    extra = [set_experiment(cfg, s) for s in cfg["generate"]["extra_sets"]]
     out = {}
-    for table in TABLES:
-        for _, exp in table_rows(cfg, table):
-            gen_set, _, p = exp.rpartition("-p")
-            out[exp] = {"set": None, "replace_prob": 0.0, "finetune": {}} if exp == "none" else \
-                {"set": gen_set, "replace_prob": int(p) / 100,
-                 "finetune": {k: v for k, v in augment(cfg, gen_set).items() if k != "replace_prob"}}
+    for exp in [e for table in TABLES for _, e in table_rows(cfg, table)] + extra:
+        gen_set, _, p = exp.rpartition("-p")
+        out[exp] = {"set": None, "replace_prob": 0.0, "finetune": {}} if exp == "none" else \
+            {"set": gen_set, "replace_prob": int(p) / 100,
+             "finetune": {k: v for k, v in augment(cfg, gen_set).items() if k != "replace_prob"}}
     return out

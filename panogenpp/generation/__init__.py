@@ -5,21 +5,27 @@ centre crop, Table 4) and its caption as prompt, through the (adapted) inpaintin
 
 Outpainting setting: view 12 (horizon, heading 0) from the (adapted) text-to-image model with its
 caption; then the window moves right along the horizon (view i -> i+1), and from each horizon
-view up (i+12) and down (i-12). Each canvas is the source view reprojected into the target
-camera (a pure rotation), of which the half next to the source is kept and the rest masked; the
-target view's caption is the prompt. With `loop_closure`, the last horizon view (23) is
-conditioned on both neighbours (22 and 12), which no predecessor does.
+view up (i+12) and down (i-12), the target view's caption the prompt. config.yaml's canvas is
+PanoGen's (`shift`, its image_outpainting.py): the source slid across by the kept share, the rest
+white and masked; `reproject` sees the source from the target camera (a pure rotation) and keeps
+its half next to the source. With `loop_closure`, the last horizon view (23) is conditioned on
+both neighbours (22 and 12), which PanoGen's order does not.
 
-A set may set its own canvas (`shift`: PanoGen's, the source slid across and the rest white, with
-no reprojection), loop closure, schedulers and base models (panogenpp.experiments.set_settings):
-the PanoGen baseline is the outpainting setting with PanoGen's choices, base models, no adapters.
+`paste_back` false keeps each view as the pipeline drew it, kept band included (PanoGen saves its
+pipeline's output); true puts the kept pixels back exactly (the inpainting set's PRM crop).
+A set may set its own canvas, loop closure, paste_back, schedulers and base models
+(panogenpp.experiments.set_settings): PanoGen and PanoGen++ outpainting both follow PanoGen's
+procedure (the paper's Fig. 2) and differ by the adapters and, at full size, the base inpainting
+model; the `reproject` extra set is PanoGen++ outpainting with reprojected canvases.
 
 The pipelines draw at `generate.frame` (the frame the models were trained and adapted at: SD
 2.1-base's 512 x 512 in configs/real.yaml), and every view is resized to the views' size after;
 PRM's kept centre crop is then 128 x 128 of the 512 frame, as the paper states. A view read from
-the views folder is resized to the frame first; inpainting pastes its kept pixels back at the view
-size (exactly the original's), outpainting's reprojection runs at the view size, whose pixels are
-square, and its canvas is resized to the frame. A frame of the views' size (null) resizes nothing.
+the views folder is resized to the frame first; inpainting's paste_back puts the kept pixels back at
+the view size (exactly the original's), outpainting's reprojection runs at the view size, whose
+pixels are square, and its canvas is resized to the frame. A frame of the views' size (null)
+resizes nothing. The features of a generated set see each view resized back to the frame
+(panogenpp.features.extract), as PanoGen's CLIP saw its 512 x 512 outputs whole.
 
 Throughput and resume: a job loads its models once and generates a shard (a scan) in fixed groups
 of panoramas, batching views across the group; every random draw is seeded from (seed, setting,
@@ -27,7 +33,8 @@ scan, viewpoint, view), and groups have a fixed composition, so a killed job tha
 finished panoramas and writes byte-identical files.
 
 Sets of one setting share their random draws (common random numbers): PanoGen and PanoGen++
-outpainting start from the same noise, so their difference is their settings' and not the seed's.
+outpainting start from the same noise, so their difference is their adapters' (and base models')
+and not the seed's.
 Measured on the embedded default: two seeds of one set are about 8 FID apart on 16 panoramas.
 """
 
