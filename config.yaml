@@ -54,7 +54,9 @@ adapt:                    # LoRA domain adaptation (Algorithm 1); real: rank 64,
   rank: 8
   alpha: 8
   dropout: 0.0
-  text_encoder: true      # also adapt the CLIP text encoder's attention
+  unet_targets: self_attention   # the UNet's LoRA: self_attention (attn1's q, k, v, out: the paper's Section 3.2) |
+                          # all_attention (attn1 and the cross-attention attn2)
+  text_encoder: true      # also adapt the CLIP text encoder's attention (the paper: the text encoder and the U-Net)
   lr: 1.0e-4              # constant
   weight_decay: 0.0
   batch_size: 8

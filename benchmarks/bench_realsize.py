@@ -100,6 +100,7 @@ def main():
     n_unet = sum(p.numel() for p in m.unet.parameters())
     stamps = timed_calls(m.unet)
     cfg = {"device": dev, "rank": 64, "alpha": 64, "dropout": 0.0, "text_encoder": True, "lr": 1e-7,
+           "unet_targets": "self_attention",
            "weight_decay": 0.0, "batch_size": args.batch, "grad_accum": 1, "steps": args.train_steps,
            "resolution": [res, res], "mixed_precision": args.mixed_precision, "gradient_checkpointing": True,
            "min_snr_gamma": None, "noise_offset": 0.0, "mask_strategy": "PRM", "checkpoint_every": 10**9}

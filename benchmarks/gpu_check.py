@@ -80,6 +80,7 @@ def lora(folder: Path, dev: str, dtype: str, res: int, batch: int, steps: int, t
     m = adapt.load_models(str(folder), dtype, dev)
     stamps = timed_calls(m.unet)
     cfg = {"device": dev, "dtype": dtype, "rank": 64, "alpha": 64, "dropout": 0.0, "text_encoder": True,
+           "unet_targets": "self_attention",
            "lr": 1e-7, "weight_decay": 0.0, "batch_size": batch, "grad_accum": 1, "steps": steps, "resolution": [res, res],
            "mixed_precision": "bf16" if dtype == "bfloat16" else "no", "gradient_checkpointing": True, "min_snr_gamma": None, "noise_offset": 0.0,
            "mask_strategy": "PRM", "checkpoint_every": 10**9}

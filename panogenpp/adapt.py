@@ -1,7 +1,9 @@
 """Domain adaptation of the base diffusion models with LoRA (the paper's Algorithm 1, Eq. 1-2).
 
-LoRA (peft) on the UNet's attention projections (to_q, to_k, to_v, to_out.0) and the CLIP text
-encoder's (q_proj, k_proj, v_proj, out_proj); VAE, UNet and text encoder stay frozen. Each step:
+LoRA (peft) on the UNet's self-attention projections (attn1's to_q, to_k, to_v, to_out.0: the paper's
+Section 3.2 adapts "only the attention weight matrices in the self-attention module"; `unet_targets:
+all_attention` adds cross-attention, attn2) and the CLIP text encoder's (q_proj, k_proj, v_proj,
+out_proj, all of them self-attention); VAE, UNet and text encoder stay frozen. Each step:
 a batch of (view, caption) pairs, z = E_img(x), t ~ U{0..T-1}, eps ~ N(0, I),
 z_t = sqrt(abar_t) z + sqrt(1 - abar_t) eps, loss = || target - eps_theta(z_t, E_txt(y), t) ||^2
 with the scheduler's prediction type (epsilon, or v for v-prediction models), optionally min-SNR
@@ -34,7 +36,11 @@ from .io import atomic_path, library_bars_on_terminal_only, progress_bar, run_fi
 from .masks import make_mask
 from .seeding import derive_seed, rng
 
-UNET_TARGETS = ["to_q", "to_k", "to_v", "to_out.0"]
+PROJECTIONS = ["to_q", "to_k", "to_v", "to_out.0"]
+# peft matches a target as a suffix of the module's name; in diffusers' transformer blocks attn1 is the
+# self-attention, attn2 the cross-attention to the text
+UNET_TARGETS = {"self_attention": [f"attn1.{p}" for p in PROJECTIONS],
+                "all_attention": [f"{a}.{p}" for a in ("attn1", "attn2") for p in PROJECTIONS]}
 TEXT_TARGETS = ["q_proj", "k_proj", "v_proj", "out_proj"]
 ADAPTER_FILE = "pytorch_lora_weights.safetensors"
 
@@ -73,13 +79,17 @@ def load_models(base: str, dtype: str = "float32", device: str = "cpu") -> Model
     return m
 
 
-def add_adapters(m: Models, rank: int, alpha: float, dropout: float, text_encoder: bool, seed: int) -> list:
-    """LoRA on the attention projections; returns the trainable parameters."""
+def add_adapters(m: Models, rank: int, alpha: float, dropout: float, text_encoder: bool, seed: int,
+                 unet_targets: str) -> list:
+    """LoRA on the attention projections (unet_targets: self_attention | all_attention); returns the
+    trainable parameters."""
     from peft import LoraConfig
 
+    if unet_targets not in UNET_TARGETS:
+        raise PanogenError(f"adapt.unet_targets: {unet_targets!r}, expected {' or '.join(UNET_TARGETS)}")
     torch.manual_seed(derive_seed(seed, "adapt", "init"))  # LoRA's A matrices are drawn here
     m.unet.add_adapter(LoraConfig(r=rank, lora_alpha=alpha, lora_dropout=dropout,
-                                  init_lora_weights="gaussian", target_modules=UNET_TARGETS))
+                                  init_lora_weights="gaussian", target_modules=UNET_TARGETS[unet_targets]))
     if text_encoder:
         m.text_encoder.add_adapter(LoraConfig(r=rank, lora_alpha=alpha, lora_dropout=dropout,
                                               init_lora_weights="gaussian", target_modules=TEXT_TARGETS))
@@ -202,7 +212,8 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
     if inpaint != (m.unet.config.in_channels == 9):
         raise PanogenError(f"adapt: the base model has a UNet with {m.unet.config.in_channels} input channels; "
                            f"the {kind} adapter needs {9 if inpaint else 4}")
-    params = add_adapters(m, cfg["rank"], cfg["alpha"], cfg["dropout"], cfg["text_encoder"], seed)
+    params = add_adapters(m, cfg["rank"], cfg["alpha"], cfg["dropout"], cfg["text_encoder"], seed,
+                          cfg["unet_targets"])
     if cfg["gradient_checkpointing"]:
         m.unet.enable_gradient_checkpointing()
     opt = torch.optim.AdamW(params, lr=cfg["lr"], weight_decay=cfg["weight_decay"])
@@ -256,6 +267,7 @@ def fit(m: Models, kind: str, pairs, cfg: dict, out_dir: str | Path, seed: int, 
     _write_history(out_dir, history)
     shutil.rmtree(ckpt_dir, ignore_errors=True)
     return {"kind": kind, "steps": steps, "rank": cfg["rank"], "alpha": cfg["alpha"], "lr": cfg["lr"],
+            "unet_targets": cfg["unet_targets"], "text_encoder": cfg["text_encoder"],
             "batch_size": bs, "pairs": len(pairs), "seed": seed,
             "final_loss": float(np.mean([h[1] for h in history[-20:]])) if history else None}
 

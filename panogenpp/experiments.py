@@ -70,8 +70,9 @@ def generated_sets(cfg: dict) -> dict[str, dict]:
     for name, spec in configured.items():  # an adapter fits the base model it was trained on (diffusion.*) only
         if spec["adapters"] and "models" in spec:
             where = "sets" if name in main else "extra_sets"
-            raise PanogenError(f"config: generate.{where}.{name}: an adapted set generates with the adapted base models "
-                               "(diffusion.text2img / diffusion.inpaint); remove its models or set adapters: false")
+            raise PanogenError(f"config: generate.{where}.{name}: an adapted set generates with the adapted base "
+                               "models (diffusion.text2img / diffusion.inpaint); remove its models or set "
+                               "adapters: false")
     sets = {name: {"label": name, **spec} for name, spec in configured.items()}
     ab = cfg["experiments"]["ablations"]
     base = ab["set"]

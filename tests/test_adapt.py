@@ -49,7 +49,7 @@ def data(tmp_path_factory):
 
 
 def cfg(**kw):
-    c = dict(device="cpu", dtype="float32", rank=4, alpha=4, dropout=0.0, text_encoder=True,
+    c = dict(device="cpu", dtype="float32", rank=4, alpha=4, dropout=0.0, unet_targets="self_attention", text_encoder=True,
              gradient_checkpointing=False, lr=1e-3, weight_decay=0.0, resolution=[64, 48], steps=4, grad_accum=1,
              batch_size=2, mixed_precision="no", mask_strategy="PRM", checkpoint_every=2, min_snr_gamma=None,
              noise_offset=0.0, max_panoramas=None)
@@ -158,6 +158,37 @@ def test_saved_adapter_loads_into_the_pipelines(bases, data, tmp_path):
     plain = _unet_out(inp.unet, inp.text_encoder, inp.tokenizer, x9)
     inp.load_lora_weights(tmp_path / "t2i")
     assert not torch.allclose(_unet_out(inp.unet, inp.text_encoder, inp.tokenizer, x9), plain, atol=1e-5)
+
+
+def _lora_modules(model) -> set[str]:
+    """The names of a model's modules that carry a LoRA adapter."""
+    return {n.removesuffix(".lora_A") for n, _ in model.named_modules() if n.endswith(".lora_A")}
+
+
+@pytest.mark.parametrize("targets, blocks", [("self_attention", ("attn1",)), ("all_attention", ("attn1", "attn2"))])
+def test_lora_modules_are_the_configured_attention_projections(bases, tmp_path, targets, blocks):
+    """adapt.unet_targets self_attention (the paper's Section 3.2): exactly the UNet's attn1 q, k, v and
+    out projections, no cross-attention (attn2); the text encoder's are its self-attention's. The
+    saved file loads with pipe.load_lora_weights onto the same modules."""
+    from diffusers import StableDiffusionPipeline
+
+    m = A.load_models(str(bases / "text2img"))
+    projections = ("to_q", "to_k", "to_v", "to_out.0")
+    self_attn = [n for n, _ in m.unet.named_modules() if n.endswith(".attn1")]  # one per transformer block
+    want = {f"{n[:-1]}{b[-1]}.{p}" for n in self_attn for b in blocks for p in projections}
+    assert len(self_attn) == 7 and {n for n, _ in m.unet.named_modules()} >= want  # the tiny UNet's blocks
+    A.add_adapters(m, 4, 4, 0.0, True, 0, targets)
+    assert _lora_modules(m.unet) == want
+    te = {n.rpartition(".self_attn.")[0] for n in _lora_modules(m.text_encoder)}  # each layer's self-attention
+    assert len(te) == m.text_encoder.config.num_hidden_layers
+    assert _lora_modules(m.text_encoder) == {f"{layer}.self_attn.{p}" for layer in te
+                                            for p in ("q_proj", "k_proj", "v_proj", "out_proj")}
+    A._save_adapter(tmp_path, m, False, True)
+    pipe = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None, requires_safety_checker=False)
+    pipe.load_lora_weights(tmp_path)
+    assert _lora_modules(pipe.unet) == want and _lora_modules(pipe.text_encoder) == _lora_modules(m.text_encoder)
+    with pytest.raises(A.PanogenError, match="adapt.unet_targets: 'attn2', expected self_attention or all_attention"):
+        A.add_adapters(A.load_models(str(bases / "text2img")), 4, 4, 0.0, False, 0, "attn2")
 
 
 def test_inpainting_batch_has_nine_channels_in_the_right_slots(bases):
