@@ -1,7 +1,8 @@
 # View features for the agent (DUET's HDF5 layout): one job per set, which loads the encoder once and
 # writes a shard per scan (kept by a killed job) before merging them (panogenpp.features.extract.encode_set).
 # "original" has every scan (the agent needs all splits); a generated set (the configured ones and
-# the ablations' of rules/generate.smk) has the scans it generated.
+# the ablations' of rules/generate.smk) has the scans it generated, its views encoded at the frame
+# they were drawn at (generate.frame), as PanoGen's features saw its 512 x 512 outputs.
 import re
 
 FEATURE_SETS = {"original": SCANS, **{s: GEN_SCANS for s in GEN_SETS}}
@@ -23,6 +24,7 @@ rule features:
         scans=lambda w: FEATURE_SETS[w.set],
         features=config["features"],
         views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
+        frame=lambda w: None if w.set == "original" else set_settings(config, GEN_SETS[w.set])[0]["frame"],
     threads: 1
     resources:
         gpu=gpus("features"),

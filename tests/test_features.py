@@ -188,7 +188,7 @@ def test_encode_scan_writes_every_viewpoint_in_view_order(tiny_clip, tmp_path):
         _write_views(scan_dir, vp, v)
     (scan_dir / ".vpC.partial").mkdir()  # a staging folder is not a viewpoint
     vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
-    assert encode_scan(enc, scan_dir, "scanA", tmp_path / "s.hdf5", vcfg, progress=False) == 2
+    assert encode_scan(enc, scan_dir, "scanA", tmp_path / "s.hdf5", vcfg, None, progress=False) == 2
     r = FeatureReader(tmp_path / "s.hdf5")
     assert sorted(r.keys()) == ["scanA_vpA", "scanA_vpB"]
     for vp, v in pano.items():
@@ -198,12 +198,42 @@ def test_encode_scan_writes_every_viewpoint_in_view_order(tiny_clip, tmp_path):
 
     (scan_dir / "vpA" / "17.png").unlink()
     with pytest.raises(PanogenError, match=r"vpA/17.png: missing") as e:
-        encode_scan(enc, scan_dir, "scanA", tmp_path / "t.hdf5", vcfg, progress=False)
+        encode_scan(enc, scan_dir, "scanA", tmp_path / "t.hdf5", vcfg, None, progress=False)
     assert "\n" not in str(e.value) and not (tmp_path / "t.hdf5").exists()
     with pytest.raises(PanogenError, match="the config says 80x60"):
-        encode_scan(enc, scan_dir, "scanA", tmp_path / "t.hdf5", {**vcfg, "width": 80, "height": 60}, progress=False)
+        encode_scan(enc, scan_dir, "scanA", tmp_path / "t.hdf5", {**vcfg, "width": 80, "height": 60}, None,
+                    progress=False)
     with pytest.raises(PanogenError, match="views folder missing"):
-        encode_scan(enc, tmp_path / "nope", "scanA", tmp_path / "t.hdf5", vcfg, progress=False)
+        encode_scan(enc, tmp_path / "nope", "scanA", tmp_path / "t.hdf5", vcfg, None, progress=False)
+
+
+def test_a_generated_set_is_encoded_at_its_frame_so_the_crop_sees_the_whole_view(tiny_clip, tmp_path):
+    """frame [64, 64] (a generated set's generate.frame, as 640x480 views drawn at 512 x 512): each
+    view is resized back to the square frame, whose centre crop is all of it, so a change in the
+    outer 4 of 64 columns moves the features, as PanoGen's CLIP saw its square outputs whole; at
+    the view's 4:3 size CLIP's centre crop (32 of 43 resized columns) cuts that edge off."""
+    from panogenpp.features.extract import encode_scan
+    from panogenpp.generation import resize
+
+    enc = clip_encoder(str(tiny_clip / "clip"))
+    vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
+    views = _views(7)
+    edged = views.copy()
+    edged[:, :, :4] = 255 - edged[:, :, :4]
+    for vp, v in (("vpA", views), ("vpB", edged)):
+        _write_views(tmp_path / "scanA", vp, v)
+    rows = {}
+    for frame in (None, [64, 64]):
+        out = tmp_path / f"{frame}.hdf5"
+        encode_scan(enc, tmp_path / "scanA", "scanA", out, vcfg, frame, progress=False)
+        r = FeatureReader(out)
+        rows[str(frame)] = r.get("scanA", "vpA"), r.get("scanA", "vpB")
+        assert r.attrs["encoded_at"] == (frame or [64, 48])
+        with h5py.File(out) as f:  # DUET's attributes stay the views'
+            assert (f["scanA_vpA"].attrs["image_w"], f["scanA_vpA"].attrs["image_h"]) == (64, 48)
+    assert np.abs(rows["None"][0] - rows["None"][1]).max() < 1e-6
+    assert np.abs(rows["[64, 64]"][0] - rows["[64, 64]"][1]).max() > 1e-4
+    assert np.array_equal(rows["[64, 64]"][0], enc.encode(np.stack([resize(v, (64, 64)) for v in views])))
 
 
 def test_encode_set_merges_its_scans_and_a_killed_job_keeps_finished_scans(tiny_clip, tmp_path, monkeypatch):
@@ -215,7 +245,7 @@ def test_encode_set_merges_its_scans_and_a_killed_job_keeps_finished_scans(tiny_
         folders[scan] = tmp_path / "views" / scan
         _write_views(folders[scan], f"vp{i}", _views(i))
     out = tmp_path / "set.hdf5"
-    assert extract.encode_set(enc, folders, out, vcfg, progress=False) == 2
+    assert extract.encode_set(enc, folders, out, vcfg, None, progress=False) == 2
     r = FeatureReader(out)
     assert sorted(r.keys()) == ["scanA_vp1", "scanB_vp0"] and not (tmp_path / ".set.hdf5.partial").exists()
     assert np.array_equal(r.get("scanA", "vp1"), enc.encode(_views(1)))
@@ -223,28 +253,28 @@ def test_encode_set_merges_its_scans_and_a_killed_job_keeps_finished_scans(tiny_
 
     encoded, real = [], extract.encode_scan
 
-    def dies_on_second_scan(encoder, folder, scan, shard, views, progress=True):
+    def dies_on_second_scan(encoder, folder, scan, shard, views, frame, progress=True):
         if encoded:
             raise KeyboardInterrupt  # the job is killed inside its second scan
         encoded.append(scan)
-        return real(encoder, folder, scan, shard, views, progress)
+        return real(encoder, folder, scan, shard, views, frame, progress)
 
     monkeypatch.setattr(extract, "encode_scan", dies_on_second_scan)
     with pytest.raises(KeyboardInterrupt):
-        extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, progress=False)
+        extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, None, progress=False)
     stage = tmp_path / ".again.hdf5.partial"
     kept = (stage / "scanB.hdf5").stat().st_mtime_ns
     assert encoded == ["scanB"] and not (tmp_path / "again.hdf5").exists()
     encoded.clear()
     monkeypatch.setattr(extract, "encode_scan", lambda *a, **k: encoded.append(a[2]) or real(*a, **k))
-    extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, progress=False)
+    extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, None, progress=False)
     assert encoded == ["scanA"]  # the restarted job encodes only the scan it had not finished
     assert kept and (tmp_path / "again.hdf5").read_bytes() == reference
 
     (stage / "scanB.hdf5").parent.mkdir()  # staging of a run with other views (another size)
     write_shard(stage / "scanB.hdf5", [("scanB", "vp0", np.zeros((36, enc.dim)))], 80, 60, 60, enc.attrs())
     (stage / ".fingerprint").write_text("another run")
-    extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, progress=False)
+    extract.encode_set(enc, folders, tmp_path / "again.hdf5", vcfg, None, progress=False)
     assert (tmp_path / "again.hdf5").read_bytes() == reference
 
 

@@ -26,6 +26,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--width", type=int, help="the views' width")
     ap.add_argument("--height", type=int, help="the views' height")
     ap.add_argument("--vfov", type=float, help="the views' vertical field of view, degrees")
+    ap.add_argument("--frame", type=int, nargs=2, metavar=("WIDTH", "HEIGHT"),
+                    help="resize each view to this size before encoding (a generated set's generate.frame)")
     ap.add_argument("--batch-size", type=int)
     ap.add_argument("--device")
     ap.add_argument("--dtype", choices=("float32", "bfloat16", "float16"))
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
                                                dtype=a.dtype, batch_size=a.batch_size, crops=a.crops))
         views = Path(a.views)
         n = encode_scan(enc, views, views.name, a.out, with_options(cfg["views"], format=a.format, width=a.width,
-                                                                    height=a.height, vfov=a.vfov))
+                                                                    height=a.height, vfov=a.vfov), a.frame)
         print(f"{a.out}: {n} viewpoints, rows of {enc.dim} ({enc.feature_dim} features + {enc.logits_dim} logits)")
 
     exit_on_error(run)

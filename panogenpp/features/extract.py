@@ -4,6 +4,12 @@ a set's shards, encoded in one job and merged.
 The same code serves the original views (`{work}/views/{scan}`) and a generated set
 (`{work}/generated/{set}/{scan}`, which holds only the generated viewpoints): every viewpoint
 folder found is encoded, in sorted order, so a shard's bytes depend on its inputs only.
+
+A generated set's views are encoded at the frame they were drawn at (`generate.frame`, `frame`
+here): each is resized back to it first. PanoGen's features (EnvEdit's precompute script, which
+its README points to) put each saved 512 x 512 output through CLIP's preprocessing, whose resize
+and 224 x 224 centre crop then see the whole square; a 640 x 480 view's centre crop sees its
+middle 75 % of the width, as CLIP sees the original views.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PanogenError, check_id, rebuild_command
+from ..generation import resize
 from ..geometry import N_VIEWS
 from ..io import partial_dir, progress_bar, run_fingerprint
 from ..views import read_rgb, view_path
@@ -52,10 +59,11 @@ def read_panorama(folder: str | Path, viewpoint: str, fmt: str, width: int, heig
 
 
 def encode_scan(encoder: ClipEncoder, folder: str | Path, scan: str, out: str | Path, views: dict,
-                progress: bool = True) -> int:
+                frame: list[int] | None, progress: bool = True) -> int:
     """Write the shard `out` for every viewpoint folder of `folder` (one scan). views: the config's
-    `views` section (format, width, height, vfov; they also become the DUET attributes). Returns
-    the number of viewpoints."""
+    `views` section (format, width, height, vfov; they also become the DUET attributes); frame:
+    [width, height] each view is resized to before encoding (a generated set's generate.frame), or
+    None: as it is. Returns the number of viewpoints."""
     check_id(scan, "scan", folder)
     vps = viewpoint_folders(folder)
     if not vps:
@@ -65,24 +73,29 @@ def encode_scan(encoder: ClipEncoder, folder: str | Path, scan: str, out: str | 
     def items():
         for vp in progress_bar(vps, desc=f"features {scan}", progress=progress):
             pano = read_panorama(folder, vp, views["format"], views["width"], views["height"], fix)
+            if frame is not None:
+                pano = np.stack([resize(view, tuple(frame)) for view in pano])
             yield scan, vp, encoder.encode(pano)
 
-    return write_shard(out, items(), views["width"], views["height"], views["vfov"], attrs=encoder.attrs())
+    encoded_at = list(frame) if frame is not None else [views["width"], views["height"]]
+    return write_shard(out, items(), views["width"], views["height"], views["vfov"],
+                       attrs={**encoder.attrs(), "encoded_at": encoded_at})
 
 
 def encode_set(encoder: ClipEncoder, folders: dict[str, str | Path], out: str | Path, views: dict,
-               progress: bool = True) -> int:
+               frame: list[int] | None, progress: bool = True) -> int:
     """Write the feature file `out` of one environment set: folders maps each scan to its views
     folder. One process encodes every scan (its start-up and the model load cost more than a
     scan's encoding), each into a shard staged in `.{out}.partial/`, so a killed job keeps its
-    finished scans; then the shards are merged in the order of `folders`. Returns the viewpoints."""
-    settings = {"encoder": encoder.attrs(), "dtype": str(encoder.dtype), "views": views}
+    finished scans; then the shards are merged in the order of `folders`. frame: see encode_scan.
+    Returns the viewpoints."""
+    settings = {"encoder": encoder.attrs(), "dtype": str(encoder.dtype), "views": views, "frame": frame}
     stage = partial_dir(out, run_fingerprint(settings, folders=folders))
     shards = []
     for scan, folder in folders.items():
         shard = stage / f"{check_id(scan, 'scan', folder)}.hdf5"
         if not shard.exists():
-            encode_scan(encoder, folder, scan, shard, views, progress)
+            encode_scan(encoder, folder, scan, shard, views, frame, progress)
         shards.append(shard)
     n = merge_shards(shards, out)
     shutil.rmtree(stage)
