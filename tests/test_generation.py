@@ -179,32 +179,73 @@ def test_sets_of_one_setting_share_their_noise(gens, panos, tiny_bases):
 
 
 def test_a_set_of_panogens_settings_uses_and_records_them(gens, panos, tiny_bases, tmp_path):
-    """The panogen set's own canvas, loop closure and scheduler (config.yaml): its canvases are
-    PanoGen's shifted ones, its text-to-image model samples with Euler, and generation.json says so."""
+    """The panogen set's canvas, loop closure, paste_back and scheduler (config.yaml's, PanoGen's
+    image_outpainting.py): its canvases are PanoGen's shifted ones, its text-to-image model samples
+    with Euler, each view is saved as the pipeline drew it (the kept band redrawn, not pasted back),
+    and generation.json says so."""
     from panogenpp.config import load_config
     from panogenpp.experiments import set_settings
 
     cfg = load_config()
     gcfg, dcfg = set_settings(cfg, cfg["generate"]["sets"]["panogen"])
-    assert (gcfg["canvas"], gcfg["loop_closure"]) == ("shift", False) and dcfg == cfg["diffusion"]
-    gcfg = {**gens["outpaint"].cfg, **{k: gcfg[k] for k in ("canvas", "loop_closure", "schedulers")}}
+    assert (gcfg["canvas"], gcfg["loop_closure"], gcfg["paste_back"]) == ("shift", False, False)
+    assert dcfg == cfg["diffusion"]
+    gcfg = {**gens["outpaint"].cfg, **{k: gcfg[k] for k in ("canvas", "loop_closure", "paste_back", "schedulers")}}
     pg = EnvironmentGenerator("panogen", "outpaint", _diffusion(tiny_bases), None, gcfg, VIEWS, 0)
     own = type(gens["outpaint"].inpaint.scheduler).__name__  # the inpainting model keeps its own
     assert pg.schedulers == {"text2img": "EulerDiscreteScheduler", "inpaint": own}
     assert type(gens["outpaint"].text2img.scheduler).__name__ != "EulerDiscreteScheduler"
+    drawn, run = {}, pg._run
+
+    def spy(pipe, prompts, keys, **images):  # what the pipeline returned for each view
+        out = run(pipe, prompts, keys, **images)
+        drawn.update({k[-1]: o for k, o in zip(keys, out)})
+        return out
+    pg._run = spy
     out = pg.generate(panos[:1])[0]
-    for dst, srcs in outpaint_order(False):  # every kept band is the source slid across, pasted back exactly
+    assert sorted(drawn) == list(range(36)) and all(np.array_equal(out[ix], drawn[ix]) for ix in drawn)
+    for dst, srcs in outpaint_order(False):  # the kept band is the model's drawing of the slid source
         canvas, mask = outpaint_canvas([(out[s], s, side) for s, side in srcs], dst, VFOV, 0.5, "shift")
-        assert np.array_equal(out[dst][mask == 0], canvas[mask == 0]), dst
+        kept = mask == 0
+        assert kept.sum() == H * W // 2 and not np.array_equal(out[dst][kept], canvas[kept]), dst
+    pasted = EnvironmentGenerator("panogen", "outpaint", _diffusion(tiny_bases), None, {**gcfg, "paste_back": True},
+                                  VIEWS, 0).generate(panos[:1])[0]
+    canvas, mask = outpaint_canvas([(pasted[12], 12, "left")], 13, VFOV, 0.5, "shift")
+    assert np.array_equal(pasted[13][mask == 0], canvas[mask == 0])  # paste_back true: exactly the source's
     views_dir, caps, vps = _scan_inputs(panos[:1], tmp_path)
     generate_scan(pg, "scanA", vps[:1], caps, views_dir, "png", tmp_path / "scanA", progress=False)
     record = json.loads((tmp_path / "scanA" / vps[0] / "generation.json").read_text())
-    assert {k: record[k] for k in ("canvas", "loop_closure", "schedulers", "models")} == {
-        "canvas": "shift", "loop_closure": False, "schedulers": pg.schedulers,
+    assert {k: record[k] for k in ("canvas", "loop_closure", "paste_back", "schedulers", "models")} == {
+        "canvas": "shift", "loop_closure": False, "paste_back": False, "schedulers": pg.schedulers,
         "models": {"inpaint": str(tiny_bases / "inpaint"), "text2img": str(tiny_bases / "text2img")}}
     with pytest.raises(PanogenError, match=r"generate.sets.x.schedulers.text2img .*'Euler' is not a diffusers scheduler"):
         EnvironmentGenerator("x", "outpaint", _diffusion(tiny_bases), None,
                              {**gcfg, "schedulers": {"text2img": "Euler", "inpaint": None}}, VIEWS, 0)
+
+
+@pytest.mark.parametrize("overlay", [(), ("configs/real.yaml",)])
+def test_panogen_and_panogenpp_outpainting_differ_by_adapters_and_base_models_alone(overlay):
+    """The paper's Fig. 2: PanoGen++ outpainting follows PanoGen's procedure. The outpaint set's generate
+    settings are the panogen set's, key for key; its spec differs by the adapters and its label, its
+    base models (configs/real.yaml) by the inpainting model only. The reprojecting set is an extra set,
+    in no table, with another canvas, loop closure and paste-back and otherwise outpaint's settings."""
+    from panogenpp.config import load_config
+    from panogenpp.experiments import experiments, generated_sets, set_settings, table_rows
+
+    cfg = load_config(*overlay)
+    sets = generated_sets(cfg)
+    (pg_gen, pg_models), (op_gen, op_models) = (set_settings(cfg, sets[s]) for s in ("panogen", "outpaint"))
+    assert pg_gen == op_gen
+    assert (pg_gen["canvas"], pg_gen["loop_closure"], pg_gen["paste_back"]) == ("shift", False, False)
+    assert pg_gen["schedulers"] == {"text2img": "EulerDiscreteScheduler", "inpaint": None}
+    differ = {k for k in {**sets["panogen"], **sets["outpaint"]} if sets["panogen"].get(k) != sets["outpaint"].get(k)}
+    assert differ == ({"adapters", "label", "models"} if overlay else {"adapters", "label"})
+    assert {k for k in pg_models if pg_models[k] != op_models[k]} == ({"inpaint"} if overlay else set())
+    rp_gen = set_settings(cfg, sets["reproject"])[0]
+    assert {k for k in op_gen if op_gen[k] != rp_gen[k]} == {"canvas", "loop_closure", "paste_back"}
+    assert sets["reproject"]["adapters"] and "reproject" not in cfg["generate"]["sets"]
+    assert [e for _, e in table_rows(cfg, "r2r")] == ["none", "panogen-p30", "inpaint-p50", "outpaint-p50"]
+    assert experiments(cfg)["reproject-p50"] == {"set": "reproject", "replace_prob": 0.5, "finetune": {}}
 
 
 def test_outpainting_setting_grows_a_consistent_panorama(gens, panos):
