@@ -34,9 +34,27 @@ def test_a_sets_own_augmentation_reaches_its_fine_tuning_only(cfg):
     assert ex["outpaint-p50"]["finetune"] == ex["outpaint-p30"]["finetune"] == {"keep_per_episode": True}
     assert ex["inpaint-p50"]["finetune"] == ex["none"]["finetune"] == {}
     cfg["experiments"]["augment"] = {"panogenn": {"replace_prob": 0.3}}
-    with pytest.raises(PanogenError, match=r"^config: experiments.augment.panogenn: no such set in generate.sets "
-                                           r"\(panogen, inpaint, outpaint\); name one of them or remove it$"):
+    with pytest.raises(PanogenError, match=r"^config: experiments.augment.panogenn: no such set in generate.sets or "
+                                           r"generate.extra_sets \(panogen, inpaint, outpaint, reproject\); name one "
+                                           r"of them or remove it$"):
         experiments(cfg)
+
+
+def test_an_extra_set_is_a_target_in_no_table(cfg):
+    """generate.extra_sets: generated and trained on request (its experiment at its own p), never a row."""
+    cfg["experiments"]["augment"] = {"reproject": {"replace_prob": 0.7}}
+    assert "reproject" in generated_sets(cfg) and "reproject" not in cfg["generate"]["sets"]
+    assert experiments(cfg)["reproject-p70"] == {"set": "reproject", "replace_prob": 0.7, "finetune": {}}
+    assert all(e.rpartition("-p")[0] != "reproject" for t in ("r2r", "replace", "mask", "panoramas", "rank")
+               for _, e in table_rows(cfg, t))
+    both = copy.deepcopy(cfg)
+    both["generate"]["sets"]["reproject"] = both["generate"]["extra_sets"]["reproject"]
+    with pytest.raises(PanogenError, match=r"^config: generate.extra_sets: reproject is also in generate.sets; "):
+        generated_sets(both)
+    own = copy.deepcopy(cfg)
+    own["generate"]["extra_sets"]["reproject"]["models"] = {"inpaint": "elsewhere"}
+    with pytest.raises(PanogenError, match=r"^config: generate.extra_sets.reproject: an adapted set generates"):
+        generated_sets(own)
 
 
 def test_ablation_sets_vary_one_thing(cfg):
