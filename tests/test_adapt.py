@@ -111,7 +111,7 @@ def test_frozen_base_is_bit_identical_and_loss_falls(bases, data, tmp_path):
     m.text_encoder.eval()
     after = fixed_loss()
     print("fixed-draw loss", base_loss, "->", after)
-    assert after < 0.95 * base_loss  # measured 1.060 -> 0.967 (attention-only LoRA on a random base)
+    assert after < 0.95 * base_loss  # measured 1.060 -> 0.971 (self-attention LoRA on a random base)
     assert not torch.allclose(_unet_out(m.unet, m.text_encoder, m.tokenizer, probe), base_out, atol=1e-4)
     rows = (tmp_path / "a" / "loss.csv").read_text().splitlines()
     assert rows[0] == "step,loss" and len(rows) == 151 and (tmp_path / "a" / "loss.png").stat().st_size > 1000
