@@ -92,15 +92,17 @@ generate:                 # new environments (Section 3.3); each set is a rule o
                           # output); true: the kept pixels pasted back exactly
   mask_strategy: PRM      # inpainting masks: PRM | SRM | ERM | HIM (Table 4)
   schedulers: {text2img: EulerDiscreteScheduler, inpaint: null}   # a diffusers scheduler class per model kind;
-                          # null: the model's own. PanoGen: Euler for SD 2.1-base's first view, the inpainting model's own
-  sets:                   # the tables' rows: name: setting, with or without the LoRA adapters, and the generate keys it sets
+                          # null: the model's own. PanoGen: Euler for SD 2.1-base's first view, the
+                          # inpainting model's own for the rest
+  sets:                   # the tables' rows: name: setting, with or without the LoRA adapters, and the generate
+                          # keys it sets itself
     # PanoGen and PanoGen++ outpainting differ by the adapters alone here; in configs/real.yaml also by the base
     # inpainting model (PanoGen's SD 1.5 inpainting, PanoGen++'s SD 2 inpainting)
     panogen: {setting: outpaint, adapters: false, label: "PanoGen"}
     inpaint: {setting: inpaint, adapters: true, paste_back: true, label: "PanoGen++ inpainting"}   # PRM's crop exact
     outpaint: {setting: outpaint, adapters: true, label: "PanoGen++ outpainting"}
-  extra_sets:             # sets in no table, built when a target names them (work/generated/reproject/..., an experiment
-                          # reproject-p50); the same layout as sets
+  extra_sets:             # sets in no table, built when a target names them (work/generated/reproject/...,
+                          # an experiment reproject-p50); the layout of sets
     reproject: {setting: outpaint, adapters: true, canvas: reproject, loop_closure: true, paste_back: true,
                 label: "PanoGen++ outpainting (reprojected canvases)"}
 

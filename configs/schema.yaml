@@ -73,14 +73,17 @@ properties:
   adapt:
     type: object
     additionalProperties: false
-    required: [rank, alpha, dropout, unet_targets, text_encoder, lr, weight_decay, batch_size, grad_accum, steps, resolution,
-               mixed_precision, gradient_checkpointing, min_snr_gamma, noise_offset, mask_strategy, checkpoint_every, max_panoramas]
+    required: [rank, alpha, dropout, unet_targets, text_encoder, lr, weight_decay, batch_size, grad_accum, steps,
+               resolution, mixed_precision, gradient_checkpointing, min_snr_gamma, noise_offset, mask_strategy,
+               checkpoint_every, max_panoramas]
     description: LoRA domain adaptation (Algorithm 1)
     properties:
       rank: {type: integer, minimum: 1}
       alpha: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
-      unet_targets: {enum: [self_attention, all_attention], description: "the UNet's LoRA: attn1 (self-attention) or attn1 and attn2 (cross-attention)"}
+      unet_targets:
+        enum: [self_attention, all_attention]
+        description: "the UNet's LoRA: attn1 (self-attention) or attn1 and attn2 (cross-attention)"
       text_encoder: {type: boolean}
       lr: {type: number, exclusiveMinimum: 0}
       weight_decay: {type: number, minimum: 0}

@@ -49,9 +49,9 @@ def data(tmp_path_factory):
 
 
 def cfg(**kw):
-    c = dict(device="cpu", dtype="float32", rank=4, alpha=4, dropout=0.0, unet_targets="self_attention", text_encoder=True,
-             gradient_checkpointing=False, lr=1e-3, weight_decay=0.0, resolution=[64, 48], steps=4, grad_accum=1,
-             batch_size=2, mixed_precision="no", mask_strategy="PRM", checkpoint_every=2, min_snr_gamma=None,
+    c = dict(device="cpu", dtype="float32", rank=4, alpha=4, dropout=0.0, unet_targets="self_attention",
+             text_encoder=True, gradient_checkpointing=False, lr=1e-3, weight_decay=0.0, resolution=[64, 48], steps=4,
+             grad_accum=1, batch_size=2, mixed_precision="no", mask_strategy="PRM", checkpoint_every=2, min_snr_gamma=None,
              noise_offset=0.0, max_panoramas=None)
     c.update(kw)
     return c
@@ -184,7 +184,8 @@ def test_lora_modules_are_the_configured_attention_projections(bases, tmp_path, 
     assert _lora_modules(m.text_encoder) == {f"{layer}.self_attn.{p}" for layer in te
                                             for p in ("q_proj", "k_proj", "v_proj", "out_proj")}
     A._save_adapter(tmp_path, m, False, True)
-    pipe = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None, requires_safety_checker=False)
+    pipe = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None,
+                                                   requires_safety_checker=False)
     pipe.load_lora_weights(tmp_path)
     assert _lora_modules(pipe.unet) == want and _lora_modules(pipe.text_encoder) == _lora_modules(m.text_encoder)
     with pytest.raises(A.PanogenError, match="adapt.unet_targets: 'attn2', expected self_attention or all_attention"):
