@@ -73,13 +73,17 @@ properties:
   adapt:
     type: object
     additionalProperties: false
-    required: [rank, alpha, dropout, text_encoder, lr, weight_decay, batch_size, grad_accum, steps, resolution,
-               mixed_precision, gradient_checkpointing, min_snr_gamma, noise_offset, mask_strategy, checkpoint_every, max_panoramas]
+    required: [rank, alpha, dropout, unet_targets, text_encoder, lr, weight_decay, batch_size, grad_accum, steps,
+               resolution, mixed_precision, gradient_checkpointing, min_snr_gamma, noise_offset, mask_strategy,
+               checkpoint_every, max_panoramas]
     description: LoRA domain adaptation (Algorithm 1)
     properties:
       rank: {type: integer, minimum: 1}
       alpha: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
+      unet_targets:
+        enum: [self_attention, all_attention]
+        description: "the UNet's LoRA: attn1 (self-attention) or attn1 and attn2 (cross-attention)"
       text_encoder: {type: boolean}
       lr: {type: number, exclusiveMinimum: 0}
       weight_decay: {type: number, minimum: 0}
@@ -107,7 +111,7 @@ properties:
     type: object
     additionalProperties: false
     required: [splits, max_per_scan, job_per, steps, guidance_scale, batch_size, group_size, frame, keep, canvas,
-               loop_closure, paste_back, mask_strategy, schedulers, sets]
+               loop_closure, paste_back, mask_strategy, schedulers, sets, extra_sets]
     description: environment generation (inpainting and outpainting settings)
     properties:
       splits:
@@ -138,11 +142,11 @@ properties:
         properties:
           text2img: {type: [string, "null"]}
           inpaint: {type: [string, "null"]}
-      sets:
+      sets: &sets
         type: object
         minProperties: 1
         propertyNames: {pattern: "^[A-Za-z0-9]+$", not: {const: original}}
-        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, label, and the generate keys it sets itself: mask_strategy, canvas, loop_closure, schedulers, models}"
+        description: "environment sets by name (letters and digits): {setting: inpaint|outpaint, adapters: bool, label, and the generate keys it sets itself: mask_strategy, canvas, loop_closure, paste_back, schedulers, models}"
         additionalProperties:
           type: object
           additionalProperties: false
@@ -153,6 +157,7 @@ properties:
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
             canvas: *canvas
             loop_closure: {type: boolean}
+            paste_back: {type: boolean}
             schedulers: *schedulers
             models:
               type: object
@@ -162,6 +167,10 @@ properties:
                 text2img: {type: string}
                 inpaint: {type: string}
             label: {type: string, description: "its row name in the tables, e.g. PanoGen++ inpainting"}
+      extra_sets:
+        <<: *sets
+        minProperties: 0
+        description: "sets in no table, built when a target names them; the layout of generate.sets"
   world:
     type: [object, "null"]
     description: the procedural Matterport3D-format world of the embedded default (null for real data under data_dir)
