@@ -372,7 +372,7 @@ properties:
       finetune:
         type: object
         additionalProperties: false
-        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, val_splits, keep_per_episode, replace_candidates, stop_after]
+        required: [iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip, lambda_tf, lambda_sample, feat_dropout, dropout, max_steps, eval_every, eval_batch_size, val_splits, keep_per_episode, ndh_navigator_path, reverie_multi_endpoints, replace_candidates, stop_after]
         properties:
           iterations: {type: integer, minimum: 1}
           batch_size: {type: integer, minimum: 1}
@@ -391,5 +391,7 @@ properties:
           val_splits: {type: array, minItems: 1, uniqueItems: true, items: {enum: [val_seen, val_unseen]},
                        description: "the splits validated every eval_every iterations (the curves; the best checkpoint by val_unseen where it is one)"}
           keep_per_episode: {type: boolean, description: "one replacement draw per episode instead of per step"}
+          ndh_navigator_path: {type: number, minimum: 0, maximum: 1, description: "CVDN: the chance the teacher follows the navigator's own path on from the start (PanoGen's --use_player_path: 0.5), else the shortest path to a random end viewpoint"}
+          reverie_multi_endpoints: {type: boolean, description: "REVERIE: each iteration the teacher heads to a random viewpoint that sees the target (DUET's --multi_endpoints), else to the annotated path's end"}
           replace_candidates: {type: boolean, description: "candidate views follow the replacement too"}
           stop_after: {type: [integer, "null"], minimum: 1}

@@ -49,8 +49,8 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, item_viewpoints,
-                            load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes, reverie_episodes)
+from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, is_reverie_test,
+                            item_viewpoints, load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes, reverie_episodes)
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -61,7 +61,8 @@ GROUNDING = ("RGS", "RGSPL")  # REVERIE's, on its episodes only
 PERCENT = ("SR", "OSR", "SPL", "SPL_ref", "nDTW", "SDTW", "CLS", *GROUNDING)
 # What the printed table shows (SPL is the chosen variant).
 TABLE = ("TL", "NE", "SR", "OSR", "SPL", "nDTW", "SDTW", "CLS", "GP")
-PRED_FIX = "write a list of {instr_id, trajectory: [[viewpoint, heading, elevation], ...]}"
+PRED_FIX = ("write a list of {instr_id, trajectory: [[viewpoint, heading, elevation], ...]} (or DUET's "
+            "[[viewpoint, ...], ...], CVDN's inst_idx for instr_id)")
 
 GraphSource = str | Path | Mapping[str, ScanGraph]
 
@@ -304,13 +305,28 @@ def format_table(summaries: Sequence[dict], label: str = "split") -> str:
 # --------------------------------------------------------------------------- submission format
 
 
+def _is_viewpoint_list(step: object) -> bool:
+    return isinstance(step, list) and all(isinstance(v, str) for v in step)
+
+
 def _check_trajectory(trajectory: object, where: str) -> list[list]:
+    """[[viewpoint, heading, elevation], ...] as the leaderboard (and CVDN's agent) writes it, or
+    DUET's get_results layout: one list of viewpoints per action ([[start], [v1, v2], ...]), which
+    DUET's env.py flattens; its points carry no camera, so they get heading and elevation 0 (the
+    metrics read viewpoints only)."""
     if not isinstance(trajectory, list):
         raise PanogenError(f"{where}: field 'trajectory' must be a list of [viewpoint, heading, "
                            f"elevation] (got {describe_value(trajectory)}); {PRED_FIX}")
     if not trajectory:
         raise PanogenError(f"{where}: field 'trajectory' is empty; it must hold at least the start "
                            f"viewpoint; {PRED_FIX}")
+    first = trajectory[0]
+    if _is_viewpoint_list(first) and first:
+        for k, step in enumerate(trajectory):
+            if not _is_viewpoint_list(step):
+                raise PanogenError(f"{where}: field 'trajectory'[{k}] must be a list of viewpoint ids, as "
+                                   f"trajectory[0] is (got {describe_value(step)}); {PRED_FIX}")
+        return [[vp, 0.0, 0.0] for step in trajectory for vp in step]
     points = []
     for k, point in enumerate(trajectory):
         ok = (isinstance(point, (list, tuple)) and len(point) == 3 and isinstance(point[0], str)
@@ -331,9 +347,14 @@ def _check_predictions(data: object, source: str) -> list[dict]:
         where = f"{source}: item {i}"
         if not isinstance(item, dict):
             raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {PRED_FIX}")
-        if "instr_id" not in item:
+        if "instr_id" not in item and "inst_idx" not in item:
             raise PanogenError(f"{where}: missing field 'instr_id'; {PRED_FIX}")
-        instr_id = item["instr_id"]
+        instr_id = item.get("instr_id", item.get("inst_idx"))
+        if "instr_id" not in item:  # CVDN's agent (tasks/NDH/agent.py) names its NDH items by integer inst_idx
+            if isinstance(instr_id, bool) or not isinstance(instr_id, int):
+                raise PanogenError(f"{where}: field 'inst_idx' must be an integer (got {describe_value(instr_id)}); "
+                                   f"{PRED_FIX}")
+            instr_id = str(instr_id)
         if not isinstance(instr_id, str) or not instr_id:
             raise PanogenError(f"{where}: field 'instr_id' must be a string such as '123_0' "
                                f"(got {describe_value(instr_id)}); {PRED_FIX}")
@@ -459,9 +480,16 @@ def random_walk(graph: ScanGraph, start: str, n_steps: int, rng: np.random.Gener
     return trajectory_from_path(graph, path, heading)
 
 
+def goal(graph: ScanGraph, episode: dict) -> str:
+    """The episode's goal: R[-1], or on CVDN/NDH the end region's viewpoint nearest the start
+    (the first in file order on a tie)."""
+    start, ends = episode["path"][0], episode.get("end_panos")
+    return min(ends, key=lambda e: graph.distance(start, e)) if ends else episode["path"][-1]
+
+
 def oracle(graph: ScanGraph, episode: dict) -> list[list]:
-    """The shortest path from the episode's start to its goal R[-1], as submission points."""
-    return trajectory_from_path(graph, graph.path(episode["path"][0], episode["path"][-1]),
+    """The shortest path from the episode's start to its goal (`goal`), as submission points."""
+    return trajectory_from_path(graph, graph.path(episode["path"][0], goal(graph, episode)),
                                 episode.get("heading", 0.0))
 
 
@@ -470,7 +498,8 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
     """Predictions of a sanity agent ("oracle" or "random") for every episode.
 
     The random walk takes `n_steps` moves, by default the reference path's number of edges
-    (len(path) - 1), the common baseline choice: it walks as far as a perfect follower would.
+    (len(path) - 1; on CVDN/NDH the oracle's), the common baseline choice: it walks as far as a perfect
+    follower would.
     Each episode's generator is seeded from (seed, instr_id), so the walks do not depend on the
     episodes' order.  On REVERIE (`bboxes`: its BBoxes.json) the oracle points at the target and
     the random walk at one of the objects visible where it ends, drawn uniformly (-1 where none is)."""
@@ -490,7 +519,8 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
         if agent == "oracle":
             trajectory = oracle(graph, ep)
         else:
-            steps = len(ep["path"]) - 1 if n_steps is None else n_steps
+            reference = graph.path(ep["path"][0], goal(graph, ep)) if ep.get("end_panos") else ep["path"]
+            steps = len(reference) - 1 if n_steps is None else n_steps
             trajectory = random_walk(graph, ep["path"][0], steps, r, ep.get("heading", 0.0))
         item = {"instr_id": ep["instr_id"], "trajectory": trajectory}
         if "visible_from" in ep:
@@ -517,7 +547,8 @@ def load_episodes(path: str | Path, connectivity_dir: str | Path, bboxes: str | 
     raw = _read_items(path)
     ndh, reverie = is_ndh(raw), is_reverie(raw)
     items = load_ndh(path, scans) if ndh else load_r2r(path, scans)
-    keys = ("inst_idx",) if ndh else ("path_id", "objId") if reverie else ("path_id",)
+    keys = ("inst_idx",) if ndh else ("id",) if reverie and is_reverie_test(raw[0]) else \
+        ("path_id", "objId") if reverie else ("path_id",)
     seen: dict[tuple, int] = {}
     for i, item in enumerate(items):
         key = tuple(item.get(k) for k in keys)

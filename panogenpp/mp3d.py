@@ -354,7 +354,10 @@ def load_graph(connectivity_dir: str | Path, scan: str) -> ScanGraph:
 def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> dict:
     if not isinstance(item, dict):
         raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {R2R_FIX}")
-    for name in ("distance", "heading"):
+    # REVERIE's test split: items keyed by `id` (DUET's reverie/data_utils.py makes it the path id),
+    # without the target (objId), path_id or distance; `path` holds the start
+    test = is_reverie_test(item)
+    for name in ("heading",) if test else ("distance", "heading"):
         value = _field(item, name, where, R2R_FIX)
         if not is_number(value):
             raise _bad(where, name, "a number", value, R2R_FIX)
@@ -364,9 +367,10 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> 
             f"{where}: field 'scan' {scan!r} is not in scans.txt; "
             "add the scan or drop the item"
         )
-    path_id = _field(item, "path_id", where, R2R_FIX)
-    if isinstance(path_id, bool) or not isinstance(path_id, int):
-        raise _bad(where, "path_id", "an integer", path_id, R2R_FIX)
+    key = "id" if test else "path_id"
+    path_id = _field(item, key, where, R2R_FIX)
+    if isinstance(path_id, bool) or not isinstance(path_id, (str, int) if test else int) or path_id == "":
+        raise _bad(where, key, "a string or integer id" if test else "an integer", path_id, R2R_FIX)
     path = _field(item, "path", where, R2R_FIX)
     if not isinstance(path, list) or not path:
         raise _bad(where, "path", "a non-empty list of viewpoint ids", path, R2R_FIX)
@@ -397,21 +401,49 @@ def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dic
 
 
 NDH_ROLES = ("navigator", "oracle")
+# CVDN's tasks/NDH/data/README.md: fields every NDH item has, and those only its training-time
+# splits have (the test split hides them). Paths are viewpoint lists from the item's start_pano:
+# planner_path the planner's next steps toward the end region (at most 5) that the oracle saw,
+# player_path the navigator's moves after the latest answer; nav_history the navigator's path
+# before the latest question (it ends at the start).
+# (nav_camera, always there too, is not read.)
+NDH_ALWAYS = ("inst_idx", "scan", "target", "start_pano", "dialog_history", "nav_history")
+NDH_TRAINING = ("game_idx", "end_panos", "planner_path", "player_path")
+NDH_PATHS = ("planner_path", "player_path")
 
 
-def _check_ndh_item(item: object, where: str, scans: Collection[str] | None) -> dict:
-    """One CVDN/NDH item as CVDN releases it: inst_idx, scan, start_pano {pano, heading,
-    elevation}, end_panos (the target region), target, dialog_history [{nav_idx, role, message}],
-    and where the release has them planner_nav_steps / nav_steps (viewpoint paths from the start)."""
+def ndh_split(path: str | Path) -> str:
+    """The split an NDH file holds, from its name NDH_{split}.json ('' for another name)."""
+    name = Path(path).name
+    return name[4:-5] if name.startswith("NDH_") and name.endswith(".json") else ""
+
+
+def _viewpoint_list(item: dict, name: str, where: str) -> list:
+    nodes = item[name]
+    if not isinstance(nodes, list) or not nodes:
+        raise _bad(where, name, "a non-empty list of viewpoint ids", nodes, R2R_FIX)
+    for k, viewpoint in enumerate(nodes):
+        check_id(viewpoint, "viewpoint id", f"{where}: field '{name}'[{k}]")
+    return nodes
+
+
+def _check_ndh_item(item: object, where: str, scans: Collection[str] | None, test: bool) -> dict:
+    """One NDH item as CVDN releases it (NDH_ALWAYS; NDH_TRAINING unless `test`, the split that
+    hides them); PanoGen's pre-encoded `nav_steps` (the game's whole navigator path) and `nav_idx`
+    (where this item starts in it) are read where they are present."""
     if not isinstance(item, dict):
         raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {R2R_FIX}")
-    inst_idx = _field(item, "inst_idx", where, R2R_FIX)
-    if isinstance(inst_idx, bool) or not isinstance(inst_idx, int):
-        raise _bad(where, "inst_idx", "an integer", inst_idx, R2R_FIX)
-    scan = check_id(_field(item, "scan", where, R2R_FIX), "scan id", f"{where}: field 'scan'")
+    for name in NDH_ALWAYS + (() if test else NDH_TRAINING):
+        if name not in item:
+            why = "" if name in NDH_ALWAYS else " (only NDH_test.json items may lack it)"
+            raise PanogenError(f"{where}: missing field '{name}'{why}; {R2R_FIX}")
+    for name in ("inst_idx", "game_idx"):
+        if name in item and (isinstance(item[name], bool) or not isinstance(item[name], int)):
+            raise _bad(where, name, "an integer", item[name], R2R_FIX)
+    scan = check_id(item["scan"], "scan id", f"{where}: field 'scan'")
     if scans is not None and scan not in scans:
         raise PanogenError(f"{where}: field 'scan' {scan!r} is not in scans.txt; add the scan or drop the item")
-    start = _field(item, "start_pano", where, R2R_FIX)
+    start = item["start_pano"]
     if not isinstance(start, dict):
         raise _bad(where, "start_pano", "an object {pano, heading, elevation}", start, R2R_FIX)
     check_id(_field(start, "pano", f"{where}: field 'start_pano'", R2R_FIX), "viewpoint id",
@@ -420,23 +452,28 @@ def _check_ndh_item(item: object, where: str, scans: Collection[str] | None) -> 
         if not is_number(_field(start, name, f"{where}: field 'start_pano'", R2R_FIX)):
             raise PanogenError(f"{where}: field 'start_pano'.{name} must be a number (got {describe_value(start[name])}); "
                                f"{R2R_FIX}")
-    ends = _field(item, "end_panos", where, R2R_FIX)
-    if not isinstance(ends, list) or not ends:
-        raise _bad(where, "end_panos", "a non-empty list of viewpoint ids (the target region)", ends, R2R_FIX)
-    for name in ("end_panos", "planner_nav_steps", "nav_steps"):
-        nodes = item.get(name)
-        if nodes is None and name != "end_panos":
-            continue
-        if not isinstance(nodes, list) or not nodes:
-            raise _bad(where, name, "a non-empty list of viewpoint ids", nodes, R2R_FIX)
-        for k, viewpoint in enumerate(nodes):
-            check_id(viewpoint, "viewpoint id", f"{where}: field '{name}'[{k}]")
-        if name != "end_panos" and nodes[0] != start["pano"]:
-            raise PanogenError(f"{where}: field '{name}' starts at {nodes[0]!r}, not at start_pano {start['pano']!r}; "
-                               f"{R2R_FIX}")
-    if not isinstance(_field(item, "target", where, R2R_FIX), str):
+    history = item["nav_history"]
+    if not isinstance(history, list):
+        raise _bad(where, "nav_history", "a list of viewpoint ids", history, R2R_FIX)
+    for k, viewpoint in enumerate(history):
+        check_id(viewpoint, "viewpoint id", f"{where}: field 'nav_history'[{k}]")
+    for name in ("end_panos", *NDH_PATHS, "nav_steps"):
+        if name in item:
+            _viewpoint_list(item, name, where)
+    # start_pano is where the latest question was asked: the history ends there, the paths begin there
+    for name, k in (("nav_history", -1), *((n, 0) for n in NDH_PATHS)):
+        if item.get(name) and item[name][k] != start["pano"]:
+            side = "ends" if k else "starts"
+            raise PanogenError(f"{where}: field '{name}' {side} at {item[name][k]!r}, not at start_pano "
+                               f"{start['pano']!r}; {R2R_FIX}")
+    if "nav_steps" in item:
+        idx = _field(item, "nav_idx", where, R2R_FIX)
+        if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(item["nav_steps"]) \
+                or item["nav_steps"][idx] != start["pano"]:
+            raise _bad(where, "nav_idx", "the index of start_pano in nav_steps", idx, R2R_FIX)
+    if not isinstance(item["target"], str):
         raise _bad(where, "target", "a string (the object named at the start)", item["target"], R2R_FIX)
-    dialog = _field(item, "dialog_history", where, R2R_FIX)
+    dialog = item["dialog_history"]
     if not isinstance(dialog, list):
         raise _bad(where, "dialog_history", "a list of {nav_idx, role, message}", dialog, R2R_FIX)
     for k, turn in enumerate(dialog):
@@ -448,29 +485,59 @@ def _check_ndh_item(item: object, where: str, scans: Collection[str] | None) -> 
 
 
 def load_ndh(path: str | Path, scans: Collection[str] | None = None) -> list[dict]:
-    """Read and validate a CVDN/NDH file (`NDH_{split}.json`); every problem is one line naming
-    the item and the field."""
+    """Read and validate a CVDN/NDH file (`NDH_{split}.json`; NDH_test.json's items may lack the
+    training-time fields); every problem is one line naming the item and the field."""
     path = Path(path)
     items = _read_list(path, "NDH items", R2R_FIX)
-    return [_check_ndh_item(item, f"{path}: item {i}", scans) for i, item in enumerate(items)]
+    test = ndh_split(path) == "test"
+    return [_check_ndh_item(item, f"{path}: item {i}", scans, test) for i, item in enumerate(items)]
 
 
 def ndh_instruction(item: dict) -> str:
-    """The agent's text of an NDH item: the target, then the dialog in order (the agent keeps
-    its end when it is longer than the text length: the latest answer says where to go next)."""
-    return " ".join([f"Find the {item['target']}.", *(" ".join(t["message"].split()) for t in item["dialog_history"])])
+    """The agent's text of an NDH item: the dialog in order, then the target, as CVDN's agent
+    joins them (tasks/NDH/env.py, history 'all'). The agent keeps the text's end when it is too
+    long (PanoGen's cvdn/main.py keeps the last tokens), so the target and the latest answer stay."""
+    return " ".join([*(" ".join(t["message"].split()) for t in item["dialog_history"]), f"Find the {item['target']}."])
 
 
-def ndh_episodes(items: Iterable[dict]) -> list[dict]:
+def navigator_paths(items: Sequence[dict]) -> list[list[str] | None]:
+    """Each item's navigator path on from its start to the end of its game, PanoGen's teacher path
+    (cvdn/env.py: nav_steps[nav_idx:]): from `nav_steps` where the item has them, else from NDH's
+    own fields: a game's path is its last question's nav_history and player_path joined, the
+    later items of a game (a longer nav_history) continuing the earlier ones'. None on test."""
+    games: dict = {}
+    for item in items:
+        if "player_path" in item and "game_idx" in item:
+            longest = games.get(item["game_idx"])
+            if longest is None or len(item["nav_history"]) > len(longest["nav_history"]):
+                games[item["game_idx"]] = item
+    out = []
+    for item in items:
+        if "nav_steps" in item:
+            out.append(list(item["nav_steps"][item["nav_idx"]:]))
+            continue
+        if "player_path" not in item:
+            out.append(None)
+            continue
+        last = games[item["game_idx"]]
+        game = last["nav_history"] + last["player_path"][1:]
+        k = len(item["nav_history"]) - 1
+        # an item whose history is not the game's beginning keeps its own moves (player_path)
+        same = game[:k + 1] == item["nav_history"]
+        out.append(game[k:] if same else list(item["player_path"]))
+    return out
+
+
+def ndh_episodes(items: Sequence[dict]) -> list[dict]:
     """One episode per NDH item, as the evaluator and the agent read episodes: `instr_id` the
-    item's inst_idx, `path` the planner's path from the start (the start alone where the release
-    has none, as on test), `heading` the start heading, `end_panos` the target region,
+    item's inst_idx, `path` the navigator's path on from the start (navigator_paths; the start
+    alone on test), `heading` the start heading, `end_panos` the target region (train and val),
     `instruction` (ndh_instruction)."""
     episodes = []
-    for item in items:
+    for item, walked in zip(items, navigator_paths(items)):
         start = item["start_pano"]
         episode = copy.deepcopy(item)
-        episode.update(instr_id=str(item["inst_idx"]), path=list(item.get("planner_nav_steps") or [start["pano"]]),
+        episode.update(instr_id=str(item["inst_idx"]), path=walked or [start["pano"]],
                        heading=float(start["heading"]), instruction=ndh_instruction(item))
         episodes.append(episode)
     return episodes
@@ -515,6 +582,11 @@ def reverie_episodes(items: Iterable[dict], visible: dict[tuple[str, str], list[
     `visible_from`: the viewpoints from which its target object is visible (load_bboxes)."""
     episodes = []
     for i, item in enumerate(items):
+        if is_reverie_test(item):  # DUET's instr_id "{id}_{j}"; no target to see
+            for j, instruction in enumerate(item["instructions"]):
+                rest = {k: copy.deepcopy(v) for k, v in item.items() if k != "instructions"}
+                episodes.append({**rest, "instr_id": f"{item['id']}_{j}", "instruction": instruction})
+            continue
         key = (item["scan"], str(item["objId"]))
         if key not in visible:
             raise PanogenError(f"{where}: item {i}: field 'objId' {item['objId']} is visible from no viewpoint "
@@ -526,17 +598,22 @@ def reverie_episodes(items: Iterable[dict], visible: dict[tuple[str, str], list[
     return episodes
 
 
+def is_reverie_test(item: object) -> bool:
+    """An item of REVERIE's test split: an `id`, no target objId and no path_id."""
+    return isinstance(item, dict) and "id" in item and "objId" not in item and "path_id" not in item
+
+
 def is_reverie(items: Sequence) -> bool:
-    """An annotation list in REVERIE's layout (R2R's, each item with the target's objId)."""
-    return bool(items) and isinstance(items[0], dict) and "objId" in items[0]
+    """An annotation list in REVERIE's layout (R2R's, each item with the target's objId, or the test split's)."""
+    return bool(items) and isinstance(items[0], dict) and ("objId" in items[0] or is_reverie_test(items[0]))
 
 
 def item_viewpoints(item: dict) -> list[tuple[str, list[str]]]:
     """(field, viewpoint ids) of every viewpoint an R2R-family or NDH item names, the start first."""
     if "inst_idx" not in item:  # an R2R-layout item may carry a CVDN-style end region too
         return [("path", item["path"])] + ([("end_panos", item["end_panos"])] if item.get("end_panos") else [])
-    return [("start_pano", [item["start_pano"]["pano"]]), ("end_panos", item["end_panos"]),
-            *((name, item[name]) for name in ("planner_nav_steps", "nav_steps") if item.get(name))]
+    return [("start_pano", [item["start_pano"]["pano"]]),
+            *((name, item[name]) for name in ("end_panos", "nav_history", *NDH_PATHS, "nav_steps") if item.get(name))]
 
 
 def is_ndh(items: Sequence) -> bool:

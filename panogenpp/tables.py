@@ -5,7 +5,8 @@ the paired comparisons of rows with their 95 % intervals.
 Inputs are the per-split score files of `agent_eval` (one row per split: the `panogenpp.eval`
 aggregate) and its per-episode files. SPL is each benchmark's official definition (R2R's SR *
 d(s, g) / max(TL, d(s, g)); CVDN's by the end region; REVERIE's by the annotated path's length, as
-docs/FORMATS.md gives them); the header says so.
+docs/FORMATS.md gives them); the header says so. R4R's table adds SPL[reference], DUET's form with
+the reference path's length L(R) for d(s, g), which its paper's R4R numbers use.
 
 Comparisons are paired: two rows ran on the same episodes with the same seeds, so the difference
 of a metric is taken episode by episode and seed by seed, and its interval comes from a paired
@@ -31,7 +32,10 @@ SPLITS = ("val_seen", "val_unseen")
 COMPARED = ("SR", "SPL")  # per-episode fractions in episodes.csv, percent in the tables
 # CVDN's table adds goal progress (metres, compared as metres): the paper's CVDN column; REVERIE's
 # is its own table's columns, remote grounding beside navigation
-TASK_COLUMNS = {"CVDN": (*COLUMNS, "GP"), "REVERIE": ("TL", "OSR", "SR", "SPL", "RGS", "RGSPL")}
+# R4R's adds DUET's reference-length SPL, the form the paper's R4R table reports, beside the official one
+TASK_COLUMNS = {"CVDN": (*COLUMNS, "GP"), "REVERIE": ("TL", "OSR", "SR", "SPL", "RGS", "RGSPL"),
+                "R4R": (*COLUMNS, "SPL_reference")}
+HEADERS = {"SPL": "SPL[official]", "SPL_reference": "SPL[reference]"}  # which SPL form a column holds
 TASK_COMPARED = {"CVDN": (*COMPARED, "GP"), "REVERIE": (*COMPARED, "RGS", "RGSPL")}
 METRES = ("TL", "NE", "GP")
 
@@ -81,7 +85,7 @@ def build_table(rows: Sequence[tuple[str, str]], score_path, seeds: Sequence[int
         for split in splits:
             at = mine[mine["split"] == split]
             for col in columns:
-                row[f"{split} {'SPL[official]' if col == 'SPL' else col}"] = mean_std(at[col].tolist())
+                row[f"{split} {HEADERS.get(col, col)}"] = mean_std(at[col].tolist())
         table.append(row)
     return pd.DataFrame(table), long_df
 

@@ -318,13 +318,15 @@ def test_missing_episodes_and_bad_annotations(tmp_path, files, conn, capsys):
 # --------------------------------------------------------------------------- CVDN / NDH
 
 
-def ndh_item(inst_idx, start, ends, planner=None, **extra):
-    item = {"inst_idx": inst_idx, "scan": SCAN, "game_idx": 7, "nav_idx": 2, "target": "plant",
-            "start_pano": {"heading": 1.0, "elevation": 0.0, "pano": start}, "end_panos": list(ends),
+def ndh_item(inst_idx, start, ends, player=None, **extra):
+    """An NDH item in the layout of CVDN's tasks/NDH/data/README.md; without `player` a test-split
+    item (no end_panos, planner_path, player_path, game_idx)."""
+    item = {"inst_idx": inst_idx, "scan": SCAN, "target": "plant", "nav_camera": [],
+            "start_pano": {"heading": 1.0, "elevation": 0.0, "pano": start}, "nav_history": [start],
             "dialog_history": [{"nav_idx": 0, "role": "navigator", "message": "where to?"},
                                {"nav_idx": 0, "role": "oracle", "message": "past the kitchen"}], **extra}
-    if planner is not None:
-        item["planner_nav_steps"] = list(planner)
+    if player is not None:
+        item.update(game_idx=inst_idx, end_panos=list(ends), player_path=list(player), planner_path=list(player)[:2])
     return item
 
 
@@ -343,7 +345,7 @@ def test_ndh_metrics_are_the_regions(g, walk, expected):
     goal (a-b-c-d ends 3 m from c but not in E), GP and SPL by d_E."""
     from panogenpp.mp3d import ndh_episodes
 
-    (episode,) = ndh_episodes([ndh_item(5, "a", "ce", planner="abc")])
+    (episode,) = ndh_episodes([ndh_item(5, "a", "ce", player="abc")])
     assert episode["instr_id"] == "5" and episode["path"] == list("abc") and episode["heading"] == 1.0
     m = ev.score_episode(g, list(walk), episode)
     assert {k: m[k] for k in expected} == pytest.approx(expected, abs=1e-12)
@@ -355,9 +357,9 @@ def test_ndh_metrics_are_the_regions(g, walk, expected):
 
 def test_ndh_files_are_read_validated_and_scored(tmp_path, conn, capsys):
     ann = tmp_path / "NDH_val_unseen.json"
-    write_r2r(ann, [ndh_item(5, "a", "ce", planner="abc"), ndh_item(6, "e", "d")])  # the test split has no planner
+    write_r2r(ann, [ndh_item(5, "a", "ce", player="abc"), ndh_item(6, "e", "d", player="eb")])
     episodes = ev.load_episodes(ann, conn)
-    assert [(e["instr_id"], e["path"]) for e in episodes] == [("5", list("abc")), ("6", ["e"])]
+    assert [(e["instr_id"], e["path"]) for e in episodes] == [("5", list("abc")), ("6", ["e", "b"])]
     preds = tmp_path / "preds.json"
     ev.write_submission(preds, [{"instr_id": "5", "trajectory": [["a", 0, 0], ["b", 0, 0], ["e", 0, 0]]},
                                 {"instr_id": "6", "trajectory": [["e", 0, 0], ["b", 0, 0]]}])
@@ -369,10 +371,12 @@ def test_ndh_files_are_read_validated_and_scored(tmp_path, conn, capsys):
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"end_panos": []}, "item 0: field 'end_panos' must be a non-empty list of viewpoint ids (the target region) "
+    ({"end_panos": []}, "item 0: field 'end_panos' must be a non-empty list of viewpoint ids "
                         "(got a list of 0)"),
     ({"end_panos": ["c", "x"]}, "item 0: field 'end_panos'[1] 'x' is not an included viewpoint of scan scanE"),
-    ({"planner_nav_steps": ["b", "c"]}, "item 0: field 'planner_nav_steps' starts at 'b', not at start_pano 'a'"),
+    ({"planner_path": ["b", "c"]}, "item 0: field 'planner_path' starts at 'b', not at start_pano 'a'"),
+    ({"nav_history": ["c", "b"]}, "item 0: field 'nav_history' ends at 'b', not at start_pano 'a'"),
+    ({"player_path": None}, "item 0: field 'player_path' must be a non-empty list of viewpoint ids (got None)"),
     ({"start_pano": {"pano": "a", "heading": "north", "elevation": 0}},
      "item 0: field 'start_pano'.heading must be a number (got string 'north')"),
     ({"dialog_history": [{"role": "guide", "message": "hi"}]},
@@ -381,7 +385,7 @@ def test_ndh_files_are_read_validated_and_scored(tmp_path, conn, capsys):
 ])
 def test_bad_ndh_items_are_one_line(tmp_path, conn, capsys, change, message):
     ann = tmp_path / "NDH_val_seen.json"
-    write_r2r(ann, [{**ndh_item(5, "a", "ce", planner="abc"), **change}])
+    write_r2r(ann, [{**ndh_item(5, "a", "ce", player="abc"), **change}])
     preds = tmp_path / "preds.json"
     ev.write_submission(preds, [{"instr_id": "5", "trajectory": [["a", 0, 0]]}])
     code, _, err = cli(capsys, "--predictions", preds, "--annotations", ann, "--connectivity", conn)

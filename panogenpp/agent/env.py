@@ -211,9 +211,26 @@ def start_episode(graph: ScanGraph, ep: dict) -> Episode:
 
 
 def goal_nodes(episode: dict) -> list[str]:
-    """Where an episode succeeds for its teacher: its goal R[-1], or its whole end region (CVDN's
-    end_panos, REVERIE's viewpoints that see the target: DUET's gt_end_vps)."""
-    return list(episode.get("end_panos") or episode.get("visible_from") or [episode["path"][-1]])
+    """Where the navigation teacher heads and stops: the end of the episode's path, as DUET's and
+    PanoGen's teachers do (their gt_path[-1]; teacher_path draws that path on CVDN and REVERIE).
+    REVERIE's viewpoints that see the target (visible_from) are only where grounding is taught."""
+    return [episode["path"][-1]]
+
+
+def teacher_path(graph: ScanGraph, episode: dict, r: np.random.Generator, navigator_prob: float,
+                 multi_endpoints: bool) -> dict:
+    """The episode with the path its teacher follows this iteration. CVDN/NDH (PanoGen's
+    cvdn/env.py with --use_player_path): the navigator's own path on from the start
+    (mp3d.navigator_paths) with probability navigator_prob, else the shortest path to an end
+    viewpoint drawn uniformly. REVERIE with multi_endpoints (DUET's --multi_endpoints): the
+    shortest path to a viewpoint drawn uniformly from those that see the target. Else unchanged."""
+    ends = episode.get("end_panos") or (episode.get("visible_from") if multi_endpoints else None)
+    if not ends:
+        return episode
+    if "end_panos" in episode and r.random() < navigator_prob:
+        return episode
+    start = episode["path"][0]
+    return {**episode, "path": graph.path(start, ends[int(r.integers(len(ends)))])}
 
 
 def expert_next(graph: ScanGraph, episode: Episode, goals: list[str]) -> str | None:

@@ -21,7 +21,7 @@ import torch
 
 from ..eval import aggregate, score_predictions
 from ..seeding import derive_seed, rng
-from .env import Features
+from .env import Features, teacher_path
 from ..io import run_fingerprint
 from .training import build_agent, episodes_and_graphs, load_weights, save_state, train
 
@@ -77,6 +77,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     def step(it):
         r = rng(seed, "finetune", it)
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
+        batch = [teacher_path(graphs[e["scan"]], e, rng(seed, "finetune", it, "teacher", e["instr_id"]),
+                              float(fcfg["ndh_navigator_path"]), bool(fcfg["reverie_multi_endpoints"])) for e in batch]
         tf, _ = agent.rollout(batch, "teacher", it)
         if not lam_sample:  # teacher forcing alone
             return {"loss": lam * tf, "loss_tf": tf.item(), "loss_pid": 0.0}

@@ -197,9 +197,10 @@ class Agent:
                 target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
                                       device=self.device)
                 loss = loss + F.cross_entropy(logits, target, reduction="sum") / len(episodes)
-                if "og" in res:
-                    loss = loss + self.grounding_loss([episodes[i] for i in active], [eps[i] for i in active],
-                                                      obs, res["og"], goals=[goals[i] for i in active]) / len(episodes)
+                if "og" in res:  # grounding is taught where the target is seen (DUET's gt_end_vps)
+                    loss = loss + self.grounding_loss([episodes[i] for i in active], [eps[i] for i in active], obs,
+                                                      res["og"], goals=[episodes[i]["visible_from"] for i in active]) \
+                        / len(episodes)
             if mode == "teacher":
                 action = target
             elif mode == "sample":

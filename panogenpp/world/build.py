@@ -22,7 +22,7 @@ from ..errors import PanogenError, exit_on_error, rebuild_command
 from ..io import atomic_dir, progress_bar, write_json
 from ..mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
 from ..seeding import rng as make_rng
-from .episodes import make_ndh, make_r2r, make_r4r, make_reverie
+from .episodes import make_ndh, make_r2r, make_r4r, make_reverie, ndh_test_item, reverie_test_item
 from .layout import House, generate_house, scan_id
 from .render import Renderer, class_fractions
 
@@ -227,7 +227,7 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
         for it in ndh[split]:
             it.update(inst_idx=game, game_idx=game)
             game += 1
-        write_r2r(ann / f"NDH_{split}.json", ndh[split])
+        write_r2r(ann / f"NDH_{split}.json", [ndh_test_item(it) for it in ndh[split]] if split == "test" else ndh[split])
     # REVERIE: as many paths per house as R2R, from a stream of its own (R2R's files stay as they were)
     reverie = _per_house(seed, entries, n_paths, "reverie",
                          lambda scan, n, rng, used: make_reverie(graphs[scan], metas[scan], n, rng, exclude=used))
@@ -236,7 +236,8 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
         for it in reverie[split]:
             it.update(path_id=path_id, id=f"{path_id}_{it['objId']}")
             path_id += 1
-        write_r2r(ann / f"REVERIE_{split}.json", reverie[split])
+        write_r2r(ann / f"REVERIE_{split}.json",
+                  [reverie_test_item(it) for it in reverie[split]] if split == "test" else reverie[split])
     write_json(ann / "BBoxes.json", {f"{e['scan']}_{v['image_id']}": metas[e["scan"]]["bboxes"][v["image_id"]]
                                      for e in entries for v in metas[e["scan"]]["viewpoints"]})
     write_scans(data_dir / "connectivity" / "scans.txt", [e["scan"] for e in entries])

@@ -23,7 +23,7 @@ from collections import Counter
 
 import numpy as np
 
-from ..mp3d import ScanGraph
+from ..mp3d import NDH_TRAINING, ScanGraph
 
 MIN_NODES, MAX_NODES, MIN_DIST = 4, 7, 5.0
 NEAR_OBJECT = 2.2  # metres: objects this close to a viewpoint are "by" it
@@ -207,11 +207,16 @@ FIRST_QUESTIONS = ("Where should I go to find the {t}?", "Which way to the {t}?"
 NEXT_QUESTIONS = ("Where now?", "Which way next?", "Should I keep going?", "Where to from here?")
 
 
+NDH_PLANNER_STEPS = 5  # CVDN's planner shows the oracle the next 5 steps of the shortest path (its data README)
+
+
 def make_ndh(graph: ScanGraph, house_meta: dict, n_items: int, rng: np.random.Generator) -> list[dict]:
-    """CVDN/NDH items (inst_idx and game_idx left to the caller) for up to n_items games: a target
-    object of a room, a game start at least 5 m from that room, the dialog so far, `player_path`
-    (the game's way so far, from its start to the item's, as the answers led), the item's start and
-    its planner path (the shortest path from the start into the room)."""
+    """CVDN/NDH items in NDH's layout (inst_idx and game_idx left to the caller) for up to n_items
+    games: a target object of a room, a game start at least 5 m from that room, the dialog so far
+    (each turn's nav_idx its index in nav_history). The navigator follows the answers along a
+    shortest path into the room; the item is the game's last question, so `player_path` (the moves
+    after the latest answer) goes from its start on into the room. `nav_history` is the way from
+    the game's start to the item's, `planner_path` the next NDH_PLANNER_STEPS steps the oracle saw."""
     describer = Describer(house_meta)
     room_of = {vp: describer.vp[vp]["room"] for vp in graph.nodes}
     targets = sorted({(o["room"], o["class"]) for o in describer.objects
@@ -237,14 +242,26 @@ def make_ndh(graph: ScanGraph, house_meta: dict, n_items: int, rng: np.random.Ge
                 d = graph.positions[full[cuts[i]]] - graph.positions[full[cuts[i] - 1]]
                 heading = math.atan2(d[0], d[1]) % (2 * math.pi)
             question = str(rng.choice(FIRST_QUESTIONS if i == 0 else NEXT_QUESTIONS)).format(t=target)
-            dialog += [{"nav_idx": i, "role": "navigator", "message": question},
-                       {"nav_idx": i, "role": "oracle", "message": describer.instruction(stretch, heading, rng)}]
-        start = full[cuts[k]]
-        items.append({"inst_idx": -1, "scan": graph.scan, "game_idx": -1, "nav_idx": k, "target": target,
-                      "start_pano": {"heading": round(heading, 6), "elevation": 0.0, "pano": start},
-                      "end_panos": ends, "dialog_history": dialog, "player_path": full[:cuts[k] + 1],
-                      "planner_nav_steps": graph.path(start, min(ends, key=lambda e: graph.distance(start, e)))})
+            dialog += [{"nav_idx": cuts[i], "role": "navigator", "message": question},
+                       {"nav_idx": cuts[i], "role": "oracle", "message": describer.instruction(stretch, heading, rng)}]
+        here = cuts[k]
+        items.append({"inst_idx": -1, "scan": graph.scan, "game_idx": -1, "target": target,
+                      "start_pano": {"heading": round(heading, 6), "elevation": 0.0, "pano": full[here]},
+                      "nav_camera": [], "dialog_history": dialog, "nav_history": full[:here + 1], "end_panos": ends,
+                      "planner_path": full[here:here + NDH_PLANNER_STEPS + 1], "player_path": full[here:]})
     return items
+
+
+def ndh_test_item(item: dict) -> dict:
+    """An NDH item as the test split releases it: without the training-time fields."""
+    return {key: value for key, value in item.items() if key not in NDH_TRAINING}
+
+
+def reverie_test_item(item: dict) -> dict:
+    """A REVERIE item as its test split holds it (DUET's reverie/data_utils.py reads `id` there):
+    the start of the path, no target object, path_id or distance."""
+    return {"id": item["id"], "scan": item["scan"], "path": item["path"][:1], "heading": item["heading"],
+            "instructions": item["instructions"]}
 
 
 # What one does with an object of each class, loosely; other classes are found.
