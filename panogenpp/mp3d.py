@@ -351,12 +351,11 @@ def load_graph(connectivity_dir: str | Path, scan: str) -> ScanGraph:
 # --------------------------------------------------------------------------- R2R annotations
 
 
-def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> dict:
+def _check_r2r_item(item: object, where: str, scans: Collection[str] | None, test: bool = False) -> dict:
     if not isinstance(item, dict):
         raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {R2R_FIX}")
-    # REVERIE's test split: items keyed by `id` (DUET's reverie/data_utils.py makes it the path id),
-    # without the target (objId), path_id or distance; `path` holds the start
-    test = is_reverie_test(item)
+    # test: REVERIE's test split, items keyed by `id` (DUET's reverie/data_utils.py makes it the
+    # path id), without the target (objId), path_id or distance; `path` holds the start
     for name in ("heading",) if test else ("distance", "heading"):
         value = _field(item, name, where, R2R_FIX)
         if not is_number(value):
@@ -394,10 +393,11 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None) -> 
 
 
 def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dict]:
-    """Read and validate an R2R-family file; extra keys (R4R, CVDN) are kept as they are."""
+    """Read and validate an R2R-family file (REVERIE's test split too); extra keys (R4R, CVDN) are kept as they are."""
     path = Path(path)
     items = _read_list(path, "annotation items", R2R_FIX)
-    return [_check_r2r_item(item, f"{path}: item {i}", scans) for i, item in enumerate(items)]
+    test = bool(items) and is_reverie_test(items[0])  # a file holds one layout: its first item's
+    return [_check_r2r_item(item, f"{path}: item {i}", scans, test) for i, item in enumerate(items)]
 
 
 NDH_ROLES = ("navigator", "oracle")

@@ -70,17 +70,46 @@ def test_annotation_path_with_viewpoint_of_another_scan(world_copy):
     _one_line_error(_check(world_copy), "R2R_val_unseen.json", "item 0", "path", "0" * 32)
 
 
+def _ndh_item(world_copy):
+    """A val item in NDH's layout (CVDN's tasks/NDH/data/README.md) on an R2R path of the world."""
+    r2r = json.loads((world_copy / "annotations" / "R2R_val_unseen.json").read_text())[0]
+    return {"inst_idx": 0, "game_idx": 0, "scan": r2r["scan"], "target": "plant", "dialog_history": [],
+            "nav_camera": [], "start_pano": {"pano": r2r["path"][0], "heading": 0.0, "elevation": 0.0},
+            "nav_history": r2r["path"][:1], "end_panos": r2r["path"][-1:], "planner_path": r2r["path"],
+            "player_path": r2r["path"]}
+
+
 def test_ndh_file_in_the_folder_is_checked_too(world_copy):
     """A CVDN download's NDH_{split}.json beside the R2R files: checked like them."""
-    r2r = json.loads((world_copy / "annotations" / "R2R_val_unseen.json").read_text())[0]
-    item = {"inst_idx": 0, "scan": r2r["scan"], "target": "plant", "dialog_history": [],
-            "start_pano": {"pano": r2r["path"][0], "heading": 0.0, "elevation": 0.0}, "end_panos": r2r["path"][-1:]}
+    item = _ndh_item(world_copy)
     f = world_copy / "annotations" / "NDH_val_unseen.json"
     f.write_text(json.dumps([item]))
     run = _check(world_copy)
     assert run.returncode == 0, run.stderr
-    f.write_text(json.dumps([{**item, "end_panos": [r2r["path"][-1], "0" * 32]}]))
+    f.write_text(json.dumps([{**item, "end_panos": [item["end_panos"][0], "0" * 32]}]))
     _one_line_error(_check(world_copy), "NDH_val_unseen.json", "item 0", "end_panos'[1]", "0" * 32)
+
+
+@pytest.mark.parametrize("split, field", [("val_unseen", "player_path"), ("train", "planner_path"),
+                                          ("val_seen", "end_panos"), ("train", "game_idx"), ("test", "nav_history"),
+                                          ("test", "dialog_history")])
+def test_ndh_item_without_a_field_its_split_needs(world_copy, split, field):
+    """Train and val items need NDH's training-time fields, test items only the always-present ones
+    (CVDN's data README); one line names the file, the item and the field."""
+    item = _ndh_item(world_copy)
+    f = world_copy / "annotations" / f"NDH_{split}.json"
+    f.write_text(json.dumps([item, {k: v for k, v in item.items() if k != field}]))
+    _one_line_error(_check(world_copy), f"NDH_{split}.json", "item 1", f"missing field '{field}'")
+
+
+def test_reverie_test_item_without_its_id_or_start(world_copy):
+    f = world_copy / "annotations" / "REVERIE_test.json"
+    items = json.loads(f.read_text())
+    assert "objId" not in items[0]  # the world writes REVERIE's test layout
+    f.write_text(json.dumps([items[0], {**items[1], "path": []}]))
+    _one_line_error(_check(world_copy), "REVERIE_test.json", "item 1", "field 'path'")
+    f.write_text(json.dumps([items[0], {k: v for k, v in items[1].items() if k != "id"}]))
+    _one_line_error(_check(world_copy), "REVERIE_test.json", "item 1", "missing field")
 
 
 @pytest.mark.parametrize("bad", ["17DRP5sb8fy_x", "scan/../../etc", "ünïcode", ""])

@@ -199,11 +199,13 @@ def test_episodes_are_shortest_paths_of_at_least_5m(world_dir, test_config):
 
 
 def test_ndh_items_are_cvdn_games_whose_dialog_leads_along_a_shortest_path(world_dir, test_config):
-    """NDH_{split}.json pass the evaluator's validation (as a CVDN download would); the end region
-    is one whole room holding the target; the dialog's stretches, joined, are a shortest path from
-    the game's start toward the region, and the item starts where the last answer's stretch starts."""
+    """NDH_{split}.json pass the evaluator's validation (as a CVDN download would) in NDH's layout
+    (the test split without its training-time fields); the end region is one whole room holding
+    the target; the navigator's way, nav_history then player_path, is a shortest path from the
+    game's start into the region, the dialog's stretches two moves each along it; the planner
+    path is the next 5 steps of it."""
     from panogenpp.eval import load_episodes
-    from panogenpp.mp3d import load_ndh
+    from panogenpp.mp3d import NDH_TRAINING, load_ndh
 
     graphs = _graphs(world_dir, test_config)
     splits = json.loads((world_dir / "annotations" / "splits.json").read_text())
@@ -213,28 +215,29 @@ def test_ndh_items_are_cvdn_games_whose_dialog_leads_along_a_shortest_path(world
         items = load_ndh(path)
         assert items and len(load_episodes(path, world_dir / "connectivity")) == len(items), split
         for it in items:
-            g, meta = graphs[it["scan"]], json.loads(scan_paths(world_dir, it["scan"])["metadata"].read_text())
             assert it["scan"] in splits[split]
+            start, history, turns = it["start_pano"]["pano"], it["nav_history"], it["dialog_history"]
+            assert history[-1] == start and len(history) % 2 == 1  # two moves per answer
+            assert [t["role"] for t in turns] == ["navigator", "oracle"] * ((len(history) + 1) // 2)
+            assert [t["nav_idx"] for t in turns[::2]] == list(range(0, len(history), 2))  # where each was asked
+            ids.append(it["inst_idx"])
+            if split == "test":
+                assert not set(NDH_TRAINING) & set(it), "the test split hides its training-time fields"
+                continue
+            g, meta = graphs[it["scan"]], json.loads(scan_paths(world_dir, it["scan"])["metadata"].read_text())
             room_of = {v["image_id"]: v["room"] for v in meta["viewpoints"]}
             (room,) = {room_of[e] for e in it["end_panos"]}
             assert set(it["end_panos"]) == {v for v in g.nodes if room_of[v] == room}  # the whole room
             assert it["target"] in {o["class"] for o in meta["objects"] if o["room"] == room}
-            start = it["start_pano"]["pano"]
-            d_e = lambda v: min(g.distance(v, e) for e in it["end_panos"])  # noqa: E731
-            planner = it["planner_nav_steps"]
-            assert planner[0] == start and planner[-1] in it["end_panos"]
-            assert g.path_length(planner) == pytest.approx(d_e(start), abs=1e-6)  # a shortest way in
-            turns = it["dialog_history"]
-            assert [t["role"] for t in turns] == ["navigator", "oracle"] * (it["nav_idx"] + 1)
             assert it["target"] in turns[0]["message"]
-            # the answers so far covered two moves each, along a shortest path from the game's start
-            walked = it["player_path"]
-            assert walked[-1] == start and len(walked) - 1 == 2 * it["nav_idx"]
-            way = walked + planner[1:]
+            d_e = lambda v: min(g.distance(v, e) for e in it["end_panos"])  # noqa: E731
+            player = it["player_path"]
+            assert player[0] == start and player[-1] in it["end_panos"]
+            assert it["planner_path"] == player[:6]
+            way = history + player[1:]
             assert all(g.graph.has_edge(a, b) for a, b in zip(way, way[1:]))
             assert g.path_length(way) == pytest.approx(d_e(way[0]), abs=1e-6) and d_e(way[0]) >= 5.0
             assert start not in it["end_panos"]
-            ids.append(it["inst_idx"])
     assert len(ids) == len(set(ids))
 
 
@@ -413,7 +416,8 @@ def test_only_furniture_boxes_belong_to_instances(houses):
 def test_reverie_files_load_as_reverie_and_end_where_their_target_is_boxed(world_dir, test_config):
     """REVERIE_{split}.json and BBoxes.json pass the evaluator's validation (as REVERIE's download
     would): as many paths per house as R2R, shortest paths as R2R's, each ending at a viewpoint
-    from which its target is boxed; path_ids unique across the splits."""
+    from which its target is boxed; path_ids unique across the splits. The test split as REVERIE's:
+    `id`, the start, heading and instructions only (DUET's instr_id "{id}_{j}")."""
     from panogenpp.eval import load_episodes
 
     graphs = _graphs(world_dir, test_config)
@@ -425,6 +429,11 @@ def test_reverie_files_load_as_reverie_and_end_where_their_target_is_boxed(world
         episodes = load_episodes(ann / f"REVERIE_{split}.json", world_dir / "connectivity")
         assert len(items) == test_config["world"]["episodes"][split] * len(splits[split]) > 0, split
         assert len(episodes) == 3 * len(items)
+        if split == "test":
+            assert all(set(it) == {"id", "scan", "path", "heading", "instructions"} and len(it["path"]) == 1
+                       for it in items)
+            assert [ep["instr_id"] for ep in episodes] == [f"{it['id']}_{j}" for it in items for j in range(3)]
+            continue
         for ep in episodes:
             assert ep["path"][-1] in ep["visible_from"] and ep["instr_id"].startswith(f"{ep['path_id']}_{ep['objId']}_")
         for it in items:
@@ -440,7 +449,7 @@ def test_reverie_files_load_as_reverie_and_end_where_their_target_is_boxed(world
 
 
 def test_reverie_commands_name_the_target_its_room_and_its_floor(world_dir):
-    for split in SPLIT_NAMES:
+    for split in SPLIT_NAMES[:-1]:  # the test split hides its targets
         for it in load_r2r(world_dir / "annotations" / f"REVERIE_{split}.json"):
             meta = _meta(world_dir, it["scan"])
             target = meta["instances"][it["objId"]]
