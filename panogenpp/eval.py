@@ -166,6 +166,9 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
     `episode`: an R2R-family episode (`path`, `instr_id`), an NDH one (mp3d.ndh_episodes: also
     `end_panos`) or a REVERIE one (mp3d.reverie_episodes: `objId`, `visible_from`; `pred_objid`
     the object the agent grounded)."""
+    if ("inst_idx" in episode and not episode.get("end_panos")) or is_reverie_test(episode):
+        raise PanogenError(f"instr_id {episode.get('instr_id')!r}: a test-split episode, whose goal is hidden; "
+                           "submit its predictions to the benchmark's leaderboard instead of scoring them")
     reference = list(episode["path"])
     start, goal = reference[0], reference[-1]
     path = expand_path(graph, prediction)
