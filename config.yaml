@@ -145,6 +145,7 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
 agent:                    # the DUET agent (panogenpp/agent); real sizes and schedules in configs/real.yaml
   threads: 1
   device: cpu
+  max_objects: 20           # REVERIE: objects per viewpoint, the first in file order (DUET's --max_objects 20)
   tokenizer: {name: null, vocab_size: 1000, min_frequency: 1, max_length: 128}  # name null: a WordPiece trained on R2R_train
   # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
   model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,

@@ -304,11 +304,12 @@ properties:
   agent:
     type: object
     additionalProperties: false
-    required: [threads, device, tokenizer, model, pretrain, finetune]
+    required: [threads, device, max_objects, tokenizer, model, pretrain, finetune]
     description: the DUET agent (panogenpp/agent, rules/agent.smk)
     properties:
       threads: {type: integer, minimum: 1}
       device: {type: string, description: "cpu, cuda, cuda:0, ..."}
+      max_objects: {type: integer, minimum: 1, description: "REVERIE: the agent sees at most this many objects per viewpoint, the first in the object file's order (DUET's --max_objects 20)"}
       tokenizer:
         type: object
         additionalProperties: false

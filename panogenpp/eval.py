@@ -26,7 +26,7 @@ the CVDN/NDH goal progress, as DUET also computes them:
 * CVDN/NDH (an episode with `end_panos` E, its start `start_pano.pano`; d_E(v) = min_{e in E} d(v, e)):
   GP = d_E(s) - d_E(P[-1]); SR: P[-1] in E; OSR: some visited p in E; NE = d_E(P[-1]);
   SPL = SR * d_E(s) / max(TL, d_E(s), 0.01) (SPL_ref the same). An NDH item has no reference path
-  to follow (its planner path is one of many into the region): DTW, nDTW, SDTW and CLS are NaN.
+  to follow (its navigator's path is one of many into the region): DTW, nDTW, SDTW and CLS are NaN.
 * REVERIE (an episode with the target `objId`; V the viewpoints from which it is visible, from
   BBoxes.json): SR: P[-1] in V; OSR: some visited p in V; SPL = SR * L(R) / max(TL, L(R), 0.01)
   (SPL_ref the same); RGS: the prediction's `pred_objid` is `objId`; RGSPL = RGS * L(R) /
@@ -50,7 +50,8 @@ import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
 from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, is_reverie_test,
-                            item_viewpoints, load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes, reverie_episodes)
+                            item_viewpoints, load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes,
+                            reverie_episodes)
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -667,10 +668,11 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(
         prog="python -m panogenpp.eval",
         description="Score a leaderboard-format predictions file ([{instr_id, trajectory: "
-                    "[[viewpoint, heading, elevation], ...]}], and pred_objid on REVERIE) against R2R-family, "
+                    "[[viewpoint, heading, elevation], ...]}], and pred_objid on REVERIE; DUET's result files, "
+                    "a list of viewpoints per action, and CVDN's, inst_idx for instr_id, alike) against R2R-family, "
                     "CVDN/NDH or REVERIE annotations: TL, NE, SR, OSR, SPL, nDTW, SDTW, CLS, GP, and RGS, RGSPL "
                     "on REVERIE (SR etc. in %, distances in metres).")
-    ap.add_argument("--predictions", required=True, help="predictions JSON in the R2R submission format")
+    ap.add_argument("--predictions", required=True, help="predictions JSON: the R2R submission format, DUET's, CVDN's")
     ap.add_argument("--annotations", required=True, nargs="+", help="R2R-family annotation files (one table line each)")
     ap.add_argument("--connectivity", required=True, help="Matterport3D connectivity folder")
     ap.add_argument("--out", help="write the per-file table to this CSV")

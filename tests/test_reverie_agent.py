@@ -141,6 +141,23 @@ def test_objects_leave_the_other_weights_as_they_were(reverie_world):
     assert all(torch.equal(ours[k], theirs[k]) for k in theirs)  # created last: the same initial draws
 
 
+def test_the_agent_sees_at_most_max_objects_per_viewpoint_the_first_in_file_order(reverie_world):
+    """DUET's ObjectFeatureDB keeps obj_fts[:max_objects] (reverie/data_utils.py)."""
+    from panogenpp.agent.env import start_episode
+    from panogenpp.config import merge
+
+    agent, episodes = reverie_agent(reverie_world, merge(TINY, {"max_objects": 2}))
+    seen = []
+    for e in episodes:
+        ep = start_episode(agent.graphs[e["scan"]], e)
+        for node in e["path"][1:]:
+            ep.move(node)
+        _, ids, _ = agent.features.objects_at(ep.scan, ep.current, "original")
+        seen.append((agent.observe(ep, 0, 0)["objects"], [int(x) for x in ids[:2]], len(ids)))
+    assert all(objects == first for objects, first, _ in seen)
+    assert any(n > 2 for _, _, n in seen)  # the cap cut some viewpoint's objects
+
+
 def test_object_tokens_follow_the_views_and_only_they_get_grounding_logits(reverie_world):
     agent, episodes = reverie_agent(reverie_world)
     agent.model.eval()

@@ -56,7 +56,8 @@ def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed
                            f"{model.cfg['max_steps']}: the model has step embeddings for that many steps; "
                            f"raise agent.model.max_steps to at least {steps} (pre-training reruns) or lower "
                            f"agent.finetune.max_steps")
-    return Agent(model, tokenizer, features, graphs, model.cfg["max_text"], steps, device)
+    return Agent(model, tokenizer, features, graphs, model.cfg["max_text"], steps, device,
+                 max_objects=int(cfg["max_objects"]))
 
 
 def load_weights(model: torch.nn.Module, path) -> None:

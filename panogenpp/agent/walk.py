@@ -60,9 +60,10 @@ def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.
 
 class Agent:
     def __init__(self, model, tokenizer, features: Features, graphs: dict, max_text: int, max_steps: int,
-                 device: str = "cpu"):
+                 device: str = "cpu", *, max_objects: int):
         self.model, self.tokenizer, self.features = model, tokenizer, features
         self.graphs, self.max_text, self.max_steps, self.device = graphs, max_text, max_steps, torch.device(device)
+        self.max_objects = max_objects  # REVERIE: DUET keeps the first max_objects of a viewpoint's objects
         self.feat_dropout = 0.0  # on the view features while the model trains (fine-tuning sets DUET's)
 
     # -- observations
@@ -82,7 +83,7 @@ class Agent:
               "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
               "targets": None if targets is None else targets[views], "n_views": len(views)}
         if self.features.objects is not None:  # REVERIE: the objects follow the views
-            feats, ids, directions = self.features.objects_at(ep.scan, ep.current, name)
+            feats, ids, directions = (x[:self.max_objects] for x in self.features.objects_at(ep.scan, ep.current, name))
             ob.update(feats=np.concatenate([ob["feats"], feats]), types=ob["types"] + [OBJECT_TYPE] * len(ids),
                       angles=np.concatenate([ob["angles"], angle_feats(wrap(directions[:, 0] - heading),
                                                                        directions[:, 1]).astype(np.float32)]),

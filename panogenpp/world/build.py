@@ -227,7 +227,9 @@ def write_annotations(seed: int, wcfg: dict, data_dir: str | Path) -> None:
         for it in ndh[split]:
             it.update(inst_idx=game, game_idx=game)
             game += 1
-        write_r2r(ann / f"NDH_{split}.json", [ndh_test_item(it) for it in ndh[split]] if split == "test" else ndh[split])
+        # the test splits as the benchmarks release them: their goals hidden
+        write_r2r(ann / f"NDH_{split}.json", [ndh_test_item(it) for it in ndh[split]] if split == "test"
+                  else ndh[split])
     # REVERIE: as many paths per house as R2R, from a stream of its own (R2R's files stay as they were)
     reverie = _per_house(seed, entries, n_paths, "reverie",
                          lambda scan, n, rng, used: make_reverie(graphs[scan], metas[scan], n, rng, exclude=used))
