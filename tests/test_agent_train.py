@@ -138,9 +138,10 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
 
 
 def test_cvdn_finetuning_keeps_the_best_goal_progress_and_scores_the_region(agent_world, tmp_path):
-    """CVDN as PanoGen runs DUET on it: the world's NDH items (target + dialog as the text, its end
-    kept), the teacher into the end region, the checkpoint kept by val_unseen GP (logged beside SR),
-    and predictions scored as CVDN is (GP by the nearest end pano)."""
+    """CVDN as PanoGen runs DUET on it: the world's NDH items (the dialog, then the target, as the
+    text, its end kept), the teacher on the navigator's path or to a random end viewpoint
+    (test_conformance), the checkpoint kept by val_unseen GP (logged beside SR), and predictions
+    scored as CVDN is (GP by the nearest end pano)."""
     from panogenpp.agent.text import encode, load_tokenizer
     from panogenpp.eval import load_episodes
 
@@ -161,7 +162,8 @@ def test_cvdn_finetuning_keeps_the_best_goal_progress_and_scores_the_region(agen
                     tokenizer_dir=agent_world["tok"])
     scored = score_predictions(preds, episodes, conn)
     assert sum(r["GP"] for r in scored) / len(scored) == pytest.approx(result["val"]["gp_val_unseen"])
-    # a dialog longer than the text length keeps its latest turns
+    # a dialog longer than the text length keeps its latest turns and the target, last
+    assert long.endswith(f"Find the {episodes[0]['target']}.")
     tok = load_tokenizer(agent_world["tok"], 8)
     long = episodes[0]["instruction"]
     ids, _ = encode(tok, [long], 8, keep_end=True)
