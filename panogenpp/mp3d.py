@@ -413,9 +413,9 @@ NDH_PATHS = ("planner_path", "player_path")
 
 
 def ndh_split(path: str | Path) -> str:
-    """The split an NDH file holds, from its name NDH_{split}.json ('' for another name)."""
+    """The split an NDH file holds, from its name: NDH_{split}.json, or CVDN's own {split}.json."""
     name = Path(path).name
-    return name[4:-5] if name.startswith("NDH_") and name.endswith(".json") else ""
+    return name.removeprefix("NDH_").removesuffix(".json")
 
 
 def _viewpoint_list(item: dict, name: str, where: str) -> list:
@@ -508,8 +508,9 @@ def navigator_paths(items: Sequence[dict]) -> list[list[str] | None]:
     games: dict = {}
     for item in items:
         if "player_path" in item and "game_idx" in item:
-            longest = games.get(item["game_idx"])
-            if longest is None or len(item["nav_history"]) > len(longest["nav_history"]):
+            last = games.get(item["game_idx"])
+            latest = (len(item["nav_history"]), len(item["dialog_history"]))  # the game's latest question
+            if last is None or latest > (len(last["nav_history"]), len(last["dialog_history"])):
                 games[item["game_idx"]] = item
     out = []
     for item in items:
@@ -523,7 +524,7 @@ def navigator_paths(items: Sequence[dict]) -> list[list[str] | None]:
         game = last["nav_history"] + last["player_path"][1:]
         k = len(item["nav_history"]) - 1
         # an item whose history is not the game's beginning keeps its own moves (player_path)
-        same = game[:k + 1] == item["nav_history"]
+        same = bool(item["nav_history"]) and game[:k + 1] == item["nav_history"]
         out.append(game[k:] if same else list(item["player_path"]))
     return out
 

@@ -99,6 +99,9 @@ def test_ndh_test_file_without_training_fields_gets_predictions_not_scores(tmp_p
     assert set(item) == set(NDH_ALWAYS) | {"nav_camera"}
     ann = _write(tmp_path / "NDH_test.json", [item])
     (episode,) = ev.load_episodes(ann, conn)
+    assert ev.load_episodes(_write(tmp_path / "test.json", [item]), conn) == [episode]  # CVDN's own file name
+    with pytest.raises(PanogenError, match="item 0: missing field 'game_idx'"):  # not the test split
+        ev.load_episodes(_write(tmp_path / "NDH_val_seen.json", [item]), conn)
     assert episode["path"] == ["b"] and "end_panos" not in episode
     for agent in ("oracle", "random"):  # no goal, no reference: both stand at the start
         (pred,) = ev.agent_predictions([episode], conn, agent)

@@ -233,6 +233,11 @@ def test_predictions_carry_pred_objid_and_score_rgs(reverie_world):
     assert {r["instr_id"]: r["RGS"] for r in rows} == \
         {p["instr_id"]: float(p["pred_objid"] == target[p["instr_id"]]) for p in preds}
     assert "RGS" in aggregate(rows)
+    # the test split (REVERIE's `id` items, no target) is predicted as well: the leaderboard's file
+    agent, test = reverie_agent(reverie_world, split="test")
+    preds = greedy(agent, test, 8)
+    assert [p["instr_id"] for p in preds] == [e["instr_id"] for e in test] and "objId" not in test[0]
+    assert all(isinstance(p["pred_objid"], int) and p["trajectory"][0][0] == e["path"][0] for p, e in zip(preds, test))
 
 
 def test_the_sanity_agents_point_at_objects(world_dir):
