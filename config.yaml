@@ -157,5 +157,5 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   finetune: {iterations: 10, batch_size: 16, lr: 5.0e-5, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0, lambda_tf: 0.2, lambda_sample: 1.0,
              feat_dropout: 0.0, dropout: 0.0,   # DUET's 0.4 and 0.5 in configs/real.yaml
              max_steps: 10, eval_every: 10, eval_batch_size: 64, val_splits: [val_seen, val_unseen], keep_per_episode: false,
-             ndh_navigator_path: 0.5, reverie_multi_endpoints: true,   # teacher paths: PanoGen's cvdn/env.py, DUET's run_reverie.sh
+             ndh_navigator_path: 0.5, reverie_multi_endpoints: true,   # PanoGen's cvdn/env.py; DUET's run_reverie.sh
              replace_candidates: false, stop_after: null}   # candidates keep their original features, as in PanoGen's code

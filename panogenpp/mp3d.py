@@ -393,7 +393,7 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None, tes
 
 
 def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dict]:
-    """Read and validate an R2R-family file (REVERIE's test split too); extra keys (R4R, CVDN) are kept as they are."""
+    """Read and validate an R2R-family file (REVERIE's test split too); extra keys (R4R, CVDN) are kept."""
     path = Path(path)
     items = _read_list(path, "annotation items", R2R_FIX)
     test = bool(items) and is_reverie_test(items[0])  # a file holds one layout: its first item's

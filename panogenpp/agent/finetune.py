@@ -67,8 +67,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     # validation always sees the original environments
     original = Features({"original": features["original"]},
                         objects=None if objects is None else {"original": objects["original"]})
-    val_agent = type(agent)(agent.model, agent.tokenizer, original, graphs, agent.max_text, agent.max_steps, agent.device,
-                            max_objects=agent.max_objects)
+    val_agent = type(agent)(agent.model, agent.tokenizer, original, graphs, agent.max_text, agent.max_steps,
+                            agent.device, max_objects=agent.max_objects)
     batch_size = min(int(fcfg["batch_size"]), len(episodes))
     lam, lam_sample = float(fcfg["lambda_tf"]), float(fcfg["lambda_sample"])
     eval_batch = int(fcfg["eval_batch_size"])
