@@ -163,9 +163,9 @@ def test_cvdn_finetuning_keeps_the_best_goal_progress_and_scores_the_region(agen
     scored = score_predictions(preds, episodes, conn)
     assert sum(r["GP"] for r in scored) / len(scored) == pytest.approx(result["val"]["gp_val_unseen"])
     # a dialog longer than the text length keeps its latest turns and the target, last
-    assert long.endswith(f"Find the {episodes[0]['target']}.")
     tok = load_tokenizer(agent_world["tok"], 8)
     long = episodes[0]["instruction"]
+    assert long.endswith(f"Find the {episodes[0]['target']}.")
     ids, _ = encode(tok, [long], 8, keep_end=True)
     assert ids[0, -2].item() == tok(long)["input_ids"][-2] and ids[0, 1].item() != tok(long)["input_ids"][1]
 
