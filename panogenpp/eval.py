@@ -506,7 +506,8 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
     follower would.
     Each episode's generator is seeded from (seed, instr_id), so the walks do not depend on the
     episodes' order.  On REVERIE (`bboxes`: its BBoxes.json) the oracle points at the target and
-    the random walk at one of the objects visible where it ends, drawn uniformly (-1 where none is)."""
+    the random walk at one of the objects visible where it ends, drawn uniformly (-1 where none is;
+    on the test split, whose target is hidden, the oracle too)."""
     from panogenpp.seeding import rng as make_rng
 
     if agent not in ("oracle", "random"):
@@ -527,12 +528,13 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
             steps = len(reference) - 1 if n_steps is None else n_steps
             trajectory = random_walk(graph, ep["path"][0], steps, r, ep.get("heading", 0.0))
         item = {"instr_id": ep["instr_id"], "trajectory": trajectory}
-        if "visible_from" in ep:
+        if "visible_from" in ep or is_reverie_test(ep):
             if bboxes is None:
                 raise PanogenError(f"instr_id {ep['instr_id']!r}: a REVERIE episode; give its BBoxes.json (bboxes) "
                                    "so the sanity agent can point at an object")
             here = seen_at.get((ep["scan"], trajectory[-1][0]), [])
-            item["pred_objid"] = int(ep["objId"]) if agent == "oracle" else \
+            # the test split hides the target: there the oracle points as the random walk does
+            item["pred_objid"] = int(ep["objId"]) if agent == "oracle" and "objId" in ep else \
                 (int(here[int(r.integers(len(here)))]) if here else -1)
         out.append(item)
     return out

@@ -187,8 +187,9 @@ def test_reverie_test_file_with_ids_gets_predictions(tmp_path, conn):
     ann = _write(tmp_path / "REVERIE_test.json", [item, {**item, "id": "8_3"}])
     episodes = ev.load_episodes(ann, conn, bboxes=_write(tmp_path / "BBoxes.json", BOXES))
     assert [e["instr_id"] for e in episodes] == ["7_3_0", "7_3_1", "8_3_0", "8_3_1"]  # DUET's "{id}_{j}"
-    preds = ev.agent_predictions(episodes, conn, "random", seed=1)
-    assert all(p["trajectory"] == [["a", 0.25, 0.0]] for p in preds)  # no reference to walk the length of
+    preds = ev.agent_predictions(episodes, conn, "oracle", bboxes=tmp_path / "BBoxes.json")
+    # no goal or reference: the start, pointing at nothing (a sees no object); the leaderboard's pred_objid
+    assert all(p["trajectory"] == [["a", 0.25, 0.0]] and p["pred_objid"] == -1 for p in preds)
     with pytest.raises(PanogenError, match="whose goal is hidden"):
         ev.score_predictions(preds, episodes, conn)
 
