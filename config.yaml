@@ -156,6 +156,7 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
 agent:                    # the DUET agent (panogenpp/agent); real sizes and schedules in configs/real.yaml
   threads: 1
   device: cpu
+  max_objects: 20           # REVERIE: objects per viewpoint, the first in file order (DUET's --max_objects 20)
   tokenizer: {name: null, vocab_size: 1000, min_frequency: 1, max_length: 128}  # name null: a WordPiece trained on R2R_train
   # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
   model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
@@ -176,4 +177,5 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
              feat_dropout: 0.0,   # DUET's 0.4 in configs/real.yaml; the model keeps agent.model.dropout (DUET: 0.1)
              max_steps: 10,   # DUET's max_action_len: at most max_steps - 1 moves, then a forced stop
              eval_every: 10, eval_batch_size: 64, val_splits: [val_seen, val_unseen], keep_per_episode: false,
+             ndh_navigator_path: 0.5, reverie_multi_endpoints: true,   # PanoGen's cvdn/env.py; DUET's run_reverie.sh
              replace_candidates: false, stop_after: null}   # candidates keep their original features, as in PanoGen's code

@@ -26,7 +26,7 @@ the CVDN/NDH goal progress, as DUET also computes them:
 * CVDN/NDH (an episode with `end_panos` E, its start `start_pano.pano`; d_E(v) = min_{e in E} d(v, e)):
   GP = d_E(s) - d_E(P[-1]); SR: P[-1] in E; OSR: some visited p in E; NE = d_E(P[-1]);
   SPL = SR * d_E(s) / max(TL, d_E(s), 0.01) (SPL_ref the same). An NDH item has no reference path
-  to follow (its planner path is one of many into the region): DTW, nDTW, SDTW and CLS are NaN.
+  to follow (its navigator's path is one of many into the region): DTW, nDTW, SDTW and CLS are NaN.
 * REVERIE (an episode with the target `objId`; V the viewpoints from which it is visible, from
   BBoxes.json): SR: P[-1] in V; OSR: some visited p in V; SPL = SR * L(R) / max(TL, L(R), 0.01)
   (SPL_ref the same); RGS: the prediction's `pred_objid` is `objId`; RGSPL = RGS * L(R) /
@@ -49,8 +49,9 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, item_viewpoints,
-                            load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes, reverie_episodes)
+from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, is_reverie_test,
+                            item_viewpoints, load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes,
+                            reverie_episodes)
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -61,7 +62,8 @@ GROUNDING = ("RGS", "RGSPL")  # REVERIE's, on its episodes only
 PERCENT = ("SR", "OSR", "SPL", "SPL_ref", "nDTW", "SDTW", "CLS", *GROUNDING)
 # What the printed table shows (SPL is the chosen variant).
 TABLE = ("TL", "NE", "SR", "OSR", "SPL", "nDTW", "SDTW", "CLS", "GP")
-PRED_FIX = "write a list of {instr_id, trajectory: [[viewpoint, heading, elevation], ...]}"
+PRED_FIX = ("write a list of {instr_id, trajectory: [[viewpoint, heading, elevation], ...]} (or DUET's "
+            "[[viewpoint, ...], ...], CVDN's inst_idx for instr_id)")
 
 GraphSource = str | Path | Mapping[str, ScanGraph]
 
@@ -165,6 +167,9 @@ def score_episode(graph: ScanGraph, prediction: Sequence, episode: dict,
     `episode`: an R2R-family episode (`path`, `instr_id`), an NDH one (mp3d.ndh_episodes: also
     `end_panos`) or a REVERIE one (mp3d.reverie_episodes: `objId`, `visible_from`; `pred_objid`
     the object the agent grounded)."""
+    if ("inst_idx" in episode and not episode.get("end_panos")) or is_reverie_test(episode):
+        raise PanogenError(f"instr_id {episode.get('instr_id')!r}: a test-split episode, whose goal is hidden; "
+                           "submit its predictions to the benchmark's leaderboard instead of scoring them")
     reference = list(episode["path"])
     start, goal = reference[0], reference[-1]
     path = expand_path(graph, prediction)
@@ -304,13 +309,28 @@ def format_table(summaries: Sequence[dict], label: str = "split") -> str:
 # --------------------------------------------------------------------------- submission format
 
 
+def _is_viewpoint_list(step: object) -> bool:
+    return isinstance(step, list) and all(isinstance(v, str) for v in step)
+
+
 def _check_trajectory(trajectory: object, where: str) -> list[list]:
+    """[[viewpoint, heading, elevation], ...] as the leaderboard (and CVDN's agent) writes it, or
+    DUET's get_results layout: one list of viewpoints per action ([[start], [v1, v2], ...]), which
+    DUET's env.py flattens; its points carry no camera, so they get heading and elevation 0 (the
+    metrics read viewpoints only)."""
     if not isinstance(trajectory, list):
         raise PanogenError(f"{where}: field 'trajectory' must be a list of [viewpoint, heading, "
                            f"elevation] (got {describe_value(trajectory)}); {PRED_FIX}")
     if not trajectory:
         raise PanogenError(f"{where}: field 'trajectory' is empty; it must hold at least the start "
                            f"viewpoint; {PRED_FIX}")
+    first = trajectory[0]
+    if _is_viewpoint_list(first) and first:
+        for k, step in enumerate(trajectory):
+            if not _is_viewpoint_list(step):
+                raise PanogenError(f"{where}: field 'trajectory'[{k}] must be a list of viewpoint ids, as "
+                                   f"trajectory[0] is (got {describe_value(step)}); {PRED_FIX}")
+        return [[vp, 0.0, 0.0] for step in trajectory for vp in step]
     points = []
     for k, point in enumerate(trajectory):
         ok = (isinstance(point, (list, tuple)) and len(point) == 3 and isinstance(point[0], str)
@@ -331,9 +351,14 @@ def _check_predictions(data: object, source: str) -> list[dict]:
         where = f"{source}: item {i}"
         if not isinstance(item, dict):
             raise PanogenError(f"{where}: must be a JSON object (got {describe_value(item)}); {PRED_FIX}")
-        if "instr_id" not in item:
+        if "instr_id" not in item and "inst_idx" not in item:
             raise PanogenError(f"{where}: missing field 'instr_id'; {PRED_FIX}")
-        instr_id = item["instr_id"]
+        instr_id = item.get("instr_id", item.get("inst_idx"))
+        if "instr_id" not in item:  # CVDN's agent (tasks/NDH/agent.py) names its NDH items by integer inst_idx
+            if isinstance(instr_id, bool) or not isinstance(instr_id, int):
+                raise PanogenError(f"{where}: field 'inst_idx' must be an integer (got {describe_value(instr_id)}); "
+                                   f"{PRED_FIX}")
+            instr_id = str(instr_id)
         if not isinstance(instr_id, str) or not instr_id:
             raise PanogenError(f"{where}: field 'instr_id' must be a string such as '123_0' "
                                f"(got {describe_value(instr_id)}); {PRED_FIX}")
@@ -459,9 +484,16 @@ def random_walk(graph: ScanGraph, start: str, n_steps: int, rng: np.random.Gener
     return trajectory_from_path(graph, path, heading)
 
 
+def goal(graph: ScanGraph, episode: dict) -> str:
+    """The episode's goal: R[-1], or on CVDN/NDH the end region's viewpoint nearest the start
+    (the first in file order on a tie)."""
+    start, ends = episode["path"][0], episode.get("end_panos")
+    return min(ends, key=lambda e: graph.distance(start, e)) if ends else episode["path"][-1]
+
+
 def oracle(graph: ScanGraph, episode: dict) -> list[list]:
-    """The shortest path from the episode's start to its goal R[-1], as submission points."""
-    return trajectory_from_path(graph, graph.path(episode["path"][0], episode["path"][-1]),
+    """The shortest path from the episode's start to its goal (`goal`), as submission points."""
+    return trajectory_from_path(graph, graph.path(episode["path"][0], goal(graph, episode)),
                                 episode.get("heading", 0.0))
 
 
@@ -470,10 +502,12 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
     """Predictions of a sanity agent ("oracle" or "random") for every episode.
 
     The random walk takes `n_steps` moves, by default the reference path's number of edges
-    (len(path) - 1), the common baseline choice: it walks as far as a perfect follower would.
+    (len(path) - 1; on CVDN/NDH the oracle's), the common baseline choice: it walks as far as a perfect
+    follower would.
     Each episode's generator is seeded from (seed, instr_id), so the walks do not depend on the
     episodes' order.  On REVERIE (`bboxes`: its BBoxes.json) the oracle points at the target and
-    the random walk at one of the objects visible where it ends, drawn uniformly (-1 where none is)."""
+    the random walk at one of the objects visible where it ends, drawn uniformly (-1 where none is;
+    on the test split, whose target is hidden, the oracle too)."""
     from panogenpp.seeding import rng as make_rng
 
     if agent not in ("oracle", "random"):
@@ -490,15 +524,17 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
         if agent == "oracle":
             trajectory = oracle(graph, ep)
         else:
-            steps = len(ep["path"]) - 1 if n_steps is None else n_steps
+            reference = graph.path(ep["path"][0], goal(graph, ep)) if ep.get("end_panos") else ep["path"]
+            steps = len(reference) - 1 if n_steps is None else n_steps
             trajectory = random_walk(graph, ep["path"][0], steps, r, ep.get("heading", 0.0))
         item = {"instr_id": ep["instr_id"], "trajectory": trajectory}
-        if "visible_from" in ep:
+        if "visible_from" in ep or is_reverie_test(ep):
             if bboxes is None:
                 raise PanogenError(f"instr_id {ep['instr_id']!r}: a REVERIE episode; give its BBoxes.json (bboxes) "
                                    "so the sanity agent can point at an object")
             here = seen_at.get((ep["scan"], trajectory[-1][0]), [])
-            item["pred_objid"] = int(ep["objId"]) if agent == "oracle" else \
+            # the test split hides the target: there the oracle points as the random walk does
+            item["pred_objid"] = int(ep["objId"]) if agent == "oracle" and "objId" in ep else \
                 (int(here[int(r.integers(len(here)))]) if here else -1)
         out.append(item)
     return out
@@ -517,7 +553,8 @@ def load_episodes(path: str | Path, connectivity_dir: str | Path, bboxes: str | 
     raw = _read_items(path)
     ndh, reverie = is_ndh(raw), is_reverie(raw)
     items = load_ndh(path, scans) if ndh else load_r2r(path, scans)
-    keys = ("inst_idx",) if ndh else ("path_id", "objId") if reverie else ("path_id",)
+    keys = ("inst_idx",) if ndh else ("id",) if reverie and is_reverie_test(raw[0]) else \
+        ("path_id", "objId") if reverie else ("path_id",)
     seen: dict[tuple, int] = {}
     for i, item in enumerate(items):
         key = tuple(item.get(k) for k in keys)
@@ -633,10 +670,11 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(
         prog="python -m panogenpp.eval",
         description="Score a leaderboard-format predictions file ([{instr_id, trajectory: "
-                    "[[viewpoint, heading, elevation], ...]}], and pred_objid on REVERIE) against R2R-family, "
+                    "[[viewpoint, heading, elevation], ...]}], and pred_objid on REVERIE; DUET's result files, "
+                    "a list of viewpoints per action, and CVDN's, inst_idx for instr_id, alike) against R2R-family, "
                     "CVDN/NDH or REVERIE annotations: TL, NE, SR, OSR, SPL, nDTW, SDTW, CLS, GP, and RGS, RGSPL "
                     "on REVERIE (SR etc. in %, distances in metres).")
-    ap.add_argument("--predictions", required=True, help="predictions JSON in the R2R submission format")
+    ap.add_argument("--predictions", required=True, help="predictions JSON: the R2R submission format, DUET's, CVDN's")
     ap.add_argument("--annotations", required=True, nargs="+", help="R2R-family annotation files (one table line each)")
     ap.add_argument("--connectivity", required=True, help="Matterport3D connectivity folder")
     ap.add_argument("--out", help="write the per-file table to this CSV")

@@ -142,6 +142,23 @@ def test_objects_leave_the_other_weights_as_they_were(reverie_world):
     assert all(torch.equal(ours[k], theirs[k]) for k in theirs)  # created last: the same initial draws
 
 
+def test_the_agent_sees_at_most_max_objects_per_viewpoint_the_first_in_file_order(reverie_world):
+    """DUET's ObjectFeatureDB keeps obj_fts[:max_objects] (reverie/data_utils.py)."""
+    from panogenpp.agent.env import start_episode
+    from panogenpp.config import merge
+
+    agent, episodes = reverie_agent(reverie_world, merge(TINY, {"max_objects": 2}))
+    seen = []
+    for e in episodes:
+        ep = start_episode(agent.graphs[e["scan"]], e)
+        for node in e["path"][1:]:
+            ep.move(node)
+        _, ids, _ = agent.features.objects_at(ep.scan, ep.current, "original")
+        seen.append((agent.observe(ep, 0, 0)["objects"], [int(x) for x in ids[:2]], len(ids)))
+    assert all(objects == first for objects, first, _ in seen)
+    assert any(n > 2 for _, _, n in seen)  # the cap cut some viewpoint's objects
+
+
 def test_object_tokens_follow_the_views_and_only_they_get_grounding_logits(reverie_world):
     agent, episodes = reverie_agent(reverie_world)
     agent.model.eval()
@@ -217,6 +234,11 @@ def test_predictions_carry_pred_objid_and_score_rgs(reverie_world):
     assert {r["instr_id"]: r["RGS"] for r in rows} == \
         {p["instr_id"]: float(p["pred_objid"] == target[p["instr_id"]]) for p in preds}
     assert "RGS" in aggregate(rows)
+    # the test split (REVERIE's `id` items, no target) is predicted as well: the leaderboard's file
+    agent, test = reverie_agent(reverie_world, split="test")
+    preds = greedy(agent, test, 8)
+    assert [p["instr_id"] for p in preds] == [e["instr_id"] for e in test] and "objId" not in test[0]
+    assert all(isinstance(p["pred_objid"], int) and p["trajectory"][0][0] == e["path"][0] for p, e in zip(preds, test))
 
 
 def test_the_sanity_agents_point_at_objects(world_dir):

@@ -22,7 +22,7 @@ import torch
 
 from ..eval import aggregate, score_predictions
 from ..seeding import derive_seed, rng
-from .env import Features
+from .env import Features, teacher_path
 from ..io import run_fingerprint
 from .training import build_agent, episodes_and_graphs, load_weights, save_state, train
 
@@ -66,7 +66,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     # validation always sees the original environments
     original = Features({"original": features["original"]},
                         objects=None if objects is None else {"original": objects["original"]})
-    val_agent = type(agent)(agent.model, agent.tokenizer, original, graphs, agent.max_text, agent.max_steps, agent.device)
+    val_agent = type(agent)(agent.model, agent.tokenizer, original, graphs, agent.max_text, agent.max_steps,
+                            agent.device, max_objects=agent.max_objects)
     batch_size = min(int(fcfg["batch_size"]), len(episodes))
     lam, lam_sample = float(fcfg["lambda_tf"]), float(fcfg["lambda_sample"])
     eval_batch = int(fcfg["eval_batch_size"])
@@ -76,6 +77,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
     def step(it):
         r = rng(seed, "finetune", it)
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
+        batch = [teacher_path(graphs[e["scan"]], e, rng(seed, "finetune", it, "teacher", e["instr_id"]),
+                              float(fcfg["ndh_navigator_path"]), bool(fcfg["reverie_multi_endpoints"])) for e in batch]
         tf, _ = agent.rollout(batch, "teacher", it)
         if not lam_sample:  # teacher forcing alone
             return {"loss": lam * tf, "loss_tf": tf.item(), "loss_pid": 0.0}

@@ -60,9 +60,10 @@ def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.
 
 class Agent:
     def __init__(self, model, tokenizer, features: Features, graphs: dict, max_text: int, max_steps: int,
-                 device: str = "cpu"):
+                 device: str = "cpu", *, max_objects: int):
         self.model, self.tokenizer, self.features = model, tokenizer, features
         self.graphs, self.max_text, self.max_steps, self.device = graphs, max_text, max_steps, torch.device(device)
+        self.max_objects = max_objects  # REVERIE: DUET keeps the first max_objects of a viewpoint's objects
         self.feat_dropout = 0.0  # on the view features while the model trains (fine-tuning sets DUET's)
 
     # -- observations
@@ -82,7 +83,7 @@ class Agent:
               "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
               "targets": None if targets is None else targets[views], "n_views": len(views)}
         if self.features.objects is not None:  # REVERIE: the objects follow the views
-            feats, ids, directions = self.features.objects_at(ep.scan, ep.current, name)
+            feats, ids, directions = (x[:self.max_objects] for x in self.features.objects_at(ep.scan, ep.current, name))
             ob.update(feats=np.concatenate([ob["feats"], feats]), types=ob["types"] + [OBJECT_TYPE] * len(ids),
                       angles=np.concatenate([ob["angles"], angle_feats(wrap(directions[:, 0] - heading),
                                                                        directions[:, 1]).astype(np.float32)]),
@@ -198,9 +199,10 @@ class Agent:
                 target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
                                       device=self.device)
                 loss = loss + F.cross_entropy(logits, target, reduction="sum") / len(episodes)
-                if "og" in res:
-                    loss = loss + self.grounding_loss([episodes[i] for i in active], [eps[i] for i in active],
-                                                      obs, res["og"], goals=[goals[i] for i in active]) / len(episodes)
+                if "og" in res:  # grounding is taught where the target is seen (DUET's gt_end_vps)
+                    loss = loss + self.grounding_loss([episodes[i] for i in active], [eps[i] for i in active], obs,
+                                                      res["og"], goals=[episodes[i]["visible_from"] for i in active]) \
+                        / len(episodes)
             if mode == "teacher":
                 action = target
             elif mode == "sample":
