@@ -18,7 +18,7 @@ from panogenpp.captions import (
     caption_scan, export_captions_json, list_views, make_captioner, read_captions,
 )
 from panogenpp.captions.blip2 import compose, strip_prompt
-from panogenpp.captions.jsonl import partial_path
+from panogenpp.captions.jsonl import parse, partial_path
 from tools.tiny_blip2 import build_tiny_blip2
 from panogenpp.captions.world import colour_name, view_objects, view_room, world_caption
 from panogenpp.config import load_config
@@ -393,6 +393,37 @@ def test_corrupt_middle_line_is_an_error_and_file_kept(world_setup, tmp_path, wh
     if which == "final":
         with pytest.raises(PanogenError, match="line 6"):
             read_captions(out)
+
+
+def test_a_blank_caption_is_one_line_naming_the_view(world_setup, tmp_path):
+    """A finished file with one blank caption (of 72) stops its reader, naming the file, the line and the
+    view; a captioner that returns a blank caption stops the job before it is written."""
+    views, data = world_setup
+    out = tmp_path / "caps" / f"{SCAN}.jsonl"
+    caption_scan(make_captioner(WORLD, 7, str(data)), SCAN, views, out, 8, progress=False)
+    lines = out.read_text().splitlines()
+    record = json.loads(lines[40])
+    lines[40] = json.dumps({**record, "caption": " \t"})
+    out.write_text("\n".join(lines) + "\n")
+    with pytest.raises(PanogenError) as e:
+        read_captions(out)
+    msg = str(e.value)
+    assert msg.startswith(f"{out}: line 41: view {record['view']} of viewpoint {record['viewpoint']} has a blank caption")
+    assert "snakemake --cores 2 -f" in msg and "\n" not in msg
+
+    class Blank:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def caption(self, items):
+            caps = self.inner.caption(items)
+            return caps[:-1] + [""] if items[0].view >= 8 else caps  # the second batch's last view
+
+    fresh = tmp_path / "fresh" / f"{SCAN}.jsonl"
+    with pytest.raises(PanogenError, match=r"view 15 of viewpoint vpA of scan scanA is blank"):
+        caption_scan(Blank(make_captioner(WORLD, 7, str(data))), SCAN, views, fresh, 8, progress=False)
+    done, _ = parse(partial_path(fresh), allow_truncated_tail=True)
+    assert len(done) == 8 and not fresh.exists()  # the first batch kept for the rerun, nothing blank written
 
 
 # ---------------------------------------------------------------- bad images

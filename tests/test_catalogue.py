@@ -249,6 +249,12 @@ def adapt_malformed(i):  # a caption line without its caption
     return (*_adapt(i, f), [f"{f}: line 4"])
 
 
+def adapt_malformed_blank(i):  # every caption blank: an adapter trained on no text
+    f = i.captions()
+    f.write_text("".join(json.dumps({**json.loads(line), "caption": ""}) + "\n" for line in f.read_text().splitlines()))
+    return (*_adapt(i, f), [f"{f}: line 1", "has a blank caption"])
+
+
 def adapt_inconsistent(i):  # captions of a scan whose views are not in the views folder
     f = i.captions()
     other = i.other_scan()
@@ -328,7 +334,7 @@ STAGE_CASES = [world_unreadable, world_malformed, world_inconsistent,
                views_unreadable, views_malformed, views_inconsistent,
                panoramas_unreadable, panoramas_malformed, panoramas_inconsistent,
                captions_unreadable, captions_malformed, captions_inconsistent,
-               adapt_unreadable, adapt_malformed, adapt_inconsistent,
+               adapt_unreadable, adapt_malformed, adapt_malformed_blank, adapt_inconsistent,
                eval_unreadable, eval_malformed, eval_inconsistent,
                features_unreadable, features_malformed_view, features_malformed_shard, features_inconsistent]
 

@@ -199,6 +199,11 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
                 caps = captioner.caption(batch)
                 if len(caps) != len(batch) or not all(isinstance(c, str) for c in caps):
                     raise RuntimeError(f"captioner returned {len(caps)} captions for {len(batch)} views")
+                blank = next((it for it, c in zip(batch, caps) if not c.strip()), None)
+                if blank is not None:  # stopped here, before it is written: the finished captions stay
+                    raise PanogenError(f"{views_dir}: the captioner's caption of view {blank.view} of viewpoint "
+                                       f"{blank.viewpoint} of scan {scan} is blank; a caption model must say something "
+                                       "(check captions.model, captions.prompt and captions.min_new_tokens)")
                 recs = [make_record(it.scan, it.viewpoint, it.view, c) for it, c in zip(batch, caps)]
                 w.write(recs)
                 for r in recs:

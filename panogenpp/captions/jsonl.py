@@ -46,6 +46,9 @@ def _check_record(obj, path: Path, lineno: int) -> dict:
                            f"0..{N_VIEWS - 1}); the file is corrupt: delete it to caption this scan again")
     check_id(obj["scan"], "scan", where)  # ids become paths ({views}/{scan}/{viewpoint}/) and keys
     check_id(obj["viewpoint"], "viewpoint", where)
+    if not obj["caption"].strip():  # an adapter trained on it learns from no text
+        raise PanogenError(f"{where}: view {obj['view']} of viewpoint {obj['viewpoint']} has a blank caption; "
+                           f"{recaption_hint(path)}")
     return obj
 
 
