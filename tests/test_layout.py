@@ -4,6 +4,7 @@ settings from the config instead of keeping defaults of its own."""
 
 import ast
 import re
+import sys
 from pathlib import Path
 
 import networkx as nx
@@ -84,3 +85,110 @@ def test_the_library_keeps_no_defaults_of_the_config():
              for i, line in enumerate(f.read_text().splitlines(), 1)
              if section.search(line) or re.match(r"^[A-Z_]*DEFAULTS\s*=", line)]
     assert found == []
+
+
+# --------------------------------------------------------------------------- the README and docs/
+
+DOC_PAGES = ("pipeline", "agent", "study", "real-run", "cluster", "configuration", "troubleshooting",
+             "tests", "FORMATS")
+
+
+def _bash_blocks(text: str) -> list[list[str]]:
+    """The commands of each ```bash block, one list per block: lines joined at `\\`, comments dropped."""
+    blocks = re.findall(r"^```bash\n(.*?)^```", text, flags=re.S | re.M)
+    out = []
+    for block in blocks:
+        joined = re.sub(r"\s*\\\n\s*", " ", block)
+        out.append([line.split("  #")[0].strip() for line in joined.splitlines()
+                    if line.strip() and not line.lstrip().startswith("#")])
+    return out
+
+
+def _steps(line: str) -> list[str]:
+    return [s.strip() for s in line.split("&&")]
+
+
+def test_the_readme_commands_are_what_ci_runs():
+    """The README's first two commands, the set-up with the main job and the test command, are the
+    steps .ci/run runs on a fresh clone, in its order: a change to one must be made to the other."""
+    blocks = _bash_blocks((ROOT / "README.md").read_text())
+    install, test = blocks[0], blocks[1]
+    assert len(install) == 1 and len(test) == 1
+    install, test = _steps(install[0]), _steps(test[0])
+    assert install[-1] == "snakemake --cores 2 results/r2r_table.csv"
+    assert install[1] == test[0] == ". .venv/bin/activate"
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
+          if line.strip() and not line.lstrip().startswith("#")]
+    # .ci/run's own preamble (strict mode, the clone's root, a fresh venv), then the README's steps
+    preamble = ["set -euo pipefail", 'cd "$(dirname "$0")/.."', "rm -rf .venv"]
+    assert ci == [*preamble, *install[:-1], test[-1]]
+    assert test[-1] == "bash tests/run.sh" and (ROOT / "tests" / "run.sh").exists()
+
+
+def test_the_command_parser_sees_a_changed_command():
+    text = "x\n```bash\npython3 -m venv .venv && . .venv/bin/activate \\\n   && pip install -e .  # here\n```\n"
+    assert _bash_blocks(text) == [["python3 -m venv .venv && . .venv/bin/activate && pip install -e ."]]
+    assert _steps(_bash_blocks(text)[0][0])[2] == "pip install -e ."
+    assert _bash_blocks(text.replace("-e .", "-e .[dev]"))[0] != _bash_blocks(text)[0]
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation but `-` and `_` dropped, spaces to `-`."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def _anchors(path: Path) -> set[str]:
+    seen, out = {}, set()
+    in_code = False
+    for line in path.read_text().splitlines():
+        in_code ^= line.startswith("```")
+        m = None if in_code else re.match(r"^#{1,6} (.+)$", line)
+        if m:
+            slug = _slug(m.group(1))
+            out.add(slug if slug not in seen else f"{slug}-{seen[slug]}")
+            seen[slug] = seen.get(slug, 0) + 1
+    return out
+
+
+def _broken_links(page: Path) -> list[str]:
+    """The page's relative links whose file, or whose heading after `#`, does not exist."""
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text()):
+        if re.match(r"^[a-z]+:", target):
+            continue
+        file, _, anchor = target.partition("#")
+        dest = (page.parent / file).resolve() if file else page
+        if not dest.exists() or (anchor and dest.suffix == ".md" and anchor not in _anchors(dest)):
+            broken.append(f"{page.relative_to(ROOT)}: {target}")
+    return broken
+
+
+def test_the_readme_is_short_and_links_every_docs_page():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 160
+    linked = set(re.findall(r"\]\(docs/([\w-]+)\.md", readme))
+    assert linked == set(DOC_PAGES)
+    assert sorted(p.stem for p in (ROOT / "docs").glob("*.md")) == sorted(DOC_PAGES)
+
+
+def test_every_link_of_the_readme_and_docs_resolves():
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    assert [b for p in pages for b in _broken_links(p)] == []
+
+
+def test_a_broken_link_or_anchor_is_found(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    (tmp_path / "a.md").write_text("# Targets go before `--configfile`\n\n```\n# not a heading\n```\n")
+    assert _anchors(tmp_path / "a.md") == {"targets-go-before---configfile"}
+    page = tmp_path / "b.md"
+    page.write_text("[x](a.md#targets-go-before---configfile) [y](a.md#not-a-heading) [z](c.md) [w](https://x.org/q)")
+    assert _broken_links(page) == ["b.md: a.md#not-a-heading", "b.md: c.md"]
+
+
+def test_every_docs_page_opens_with_what_it_is_for():
+    """Each page's first paragraph after its title says which reader's question it answers."""
+    for name in DOC_PAGES:
+        if name == "FORMATS":
+            continue
+        first = (ROOT / "docs" / f"{name}.md").read_text().split("\n\n")[1]
+        assert first.startswith("This page is for "), name
