@@ -1,5 +1,5 @@
 """Resume after a kill: the tiny workflow SIGKILLed during captioning, LoRA training and generation,
-then resumed with the README's commands (`snakemake --unlock ...`, then the same command), ends
+then resumed with docs/troubleshooting.md's commands (`snakemake --unlock ...`, then the same command), ends
 with the bytes of an uninterrupted run and redoes none of the work finished before the kill."""
 import os
 import random

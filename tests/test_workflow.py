@@ -195,8 +195,8 @@ def _rendered_report(report: Path, tmp_path: Path) -> dict:
 
 
 def test_the_report_shows_every_table_and_figure_built(pipeline_run, tmp_path):
-    """README, Report: `snakemake --report results/report.html`, no target named, on the folder of
-    the shared run (the tables of the test above), opened in headless Chromium: it shows every
+    """docs/pipeline.md, The report: `snakemake --report results/report.html`, no target named, on the
+    folder of the shared run (the tables of the test above), opened in headless Chromium: it shows every
     result table and figure that was built (and no other), and a plain `snakemake` has nothing to
     do there."""
     from PIL import Image
