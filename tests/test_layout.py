@@ -192,3 +192,15 @@ def test_every_docs_page_opens_with_what_it_is_for():
             continue
         first = (ROOT / "docs" / f"{name}.md").read_text().split("\n\n")[1]
         assert first.startswith("This page is for "), name
+
+
+def test_the_readme_table_excerpt_names_the_table_writers_columns():
+    """The README's excerpt of results/r2r_table.csv uses the headers panogenpp.tables writes."""
+    from panogenpp.tables import COLUMNS, COMPARED, HEADERS, SPLITS
+
+    readme = (ROOT / "README.md").read_text()
+    header = next(line for line in readme.splitlines() if line.startswith("| method | experiment | seeds |"))
+    written = {f"{s} {HEADERS.get(c, c)}" for s in SPLITS for c in COLUMNS}
+    written |= {f"{s} Δ{m} vs {ref}" for s in SPLITS for m in COMPARED for ref in ("DUET", "PanoGen")}
+    cells = [c.strip() for c in header.strip("|").split("|")][3:]
+    assert cells and set(cells) <= written, set(cells) - written
