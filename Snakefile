@@ -14,6 +14,8 @@
 #                   {table}_finetune.csv, its rows' fine-tuning curves; figures of both in figures/)
 #   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
+#   viewer          {results}/viewer/index.html: a static, offline viewer of the original and generated panoramas,
+#                   the 36 views with their captions, the neighbours and R2R paths (open it in a browser)
 #   study           Tables 1-3 and 6 (the ones that need no generated set of their own): with
 #                   --configfile configs/study.yaml, the study sized to tell the methods apart
 # Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
@@ -74,6 +76,7 @@ include: "rules/features.smk"  # after generate.smk: it uses GEN_SETS and GEN_SC
 include: "rules/quality.smk"
 include: "rules/agent.smk"
 include: "rules/tables.smk"
+include: "rules/viewer.smk"  # after generate.smk and captions.smk: MAIN_SETS, GEN_SCANS, CAPTION_SCANS
 
 
 # The default target (`snakemake --cores 2`; `snakemake --report results/report.html` reports its
