@@ -58,7 +58,8 @@ def folder(tmp_path):
         vps.append(Viewpoint(name, pose, name != "D", flags, flags, 1.5))
     write_connectivity(tmp_path / "connectivity" / f"{SCAN}_connectivity.json", vps)
     for k, vp in enumerate("ABC"):
-        for s, folder in (("original", tmp_path / "views" / SCAN), ("inpaint", tmp_path / "generated" / "inpaint" / SCAN)):
+        for s, folder in (("original", tmp_path / "views" / SCAN),
+                          ("inpaint", tmp_path / "generated" / "inpaint" / SCAN)):
             if s == "inpaint" and vp != "B":
                 continue
             pano = tmp_path / "panoramas" / s / SCAN / f"{vp}.png"
@@ -133,7 +134,8 @@ def test_build_viewer_writes_the_page_its_data_and_the_images(folder):
         "panoramas/original/scanA/C.js"]
     sheet = np.asarray(Image.open(out / "views" / "inpaint" / SCAN / "B.jpg")).astype(int)
     assert sheet.shape == (18, 96, 3) and abs(sheet[..., 1].mean() - 15) < 3  # B's inpainted views: value 10 + 5
-    assert "data.js" in (out / "index.html").read_text() and "file" not in (out / "viewer.js").read_text().split("//")[0]
+    shipped = (out / "index.html").read_text() + (out / "viewer.js").read_text()
+    assert '<script src="data.js">' in shipped and not re.search(r"https?://", shipped)  # offline: nothing fetched
 
 
 def test_build_viewer_with_no_generated_set_shows_the_originals_alone(folder):
@@ -165,7 +167,8 @@ def _chromium(url: str, tmp_path: Path, *mode: str) -> subprocess.CompletedProce
 @pytest.mark.workflow  # three Chromium starts: about 11 s on 2 busy cores
 def test_the_viewer_in_chromium_shows_a_panorama_and_steps_to_a_neighbour(folder, tmp_path):
     """Opened from the file system in headless Chromium: no error, the first viewpoint's panorama
-    drawn (not blank), and a click on a neighbour shows that viewpoint (its id, another picture)."""
+    drawn (not blank), a click on a neighbour shows that viewpoint (its id, another picture), and
+    the R2R path's next step goes along it."""
     _build(folder)
     out = folder / "viewer"
     page = (out / "index.html").read_text()
@@ -182,7 +185,8 @@ def test_the_viewer_in_chromium_shows_a_panorama_and_steps_to_a_neighbour(folder
     import html
     shown = json.loads(html.unescape(found[-1]))
     assert shown["done"] and shown["errors"] == [], shown
-    before, after = shown["states"]
+    before, after, path_start, path_next = shown["states"]
+    assert [path_start["viewpoint"], path_next["viewpoint"], shown["step"]] == ["A", "B", "step 2 of 3"]
     assert before["viewpoint"] == "A" and before["neighbours"] == ["B"] and before["variance"] > 100, before
     assert after["viewpoint"] == "B" and after["neighbours"] == ["A", "C"] and after["variance"] > 100, after
     assert abs(after["mean"] - before["mean"]) > 5  # B's panorama, not A's

@@ -1,7 +1,8 @@
 // Appended to a copy of the viewer's index.html by tests/test_viewer.py and run in headless Chromium
 // (--dump-dom): it waits for the first panorama to be drawn, records the viewpoint shown and the
-// canvas's pixels, clicks the first neighbour when the page is viewer_click.html, waits again, and
-// writes what it saw into a <pre>, id "probe", as JSON. Errors are gathered by the head script.
+// canvas's pixels; when the page is viewer_click.html it clicks the first neighbour, then takes the
+// first R2R path and its next step, recording each; it writes what it saw into a <pre>, id "probe",
+// as JSON. Errors are gathered by the head script.
 (async () => {
     const wait = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
     const probe = { errors: window.probeErrors, states: [], done: false };
@@ -31,6 +32,13 @@
             document.querySelector("button.neighbour").click();
             await wait(300);
             probe.states.push(await state());
+            const path = document.getElementById("path");  // the house's first R2R path, then one step along it
+            path.value = "0";
+            path.dispatchEvent(new Event("change"));
+            probe.states.push(await state());
+            document.getElementById("next").click();
+            probe.states.push(await state());
+            probe.step = document.getElementById("step").textContent;
         }
     } catch (err) {
         probe.errors.push(String(err && err.stack || err));

@@ -85,9 +85,10 @@ def viewer_data(sets: dict[str, str], scans: dict[str, str], panoramas_dir, conn
         shown = _panorama_viewpoints(panoramas_dir, "original", scan)
         for vp in shown:
             if vp not in graph.viewpoints:
-                raise PanogenError(f"{panoramas_dir / 'original' / scan / (vp + '.png')}: viewpoint {vp} is not an "
-                                   f"included viewpoint of {connectivity_dir}/{scan}_connectivity.json; stitch the scan "
-                                   f"again: {rebuild_command(panoramas_dir / 'original' / scan)}")
+                folder = panoramas_dir / "original" / scan
+                raise PanogenError(f"{folder / (vp + '.png')}: viewpoint {vp} is not an included viewpoint of "
+                                   f"{connectivity_dir}/{scan}_connectivity.json; stitch the scan again: "
+                                   f"{rebuild_command(folder)}")
         present = {s: set(_panorama_viewpoints(panoramas_dir, s, scan)) for s in sets}
         captions = _captions(Path(caption_files[scan]), scan) if scan in caption_files else {}
         viewpoints = {}
@@ -129,10 +130,12 @@ def views_sheet(views: np.ndarray) -> np.ndarray:
     return grid.transpose(0, 2, 1, 3, 4).reshape(rows * h, HEADINGS * w, 3)
 
 
-def build_viewer(out_dir, note: str, sets: dict[str, str], scans: dict[str, str], panoramas_dir, views_dirs: dict[str, dict],
-                 views_format: str, connectivity_dir, caption_files: dict[str, str | Path], annotation_files) -> dict:
+def build_viewer(out_dir, note: str, sets: dict[str, str], scans: dict[str, str], panoramas_dir,
+                 views_dirs: dict[str, dict], views_format: str, connectivity_dir,
+                 caption_files: dict[str, str | Path], annotation_files) -> dict:
     """Write the viewer folder (index.html, viewer.js, data.js, the panoramas and the views' sheets)
-    atomically, `note` (e.g. why no generated set is shown) on the page; `views_dirs[set][scan]` is a scan's views folder in a set. Returns the data."""
+    atomically, with `note` (e.g. why no generated set is shown) on the page; `views_dirs[set][scan]`
+    is a scan's views folder in a set. Returns the data."""
     data = viewer_data(sets, scans, panoramas_dir, connectivity_dir, caption_files, annotation_files)
     data["note"] = note
     with atomic_dir(out_dir) as tmp:

@@ -188,7 +188,8 @@ function fillPaths() {
     const select = $("path");
     select.replaceChildren();
     option(select, "", "(none)");
-    DATA.scans[view.scan].paths.forEach((p, k) => option(select, k, p.split + " " + p.path_id + " (" + p.path.length + " viewpoints)"));
+    DATA.scans[view.scan].paths.forEach((p, k) =>
+        option(select, k, p.split + " " + p.path_id + " (" + p.path.length + " viewpoints)"));
     view.path = null;
 }
 
@@ -204,7 +205,10 @@ function setup() {
     };
     $("prev").onclick = () => stepPath(-1);
     $("next").onclick = () => stepPath(1);
-    $("views-set").onchange = () => { view.viewsSet = $("views-set").value; showViews(DATA.scans[view.scan].viewpoints[view.vp]); };
+    $("views-set").onchange = () => {
+        view.viewsSet = $("views-set").value;
+        showViews(DATA.scans[view.scan].viewpoints[view.vp]);
+    };
     let drag = null;
     const panos = $("panoramas");
     panos.addEventListener("pointerdown", (ev) => {
@@ -216,7 +220,8 @@ function setup() {
         if (!drag) return;
         const perPixel = VFOV / CANVAS_H;  // degrees per pixel: drag the scene along
         view.heading = ((drag.heading - (ev.clientX - drag.x) * perPixel) % 360 + 360) % 360;
-        view.elevation = Math.max(-MAX_ELEVATION, Math.min(MAX_ELEVATION, drag.elevation + (ev.clientY - drag.y) * perPixel));
+        const elevation = drag.elevation + (ev.clientY - drag.y) * perPixel;
+        view.elevation = Math.max(-MAX_ELEVATION, Math.min(MAX_ELEVATION, elevation));
         render();
     });
     panos.addEventListener("pointerup", () => { drag = null; });
