@@ -2,7 +2,7 @@
 # The test command (README "Tests", .ci/run): installs the Debian packages the tests need when
 # they are missing, then runs pytest with the arguments given (e.g. -m "not workflow": the fast tier).
 #   slurm-wlm, munge   tests/test_slurm.py starts a one-node Slurm of its own
-#   chromium           tests/test_workflow.py opens `snakemake --report` in it, headless
+#   chromium           tests/test_workflow.py opens `snakemake --report` in it, headless; tests/test_viewer.py the viewer
 # Run it from the repository root with the project's venv active. pytest's exit status is the
 # script's (exec): 5, no test collected, stays a failure.
 set -euo pipefail
