@@ -54,10 +54,18 @@ function drawPerspective(canvas, pano) {
             const x = (2 * (i + 0.5) / W - 1) * (W / H) * t;
             const df = f[0] + x * r[0] + y * u[0], dr = f[1] + x * r[1] + y * u[1], du = f[2] + y * u[2];
             const lon = Math.atan2(dr, df), lat = Math.atan2(du, Math.hypot(dr, df));
-            const col = Math.min(PW - 1, Math.floor((lon + Math.PI) / (2 * Math.PI) * PW));
-            const row = Math.min(PH - 1, Math.floor((Math.PI / 2 - lat) / Math.PI * PH));
-            const k = (row * PW + col) * 4;
-            out.data[o] = src[k]; out.data[o + 1] = src[k + 1]; out.data[o + 2] = src[k + 2]; out.data[o + 3] = 255;
+            // bilinear between pixel centres: columns wrap around, rows stop at the poles
+            const cx = (lon + Math.PI) / (2 * Math.PI) * PW - 0.5, cy = (Math.PI / 2 - lat) / Math.PI * PH - 0.5;
+            const x0 = Math.floor(cx), y0 = Math.floor(cy), ax = cx - x0, ay = cy - y0;
+            const c0 = (x0 + PW) % PW, c1 = (x0 + 1) % PW;
+            const r0 = Math.max(0, y0) * PW, r1 = Math.min(PH - 1, y0 + 1) * PW;
+            const k00 = (r0 + c0) * 4, k01 = (r0 + c1) * 4, k10 = (r1 + c0) * 4, k11 = (r1 + c1) * 4;
+            for (let c = 0; c < 3; c++) {
+                const top = src[k00 + c] + ax * (src[k01 + c] - src[k00 + c]);
+                const bottom = src[k10 + c] + ax * (src[k11 + c] - src[k10 + c]);
+                out.data[o + c] = top + ay * (bottom - top);
+            }
+            out.data[o + 3] = 255;
             o += 4;
         }
     }
