@@ -49,9 +49,9 @@ from pathlib import Path
 import numpy as np
 
 from panogenpp.errors import PanogenError, exit_on_error
-from panogenpp.mp3d import (ScanGraph, describe_value, expand_episodes, is_ndh, is_number, is_reverie, is_reverie_test,
-                            item_viewpoints, load_bboxes, load_graph, load_ndh, load_r2r, load_scans, ndh_episodes,
-                            reverie_episodes)
+from panogenpp.mp3d import (ScanGraph, check_on_graph, describe_value, expand_episodes, is_ndh, is_number,
+                            is_reverie, is_reverie_test, load_bboxes, load_graph, load_ndh, load_r2r, load_scans,
+                            ndh_episodes, reverie_episodes)
 from panogenpp.io import atomic_path, write_json
 
 ERROR_MARGIN = 3.0
@@ -333,11 +333,15 @@ def _check_trajectory(trajectory: object, where: str) -> list[list]:
         return [[vp, 0.0, 0.0] for step in trajectory for vp in step]
     points = []
     for k, point in enumerate(trajectory):
-        ok = (isinstance(point, (list, tuple)) and len(point) == 3 and isinstance(point[0], str)
-              and is_number(point[1]) and is_number(point[2]))
-        if not ok:
+        if not isinstance(point, (list, tuple)) or len(point) != 3:
             raise PanogenError(f"{where}: field 'trajectory'[{k}] must be [viewpoint id (string), "
                                f"heading (number), elevation (number)] (got {describe_value(point)}); {PRED_FIX}")
+        for j, (name, ok) in enumerate((("viewpoint id", isinstance(point[0], str)), ("heading", is_number(point[1])),
+                                        ("elevation", is_number(point[2])))):
+            if not ok:  # the element at fault, not the whole point
+                kind = "a string" if j == 0 else "a finite number in radians"
+                raise PanogenError(f"{where}: field 'trajectory'[{k}][{j}] ({name}) must be {kind} (got "
+                                   f"{describe_value(point[j])}); {PRED_FIX}")
         points.append([point[0], float(point[1]), float(point[2])])
     return points
 
@@ -545,36 +549,19 @@ def agent_predictions(episodes: Iterable[dict], connectivity: GraphSource, agent
 
 def load_episodes(path: str | Path, connectivity_dir: str | Path, bboxes: str | Path | None = None) -> list[dict]:
     """Episodes of one R2R-family, CVDN/NDH or REVERIE file (told apart by their items' keys),
-    each viewpoint checked against its scan. REVERIE's targets are looked up in `bboxes`
-    (default: BBoxes.json beside the annotation file)."""
+    each item checked against its scan (check_on_graph); a file without items stops. REVERIE's
+    targets are looked up in `bboxes` (default: BBoxes.json beside the annotation file)."""
     path = Path(path)
     scans_file = Path(connectivity_dir) / "scans.txt"
     scans = load_scans(scans_file) if scans_file.exists() else None
     raw = _read_items(path)
     ndh, reverie = is_ndh(raw), is_reverie(raw)
     items = load_ndh(path, scans) if ndh else load_r2r(path, scans)
-    keys = ("inst_idx",) if ndh else ("id",) if reverie and is_reverie_test(raw[0]) else \
-        ("path_id", "objId") if reverie else ("path_id",)
-    seen: dict[tuple, int] = {}
+    if not items:
+        raise PanogenError(f"{path}: no episodes (an empty list of items); give a non-empty annotation file "
+                           "(a small world may join no R4R paths)")
     for i, item in enumerate(items):
-        key = tuple(item.get(k) for k in keys)
-        if key in seen:
-            fields = ("field " if len(keys) == 1 else "fields ") + ", ".join(repr(k) for k in keys)
-            raise PanogenError(f"{path}: item {i}: {fields} {', '.join(map(str, key))} "
-                               f"{'repeats' if len(keys) == 1 else 'repeat'} item {seen[key]}, so their instr_ids "
-                               "would clash; fix the annotation file")
-        seen[key] = i
-        graph = load_graph(connectivity_dir, item["scan"])
-        fields = item_viewpoints(item)
-        start = fields[0][1][0]
-        for name, nodes in fields:
-            for k, vp in enumerate(nodes):
-                if vp not in graph.viewpoints:
-                    raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} is not an included "
-                                       f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
-                if math.isinf(graph.distance(start, vp)):
-                    raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} cannot be reached "
-                                       f"from the start in scan {item['scan']}; fix the item")
+        check_on_graph(path, i, item, load_graph(connectivity_dir, item["scan"]))
     if reverie:
         return reverie_episodes(items, load_bboxes(bboxes or path.parent / "BBoxes.json"), str(path))
     return ndh_episodes(items) if ndh else expand_episodes(items)
@@ -641,10 +628,7 @@ def evaluate_agent(predict_split, annotations: Mapping[str, str | Path], connect
     summaries, rows = [], []
     submission: list[dict] = []
     for split, path in annotations.items():
-        episodes = load_episodes(path, connectivity_dir)
-        if not episodes:
-            raise PanogenError(f"{path}: no episodes to evaluate the {split} split on; "
-                               "give a non-empty annotation file (a small world may join no R4R paths)")
+        episodes = load_episodes(path, connectivity_dir)  # it stops at a file without items
         predictions = predict_split(path, episodes)
         if split == submission_split:
             submission = predictions

@@ -179,8 +179,14 @@ def load_connectivity(path: str | Path) -> list[Viewpoint]:
                 f"{where}: field 'image_id' {vp.image_id!r} duplicates entry "
                 f"{first_index[vp.image_id]}; {CONNECTIVITY_FIX}"
             )
+        if vp.unobstructed[i]:  # Matterport3D's own files never flag a viewpoint as its own neighbour
+            raise PanogenError(f"{where}: field 'unobstructed'[{i}] is true at the entry's own index (viewpoint "
+                               f"{vp.image_id} would be its own neighbour); {CONNECTIVITY_FIX}")
         first_index[vp.image_id] = i
         viewpoints.append(vp)
+    if not any(vp.included for vp in viewpoints):
+        raise PanogenError(f"{path}: no included viewpoint ({len(viewpoints)} entries, none with 'included' true), "
+                           f"so the scan has nothing to navigate or view; {CONNECTIVITY_FIX}")
     return viewpoints
 
 
@@ -360,6 +366,8 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None, tes
         value = _field(item, name, where, R2R_FIX)
         if not is_number(value):
             raise _bad(where, name, "a number", value, R2R_FIX)
+    if not test and item["distance"] < 0:
+        raise _bad(where, "distance", "a length in metres (not negative)", item["distance"], R2R_FIX)
     scan = check_id(_field(item, "scan", where, R2R_FIX), "scan id", f"{where}: field 'scan'")
     if scans is not None and scan not in scans:
         raise PanogenError(
@@ -384,12 +392,25 @@ def _check_r2r_item(item: object, where: str, scans: Collection[str] | None, tes
         for k, viewpoint in enumerate(ends):
             check_id(viewpoint, "viewpoint id", f"{where}: field 'end_panos'[{k}]")
     instructions = _field(item, "instructions", where, R2R_FIX)
-    if not isinstance(instructions, list):
-        raise _bad(where, "instructions", "a list of strings", instructions, R2R_FIX)
+    if not isinstance(instructions, list) or not instructions:
+        raise _bad(where, "instructions", "a non-empty list of strings", instructions, R2R_FIX)
     for k, text in enumerate(instructions):
-        if not isinstance(text, str):
-            raise _bad(where, f"instructions[{k}]", "a string", text, R2R_FIX)
+        if not isinstance(text, str) or not text.strip():  # a blank one trains and scores on no text
+            raise _bad(where, f"instructions[{k}]", "a non-blank string", text, R2R_FIX)
     return item
+
+
+def _check_unique(path: Path, items: Sequence[dict], keys: tuple[str, ...]) -> None:
+    """The items' ids (`keys` together) are unique in the file: the episodes' instr_ids are made from them."""
+    seen: dict[tuple, int] = {}
+    for i, item in enumerate(items):
+        key = tuple(item.get(k) for k in keys)
+        if key in seen:
+            fields = ("field " if len(keys) == 1 else "fields ") + ", ".join(repr(k) for k in keys)
+            raise PanogenError(f"{path}: item {i}: {fields} {', '.join(map(str, key))} "
+                               f"{'repeats' if len(keys) == 1 else 'repeat'} item {seen[key]}, so their instr_ids "
+                               f"would clash; {R2R_FIX}")
+        seen[key] = i
 
 
 def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dict]:
@@ -397,7 +418,10 @@ def load_r2r(path: str | Path, scans: Collection[str] | None = None) -> list[dic
     path = Path(path)
     items = _read_list(path, "annotation items", R2R_FIX)
     test = bool(items) and is_reverie_test(items[0])  # a file holds one layout: its first item's
-    return [_check_r2r_item(item, f"{path}: item {i}", scans, test) for i, item in enumerate(items)]
+    items = [_check_r2r_item(item, f"{path}: item {i}", scans, test) for i, item in enumerate(items)]
+    # REVERIE's items share a path_id where one path ends at several targets
+    _check_unique(path, items, ("id",) if test else ("path_id", "objId") if is_reverie(items) else ("path_id",))
+    return items
 
 
 NDH_ROLES = ("navigator", "oracle")
@@ -471,8 +495,8 @@ def _check_ndh_item(item: object, where: str, scans: Collection[str] | None, tes
         if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(item["nav_steps"]) \
                 or item["nav_steps"][idx] != start["pano"]:
             raise _bad(where, "nav_idx", "the index of start_pano in nav_steps", idx, R2R_FIX)
-    if not isinstance(item["target"], str):
-        raise _bad(where, "target", "a string (the object named at the start)", item["target"], R2R_FIX)
+    if not isinstance(item["target"], str) or not item["target"].strip():
+        raise _bad(where, "target", "a non-blank string (the object named at the start)", item["target"], R2R_FIX)
     dialog = item["dialog_history"]
     if not isinstance(dialog, list):
         raise _bad(where, "dialog_history", "a list of {nav_idx, role, message}", dialog, R2R_FIX)
@@ -490,7 +514,9 @@ def load_ndh(path: str | Path, scans: Collection[str] | None = None) -> list[dic
     path = Path(path)
     items = _read_list(path, "NDH items", R2R_FIX)
     test = ndh_split(path) == "test"
-    return [_check_ndh_item(item, f"{path}: item {i}", scans, test) for i, item in enumerate(items)]
+    items = [_check_ndh_item(item, f"{path}: item {i}", scans, test) for i, item in enumerate(items)]
+    _check_unique(path, items, ("inst_idx",))
+    return items
 
 
 def ndh_instruction(item: dict) -> str:
@@ -617,6 +643,30 @@ def item_viewpoints(item: dict) -> list[tuple[str, list[str]]]:
             *((name, item[name]) for name in ("end_panos", "nav_history", *NDH_PATHS, "nav_steps") if item.get(name))]
 
 
+def check_on_graph(path: str | Path, i: int, item: dict, graph: ScanGraph) -> None:
+    """The rules an item of a loaded annotation file (load_r2r, load_ndh) meets on its scan's graph:
+    every viewpoint it names is an included one, reachable from its start, and an R2R-family `path`
+    is a walk (each step along an edge), as teacher forcing follows it edge by edge."""
+    fields = item_viewpoints(item)
+    start = fields[0][1][0]
+    for name, nodes in fields:
+        for k, vp in enumerate(nodes):
+            if vp not in graph.viewpoints:
+                raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} is not an included "
+                                   f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
+            if math.isinf(graph.distance(start, vp)):
+                raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} cannot be reached "
+                                   f"from the start in scan {item['scan']}; fix the item")
+    if "inst_idx" in item:  # NDH's paths are recorded moves, not walks made for teacher forcing
+        return
+    walk = item["path"]
+    for k in range(1, len(walk)):
+        if not graph.graph.has_edge(walk[k - 1], walk[k]):
+            raise PanogenError(f"{path}: item {i}: field 'path'[{k}] {walk[k]!r} is not a neighbour of "
+                               f"'path'[{k - 1}] {walk[k - 1]!r} in scan {item['scan']} (a path moves along the "
+                               f"navigation graph's edges); {R2R_FIX}")
+
+
 def is_ndh(items: Sequence) -> bool:
     """An annotation list in CVDN's NDH layout (its items carry inst_idx), not R2R's."""
     return bool(items) and isinstance(items[0], dict) and "inst_idx" in items[0]
@@ -664,12 +714,7 @@ def check_dataset(data_dir: str | Path) -> dict:
         if not items:
             empty.append(path)
         for i, item in enumerate(items):
-            nodes = graphs[item["scan"]].viewpoints
-            for name, viewpoints in item_viewpoints(item):
-                for k, vp in enumerate(viewpoints):
-                    if vp not in nodes:
-                        raise PanogenError(f"{path}: item {i}: field '{name}'[{k}] {vp!r} is not an included "
-                                           f"viewpoint of scan {item['scan']}; fix the item or its connectivity file")
+            check_on_graph(path, i, item, graphs[item["scan"]])
             counts["paths"] += 1
     return {**counts, "empty": empty}
 

@@ -9,6 +9,7 @@ the cube (or equirect) lookup. Sampling is bilinear within a face.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -42,11 +43,14 @@ def load_faces(skybox_dir: str | Path, pano: str, source: str = "skybox") -> np.
             raise PanogenError(f"{path}: {w}x{h} is not six square faces side by side (width = 6 x height); {fix}")
         return img.reshape(h, 6, h, 3).transpose(1, 0, 2, 3)
     faces = [read_rgb(d / f"{pano}_skybox{i}_sami.jpg", fix) for i in range(6)]
-    size = faces[0].shape[0]
+    # the size most faces have (a square one): the face named is the one that differs, whichever it is
+    sizes = Counter(f.shape[0] for f in faces if f.shape[0] == f.shape[1])
+    size, count = sizes.most_common(1)[0] if sizes else (None, 0)
     for i, f in enumerate(faces):
         if f.shape[:2] != (size, size):
+            expected = f"expected {size}x{size} like {count} of the 6 faces" if size else "no face is square"
             raise PanogenError(f"{d / f'{pano}_skybox{i}_sami.jpg'}: face is {f.shape[1]}x{f.shape[0]}, "
-                               f"expected {size}x{size} like face 0 (faces are square and equal); {fix}")
+                               f"{expected} (faces are square and equal); {fix}")
     return np.stack(faces)
 
 
