@@ -319,6 +319,30 @@ def test_missing_episodes_and_bad_annotations(tmp_path, files, conn, capsys):
     assert code == 1 and "broken.json: not valid JSON" in err and err.count("\n") == 1
 
 
+def test_annotations_without_items_are_named_not_the_predictions(tmp_path, files, conn, capsys):
+    empty = tmp_path / "R2R_val_empty.json"
+    empty.write_text("[]")
+    preds = tmp_path / "preds.json"
+    ev.write_submission(preds, [{"instr_id": "1_0", "trajectory": GOOD}])
+    code, out, err = cli(capsys, "--predictions", preds, "--annotations", files, empty, "--connectivity", conn)
+    assert code == 1 and out == "" and err.count("\n") == 1
+    assert err.startswith(f"panogenpp: error: {empty}: no episodes (an empty list of items)") and str(preds) not in err
+
+
+@pytest.mark.parametrize("item, message", [
+    (r2r_item(4, "acd"), "item 1: field 'path'[1] 'c' is not a neighbour of 'path'[0] 'a' in scan scanE"),
+    (r2r_item(1, "ebc"), "item 1: field 'path_id' 1 repeats item 0"),
+    (r2r_item(4, "ebc", distance=-1.0), "item 1: field 'distance' must be a length in metres (not negative)"),
+    (r2r_item(4, "ebc", instructions=["go", "  "]), "item 1: field 'instructions[1]' must be a non-blank string"),
+])
+def test_annotations_the_loader_rejects(tmp_path, conn, item, message):
+    ann = tmp_path / "R2R_val_bad.json"
+    write_r2r(ann, [r2r_item(1, "abcd"), item])
+    with pytest.raises(PanogenError) as excinfo:
+        ev.load_episodes(ann, conn)
+    assert str(excinfo.value).startswith(f"{ann}: {message}") and "\n" not in str(excinfo.value)
+
+
 # --------------------------------------------------------------------------- CVDN / NDH
 
 
@@ -386,6 +410,7 @@ def test_ndh_files_are_read_validated_and_scored(tmp_path, conn, capsys):
     ({"dialog_history": [{"role": "guide", "message": "hi"}]},
      "item 0: field 'dialog_history'[0] must be an object with role navigator or oracle"),
     ({"inst_idx": "5"}, "item 0: field 'inst_idx' must be an integer"),
+    ({"target": ""}, "item 0: field 'target' must be a non-blank string"),
 ])
 def test_bad_ndh_items_are_one_line(tmp_path, conn, capsys, change, message):
     ann = tmp_path / "NDH_val_seen.json"

@@ -258,6 +258,21 @@ def test_bad_connectivity_entries(tmp_path, case):
     assert_one_line_error(excinfo, "bad_connectivity.json", field, "entry ")
 
 
+def test_unobstructed_at_its_own_index_is_rejected(tmp_path):
+    data = entries()
+    data[1]["unobstructed"][1] = True  # b flagged as its own neighbour
+    with pytest.raises(PanogenError) as excinfo:
+        load_connectivity(write_entries(tmp_path / "self_connectivity.json", data))
+    assert_one_line_error(excinfo, "self_connectivity.json: entry 1: field 'unobstructed'[1]", "own index", "b")
+
+
+@pytest.mark.parametrize("data", [[], [{**e, "included": False} for e in entries()]], ids=["empty", "none_included"])
+def test_connectivity_without_included_viewpoints_is_rejected(tmp_path, data):
+    with pytest.raises(PanogenError) as excinfo:
+        load_connectivity(write_entries(tmp_path / "bare_connectivity.json", data))
+    assert_one_line_error(excinfo, "bare_connectivity.json: no included viewpoint", f"{len(data)} entries")
+
+
 def test_duplicate_image_id_names_both_entries(tmp_path):
     path = write_entries(tmp_path / "dup_connectivity.json", _set(3, "image_id", "b")(entries()))
     with pytest.raises(PanogenError) as excinfo:
@@ -436,6 +451,12 @@ BAD_R2R = {
     "path_bad_id": (_set(1, "path", ["a", "b/c"]), "item 1", "'path'[1]"),
     "instructions_string": (_set(0, "instructions", "go"), "item 0", "'instructions'"),
     "instructions_element": (_set(0, "instructions", ["go", 3]), "item 0", "'instructions[1]'"),
+    "instructions_blank": (_set(0, "instructions", ["go", " \n"]), "item 0", "'instructions[1]' must be a non-blank"),
+    "instructions_empty_string": (_set(1, "instructions", [""]), "item 1", "'instructions[0]' must be a non-blank"),
+    "instructions_none": (_set(1, "instructions", []), "item 1", "'instructions' must be a non-empty list"),
+    "distance_negative": (_set(1, "distance", -0.5), "item 1", "'distance' must be a length in metres"),
+    "distance_inf": (_set(0, "distance", float("inf")), "item 0", "'distance'"),
+    "path_id_duplicate": (_set(1, "path_id", 12), "item 1", "'path_id' 12 repeats item 0"),
     **{f"missing_{key}": (_drop(1, key), "item 1", f"'{key}'")
        for key in ["distance", "scan", "path_id", "path", "heading", "instructions"]},
 }
@@ -473,3 +494,44 @@ def test_missing_r2r_file(tmp_path):
     with pytest.raises(PanogenError) as excinfo:
         load_r2r(tmp_path / "R2R_none.json")
     assert_one_line_error(excinfo, "R2R_none.json", "not found")
+
+
+# --------------------------------------------------------------------------- rules on the graph
+
+
+def test_a_walk_passes_and_a_jump_names_the_step(graph, tmp_path):
+    """a-b-c is a walk (a-b, b-c edges); a-c is 7 m away but has no edge (its shortcut x is excluded)."""
+    mp3d.check_on_graph(tmp_path / "R2R_x.json", 0, {**r2r_items()[0], "path": ["a", "b", "c", "b"]}, graph)
+    with pytest.raises(PanogenError) as excinfo:
+        mp3d.check_on_graph(tmp_path / "R2R_x.json", 3, {**r2r_items()[0], "path": ["a", "b", "a", "c"]}, graph)
+    assert_one_line_error(excinfo, "R2R_x.json: item 3: field 'path'[3] 'c' is not a neighbour of 'path'[2] 'a'")
+    with pytest.raises(PanogenError) as excinfo:  # standing still is no step along an edge either
+        mp3d.check_on_graph(tmp_path / "R2R_x.json", 0, {**r2r_items()[0], "path": ["a", "a", "b"]}, graph)
+    assert_one_line_error(excinfo, "field 'path'[1] 'a' is not a neighbour of 'path'[0] 'a'")
+    with pytest.raises(PanogenError) as excinfo:
+        mp3d.check_on_graph(tmp_path / "R2R_x.json", 0, {**r2r_items()[0], "path": ["a", "b", "c", "d"]}, graph)
+    assert_one_line_error(excinfo, "field 'path'[3] 'd' cannot be reached from the start")
+
+
+def test_reverie_ids_are_path_and_target_together(tmp_path):
+    items = [{**r2r_items()[0], "objId": 3}, {**r2r_items()[0], "objId": 4}]  # one path, two targets
+    assert load_r2r(write_items(tmp_path / "REVERIE_val.json", items)) == items
+    with pytest.raises(PanogenError) as excinfo:
+        load_r2r(write_items(tmp_path / "REVERIE_val.json", items + [{**r2r_items()[1], "path_id": 12, "objId": 4}]))
+    assert_one_line_error(excinfo, "REVERIE_val.json: item 2: fields 'path_id', 'objId' 12, 4 repeat item 1")
+
+
+def _ndh(inst_idx, target="plant"):
+    return {"inst_idx": inst_idx, "scan": SCAN, "target": target, "nav_camera": [], "game_idx": inst_idx,
+            "start_pano": {"heading": 0.0, "elevation": 0.0, "pano": "a"}, "nav_history": ["a"],
+            "dialog_history": [], "end_panos": ["c"], "planner_path": ["a", "b"], "player_path": ["a", "b"]}
+
+
+@pytest.mark.parametrize("items, parts", [
+    ([_ndh(4), _ndh(5), _ndh(4)], ["item 2: field 'inst_idx' 4 repeats item 0"]),
+    ([_ndh(4, target=" ")], ["item 0: field 'target' must be a non-blank string"]),
+])
+def test_bad_ndh_files(tmp_path, items, parts):
+    with pytest.raises(PanogenError) as excinfo:
+        mp3d.load_ndh(write_items(tmp_path / "NDH_val_seen.json", items))
+    assert_one_line_error(excinfo, "NDH_val_seen.json", *parts)

@@ -279,3 +279,21 @@ def test_skybox_small_with_bad_shape(tmp_path):
     from panogenpp.errors import PanogenError
     with pytest.raises(PanogenError, match="p_skybox_small.jpg"):
         load_faces(tmp_path, "p", "skybox_small")
+
+
+@pytest.mark.parametrize("sizes, bad, expected", [
+    # face 0 is the odd one: the message names it and the size the other five share
+    ([(40, 40)] + [(32, 32)] * 5, 0, "face is 40x40, expected 32x32 like 5 of the 6 faces"),
+    # a non-square face among square ones of its height
+    ([(32, 32)] * 3 + [(48, 32)] + [(32, 32)] * 2, 3, "face is 48x32, expected 32x32 like 5 of the 6 faces"),
+    ([(48, 32)] * 6, 0, "face is 48x32, no face is square"),
+])
+def test_skybox_face_at_fault_is_named(tmp_path, sizes, bad, expected):
+    from panogenpp.errors import PanogenError
+
+    for i, size in enumerate(sizes):
+        Image.new("RGB", size).save(tmp_path / f"p_skybox{i}_sami.jpg")
+    with pytest.raises(PanogenError) as excinfo:
+        load_faces(tmp_path, "p")
+    message = str(excinfo.value)
+    assert message.startswith(f"{tmp_path / f'p_skybox{bad}_sami.jpg'}: {expected}") and "\n" not in message
