@@ -162,6 +162,69 @@ def mp3d_inconsistent(i):  # a path through a viewpoint the scan's connectivity 
     return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 0", "f" * 32]
 
 
+# Files that pass a structural check but are not valid (issue 46): each names the file, the item and the field.
+def _skip_a_step(i, name: str, item: int) -> tuple[Path, int]:
+    """Drop the first viewpoint of the item's path whose neighbours on the path have no edge between them:
+    a path that jumps at the returned index."""
+    from panogenpp.mp3d import load_graph
+
+    f = i.world() / "annotations" / name
+    data = json.loads(f.read_text())
+    path = data[item]["path"]
+    graph = load_graph(i.world() / "connectivity", data[item]["scan"]).graph
+    k = next(k for k in range(1, len(path) - 1) if not graph.has_edge(path[k - 1], path[k + 1]))
+    data[item]["path"] = path[:k] + path[k + 1:]
+    f.write_text(json.dumps(data))
+    return f, k
+
+
+def mp3d_inconsistent_jump(i):  # a step between two viewpoints with no edge: a viewpoint of the path left out
+    f, k = _skip_a_step(i, "R2R_train.json", 2)
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 2", f"'path'[{k}]",
+                                                      f"not a neighbour of 'path'[{k - 1}]"]
+
+
+def mp3d_inconsistent_r4r_jump(i):  # an R4R path with a viewpoint left out: joined paths are walks too
+    f, k = _skip_a_step(i, "R4R_train.json", 0)
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 0", f"'path'[{k}]", "not a neighbour"]
+
+
+def mp3d_malformed_duplicate_id(i):
+    f = i.world() / "annotations" / "R2R_val_seen.json"
+    edit_json(f, lambda d: d[1].__setitem__("path_id", d[0]["path_id"]))
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 1", "'path_id'", "repeats item 0"]
+
+
+def mp3d_malformed_duplicate_inst_idx(i):
+    f = i.world() / "annotations" / "NDH_train.json"
+    edit_json(f, lambda d: d[1].__setitem__("inst_idx", d[0]["inst_idx"]))
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 1", "'inst_idx'", "repeats item 0"]
+
+
+def mp3d_malformed_negative_distance(i):
+    f = i.world() / "annotations" / "R2R_test.json"
+    edit_json(f, lambda d: d[0].__setitem__("distance", -d[0]["distance"]))
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 0", "'distance'", "not negative"]
+
+
+def mp3d_malformed_blank_instruction(i):
+    f = i.world() / "annotations" / "REVERIE_train.json"
+    edit_json(f, lambda d: d[1]["instructions"].__setitem__(0, " "))
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "item 1", "'instructions[0]'", "non-blank"]
+
+
+def mp3d_inconsistent_self_edge(i):  # a viewpoint flagged as unobstructed from itself
+    f = i.connectivity()
+    edit_json(f, lambda d: d[3]["unobstructed"].__setitem__(3, True))
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "entry 3", "'unobstructed'[3]", "own index"]
+
+
+def mp3d_malformed_none_included(i):  # a connectivity whose viewpoints are all excluded: nothing to navigate
+    f = i.connectivity()
+    edit_json(f, lambda d: [e.__setitem__("included", False) for e in d])
+    return ["panogenpp.mp3d", str(i.world())], None, [str(f), "no included viewpoint"]
+
+
 def _views(i, connectivity, images):
     keep = i.finished(i.tmp / "out" / i.first_included() / "0.png")
     return ["panogenpp.views", "--connectivity", str(connectivity), "--images", str(images), "--out",
@@ -178,6 +241,12 @@ def views_malformed(i):  # one face smaller than the others
     face = i.skybox() / f"{i.first_included()}_skybox2_sami.jpg"
     resize(face, (32, 32))
     return (*_views(i, i.connectivity(), i.skybox()), [str(face), "face is 32x32", "expected 64x64"])
+
+
+def views_malformed_face0(i):  # face 0 larger than the five others: face 0 is named, not blamed on them
+    face = i.skybox() / f"{i.first_included()}_skybox0_sami.jpg"
+    resize(face, (80, 80))
+    return (*_views(i, i.connectivity(), i.skybox()), [str(face), "face is 80x80", "expected 64x64 like 5 of the 6"])
 
 
 def views_inconsistent(i):  # the connectivity of one scan, the skyboxes of another
@@ -290,6 +359,21 @@ def eval_malformed(i):  # a prediction without its trajectory
     return (*_eval(i, f), [str(f), "trajectory"])
 
 
+def eval_malformed_heading(i):  # one element of one point wrong: the line names that element
+    f, preds = _predictions(i)
+    preds[1]["trajectory"][1][1] = "north"
+    f.write_text(json.dumps(preds))
+    return (*_eval(i, f), [str(f), "item 1", "'trajectory'[1][1] (heading)", "string 'north'"])
+
+
+def eval_malformed_empty_annotations(i):  # the annotations file, not the predictions, is at fault
+    f, preds = _predictions(i)
+    f.write_text(json.dumps(preds))
+    ann = i.world() / "annotations" / "R2R_val_unseen.json"
+    ann.write_text("[]")
+    return (*_eval(i, f), [f"{ann}: no episodes"])
+
+
 def eval_inconsistent(i):  # a prediction for an episode the annotations do not have
     f, preds = _predictions(i)
     preds[0]["instr_id"] = "999999_0"
@@ -331,11 +415,15 @@ def features_inconsistent(i):  # shards of two encoders
 
 STAGE_CASES = [world_unreadable, world_malformed, world_inconsistent,
                mp3d_unreadable, mp3d_malformed, mp3d_inconsistent,
-               views_unreadable, views_malformed, views_inconsistent,
+               mp3d_inconsistent_jump, mp3d_inconsistent_r4r_jump, mp3d_malformed_duplicate_id,
+               mp3d_malformed_duplicate_inst_idx, mp3d_malformed_negative_distance, mp3d_malformed_blank_instruction,
+               mp3d_inconsistent_self_edge, mp3d_malformed_none_included,
+               views_unreadable, views_malformed, views_malformed_face0, views_inconsistent,
                panoramas_unreadable, panoramas_malformed, panoramas_inconsistent,
                captions_unreadable, captions_malformed, captions_inconsistent,
                adapt_unreadable, adapt_malformed, adapt_malformed_blank, adapt_inconsistent,
-               eval_unreadable, eval_malformed, eval_inconsistent,
+               eval_unreadable, eval_malformed, eval_malformed_heading, eval_malformed_empty_annotations,
+               eval_inconsistent,
                features_unreadable, features_malformed_view, features_malformed_shard, features_inconsistent]
 
 
