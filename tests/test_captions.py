@@ -601,3 +601,11 @@ def test_resume_after_kill_equals_uninterrupted_run(tiny_t5, tmp_path, capsys):
     assert (out_dir / f"{SCAN}.jsonl").read_bytes() == ref.read_bytes()
     assert not part.exists()
     assert len(json.loads((tmp_path / "captions.json").read_text())) == 144
+
+
+def test_a_finished_caption_file_without_lines_is_one_line(tmp_path):
+    out = tmp_path / f"{SCAN}.jsonl"
+    out.write_text("")
+    with pytest.raises(PanogenError) as e:
+        read_captions(out)
+    assert str(e.value).startswith(f"{out}: no captions (an empty file); caption the scan again") and "\n" not in str(e.value)

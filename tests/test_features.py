@@ -346,3 +346,20 @@ def test_three_crops_need_a_centre_cropping_processor(tmp_path):
                 AutoTokenizer.from_pretrained(clip))
     with pytest.raises(PanogenError, match="features.crops: 3 needs .* set features.crops to 1"):
         clip_encoder(str(tmp_path / "b"), crops=3)
+
+
+def test_a_feature_file_without_viewpoints_or_with_a_nan_row_is_one_line(tmp_path):
+    import h5py
+
+    with h5py.File(tmp_path / "none.hdf5", "w") as f:
+        f.attrs["encoder"] = "e1"
+    with pytest.raises(PanogenError, match=r"none.hdf5: no viewpoints \(an HDF5 file without features\)"):
+        FeatureReader(tmp_path / "none.hdf5").dim
+    rows = np.ones((36, 4), np.float32)
+    rows[7, 2] = np.nan  # one value spoils view 7
+    write_shard(tmp_path / "nan.hdf5", [("s", "v", np.ones((36, 4))), ("s", "w", rows)], 1, 1, 60)
+    r = FeatureReader(tmp_path / "nan.hdf5")
+    assert r.get("s", "v").sum() == 144
+    with pytest.raises(PanogenError) as e:
+        r.get("s", "w")
+    assert str(e.value).startswith(f"{tmp_path / 'nan.hdf5'}: features of s_w: row 7 (a view) holds a NaN")

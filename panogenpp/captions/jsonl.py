@@ -94,7 +94,10 @@ def read_captions(path: str | Path) -> list[dict]:
     path = Path(path)
     if not path.is_file():
         raise PanogenError(f"{path}: caption file not found; run the captions rule first")
-    return parse(path)[0]
+    records = parse(path)[0]
+    if not records:  # every scan has an included viewpoint, so a finished file holds 36 captions or more
+        raise PanogenError(f"{path}: no captions (an empty file); {recaption_hint(path)}")
+    return records
 
 
 class PartialWriter:

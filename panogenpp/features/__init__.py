@@ -131,6 +131,10 @@ class FeatureReader:
         a = f[k][...].astype(np.float32)
         if a.shape != (N_VIEWS, self.dim):  # row i is view i
             raise PanogenError(f"{self.path}: features of {k} have shape {a.shape}, expected ({N_VIEWS}, {self.dim}); {rebuild}")
+        finite = np.isfinite(a).all(axis=1)
+        if not finite.all():  # an encoder never writes NaN or inf; one would spread through every score
+            raise PanogenError(f"{self.path}: features of {k}: row {int(np.argmin(finite))} (a view) holds a NaN or "
+                               f"infinite value; {rebuild}")
         self._cache[k] = a
         if len(self._cache) > self._size:
             self._cache.popitem(last=False)
@@ -139,7 +143,11 @@ class FeatureReader:
     @property
     def dim(self) -> int:
         f = self._h5()
-        return f[next(iter(f.keys()))].shape[1]
+        first = next(iter(f.keys()), None)
+        if first is None:
+            raise PanogenError(f"{self.path}: no viewpoints (an HDF5 file without features); delete it and rerun "
+                               "the features rule")
+        return f[first].shape[1]
 
     @property
     def attrs(self) -> dict:
