@@ -608,4 +608,5 @@ def test_a_finished_caption_file_without_lines_is_one_line(tmp_path):
     out.write_text("")
     with pytest.raises(PanogenError) as e:
         read_captions(out)
-    assert str(e.value).startswith(f"{out}: no captions (an empty file); caption the scan again") and "\n" not in str(e.value)
+    message = str(e.value)
+    assert message.startswith(f"{out}: no captions (an empty file); caption the scan again") and "\n" not in message
