@@ -698,7 +698,7 @@ def expand_episodes(items: Iterable[dict]) -> list[dict]:
 
 def check_dataset(data_dir: str | Path) -> dict:
     """Validate a Matterport3D-layout folder: scans.txt, every scan's connectivity and every
-    annotations/*.json file, including that each path's viewpoints exist in its scan.
+    annotations/*.json file, each item also on its scan's graph (check_on_graph), as the loaders do.
     Returns counts and the annotation files that hold no items (`empty`: a warning, not an error,
     since a small world's R4R split can have none); raises PanogenError at the first problem."""
     data_dir = Path(data_dir)
