@@ -48,7 +48,7 @@ def components(net: DUET) -> dict[str, int]:
     out = {
         "text embeddings": count(net.text.embeddings),
         "text layers": count(net.text.encoder),
-        "view embeddings": count([*net.img.parameters(), *net.angle.parameters(), *net.nav_type.parameters(),
+        "view embeddings": count([*net.img.parameters(), *net.loc.parameters(), *net.nav_type.parameters(),
                                   *net.img_norm.parameters()]),
         "panorama encoder": count(net.pano),
         "global cross layers": count([p for p in net.global_layers.parameters() if id(p) not in lang_ids])

@@ -388,7 +388,7 @@ def test_lxmert_initialises_the_text_and_both_cross_branches(agent_world, tmp_pa
     assert left and all(n.startswith(skipped) for n in left), sorted(n for n in left if not n.startswith(skipped))
     # our parameters not from LXMERT: DUET's own (view embeddings, panorama encoder, positions, heads)
     own = {n.split(".")[0] for n in ours if n not in names}
-    assert own == {"img", "angle", "nav_type", "img_norm", "pano", "step", "gpos", "lpos", "dist_bias",
+    assert own == {"img", "loc", "nav_type", "img_norm", "pano", "step", "gpos", "lpos", "dist_bias",
                    "global_head", "local_head", "fuse", "mlm_head", "mrm_head"}
     assert {n for n in ours if n not in names and n.startswith("mlm_head")} == {"mlm_head.3.weight"}  # tied
 

@@ -15,8 +15,10 @@ import torch
 
 from panogenpp.agent import finetune, pretrain
 from panogenpp.agent.env import Features
-from panogenpp.agent.model import DUET
+from panogenpp.agent.model import DUET, LOC_DIM
+from panogenpp.agent.walk import box_feats
 from panogenpp.agent.training import build_agent, episodes_and_graphs
+from panogenpp.errors import PanogenError
 from panogenpp.eval import agent_predictions, aggregate, load_episodes, score_predictions
 from panogenpp.features.objects import BOX_FRAME, ObjectReader, box_direction, crop, encode_objects
 from panogenpp.seeding import rng
@@ -90,9 +92,19 @@ def test_object_features_crop_each_box_where_it_is_largest(tmp_path):
         assert np.allclose(a.attrs["bboxes"], [[320, 240, 320, 240]]) and np.allclose(a.attrs["sizes"], [[320, 240]])
         assert np.allclose(a.attrs["directions"], [box_direction(14, [320, 240, 320, 240], math.radians(60))])
         assert f[f"scanA_{'b' * 32}"].shape == (0, 5)  # nothing visible: an empty dataset, still there
-    feats, ids, directions = ObjectReader(tmp_path / "obj.h5").get("scanA", "a" * 32)
+    feats, ids, directions, sizes = ObjectReader(tmp_path / "obj.h5").get("scanA", "a" * 32)
     assert feats.shape == (1, 5) and ids.tolist() == [7] and directions.shape == (1, 2)
+    assert sizes.tolist() == [[320, 240]]  # width, height in the 640 x 480 frame, as DUET's `sizes`
     assert BOX_FRAME == (640, 480)
+
+
+def test_an_object_file_without_box_sizes_is_one_line(tmp_path):
+    with h5py.File(tmp_path / "old.h5", "w") as f:
+        f.create_dataset("scanA_" + "a" * 32, data=np.zeros((1, 5), np.float32)).attrs.update(
+            {"obj_ids": np.array([7]), "directions": np.zeros((1, 2), np.float32)})
+    with pytest.raises(PanogenError, match=rf"old.h5: scanA_a{{32}} has no sizes attribute \(DUET's layout: obj_ids, "
+                                           r"directions, sizes\); rebuild it"):
+        ObjectReader(tmp_path / "old.h5").get("scanA", "a" * 32)
 
 
 # -------------------------------------------------------------------------- the agent
@@ -121,6 +133,8 @@ def reverie_world(agent_world, tmp_path_factory):
                 ds.attrs["obj_ids"] = np.array([o for o, _ in objs], np.int64)
                 ds.attrs["directions"] = np.array([[math.radians(30 * b["visible_pos"][0] % 360), 0.0]
                                                    for _, b in objs], np.float32).reshape(-1, 2)
+                ds.attrs["sizes"] = np.array([max((x[2:] for x in b["bbox2d"]), key=np.prod) for _, b in objs],
+                                             np.float32).reshape(-1, 2)
     return {**agent_world, "objects": paths}
 
 
@@ -153,10 +167,39 @@ def test_the_agent_sees_at_most_max_objects_per_viewpoint_the_first_in_file_orde
         ep = start_episode(agent.graphs[e["scan"]], e)
         for node in e["path"][1:]:
             ep.move(node)
-        _, ids, _ = agent.features.objects_at(ep.scan, ep.current, "original")
+        _, ids, _, _ = agent.features.objects_at(ep.scan, ep.current, "original")
         seen.append((agent.observe(ep, 0, 0)["objects"], [int(x) for x in ids[:2]], len(ids)))
     assert all(objects == first for objects, first, _ in seen)
     assert any(n > 2 for _, _, n in seen)  # the cap cut some viewpoint's objects
+
+
+def test_box_features_by_hand():
+    """DUET's get_object_feature (reverie/data_utils.py): w, h = sizes; [h / 480, w / 640, their product]."""
+    assert np.allclose(box_feats(np.array([[320, 240], [64, 96]], np.float32)), [[0.5, 0.5, 0.25], [0.2, 0.1, 0.02]])
+
+
+def test_tokens_carry_duets_location_features_views_a_box_of_ones(reverie_world):
+    """DUET's _panorama_feature_variable (r2r/agent.py, reverie/agent_obj.py): a view's location is
+    its angle features then 1, 1, 1, an object's its box centre's angle features then its box
+    features; one loc_linear of angle_feat_size + 3 inputs, R2R's and REVERIE's alike."""
+    from panogenpp.agent.env import start_episode
+
+    agent, episodes = reverie_agent(reverie_world)
+    plain = build_agent(TINY, Features(reverie_world["features"]), agent.graphs, reverie_world["tok"])
+    e = episodes[0]
+    ep = start_episode(agent.graphs[e["scan"]], e)
+    for node in e["path"][1:]:
+        ep.move(node)
+    ob, bare = agent.observe(ep, 0, 0), plain.observe(ep, 0, 0)
+    n, k = ob["n_views"], len(ob["objects"])
+    assert k > 0 and ob["loc"].shape == (n + k, LOC_DIM) == (n + k, 7)
+    assert np.array_equal(ob["loc"][:n], bare["loc"]) and np.array_equal(ob["loc"][:n, 4:], np.ones((n, 3)))
+    _, _, directions, sizes = agent.features.objects_at(ep.scan, ep.current, "original")
+    w, h = sizes[:k, 0], sizes[:k, 1]
+    assert np.allclose(ob["loc"][n:, 4:], np.column_stack([h / 480, w / 640, h * w / (480 * 640)]))
+    dh, de = directions[:k, 0] - ep.headings[-1], directions[:k, 1]
+    assert np.allclose(ob["loc"][n:, :4], np.column_stack([np.sin(dh), np.cos(dh), np.sin(de), np.cos(de)]), atol=1e-6)
+    assert agent.model.loc[0].weight.shape == plain.model.loc[0].weight.shape == (TINY["model"]["hidden"], 7)
 
 
 def test_object_tokens_follow_the_views_and_only_they_get_grounding_logits(reverie_world):

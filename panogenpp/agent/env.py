@@ -136,9 +136,10 @@ class Features:
         return name if name in sets else sets[pick % len(sets)]
 
     def objects_at(self, scan: str, viewpoint: str, name: str):
-        """(features (n, F), object ids (n,), directions (n, 2)) of the objects seen in set `name`."""
-        feats, ids, directions = self.objects[name].get(scan, viewpoint)
-        return feats[:, :self.feature_dim], ids, directions
+        """(features (n, F), object ids (n,), directions (n, 2), box sizes (n, 2): width, height in
+        REVERIE's 640 x 480 frame) of the objects seen in set `name`."""
+        feats, ids, directions, sizes = self.objects[name].get(scan, viewpoint)
+        return feats[:, :self.feature_dim], ids, directions, sizes
 
     def observe(self, scan: str, viewpoint: str, instr_id: str, step: int, iteration: int = 0):
         """(pano (36, F), candidate views (36, F), MRM targets (36, L) or None, set name).  A generated

@@ -13,8 +13,8 @@
 
 REVERIE (cfg objects: true): each viewpoint's objects are tokens of the panorama encoder and the
 local branch beside the views (the views' image projection, as DUET's when both features have one
-width; nav type 2, DUET's object type; the angle of their box centre), never candidates and never
-part of a map node's mean; the object-grounding head scores them (one logit per object token,
+width; nav type 2, DUET's object type; the angle of their box centre and the box's size, LOC_DIM),
+never candidates and never part of a map node's mean; the object-grounding head scores them (one logit per object token,
 DUET's og_head).
 
 The stop token (row 0 of both branches) has no image and no type of its own: zeros plus the
@@ -39,6 +39,9 @@ from ..errors import PanogenError
 # elevation, straight distance, shortest known path's length and steps); a local token's 14 (the
 # start's 7, then the candidate's own 7, zeros on the other views)
 GLOBAL_POS_DIM, LOCAL_POS_DIM = 7, 14
+# DUET's location features of a panorama token (its loc_linear, R2R and REVERIE alike): sin/cos of the
+# relative heading and elevation, then the box's height / 480, width / 640 and their product; a view's box is 1, 1, 1
+LOC_DIM = 7
 OBJECT_TYPE = 2  # DUET's nav types: 0 other view, 1 candidate, 2 object
 
 
@@ -122,7 +125,7 @@ class DUET(nn.Module):
                 type_vocab_size=lx.type_vocab_size if lx else 2,
                 hidden_dropout_prob=drop, attention_probs_dropout_prob=drop), add_pooling_layer=False)
         self.img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
-        self.angle = nn.Sequential(nn.Linear(4, h), nn.LayerNorm(h))
+        self.loc = nn.Sequential(nn.Linear(LOC_DIM, h), nn.LayerNorm(h))
         self.nav_type = nn.Embedding(3, h)  # 0 other view, 1 navigable candidate, 2 object
         self.img_norm = nn.LayerNorm(h)  # DUET's image embedding ends in a LayerNorm and a dropout
         self.img_drop = nn.Dropout(drop)
@@ -149,12 +152,12 @@ class DUET(nn.Module):
     def encode_text(self, ids, mask):
         return self.text(input_ids=ids, attention_mask=mask).last_hidden_state
 
-    def encode_panorama(self, feats, angles, types, pad):
-        """feats (N, V, F), angles (N, V, 4), types (N, V) long (OBJECT_TYPE on object tokens),
+    def encode_panorama(self, feats, loc, types, pad):
+        """feats (N, V, F), loc (N, V, LOC_DIM), types (N, V) long (OBJECT_TYPE on object tokens),
         pad (N, V) bool -> (N, V, H)."""
         # the text's token-type embedding 1 marks the visual tokens, as DUET's shared one
         visual = self.text.embeddings.token_type_embeddings.weight[1]
-        x = self.img_drop(self.img_norm(self.img(feats) + self.angle(angles) + self.nav_type(types) + visual))
+        x = self.img_drop(self.img_norm(self.img(feats) + self.loc(loc) + self.nav_type(types) + visual))
         return self.pano(x, src_key_padding_mask=pad)
 
     # -- one navigation step (row 0 of both branches' inputs, the stop token, is zeros before its positions)

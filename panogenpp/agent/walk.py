@@ -11,7 +11,8 @@ import torch.nn.functional as F
 
 from .env import (VIEW_ELEVATIONS, VIEW_HEADINGS, Episode, Features, candidates, expert_next, goal_nodes,
                   start_episode, teacher_next, wrap)
-from .model import GLOBAL_POS_DIM, LOCAL_POS_DIM, OBJECT_TYPE
+from ..features.objects import BOX_FRAME
+from .model import GLOBAL_POS_DIM, LOC_DIM, LOCAL_POS_DIM, OBJECT_TYPE
 from .text import encode
 
 DIST_SCALE, STEP_SCALE = 30.0, 10.0  # metres and graph steps -> position feature units (DUET's MAX_DIST, MAX_STEP)
@@ -20,6 +21,13 @@ DIST_SCALE, STEP_SCALE = 30.0, 10.0  # metres and graph steps -> position featur
 def angle_feats(rel_heading: np.ndarray, rel_elevation: np.ndarray) -> np.ndarray:
     """(N, 4): sin and cos of each relative heading and elevation."""
     return np.stack([np.sin(rel_heading), np.cos(rel_heading), np.sin(rel_elevation), np.cos(rel_elevation)], 1)
+
+
+def box_feats(sizes: np.ndarray) -> np.ndarray:
+    """(N, 3) of box sizes (N, 2) [width, height] in REVERIE's 640 x 480 frame: DUET's height / 480,
+    width / 640 and their product (reverie/data_utils.py get_object_feature)."""
+    h, w = sizes[:, 1] / BOX_FRAME[1], sizes[:, 0] / BOX_FRAME[0]
+    return np.stack([h, w, h * w], 1)
 
 
 def known_distances(ep: Episode, nodes: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -69,7 +77,8 @@ class Agent:
     # -- observations
     def observe(self, ep: Episode, step: int, iteration: int) -> dict:
         """The current panorama as DUET's view tokens: one per candidate (its view's feature, its
-        own angle), then every view no candidate uses."""
+        own angle), then every view no candidate uses; each token's location features (LOC_DIM):
+        its angle features, then the box features, 1, 1, 1 on a view as DUET's agents give them."""
         pano, cand_feats, targets, name = self.features.observe(ep.scan, ep.current, ep.instr_id, step, iteration)
         heading = ep.headings[-1]
         cands = candidates(ep.graph, ep.current)
@@ -79,21 +88,22 @@ class Agent:
         headings = np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]])
         elevations = np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])
         ob = {"feats": np.concatenate([cand_feats[used], pano[rest]]),
-              "angles": angle_feats(wrap(headings - heading), elevations).astype(np.float32),
+              "loc": np.column_stack([angle_feats(wrap(headings - heading), elevations),
+                                      np.ones((len(views), 3))]).astype(np.float32),
               "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
               "targets": None if targets is None else targets[views], "n_views": len(views)}
         if self.features.objects is not None:  # REVERIE: the objects follow the views
-            feats, ids, directions = (x[:self.max_objects] for x in self.features.objects_at(ep.scan, ep.current, name))
+            feats, ids, directions, sizes = (x[:self.max_objects]
+                                             for x in self.features.objects_at(ep.scan, ep.current, name))
+            loc = np.column_stack([angle_feats(wrap(directions[:, 0] - heading), directions[:, 1]), box_feats(sizes)])
             ob.update(feats=np.concatenate([ob["feats"], feats]), types=ob["types"] + [OBJECT_TYPE] * len(ids),
-                      angles=np.concatenate([ob["angles"], angle_feats(wrap(directions[:, 0] - heading),
-                                                                       directions[:, 1]).astype(np.float32)]),
-                      objects=[int(x) for x in ids])
+                      loc=np.concatenate([ob["loc"], loc.astype(np.float32)]), objects=[int(x) for x in ids])
         return ob
 
     def encode_panos(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> list[torch.Tensor]:
         n, v = len(obs), max(len(o["types"]) for o in obs)
         feats = torch.zeros(n, v, obs[0]["feats"].shape[1])
-        angles, types = torch.zeros(n, v, 4), torch.zeros(n, v, dtype=torch.long)
+        loc, types = torch.zeros(n, v, LOC_DIM), torch.zeros(n, v, dtype=torch.long)
         pad = torch.ones(n, v, dtype=torch.bool)
         for i, o in enumerate(obs):
             k = len(o["types"])
@@ -102,13 +112,13 @@ class Agent:
                 m = np.zeros(k, bool)
                 m[:len(masks[i])] = masks[i]
                 f = f.masked_fill(torch.from_numpy(m)[:, None], 0.0)
-            feats[i, :k], angles[i, :k] = f, torch.from_numpy(o["angles"])
+            feats[i, :k], loc[i, :k] = f, torch.from_numpy(o["loc"])
             types[i, :k], pad[i, :k] = torch.tensor(o["types"]), False
         d = self.device  # inputs are built on the CPU, then moved once
         feats = feats.to(d)
         if self.feat_dropout and self.model.training:
             feats = F.dropout(feats, self.feat_dropout)
-        out = self.model.encode_panorama(feats, angles.to(d), types.to(d), pad.to(d))
+        out = self.model.encode_panorama(feats, loc.to(d), types.to(d), pad.to(d))
         return [out[i, :len(o["types"])] for i, o in enumerate(obs)]
 
     @staticmethod

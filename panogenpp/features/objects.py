@@ -113,7 +113,9 @@ def encode_objects(encoder, folders: dict[str, str | Path], boxes_path, out, vie
 
 
 class ObjectReader:
-    """One viewpoint's objects at a time: (features (n, D), obj_ids (n,), directions (n, 2))."""
+    """One viewpoint's objects at a time: (features (n, D), obj_ids (n,), directions (n, 2), sizes (n, 2))."""
+
+    ATTRS = ("obj_ids", "directions", "sizes")  # what the agent reads of DUET's layout
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -130,6 +132,11 @@ class ObjectReader:
             if k not in self._file:
                 raise PanogenError(f"{self.path}: no objects for {k}; rebuild it: {rebuild_command(self.path)}")
             ds = self._file[k]
+            missing = [a for a in self.ATTRS if a not in ds.attrs]
+            if missing:
+                raise PanogenError(f"{self.path}: {k} has no {', '.join(missing)} attribute (DUET's layout: obj_ids, "
+                                   f"directions, sizes); rebuild it: {rebuild_command(self.path)}")
             self._cache[k] = (ds[...].astype(np.float32), ds.attrs["obj_ids"].astype(np.int64),
-                              ds.attrs["directions"].astype(np.float32).reshape(-1, 2))
+                              ds.attrs["directions"].astype(np.float32).reshape(-1, 2),
+                              ds.attrs["sizes"].astype(np.float32).reshape(-1, 2))
         return self._cache[k]
