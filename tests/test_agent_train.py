@@ -107,6 +107,46 @@ def test_a_rerun_with_a_new_input_starts_again(agent_world, tmp_path):
     assert after[key].shape[0] < before[key].shape[0]  # the new vocabulary, not the old checkpoint
 
 
+def test_a_checkpoint_of_another_layout_starts_again(agent_world, tmp_path, capsys):
+    """A checkpoint written before the model changed shape (same config and inputs) is not resumed."""
+    run_pretrain(agent_world, tmp_path / "full")
+    run_pretrain(agent_world, tmp_path / "old")  # finished: a rerun would only load its last checkpoint
+    ckpt = tmp_path / "old" / "ckpt" / "last.pt"
+    state = weights(ckpt)
+    state["model"]["loc.0.weight"] = state["model"]["loc.0.weight"][:, :4]  # the 4-wide angle input of before
+    torch.save(state, ckpt)
+    capsys.readouterr()
+    run_pretrain(agent_world, tmp_path / "old")
+    assert "holds another model or optimiser layout; starting again" in capsys.readouterr().err
+    assert same(weights(tmp_path / "full" / "model.pt"), weights(tmp_path / "old" / "model.pt"))
+
+
+def test_pretraining_exempts_duets_no_decay_parameters_and_finetuning_none(agent_world, tmp_path):
+    """DUET's build_optimizer (pretrain_src/optim/misc.py): no weight decay on names holding "bias" or
+    "LayerNorm.weight", i.e. the biases and the LayerNorms of its BERT layers (text, cross-modal, MLM
+    head); its fine-tuning (agent_base.py) gives AdamW every parameter alike."""
+    from panogenpp.agent.training import param_groups
+    from test_agent_model import make_agent
+
+    model = make_agent(agent_world)[0].model
+    names = {id(p): n for n, p in model.named_parameters()}
+    decayed, exempt = param_groups("pretrain", model)
+    off = {names[id(p)] for p in exempt["params"]}
+    assert exempt["weight_decay"] == 0.0 and "weight_decay" not in decayed
+    assert {n for n in off if not n.endswith("bias")} == {
+        "text.embeddings.LayerNorm.weight", "text.encoder.layer.0.attention.output.LayerNorm.weight",
+        "text.encoder.layer.0.output.LayerNorm.weight", "mlm_head.2.weight",
+        *(f"{b}_layers.0.{n}.weight" for b in ("global", "local")
+          for n in ("norms.0", "norms.1", "norms.2", "lang_norms.0", "lang_norms.1"))}
+    assert {n for n in names.values() if n.endswith("bias")} <= off  # in_proj_bias too
+    assert {"dist_bias.weight", "img.1.weight", "loc.1.weight", "pano.norm.weight", "mrm_head.2.weight"}.isdisjoint(off)
+    assert len(decayed["params"]) + len(off) == len(names)
+    assert [len(g["params"]) for g in param_groups("finetune", model)] == [len(names)]
+    run_pretrain(agent_world, tmp_path / "pre", iterations=1)  # CFG: weight_decay 0.01
+    groups = weights(tmp_path / "pre" / "ckpt" / "last.pt")["optimizer"]["param_groups"]
+    assert [g["weight_decay"] for g in groups] == [0.01, 0.0] and len(groups[1]["params"]) == len(off)
+
+
 def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_path):
     run_pretrain(agent_world, tmp_path / "pre", iterations=2)
     init = tmp_path / "pre" / "model.pt"

@@ -45,6 +45,19 @@ LOC_DIM = 7
 OBJECT_TYPE = 2  # DUET's nav types: 0 other view, 1 candidate, 2 object
 
 
+def no_weight_decay(name: str) -> bool:
+    """Whether DUET's pre-training exempts parameter `name` from weight decay: its build_optimizer
+    (pretrain_src/optim/misc.py) exempts names holding "bias" or "LayerNorm.weight", i.e. every bias
+    and the LayerNorms of its BERT-style layers (text encoder, cross-modal layers, MLM head), not those
+    it names otherwise (image/location/position embeddings', the panorama encoder's, the heads')."""
+    module, leaf = name.rsplit(".", 1)
+    if leaf.endswith("bias"):  # also attention's in_proj_bias; dist_bias.weight is DUET's sprel_linear.weight
+        return True
+    parts = module.split(".")
+    cross = parts[0] in ("global_layers", "local_layers") and parts[2] in ("norms", "lang_norms")
+    return leaf == "weight" and ("LayerNorm" in parts or module == "mlm_head.2" or cross)
+
+
 def mlp(d_in: int, hidden: int, d_out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d_in, hidden), nn.GELU(), nn.LayerNorm(hidden), nn.Linear(hidden, d_out))
 

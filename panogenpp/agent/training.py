@@ -25,7 +25,7 @@ from ..eval import load_episodes
 from ..mp3d import load_graph
 from ..seeding import derive_seed
 from .env import Features
-from .model import DUET
+from .model import DUET, no_weight_decay
 from .text import load_tokenizer
 from .walk import Agent
 
@@ -114,6 +114,26 @@ def lr_scheduler(opt, scfg: dict):
     return get_constant_schedule_with_warmup(opt, warmup)
 
 
+def param_groups(stage: str, model: torch.nn.Module) -> list[dict]:
+    """AdamW's parameter groups: pre-training's exempts DUET's no-decay parameters (model.no_weight_decay,
+    as pretrain_src/optim/misc.py); fine-tuning's decays every parameter, as DUET's agent_base.py passes
+    them all to AdamW."""
+    named = list(model.named_parameters())
+    if stage != "pretrain":
+        return [{"params": [p for _, p in named]}]
+    return [{"params": [p for n, p in named if not no_weight_decay(n)]},
+            {"params": [p for n, p in named if no_weight_decay(n)], "weight_decay": 0.0}]
+
+
+def fits(state: dict, model: torch.nn.Module, opt) -> bool:
+    """Whether a checkpoint's model and optimiser state have the shapes of `model` and `opt`."""
+    own = model.state_dict()
+    theirs = state["model"]
+    groups = [len(g["params"]) for g in state["optimizer"]["param_groups"]]
+    return (set(theirs) == set(own) and all(theirs[k].shape == own[k].shape for k in own)
+            and groups == [len(g["params"]) for g in opt.param_groups])
+
+
 def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, step, after=None,
           log_name: str = "loss.csv", fingerprint: str | None = None, before=None) -> dict | None:
     """Run `scfg['iterations']` of `step(it) -> {"loss": tensor, other floats}` with resuming, a
@@ -126,13 +146,16 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
     early (as a kill would; the next run resumes)."""
     out_dir = Path(out_dir)
     ckpt = out_dir / "ckpt" / "last.pt"
-    opt = torch.optim.AdamW(model.parameters(), lr=float(scfg["lr"]), betas=tuple(map(float, scfg["betas"])),
+    opt = torch.optim.AdamW(param_groups(stage, model), lr=float(scfg["lr"]), betas=tuple(map(float, scfg["betas"])),
                             weight_decay=float(scfg["weight_decay"]))
     sched = lr_scheduler(opt, scfg)
     start, rows, extra = 0, [], {}
     state = torch.load(ckpt, map_location="cpu", weights_only=True) if ckpt.exists() else None
     if state is not None and state.get("fingerprint") != fingerprint:
         print(f"{stage}: {ckpt} is from a run with other inputs or settings; starting again", file=sys.stderr)
+        state = None
+    if state is not None and not fits(state, model, opt):  # written by a version with another layout
+        print(f"{stage}: {ckpt} holds another model or optimiser layout; starting again", file=sys.stderr)
         state = None
     if state is not None:
         model.load_state_dict(state["model"])
