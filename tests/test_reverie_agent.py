@@ -224,6 +224,42 @@ def test_object_tokens_follow_the_views_and_only_they_get_grounding_logits(rever
     assert out.shape[0] == obs[0]["n_views"] + len(obs[0]["objects"])
 
 
+def test_reverie_sap_draws_and_labels_toward_the_viewpoints_that_see_the_target(reverie_world):
+    """DUET's ReverieTextPathData (pretrain_src/data/dataset.py): `pos` ends at a viewpoint of pos_vps
+    (our visible_from), `neg_in_gt_path` at a path node not in pos_vps, `neg_others` at a node in
+    neither; get_act_labels: stop where pos_vps holds the end, else the demonstrator toward pos_vps."""
+    from panogenpp.agent.env import candidates
+    from panogenpp.agent.pretrain import SAP_SAMPLES, sap_samples, sap_targets
+
+    agent, episodes = reverie_agent(reverie_world)
+    r = rng(0, "sap-reverie")
+    off_path_full = 0
+    kinds = []
+    for _ in range(20):
+        walks, ts, ks = sap_samples(episodes, agent.graphs, {"full": 0.2, "prefix": 0.4, "off_path": 0.4}, r, "walk")
+        kinds += ks
+        for e, w, t, k in zip(episodes, walks, ts, ks):
+            graph, seen, end = agent.graphs[e["scan"]], set(e["visible_from"]), w["path"][t]
+            if k == "prefix":
+                assert w is e and end not in seen  # every test episode has path nodes that do not see it
+                continue
+            assert t == len(w["path"]) - 1 and w["path"] == graph.path(e["path"][0], end)
+            assert end in seen if k == "full" else end not in seen | set(e["path"])
+            off_path_full += k == "full" and end not in e["path"]
+    assert set(kinds) == set(SAP_SAMPLES) and off_path_full > 0  # a seeing viewpoint off the path
+    # labels by hand: a path that sees the target from a neighbour of its start heads there, not along
+    # the path; a path node that sees it is a stop
+    e = episodes[0]
+    path, graph = e["path"], agent.graphs[e["scan"]]
+    aside = next(c.viewpoint for c in candidates(graph, path[0]) if c.viewpoint not in path)
+    cases = [({**e, "visible_from": [aside]}, 0), ({**e, "visible_from": [path[1]]}, 1)]
+    batch, ts = [c for c, _ in cases], [t for _, t in cases]
+    g, l, maps, eps, obs = agent.history(batch, ts, 0)
+    gt, lt = sap_targets(batch, batch, ts, ["prefix"] * 2, maps, obs, eps, agent.graphs)
+    assert maps[0][gt[0] - 1] == aside != path[1] and obs[0]["nodes"][lt[0] - 1] == aside
+    assert gt[1] == lt[1] == 0
+
+
 def test_og_pretraining_and_finetuning_teach_the_agent_to_point_at_the_target(reverie_world, tmp_path):
     """The grounding head trained: on the training episodes, the object it points at, standing at
     the path's end, is the target far more often than a uniform guess among the objects there."""

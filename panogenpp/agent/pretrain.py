@@ -17,7 +17,10 @@ pre-training draws them:
   R2R's pre-training draws 0.2 full, 0.8 prefixes) or `walk`, the shortest walk from the start to
   a node off the path (DUET's ReverieTextPathData; target: the pseudo interactive demonstrator's
   choice toward the goal, globally the unvisited map node j minimising d(current, j) + d(j, goal),
-  locally the candidate doing so).  CE on the global, local and fused logits, the first two
+  locally the candidate doing so).  REVERIE's draws and targets are its ReverieTextPathData's: the
+  ends are the viewpoints that see the target (`full`), path nodes that do not (`prefix`) and nodes
+  that are neither (`off_path`), and every target is the demonstrator's toward those viewpoints
+  (sap_samples, sap_targets).  CE on the global, local and fused logits, the first two
   scaled by the fusion weight as DUET's pretrain_cmt.py forward_sap scales them (model.py).
 * OG (REVERIE, where the agent has object features): the whole path; CE of the object-grounding
   logits at its end toward the target object (DUET's object grounding task).  Without objects the
@@ -77,44 +80,67 @@ SAP_SAMPLES = ("full", "prefix", "off_path")
 OFF_PATH = ("prefix", "walk")  # what an off_path draw is (pretrain.sap_off_path)
 
 
+def sap_goals(e: dict) -> list[str]:
+    """Where SAP's demonstrator heads: REVERIE's viewpoints that see the target (visible_from, DUET's
+    pos_vps), R2R's path end."""
+    return list(e.get("visible_from") or [e["path"][-1]])
+
+
 def sap_samples(batch: list[dict], graphs: dict, ratios: dict, r: np.random.Generator, off_path: str):
     """One SAP sample per episode (see the module docstring): (walks, ts, kinds), where walks[i]
     is the episode with `path` the walk to be replayed and ts[i] its last step.  off_path "prefix"
     makes an off_path draw a prefix (DUET's R2R).  A path of one node has no prefix, a scan whose
-    every node lies on the path no off-path node: those become `full` and `prefix`."""
+    every node lies on the path no off-path node: those become `full` and `prefix`.
+    REVERIE (an episode with visible_from), as DUET's ReverieTextPathData get_input draws its ends:
+    `full` the shortest walk to a viewpoint of visible_from; `prefix` ends at a node of the path that
+    does not see the target (any of its nodes where all do); `off_path` at a node neither on the
+    path nor seeing the target."""
     p = np.array([float(ratios[k]) for k in SAP_SAMPLES])
     walks, ts, kinds = [], [], []
     for e in batch:
         kind, path = SAP_SAMPLES[int(r.choice(len(SAP_SAMPLES), p=p / p.sum()))], e["path"]
+        graph, seen = graphs[e["scan"]], e.get("visible_from") or []
+        reachable = [v for v in seen if graph.distance(path[0], v) < float("inf")]
+        if kind == "full" and reachable:
+            walk = graph.path(path[0], reachable[int(r.integers(len(reachable)))])
+            walks.append({**e, "path": walk}), ts.append(len(walk) - 1), kinds.append(kind)
+            continue
         if kind == "off_path" and off_path == "walk":
-            graph, on = graphs[e["scan"]], set(path)
+            on = set(path) | set(seen)
             others = [v for v in graph.nodes if v not in on and graph.distance(path[0], v) < float("inf")]
             if others:
                 walk = graph.path(path[0], others[int(r.integers(len(others)))])
                 walks.append({**e, "path": walk}), ts.append(len(walk) - 1), kinds.append(kind)
                 continue
         if kind != "full" and len(path) > 1:
-            walks.append(e), ts.append(int(r.integers(len(path) - 1))), kinds.append("prefix")
+            if seen:  # DUET's neg_in_gt_path: a node of the path that does not see the target
+                ends = [i for i, v in enumerate(path) if v not in seen] or list(range(len(path)))
+                t = ends[int(r.integers(len(ends)))]
+            else:
+                t = int(r.integers(len(path) - 1))
+            walks.append(e), ts.append(t), kinds.append("prefix")
         else:
             walks.append(e), ts.append(len(path) - 1), kinds.append("full")
     return walks, ts, kinds
 
 
 def sap_targets(episodes, walks, ts, kinds, maps, obs, eps, graphs):
-    """(global, local) target indices (0 = stop): on the path, its next node (stop at its end);
-    off it, the demonstrator's choice toward the episode's goal."""
+    """(global, local) target indices (0 = stop): R2R's on the path, its next node (stop at its
+    end); off it, and on REVERIE everywhere (DUET's ReverieTextPathData get_act_labels), the
+    demonstrator's choice toward sap_goals: stop at a goal, else globally the unvisited map node j
+    minimising d(current, j) + min_g d(j, g), locally the candidate doing so."""
     g, l = [], []
     for e, w, t, kind, nodes, ob, ep in zip(episodes, walks, ts, kinds, maps, obs, eps):
-        if kind != "off_path":
+        if kind != "off_path" and not e.get("visible_from"):
             nxt = w["path"][t + 1] if t + 1 < len(w["path"]) else None
             g.append(0 if nxt is None else nodes.index(nxt) + 1)
             l.append(0 if nxt is None else ob["nodes"].index(nxt) + 1)
             continue
-        graph, goal = graphs[e["scan"]], e["path"][-1]
-        nxt = expert_next(graph, ep, [goal])
+        graph, goals = graphs[e["scan"]], sap_goals(e)
+        nxt = expert_next(graph, ep, goals)
         g.append(0 if nxt is None else nodes.index(nxt) + 1)
-        costs = [graph.distance(ep.current, c) + graph.distance(c, goal) for c in ob["nodes"]]
-        l.append(int(np.argmin(costs)) + 1)
+        costs = [graph.distance(ep.current, c) + min(graph.distance(c, x) for x in goals) for c in ob["nodes"]]
+        l.append(0 if ep.current in goals else int(np.argmin(costs)) + 1)
     return torch.tensor(g), torch.tensor(l)
 
 
