@@ -70,12 +70,14 @@ def test_learning_rate_schedules_by_hand():
     assert lrs(lr_schedule="constant", warmup=0) == [0.1] * 10  # the default: the optimiser's lr, untouched
 
 
-def test_pretrain_resume_and_determinism(agent_world, tmp_path):
+def test_pretrain_resume_and_determinism(agent_world, tmp_path, capsys):
     run_pretrain(agent_world, tmp_path / "full")
     assert run_pretrain(agent_world, tmp_path / "killed", stop_after=2) == {"iterations": None, "stopped": True}
     assert not (tmp_path / "killed" / "model.pt").exists()
     assert (tmp_path / "killed" / "ckpt" / "last.pt").exists()
-    run_pretrain(agent_world, tmp_path / "killed")  # resumes at iteration 2
+    capsys.readouterr()
+    run_pretrain(agent_world, tmp_path / "killed")  # resumes at iteration 2 (stop_after is not in the fingerprint)
+    assert "starting again" not in capsys.readouterr().err
     full, resumed = weights(tmp_path / "full" / "model.pt"), weights(tmp_path / "killed" / "model.pt")
     assert same(full, resumed)
     with open(tmp_path / "full" / "loss.csv") as f:
@@ -147,7 +149,7 @@ def test_pretraining_exempts_duets_no_decay_parameters_and_finetuning_none(agent
     assert [g["weight_decay"] for g in groups] == [0.01, 0.0] and len(groups[1]["params"]) == len(off)
 
 
-def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_path):
+def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_path, capsys):
     run_pretrain(agent_world, tmp_path / "pre", iterations=2)
     init = tmp_path / "pre" / "model.pt"
     result = run_finetune(agent_world, tmp_path / "ft", init=init)
@@ -162,7 +164,9 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     assert result["best_iteration"] == best and result["best_sr"] == max(srs)
 
     run_finetune(agent_world, tmp_path / "killed", init=init, stop_after=2)
-    run_finetune(agent_world, tmp_path / "killed", init=init)
+    capsys.readouterr()
+    run_finetune(agent_world, tmp_path / "killed", init=init)  # resumes at iteration 2
+    assert "starting again" not in capsys.readouterr().err
     assert same(weights(tmp_path / "ft" / "ckpt" / "last.pt")["model"], weights(tmp_path / "killed" / "ckpt" / "last.pt")["model"])
     assert same(weights(tmp_path / "ft" / "best.pt"), weights(tmp_path / "killed" / "best.pt"))
 

@@ -24,7 +24,7 @@ from ..eval import aggregate, score_predictions
 from ..seeding import derive_seed, rng
 from .env import Features, teacher_path
 from ..io import run_fingerprint
-from .training import build_agent, episodes_and_graphs, load_weights, save_state, train
+from .training import build_agent, episodes_and_graphs, load_weights, run_config, save_state, train
 
 
 @torch.no_grad()
@@ -106,8 +106,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
             save_state(out_dir / "best.pt", agent.model.state_dict())
 
     cfg_run = {**fcfg, "checkpoint_every": fcfg["eval_every"]}  # a checkpoint at each validation
-    fp = run_fingerprint({"agent": cfg, "seed": seed, "replace_prob": replace_prob}, connectivity=connectivity_dir,
-                         train=train_annotations, val=val_annotations, features=features, generated=generated,
+    fp = run_fingerprint({"agent": run_config(cfg), "seed": seed, "replace_prob": replace_prob},
+                         connectivity=connectivity_dir, train=train_annotations, val=val_annotations, features=features, generated=generated,
                          tokenizer=tokenizer_dir, init=init, objects=objects)
     # iteration 0, the pre-trained agent, starts the validation curve; only fine-tuned checkpoints are kept
     extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp,

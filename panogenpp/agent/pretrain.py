@@ -45,7 +45,7 @@ from ..mp3d import load_graph
 from .env import Features, expert_next, token_count
 from .extra import load_extra_instructions
 from .text import load_tokenizer
-from .training import build_agent, episodes_and_graphs, save_state, train
+from .training import build_agent, episodes_and_graphs, run_config, save_state, train
 
 TASKS = ("mlm", "mrm", "sap", "og")
 
@@ -229,7 +229,7 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
-    fp = run_fingerprint({"agent": cfg, "seed": seed}, connectivity=connectivity_dir, annotations=annotations,
+    fp = run_fingerprint({"agent": run_config(cfg), "seed": seed}, connectivity=connectivity_dir, annotations=annotations,
                          features=features, generated=generated, tokenizer=tokenizer_dir, objects=objects,
                          extra_instructions=extra)
     extra = train("pretrain", pcfg, agent.model, seed, out_dir, step, fingerprint=fp)

@@ -35,6 +35,12 @@ def model_config(cfg: dict, tokenizer, features: Features) -> dict:
             "logits_dim": features.logits_dim, "objects": features.objects is not None}
 
 
+def run_config(cfg: dict) -> dict:
+    """The agent config as a run's fingerprint sees it: stop_after only says where a run pauses, so
+    the run resumed without it (or with another) is the same run."""
+    return {**cfg, **{s: {k: v for k, v in cfg[s].items() if k != "stop_after"} for s in ("pretrain", "finetune")}}
+
+
 def episodes_and_graphs(paths, connectivity_dir) -> tuple[list[dict], dict]:
     """Episodes of R2R-family files (validated by panogenpp.eval) and their scans' graphs."""
     episodes = [e for p in paths for e in load_episodes(p, connectivity_dir)]
