@@ -354,7 +354,7 @@ properties:
           lr: {type: number, exclusiveMinimum: 0}
           lr_schedule: {enum: [constant, linear], description: "after the warm-up: constant, or linear decay to 0 at the last iteration (DUET's pre-training)"}
           warmup: {type: integer, minimum: 0, description: "iterations of linear warm-up from 0 (DUET's pre-training: 10,000)"}
-          weight_decay: {type: number, minimum: 0}
+          weight_decay: {type: number, minimum: 0, description: "AdamW's; biases and the BERT-style LayerNorms exempt, as DUET's pretrain_src/optim/misc.py"}
           grad_clip: {type: number, exclusiveMinimum: 0}
           betas: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0, exclusiveMaximum: 1}, description: "AdamW's betas (DUET's pre-training: 0.9, 0.98)"}
           tasks:
