@@ -107,8 +107,8 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
 
     cfg_run = {**fcfg, "checkpoint_every": fcfg["eval_every"]}  # a checkpoint at each validation
     fp = run_fingerprint({"agent": run_config(cfg), "seed": seed, "replace_prob": replace_prob},
-                         connectivity=connectivity_dir, train=train_annotations, val=val_annotations, features=features, generated=generated,
-                         tokenizer=tokenizer_dir, init=init, objects=objects)
+                         connectivity=connectivity_dir, train=train_annotations, val=val_annotations, features=features,
+                         generated=generated, tokenizer=tokenizer_dir, init=init, objects=objects)
     # iteration 0, the pre-trained agent, starts the validation curve; only fine-tuned checkpoints are kept
     extra = train("finetune", cfg_run, agent.model, seed, out_dir, step, after, log_name="log.csv", fingerprint=fp,
                   before=validate)

@@ -229,9 +229,9 @@ def pretrain(cfg: dict, *, connectivity_dir, annotations, features: dict, genera
         return {"loss": loss, **{f"loss_{k}": loss.item() if k == task else float("nan") for k in names}}
 
     out_dir = Path(out_dir)
-    fp = run_fingerprint({"agent": run_config(cfg), "seed": seed}, connectivity=connectivity_dir, annotations=annotations,
-                         features=features, generated=generated, tokenizer=tokenizer_dir, objects=objects,
-                         extra_instructions=extra)
+    fp = run_fingerprint({"agent": run_config(cfg), "seed": seed}, connectivity=connectivity_dir,
+                         annotations=annotations, features=features, generated=generated, tokenizer=tokenizer_dir,
+                         objects=objects, extra_instructions=extra)
     extra = train("pretrain", pcfg, agent.model, seed, out_dir, step, fingerprint=fp)
     if extra is None:
         return {"iterations": None, "stopped": True}
