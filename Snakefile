@@ -52,10 +52,10 @@ onstart:  # the resolved config of every run that does something, beside its res
 wildcard_constraints:
     scan="[A-Za-z0-9]+",
 
-include: "rules/common.smk"
-
 if config["world"] is not None:  # the embedded default: scans and splits come from the world's plan
-    include: "rules/world.smk"
+    from panogenpp.world import plan
+
+    WORLD = {e["scan"]: e for e in plan(config["seed"], config["world"])}  # scan -> its plan entry
     SPLIT_OF = {scan: e["split"] for scan, e in WORLD.items()}
 else:  # real data: scans.txt and the R2R annotation files under data_dir
     from panogenpp.mp3d import split_scans
@@ -65,12 +65,15 @@ else:  # real data: scans.txt and the R2R annotation files under data_dir
         raise WorkflowError(str(exc)) from None
 SCANS = list(SPLIT_OF)
 
+include: "rules/common.smk"  # what several rule files share (the sets, scans, experiments, tables)
+if config["world"] is not None:
+    include: "rules/world.smk"
 include: "rules/views.smk"
 include: "rules/panoramas.smk"
 include: "rules/captions.smk"
 include: "rules/adapt.smk"
 include: "rules/generate.smk"
-include: "rules/features.smk"  # after generate.smk: it uses GEN_SETS and GEN_SCANS
+include: "rules/features.smk"
 include: "rules/quality.smk"
 include: "rules/agent.smk"
 include: "rules/tables.smk"

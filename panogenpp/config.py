@@ -130,6 +130,30 @@ def merge(base: dict, overlay: dict) -> dict:
     return out
 
 
+def pick(section: dict, keys) -> dict:
+    """The keys of a config section that one step reads: a rule's params hold these and no others, so a
+    changed key reruns only the rules that read it. A dotted key picks one key of a subsection
+    ("finetune.max_steps"); a plain one the key whole, subsections included."""
+    out = {}
+    for key in keys:
+        head, _, rest = key.partition(".")
+        out[head] = {**out.get(head, {}), **pick(section[head], [rest])} if rest else section[head]
+    return out
+
+
+# What each agent step reads of the agent section (panogenpp.agent; the rules pass exactly these). Every step
+# that builds the agent (agent.training.build_agent) reads device, threads, max_objects, the model and
+# finetune.max_steps (the walk's length, checked against the model's step embeddings); prediction also
+# finetune.eval_batch_size. So a fine-tuning setting reruns the fine-tunings and what follows, not the pre-trainings.
+_AGENT_BUILD = ("device", "threads", "max_objects", "model", "finetune.max_steps")
+AGENT_KEYS = {
+    "tokenizer": ("tokenizer",),
+    "pretrain": (*_AGENT_BUILD, "pretrain"),
+    "finetune": (*_AGENT_BUILD, "finetune"),
+    "predict": (*_AGENT_BUILD, "finetune.eval_batch_size"),
+}
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's safe loader, except that a key written twice in one mapping is an error: the plain
     loader keeps the last one silently (a second `views:` replaces the first whole)."""

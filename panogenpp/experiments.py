@@ -18,10 +18,26 @@ Names (they become paths and wildcards, so they are [A-Za-z0-9-] only):
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 from .errors import PanogenError
 
 MASKS = ("PRM", "SRM", "ERM", "HIM")
 TABLES = ("r2r", "replace", "mask", "panoramas", "rank")
+
+
+class ResultTable(NamedTuple):
+    """One result table of rules/tables.smk ({results}/{name}.csv)."""
+    task: str  # the agents' task: R2R, R4R, CVDN or REVERIE (their scores under {results}/agent/{task}/)
+    rows: str  # which rows, one of TABLES (table_rows): "r2r" for the main tables, else an ablation's
+    sanity: bool  # whether the random-walk and shortest-path-oracle rows follow the agents'
+
+
+def result_tables() -> dict[str, ResultTable]:
+    """Every result table by file name: Table 1 (R2R), Table 2 (R4R), CVDN's and REVERIE's, and the
+    ablations' (on R2R, without the sanity rows)."""
+    main = {f"{task.lower()}_table": ResultTable(task, "r2r", True) for task in ("R2R", "R4R", "CVDN", "REVERIE")}
+    return {**main, **{f"ablation_{t}": ResultTable("R2R", t, False) for t in TABLES if t != "r2r"}}
 
 
 def percent(p: float) -> int:

@@ -4,10 +4,7 @@
 # ({work}/adapters/{variant}/{kind}/, panogenpp.experiments.adapter_variants).
 import re
 
-from panogenpp.experiments import adapter_variants
-
 TRAIN_SCANS = [s for s in SCANS if SPLIT_OF[s] == "train"]
-ADAPTER_VARIANTS = adapter_variants(config)
 ADAPTER_FILES = ["pytorch_lora_weights.safetensors", "loss.csv", "loss.png", "adapter.json"]
 
 
@@ -17,15 +14,18 @@ def adapter_kind(w):
 
 def adapter_settings(w):
     variant = w.adapter.rpartition("/")[0]
-    return {**config["adapt"], **ADAPTER_VARIANTS.get(variant, {}), "device": config["diffusion"]["device"],
-            "dtype": config["diffusion"]["dtype"]}
+    return {**config["adapt"], **ADAPTER_VARIANTS.get(variant, {}), **pick(config["diffusion"], ["device", "dtype"])}
+
+
+def get_adapt_base_input(w):
+    return base_weights(config["diffusion"][adapter_kind(w)])
 
 
 rule adapt:
     input:
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=TRAIN_SCANS),
         views=expand(f"{WORK}/views/{{scan}}", scan=TRAIN_SCANS),
-        base=lambda w: base_weights(config["diffusion"][adapter_kind(w)]),
+        base=get_adapt_base_input,
     output:  # the loss plot also goes into `snakemake --report`
         [report(f"{WORK}/adapters/{{adapter}}/{name}", caption="../report/adapt_loss.rst",
                 category="Domain adaptation", subcategory="{adapter}")

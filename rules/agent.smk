@@ -3,10 +3,6 @@
 # shortest-path oracle (the tables that gather them: rules/tables.smk).
 import re
 
-from panogenpp.experiments import experiments
-
-EXPERIMENTS = experiments(config)
-SEEDS = config["experiments"]["seeds"]
 PRETRAIN_WITH_GENERATED = config["experiments"]["pretrain_with_generated"]
 AGENT_TASKS = {t: ["val_seen", "val_unseen"] for t in ("R2R", "R4R", "CVDN", "REVERIE")}
 TASK_FILE = {"R2R": "R2R", "R4R": "R4R", "CVDN": "NDH", "REVERIE": "REVERIE"}  # {data}/annotations/{file}_{split}.json
@@ -50,13 +46,33 @@ def pretrain_task(pretrain):
     return "REVERIE" if pretrain == "pretrain_reverie" else "R2R"
 
 
+def get_pretrain_input(w):
+    extra = config["agent"]["pretrain"]["extra_instructions"]
+    return {"tokenizer": rules.agent_tokenizer.output[0],
+            "annotations": f"{DATA}/annotations/{pretrain_task(w.pretrain)}_train.json",
+            "connectivity": f"{DATA}/connectivity/scans.txt",
+            # R2R's pre-training reads agent.pretrain.extra_instructions too (PREVALENT's)
+            **({"extra": extra} if w.pretrain == "pretrain" and extra else {}),
+            **features_for(w.pset, w.pretrain == "pretrain_reverie")}
+
+
+def get_finetune_input(w):
+    pretrained = f"{WORK}/agent/{PRETRAIN_DIR.get(w.task, 'pretrain')}/{pretrain_set(w.exp)}/seed{w.seed}/model.pt"
+    return {"tokenizer": rules.agent_tokenizer.output[0],
+            "pretrained": pretrained,
+            "train": f"{DATA}/annotations/{TASK_FILE[w.task]}_train.json",
+            "val": [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in FINETUNE_VAL],
+            "connectivity": f"{DATA}/connectivity/scans.txt",
+            **features_for(EXPERIMENTS[w.exp]["set"], w.task == "REVERIE")}
+
+
 rule agent_tokenizer:
     input:
         f"{DATA}/annotations/R2R_train.json",
     output:
         directory(f"{WORK}/agent/tokenizer"),
     params:
-        agent=config["agent"],
+        agent=agent_settings("tokenizer"),
     log:
         log_file("agent_tokenizer"),
     benchmark:
@@ -67,17 +83,11 @@ rule agent_tokenizer:
 
 rule agent_pretrain:
     input:
-        unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
-                          "annotations": f"{DATA}/annotations/{pretrain_task(w.pretrain)}_train.json",
-                          "connectivity": f"{DATA}/connectivity/scans.txt",
-                          # R2R's pre-training reads agent.pretrain.extra_instructions too (PREVALENT's)
-                          **({"extra": config["agent"]["pretrain"]["extra_instructions"]}
-                             if w.pretrain == "pretrain" and config["agent"]["pretrain"]["extra_instructions"] else {}),
-                          **features_for(w.pset, w.pretrain == "pretrain_reverie")}),
+        unpack(get_pretrain_input),
     output:
         f"{WORK}/agent/{{pretrain}}/{{pset}}/seed{{seed}}/model.pt",
     params:
-        agent=config["agent"],
+        agent=agent_settings("pretrain"),
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]
     resources:
@@ -92,17 +102,12 @@ rule agent_pretrain:
 
 rule agent_finetune:
     input:
-        unpack(lambda w: {"tokenizer": rules.agent_tokenizer.output[0],
-                          "pretrained": f"{WORK}/agent/{PRETRAIN_DIR.get(w.task, 'pretrain')}/{pretrain_set(w.exp)}/seed{w.seed}/model.pt",
-                          "train": f"{DATA}/annotations/{TASK_FILE[w.task]}_train.json",
-                          "val": [f"{DATA}/annotations/{TASK_FILE[w.task]}_{s}.json" for s in FINETUNE_VAL],
-                          "connectivity": f"{DATA}/connectivity/scans.txt",
-                          **features_for(EXPERIMENTS[w.exp]["set"], w.task == "REVERIE")}),
+        unpack(get_finetune_input),
     output:
         f"{WORK}/agent/{{task}}/{{exp}}/seed{{seed}}/best.pt",
         f"{WORK}/agent/{{task}}/{{exp}}/seed{{seed}}/log.csv",  # the validation curve (the tables' figures)
     params:
-        agent=config["agent"],
+        agent=agent_settings("finetune"),
         experiment=lambda w: EXPERIMENTS[w.exp],
         val_splits=FINETUNE_VAL,
         select=lambda w: SELECT.get(w.task, "SR"),
@@ -134,7 +139,7 @@ rule agent_eval:
         episodes=f"{RESULTS}/agent/{{task}}/{{exp}}/seed{{seed}}/episodes.csv",
         submission=f"{RESULTS}/agent/{{task}}/{{exp}}/seed{{seed}}/submission.json",
     params:
-        agent=config["agent"],
+        agent=agent_settings("predict"),
         splits=lambda w: eval_splits(w.task),
         connectivity_dir=f"{DATA}/connectivity",
     threads: config["agent"]["threads"]

@@ -16,8 +16,7 @@ rule captions:
     output:
         f"{WORK}/captions/{{scan}}.jsonl",
     params:
-        captions=config["captions"],
-        views=config["views"],
+        captions=pick(config["captions"], [k for k in config["captions"] if k != "splits"]),  # splits: which scans
         seed=config["seed"],
         data_dir=DATA,
     resources:

@@ -1,6 +1,19 @@
-# What several rule files share: where a set's views are, a local base model's weight files, the
-# GPU request of a config section's device, and the log and benchmark files of a job.
+# What several rule files share, defined here once (no rule file reads a name another rule file
+# defines; tests/test_rules.py checks it): the scans, sets, experiments, seeds and tables the rules
+# are wired from, where a set's views are, a local base model's weight files, the GPU request of a
+# config section's device, the log and benchmark files of a job, and the config keys a step reads.
 import os
+
+from panogenpp.config import AGENT_KEYS, pick
+from panogenpp.experiments import adapter_variants, experiments, generated_sets, result_tables, set_settings
+
+GEN_SETS = generated_sets(config)  # every generated set: the configured ones, then the ablations' (panogenpp.experiments)
+MAIN_SETS = list(config["generate"]["sets"])  # the tables' rows (and Table 6's)
+GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]  # the scans generated sets have
+ADAPTER_VARIANTS = adapter_variants(config)  # the adapter ablations' variants, by name
+EXPERIMENTS = experiments(config)  # every fine-tuning experiment, by id
+SEEDS = config["experiments"]["seeds"]  # the agents' seeds
+RESULT_TABLES = result_tables()  # file name -> ResultTable(task, rows, sanity)
 
 
 def views_folder(set, scan):
@@ -27,3 +40,28 @@ def log_file(job):
 
 def benchmark_file(job):
     return f"{LOGS}/benchmarks/{job}.tsv"
+
+
+def agent_settings(stage):
+    """The agent keys one agent step reads (panogenpp.config.AGENT_KEYS): its rule's params, so a
+    changed key reruns the steps that read it and what follows them, no other."""
+    return pick(config["agent"], AGENT_KEYS[stage])
+
+
+def set_generate_settings(gen_set):
+    """The generate keys a set's generation reads, with the set's own overrides (set_settings)."""
+    keys = ["max_per_scan", "steps", "guidance_scale", "batch_size", "group_size", "frame", "keep", "canvas",
+            "loop_closure", "paste_back", "mask_strategy", "schedulers"]
+    return pick(set_settings(config, GEN_SETS[gen_set])[0], keys)
+
+
+def set_diffusion_settings(gen_set):
+    """The diffusion keys a set's generation reads: its base models and how they run."""
+    return pick(set_settings(config, GEN_SETS[gen_set])[1],
+                ["text2img", "inpaint", "device", "dtype", "attention", "vae_slicing"])
+
+
+def view_settings(set):
+    """The views keys a reader of a set's views needs; a generated set's views are png."""
+    return {**pick(config["views"], ["width", "height", "vfov"]),
+            "format": config["views"]["format"] if set == "original" else "png"}

@@ -8,14 +8,18 @@ import re
 FEATURE_SETS = {"original": SCANS, **{s: GEN_SCANS for s in GEN_SETS}}
 
 
-def encoder_input(w):  # a local encoder folder is an input: new weights, new features
+def get_encoder_input(w):  # a local encoder folder is an input: new weights, new features
     return [config["features"]["encoder"]] if os.path.isdir(config["features"]["encoder"]) else []
+
+
+def get_set_views_input(w):
+    return [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]]  # rules/common.smk
 
 
 rule features:
     input:
-        views=lambda w: [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]],  # rules/common.smk
-        encoder=encoder_input,
+        views=get_set_views_input,
+        encoder=get_encoder_input,
     output:
         f"{WORK}/features/{{set}}.hdf5",
     wildcard_constraints:
@@ -23,8 +27,8 @@ rule features:
     params:
         scans=lambda w: FEATURE_SETS[w.set],
         features=config["features"],
-        views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
-        frame=lambda w: None if w.set == "original" else set_settings(config, GEN_SETS[w.set])[0]["frame"],
+        views=lambda w: view_settings(w.set),
+        frame=lambda w: None if w.set == "original" else set_generate_settings(w.set)["frame"],
     threads: 1
     resources:
         gpu=gpus("features"),
@@ -38,9 +42,9 @@ rule features:
 
 rule object_features:  # REVERIE: the objects of BBoxes.json, cropped from the same views (panogenpp.features.objects)
     input:
-        views=lambda w: [views_folder(w.set, scan) for scan in FEATURE_SETS[w.set]],
+        views=get_set_views_input,
         boxes=f"{DATA}/annotations/BBoxes.json",
-        encoder=encoder_input,
+        encoder=get_encoder_input,
     output:
         f"{WORK}/features/objects/{{set}}.hdf5",
     wildcard_constraints:
@@ -48,7 +52,7 @@ rule object_features:  # REVERIE: the objects of BBoxes.json, cropped from the s
     params:
         scans=lambda w: FEATURE_SETS[w.set],
         features=config["features"],
-        views=lambda w: {**config["views"], "format": config["views"]["format"] if w.set == "original" else "png"},
+        views=lambda w: view_settings(w.set),
     threads: 1
     resources:
         gpu=gpus("features"),

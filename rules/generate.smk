@@ -4,11 +4,6 @@
 
 import re
 
-from panogenpp.experiments import generated_sets, set_settings
-
-GEN_SETS = generated_sets(config)  # the configured sets, then the ablations' (panogenpp.experiments)
-MAIN_SETS = list(config["generate"]["sets"])
-GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]
 GEN_PER_SET = config["generate"]["job_per"] == "set"
 GEN_JOB = "{set}" if GEN_PER_SET else "{set}/{scan}"  # a job's wildcards, in its log and benchmark names
 
@@ -42,10 +37,10 @@ rule generate:
         set="|".join(map(re.escape, GEN_SETS)),
     params:
         scans=generate_scans,
-        spec=lambda w: GEN_SETS[w.set],
-        generate=lambda w: set_settings(config, GEN_SETS[w.set])[0],
-        diffusion=lambda w: set_settings(config, GEN_SETS[w.set])[1],
-        views=config["views"],
+        spec=lambda w: pick(GEN_SETS[w.set], ["setting", "adapters"]),  # its label is the tables' only
+        generate=lambda w: set_generate_settings(w.set),
+        diffusion=lambda w: set_diffusion_settings(w.set),
+        views=view_settings("original"),  # the views it starts from
         seed=config["seed"],
         views_dir=f"{WORK}/views",
     threads: config["diffusion"]["threads"]

@@ -8,8 +8,7 @@ rule panoramas:
         directory(f"{WORK}/panoramas/{{set}}/{{scan}}"),
     params:
         panoramas=config["panoramas"],
-        views=config["views"],
-        format=lambda w: config["views"]["format"] if w.set == "original" else "png",
+        views=lambda w: view_settings(w.set),
     log:
         log_file("panoramas/{set}/{scan}"),
     benchmark:

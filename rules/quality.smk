@@ -2,13 +2,11 @@
 # configured generated set (generate.sets: the rows of Table 6) against the original views of the
 # same scans.
 
-TABLE6_SETS = list(config["generate"]["sets"])
-
 
 rule fid_table:
     input:
         real=expand(f"{WORK}/views/{{scan}}", scan=GEN_SCANS),
-        generated=expand(f"{WORK}/generated/{{set}}/{{scan}}", set=TABLE6_SETS, scan=GEN_SCANS),
+        generated=expand(f"{WORK}/generated/{{set}}/{{scan}}", set=MAIN_SETS, scan=GEN_SCANS),
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=GEN_SCANS),
     output:
         table=report(f"{RESULTS}/fid_table.csv", caption="../report/fid_table.rst", category="Tables"),
@@ -16,14 +14,14 @@ rule fid_table:
         figure=report(f"{RESULTS}/figures/fid_table_differences.png", caption="../report/fid_differences.rst",
                       category="Tables"),
     params:
-        sets=TABLE6_SETS,
-        labels={s: GEN_SETS[s]["label"] for s in TABLE6_SETS},
+        sets=MAIN_SETS,
+        labels={s: GEN_SETS[s]["label"] for s in MAIN_SETS},
         scans=GEN_SCANS,
         generated_dir=f"{WORK}/generated",
         views_dir=f"{WORK}/views",
         features=config["features"],
         quality=config["quality"],
-        views=config["views"],
+        views=view_settings("original"),
         seed=config["seed"],
     threads: 1
     resources:

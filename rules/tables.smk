@@ -1,14 +1,10 @@
 # The result tables from the agents' scores: Table 1 (R2R) and Table 2 (R4R) with the random-walk
 # and shortest-path-oracle rows, and the ablations' Tables 3-5 and Figure 6 (panogenpp.experiments).
-from panogenpp.experiments import TABLES, table_comparisons, table_rows
-
-# file name -> (task, rows of panogenpp.experiments.table_rows, with the sanity rows)
-RESULT_TABLES = {"r2r_table": ("R2R", "r2r", True), "r4r_table": ("R4R", "r2r", True), "cvdn_table": ("CVDN", "r2r", True),
-                 "reverie_table": ("REVERIE", "r2r", True),
-                 **{f"ablation_{t}": ("R2R", t, False) for t in TABLES if t != "r2r"}}
+# (RESULT_TABLES, file name -> ResultTable(task, rows, sanity): rules/common.smk)
+from panogenpp.experiments import table_comparisons, table_rows
 
 
-def table_inputs(w):
+def get_table_input(w):
     task, rows, sanity = RESULT_TABLES[w.table]
     names = [e for _, e in table_rows(config, rows)] + (["random", "oracle"] if sanity else [])
     return [*expand(f"{RESULTS}/agent/{task}/{{name}}/seed{{seed}}/{{file}}.csv", name=names, seed=SEEDS,
@@ -19,7 +15,7 @@ def table_inputs(w):
 
 rule table:
     input:
-        table_inputs,
+        get_table_input,
     output:
         table=report(f"{RESULTS}/{{table}}.csv", caption="../report/agent_table.rst", category="Tables"),
         scores=f"{RESULTS}/{{table}}_scores.csv",
@@ -32,13 +28,13 @@ rule table:
     wildcard_constraints:
         table="|".join(RESULT_TABLES),
     params:
-        rows=lambda w: table_rows(config, RESULT_TABLES[w.table][1]),
-        comparisons=lambda w: table_comparisons(config, RESULT_TABLES[w.table][1]),
+        rows=lambda w: table_rows(config, RESULT_TABLES[w.table].rows),
+        comparisons=lambda w: table_comparisons(config, RESULT_TABLES[w.table].rows),
         bootstrap=config["experiments"]["bootstrap"],
         seed=config["seed"],
-        sanity=lambda w: RESULT_TABLES[w.table][2],
+        sanity=lambda w: RESULT_TABLES[w.table].sanity,
         seeds=SEEDS,
-        task=lambda w: RESULT_TABLES[w.table][0],
+        task=lambda w: RESULT_TABLES[w.table].task,
         results_dir=RESULTS,
         work_dir=WORK,
     log:

@@ -1,7 +1,4 @@
-# The procedural world, written in the Matterport3D / R2R file layout under data_dir.
-from panogenpp.world import plan
-
-WORLD = {e["scan"]: e for e in plan(config["seed"], config["world"])}
+# The procedural world, written in the Matterport3D / R2R file layout under data_dir (WORLD, its plan: the Snakefile).
 R2R_SPLITS = ["train", "val_seen", "val_unseen", "test"]
 R4R_SPLITS = ["train", "val_seen", "val_unseen"]
 

@@ -6,7 +6,7 @@ from panogenpp.workflow import run
 def main():
     p = snakemake.params  # noqa: F821
     stitch_scan(snakemake.input[0], snakemake.output[0], p.panoramas["width"], p.panoramas["height"],  # noqa: F821
-                p.views["vfov"], p.format)
+                p.views["vfov"], p.views["format"])
 
 
 run(snakemake, main)  # noqa: F821
