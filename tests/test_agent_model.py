@@ -18,7 +18,7 @@ from panogenpp.agent.env import expert_next, start_episode
 from panogenpp.agent.pretrain import (SAP_SAMPLES, mask_tokens, path_ends, sap_samples, sap_targets, task_loss,
                                       view_mask)
 from panogenpp.agent.training import build_agent, episodes_and_graphs
-from panogenpp.config import load_config, merge
+from panogenpp.config import AGENT_KEYS, load_config, merge, pick
 from panogenpp.errors import PanogenError
 from panogenpp.features import write_shard
 from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
@@ -50,7 +50,8 @@ def agent_world(world_dir, tmp_path_factory):
     """Tokenizer folder and feature files (original: every viewpoint; gen: every other one)."""
     out = tmp_path_factory.mktemp("agent")
     train = world_dir / "annotations" / "R2R_train.json"
-    build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(train))], TINY, out / "tok")
+    texts = [e["instruction"] for e in expand_episodes(load_r2r(train))]
+    build_tokenizer(texts, pick(TINY, AGENT_KEYS["tokenizer"]), out / "tok")  # the keys rule agent_tokenizer passes
     write_features(out / "orig.h5", world_dir, 0)
     write_features(out / "gen.h5", world_dir, 1, keep=lambda scan, vp: int(vp, 16) % 2 == 0)
     return {"world": world_dir, "tok": out / "tok", "features": {"original": out / "orig.h5", "gen": out / "gen.h5"}}

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from panogenpp.agent import finetune, predict, pretrain
-from panogenpp.config import merge
+from panogenpp.config import AGENT_KEYS, merge, pick
 from panogenpp.errors import PanogenError
 from panogenpp.eval import score_predictions
 from panogenpp.mp3d import expand_episodes, load_r2r
@@ -28,7 +28,8 @@ CFG = merge(TINY, {
 def run_pretrain(world, out, seed=0, tok=None, **over):
     cfg = copy.deepcopy(CFG)
     cfg["pretrain"].update(over)
-    return pretrain(cfg, connectivity_dir=world["world"] / "connectivity",
+    # the keys rule agent_pretrain passes (AGENT_KEYS): a key the library reads and the rule leaves out fails here
+    return pretrain(pick(cfg, AGENT_KEYS["pretrain"]), connectivity_dir=world["world"] / "connectivity",
                     annotations=[world["world"] / "annotations" / "R2R_train.json"], features=world["features"],
                     generated=["gen"], tokenizer_dir=tok or world["tok"], out_dir=out, seed=seed)
 
@@ -38,7 +39,8 @@ def run_finetune(world, out, init=None, model=None, **over):
     cfg["finetune"].update(over)
     cfg["model"].update(model or {})
     ann = world["world"] / "annotations"
-    return finetune(cfg, connectivity_dir=world["world"] / "connectivity", train_annotations=[ann / "R2R_train.json"],
+    return finetune(pick(cfg, AGENT_KEYS["finetune"]), connectivity_dir=world["world"] / "connectivity",
+                    train_annotations=[ann / "R2R_train.json"],
                     val_annotations={"val_seen": ann / "R2R_val_seen.json", "val_unseen": ann / "R2R_val_unseen.json"},
                     features=world["features"], generated=["gen"], replace_prob=0.5, tokenizer_dir=world["tok"],
                     init=init, out_dir=out, seed=0)
@@ -127,7 +129,8 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     assert same(weights(tmp_path / "ft" / "best.pt"), weights(tmp_path / "killed" / "best.pt"))
 
     ann = agent_world["world"] / "annotations" / "R2R_val_unseen.json"
-    preds = predict(CFG, checkpoint=tmp_path / "ft" / "best.pt", connectivity_dir=agent_world["world"] / "connectivity",
+    preds = predict(pick(CFG, AGENT_KEYS["predict"]), checkpoint=tmp_path / "ft" / "best.pt",
+                    connectivity_dir=agent_world["world"] / "connectivity",
                     annotations=ann, features_path=agent_world["features"]["original"], tokenizer_dir=agent_world["tok"])
     episodes = expand_episodes(load_r2r(ann))
     assert [p["instr_id"] for p in preds] == [e["instr_id"] for e in episodes]
