@@ -7,7 +7,7 @@ import os
 from panogenpp.config import AGENT_KEYS, pick
 from panogenpp.experiments import adapter_variants, experiments, generated_sets, result_tables, set_settings
 
-GEN_SETS = generated_sets(config)  # every generated set: the configured ones, then the ablations' (panogenpp.experiments)
+GEN_SETS = generated_sets(config)  # every generated set: the configured ones, then the ablations'
 MAIN_SETS = list(config["generate"]["sets"])  # the tables' rows (and Table 6's)
 GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]  # the scans generated sets have
 ADAPTER_VARIANTS = adapter_variants(config)  # the adapter ablations' variants, by name

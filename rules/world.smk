@@ -11,7 +11,8 @@ rule world_scan:
     params:
         entry=lambda w: WORLD[w.scan],
         seed=config["seed"],
-        world=config["world"],
+        # the houses' keys: episodes and r4r are the annotations' only
+        world=pick(config["world"], [k for k in config["world"] if k not in ("episodes", "r4r")]),
         data_dir=DATA,
     log:
         log_file("world_scan/{scan}"),

@@ -48,6 +48,8 @@ AGENT = {"agent_pretrain": 4, "agent_finetune": 4, "agent_eval": 4, "table": 1}
 ONE_SET = {"features": 1, "agent_pretrain": 1, "agent_finetune": 1, "agent_eval": 1, "table": 1}
 
 RERUNS = [  # (the key changed, its new value; the jobs then planned)
+    # the world's episodes: its annotations (not its houses) and every agent, the sanity rows too
+    ("world.episodes.train", 8, {"world_annotations": 1, "agent_tokenizer": 1, **AGENT, "sanity_eval": 2}),
     # captions: the training scan's captions, the adapters, every set generated from them and what follows
     ("captions.prompt", "a picture of", {"captions": 1, "adapt": 2, "generate": 3, "features": 3,
                                          "agent_pretrain": 3, "agent_finetune": 3, "agent_eval": 3, "table": 1}),
