@@ -3,7 +3,7 @@
 CAPTION_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["captions"]["splits"]]
 
 
-def caption_inputs(w):
+def get_captions_input(w):
     inputs = {"views": f"{WORK}/views/{w.scan}"}
     if config["captions"]["backend"] == "world":
         inputs["metadata"] = f"{DATA}/v1/scans/{w.scan}/world_metadata.json"
@@ -12,7 +12,7 @@ def caption_inputs(w):
 
 rule captions:
     input:
-        unpack(caption_inputs),
+        unpack(get_captions_input),
     output:
         f"{WORK}/captions/{{scan}}.jsonl",
     params:

@@ -1,7 +1,7 @@
 # View features for the agent (DUET's HDF5 layout): one job per set, which loads the encoder once and
 # writes a shard per scan (kept by a killed job) before merging them (panogenpp.features.extract.encode_set).
 # "original" has every scan (the agent needs all splits); a generated set (the configured ones and
-# the ablations' of rules/generate.smk) has the scans it generated, its views encoded at the frame
+# the ablations', GEN_SETS of rules/common.smk) has the scans it generated, its views encoded at the frame
 # they were drawn at (generate.frame), as PanoGen's features saw its 512 x 512 outputs.
 import re
 

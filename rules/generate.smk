@@ -12,7 +12,7 @@ def generate_scans(w):
     return GEN_SCANS if GEN_PER_SET else [w.scan]
 
 
-def generate_inputs(w):
+def get_generate_input(w):
     s, scans = GEN_SETS[w.set], generate_scans(w)
     inputs = {"captions": [f"{WORK}/captions/{scan}.jsonl" for scan in scans],
               "connectivity": [f"{DATA}/connectivity/{scan}_connectivity.json" for scan in scans]}
@@ -29,7 +29,7 @@ def generate_inputs(w):
 
 rule generate:
     input:
-        unpack(generate_inputs),
+        unpack(get_generate_input),
     output:  # one folder per scan, in generate_scans' order
         [directory(f"{WORK}/generated/{{set}}/{scan}") for scan in GEN_SCANS] if GEN_PER_SET
         else directory(f"{WORK}/generated/{{set}}/{{scan}}"),

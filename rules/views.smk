@@ -1,6 +1,6 @@
 # The 36 discretised views of every viewpoint, sliced from the skyboxes (or equirects).
 
-def view_images(w):
+def get_view_images_input(w):
     sub = "equirect_images" if config["views"]["source"] == "equirect" else "matterport_skybox_images"
     return f"{DATA}/v1/scans/{w.scan}/{sub}"
 
@@ -8,7 +8,7 @@ def view_images(w):
 rule views:
     input:
         connectivity=f"{DATA}/connectivity/{{scan}}_connectivity.json",
-        images=view_images,
+        images=get_view_images_input,
     output:
         directory(f"{WORK}/views/{{scan}}"),
     params:

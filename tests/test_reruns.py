@@ -122,3 +122,13 @@ def test_no_rule_has_a_multi_line_lambda():
             if "lambda" in line:
                 opened = sum(line.count(c) for c in "([{") - sum(line.count(c) for c in ")]}")
                 assert opened <= 0, f"{f.name}:{n}: a lambda that goes on past its line; name it (get_<x>_input)"
+
+
+def test_input_functions_are_named_get_x_input():
+    """A function given as a rule's input (not called: Snakemake calls it with the wildcards) is named
+    get_<x>_input, so a reader sees at the rule which names are input functions."""
+    functions = {n for f in RULE_FILES for n in re.findall(r"^def (\w+)", _code(f), re.M)}
+    for f in RULE_FILES:
+        for block in re.findall(r"^    input:\n((?:        .*\n|\n)*)", _code(f) + "\n", re.M):
+            given = set(re.findall(r"\b(\w+)\b(?!\s*\()", block)) & functions
+            assert all(re.fullmatch(r"get_\w+_input", n) for n in given), (f.name, given)
