@@ -27,7 +27,8 @@ predict(cfg, *, checkpoint, connectivity_dir, annotations, features_path, tokeni
     (and pred_objid with objects_path);
     score them with panogenpp.eval.score_predictions / write them with write_submission.
 
-cfg is the `agent:` config section, every key present (config.yaml's, overlaid): threads, device
+cfg is the `agent:` config section, or the part of it one step reads (panogenpp.config.AGENT_KEYS, what
+the rules pass; every key of it present): threads, device
 (cpu | cuda), tokenizer (vocab_size, min_frequency, max_length), model (hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, max_text,
 max_steps, bert_init, lxmert_init), pretrain (iterations, batch_size, lr, lr_schedule, warmup, weight_decay, grad_clip,
 betas, tasks {mlm, mrm, sap, og} (ratios; one task per batch; og only with objects), sap_samples
