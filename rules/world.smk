@@ -1,7 +1,4 @@
-# The procedural world, written in the Matterport3D / R2R file layout under data_dir.
-from panogenpp.world import plan
-
-WORLD = {e["scan"]: e for e in plan(config["seed"], config["world"])}
+# The procedural world, written in the Matterport3D / R2R file layout under data_dir (WORLD, its plan: the Snakefile).
 R2R_SPLITS = ["train", "val_seen", "val_unseen", "test"]
 R4R_SPLITS = ["train", "val_seen", "val_unseen"]
 
@@ -14,7 +11,8 @@ rule world_scan:
     params:
         entry=lambda w: WORLD[w.scan],
         seed=config["seed"],
-        world=config["world"],
+        # the houses' keys: episodes and r4r are the annotations' only
+        world=pick(config["world"], [k for k in config["world"] if k not in ("episodes", "r4r")]),
         data_dir=DATA,
     log:
         log_file("world_scan/{scan}"),
