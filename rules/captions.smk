@@ -1,7 +1,5 @@
 # Captions of every view of the captioned scans (JSONL per scan), and PanoGen's captions.json.
 
-CAPTION_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["captions"]["splits"]]
-
 
 def get_captions_input(w):
     inputs = {"views": f"{WORK}/views/{w.scan}"}

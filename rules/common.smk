@@ -10,6 +10,7 @@ from panogenpp.experiments import adapter_variants, experiments, generated_sets,
 GEN_SETS = generated_sets(config)  # every generated set: the configured ones, then the ablations'
 MAIN_SETS = list(config["generate"]["sets"])  # the tables' rows (and Table 6's)
 GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]  # the scans generated sets have
+CAPTION_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["captions"]["splits"]]  # the captioned scans
 ADAPTER_VARIANTS = adapter_variants(config)  # the adapter ablations' variants, by name
 EXPERIMENTS = experiments(config)  # every fine-tuning experiment, by id
 SEEDS = config["experiments"]["seeds"]  # the agents' seeds
