@@ -204,3 +204,18 @@ def test_the_readme_table_excerpt_names_the_table_writers_columns():
     written |= {f"{s} Δ{m} vs {ref}" for s in SPLITS for m in COMPARED for ref in ("DUET", "PanoGen")}
     cells = [c.strip() for c in header.strip("|").split("|")][3:]
     assert cells and set(cells) <= written, set(cells) - written
+
+
+def test_every_line_fits_the_repository_line_length():
+    """pyproject.toml's [tool.ruff] line-length holds everywhere: ruff checks the Python files, and
+    the rule files and the Snakefile (Python that ruff cannot parse) are measured here."""
+    import subprocess
+    import tomllib
+
+    limit = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["ruff"]["line-length"]
+    run = subprocess.run([sys.executable, "-m", "ruff", "check", "--select", "E501", "--output-format", "concise", "."],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-1000:]
+    long = [f"{p.relative_to(ROOT)}:{n}" for p in [ROOT / "Snakefile", *sorted((ROOT / "rules").glob("*.smk"))]
+            for n, line in enumerate(p.read_text().splitlines(), start=1) if len(line) > limit]
+    assert not long, long
