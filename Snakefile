@@ -12,7 +12,8 @@
 #   results/ablation_{replace,mask,panoramas,rank}.csv   Tables 3-5 and Figure 6
 #                   (each table also writes {table}_differences.csv, its paired comparisons, and
 #                   {table}_finetune.csv, its rows' fine-tuning curves; figures of both in figures/)
-#   all_features    the HDF5 view features of the original and each configured generated set ({work}/features/{set}.hdf5)
+#   all_features    the HDF5 view features of the original and each configured generated set
+#                   ({work}/features/{set}.hdf5)
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
 #   viewer          {results}/viewer/index.html: a static, offline viewer of the original and generated panoramas,
 #                   the 36 views with their captions, the neighbours and R2R paths (open it in a browser)

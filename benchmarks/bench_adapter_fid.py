@@ -88,9 +88,11 @@ def main():
     for f in sorted(out.glob("*_diff.csv")):
         d = pd.read_csv(f).iloc[0]
         t = pd.read_csv(f.with_name(f.name.replace("_diff", "_fid"))).set_index("set")
-        print(f"{d['method']} - {d['reference']}: FID {t.loc[d['set'], 'FID']:.1f} - {t.loc[d['reference_set'], 'FID']:.1f}"
+        print(f"{d['method']} - {d['reference']}: FID {t.loc[d['set'], 'FID']:.1f}"
+              f" - {t.loc[d['reference_set'], 'FID']:.1f}"
               f" = {d['difference']:+.1f} [{d['low']:+.1f}, {d['high']:+.1f}] over {d['panoramas']} panoramas"
-              f"; same-noise view distance {d['view_distance']:.3f} (to the original view: {d['real_view_distance']:.3f})")
+              f"; same-noise view distance {d['view_distance']:.3f}"
+              f" (to the original view: {d['real_view_distance']:.3f})")
 
 
 if __name__ == "__main__":

@@ -52,11 +52,13 @@ def memory(args, tmp):
     size = path.stat().st_size / 2**20
     out = {}
     for mode in ("reader", "dict"):
-        res = subprocess.run([sys.executable, "-c", WORKER, str(path), mode], capture_output=True, text=True, check=True)
+        res = subprocess.run([sys.executable, "-c", WORKER, str(path), mode],
+                             capture_output=True, text=True, check=True)
         out[mode] = [float(x) for x in res.stdout.split()]
     print(f"\nfeature file: {args.viewpoints} viewpoints x (36, {args.dim}) float32 = {size:.0f} MiB")
     for mode, (base, peak) in out.items():
-        print(f"  {mode:6s}: peak RSS {peak:7.0f} MiB (interpreter + imports {base:.0f} MiB, growth {peak - base:.0f} MiB)")
+        print(f"  {mode:6s}: peak RSS {peak:7.0f} MiB"
+              f" (interpreter + imports {base:.0f} MiB, growth {peak - base:.0f} MiB)")
     print(f"  ratio dict / reader (peak RSS): {out['dict'][1] / out['reader'][1]:.1f}x")
 
 
@@ -73,11 +75,13 @@ def throughput(args, tmp):
     rng = np.random.default_rng(0)
     write_shard(feats, [(s, vp, rng.standard_normal((36, args.feature_dim)))
                         for s in load_scans(conn / "scans.txt") for vp in load_graph(conn, s).nodes], 128, 96, 60)
-    build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(ann / "R2R_train.json"))], cfg, Path(tmp) / "tok")
+    build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(ann / "R2R_train.json"))],
+                    cfg, Path(tmp) / "tok")
     n = args.iterations
     cfg["pretrain"].update(iterations=n, checkpoint_every=n)
     cfg["finetune"].update(iterations=n, eval_every=n)
-    common = dict(connectivity_dir=conn, features={"original": feats}, generated=[], tokenizer_dir=Path(tmp) / "tok", seed=0)
+    common = dict(connectivity_dir=conn, features={"original": feats}, generated=[],
+                  tokenizer_dir=Path(tmp) / "tok", seed=0)
     t, c = time.perf_counter(), time.process_time()
     pretrain(cfg, annotations=[ann / "R2R_train.json"], out_dir=Path(tmp) / "pre", **common)
     pre = time.perf_counter() - t, time.process_time() - c
@@ -102,7 +106,8 @@ def throughput(args, tmp):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--world", default="data/world")
-    ap.add_argument("--config", nargs="*", default=[], help="config overlays whose agent section is timed (default: config.yaml's)")
+    ap.add_argument("--config", nargs="*", default=[],
+                    help="config overlays whose agent section is timed (default: config.yaml's)")
     ap.add_argument("--iterations", type=int, default=20)
     ap.add_argument("--feature-dim", type=int, default=144)
     ap.add_argument("--viewpoints", type=int, default=1500)

@@ -2,7 +2,8 @@
 
 Builds panogenpp's DUET from the config's agent.model on torch's meta device (no memory, no
 weights), with a bert-base-uncased text encoder's shape (30,522 words, 512 positions: what
-`lxmert_init: unc-nlp/lxmert-base-uncased` or `bert_init: bert-base-uncased` loads) and the real features' widths (CLIP ViT-B/16's 512, ImageNet's
+`lxmert_init: unc-nlp/lxmert-base-uncased` or `bert_init: bert-base-uncased` loads) and the real features' widths
+(CLIP ViT-B/16's 512, ImageNet's
 1,000 logits), and prints each component's count beside DUET's. DUET's figures were counted by hand
 from its public code (cshizhe/VLN-DUET 747cf05: map_nav_src/models/vilmodel.py for fine-tuning,
 pretrain_src/model/vilmodel.py and pretrain_cmt.py for pre-training, R2R settings: 9 / 2 / 4 layers,

@@ -162,7 +162,8 @@ def main():
     extractor = EncoderExtractor(enc)
     n_fid = args.fid_samples
     fid_prompts = [str(c) for c in heldout["captions"][:n_fid]]
-    real = {"target views": extractor(heldout["images"][:n_fid]), "generic views": extractor(generic["images"][-n_fid:])}
+    real = {"target views": extractor(heldout["images"][:n_fid]),
+            "generic views": extractor(generic["images"][-n_fid:])}
     def reliance(cls, model, measure, header):
         """Load a pipeline folder and print one reliance measure (its first two columns' ratio)."""
         pipe = cls.from_pretrained(model, dtype=torch.float32)

@@ -25,7 +25,8 @@ def make_scan(rng, n_nodes, size=30.0, radius=3.2):
     dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
     adj = (dist < radius) & ~np.eye(n_nodes, dtype=bool)
     ids = [f"{k:032x}" for k in rng.integers(0, 2**62, n_nodes)]
-    return [Viewpoint(image_id=ids[i], pose=(1.0, 0.0, 0.0, float(pos[i, 0]), 0.0, 1.0, 0.0, float(pos[i, 1]), 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+    return [Viewpoint(image_id=ids[i], pose=(1.0, 0.0, 0.0, float(pos[i, 0]), 0.0, 1.0, 0.0, float(pos[i, 1]),
+                                             0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0),
                       included=True, visible=tuple(map(bool, adj[i])), unobstructed=tuple(map(bool, adj[i])),
                       height=1.5) for i in range(n_nodes)]
 

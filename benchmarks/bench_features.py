@@ -111,7 +111,8 @@ def whole_view_readouts(enc: ClipEncoder, images: np.ndarray) -> dict:
             sq = proc(images=list(images[i:i + 256]), size={"height": s, "width": s}, do_center_crop=False,
                       return_tensors="pt")["pixel_values"].float()
             squashed.append(image_embeds(enc.model, sq).numpy())
-    return {"mean of 3 crops": ClipEncoder(enc.name, crops=3).embed_images(images), "squashed": np.concatenate(squashed)}
+    return {"mean of 3 crops": ClipEncoder(enc.name, crops=3).embed_images(images),
+            "squashed": np.concatenate(squashed)}
 
 
 def panorama_mean(f: np.ndarray) -> np.ndarray:

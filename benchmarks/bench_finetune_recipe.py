@@ -52,7 +52,8 @@ def main():
             sys.exit(f"bench_finetune_recipe: {need} is missing; run the workflow to it (snakemake --cores 2 "
                      f"{work.relative_to(ROOT)}/agent/pretrain/none/seed{args.seed}/model.pt) first")
     print(f"{platform.processor() or platform.machine()}, torch {torch.__version__}, 1 thread; "
-          f"config {' + '.join(['config.yaml', *args.config])}, DUET seed {args.seed} from {init}, {args.iterations} iterations")
+          f"config {' + '.join(['config.yaml', *args.config])},"
+          f" DUET seed {args.seed} from {init}, {args.iterations} iterations")
     print("variant,lambda_tf,lambda_sample,lr,iteration,sr_val_seen,sr_val_unseen,mean_loss_tf")
     for spec in variants:
         name, lam_tf, lam_sample, lr = spec.split(":")

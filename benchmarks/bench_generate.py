@@ -51,13 +51,17 @@ def main():
     r = Renderer(house)
     panos = []
     for k in range(args.panoramas):
-        views = np.stack([r.perspective(k, *map(float, G.view_angles(ix)), w, h, math.radians(60))[0] for ix in range(36)])
-        panos.append(Panorama(house.scan, house.viewpoints[k].image_id, ["a photo of a living room with a sofa"] * 36, views))
+        views = np.stack([r.perspective(k, *map(float, G.view_angles(ix)), w, h,
+                                        math.radians(60))[0] for ix in range(36)])
+        panos.append(Panorama(house.scan, house.viewpoints[k].image_id,
+                              ["a photo of a living room with a sofa"] * 36, views))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {args.panoramas} panoramas x 36 views "
-          f"at {w}x{h}, {cfg['diffusion']['dtype']}, vae_slicing {cfg['diffusion']['vae_slicing']}, {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
+          f"at {w}x{h}, {cfg['diffusion']['dtype']}, vae_slicing {cfg['diffusion']['vae_slicing']},"
+          f" {cfg['generate']['steps']} steps, guidance {cfg['generate']['guidance_scale']}")
     for setting in ("inpaint", "outpaint"):
         rates = {}
-        for label, batch, group in (("one call per view", 1, 1), ("batched", cfg["generate"]["batch_size"], args.panoramas)):
+        for label, batch, group in (("one call per view", 1, 1),
+                                    ("batched", cfg["generate"]["batch_size"], args.panoramas)):
             g = {**cfg["generate"], "batch_size": batch, "group_size": group}
             gen = EnvironmentGenerator(setting, setting, cfg["diffusion"], None, g, cfg["views"], 0)
             gen.generate(panos[:1])  # warm-up

@@ -128,7 +128,8 @@ def main():
             m.unet(x, t, text)
         sync(dev)
         gen_s = (time.perf_counter() - t0) / args.gen_calls
-    out = {"device": torch.cuda.get_device_name() if dev.startswith("cuda") else platform.processor() or platform.machine(),
+    out = {"device": torch.cuda.get_device_name() if dev.startswith("cuda")
+                     else platform.processor() or platform.machine(),
            "threads": torch.get_num_threads(), "torch": torch.__version__, "kind": args.kind, "dtype": args.dtype,
            "mixed_precision": args.mixed_precision, "unet_params_M": round(n_unet / 1e6, 1), "resolution": res,
            "lora_batch": args.batch, "lora_s_per_step": round(step_s, 3), "lora_peak_mb": round(train_peak),

@@ -27,7 +27,8 @@ def psnr(a, b):
 
 
 def main():
-    house = generate_house(0, "train", 0, "warm", {"viewpoints": [12, 24], "two_floor_prob": 0.0, "room_finishes": False})
+    house = generate_house(0, "train", 0, "warm",
+                           {"viewpoints": [12, 24], "two_floor_prob": 0.0, "room_finishes": False})
     vp = 3
     yaw = 0.7
     house.viewpoints[vp].rotation = G.level_skybox_rotation(yaw)

@@ -37,7 +37,8 @@ def main():
     ap.add_argument("--snakemake", action="store_true", help="also time `snakemake --cores 2 world` on config.yaml")
     args = ap.parse_args()
     cfg = yaml.safe_load((ROOT / "config.yaml").read_text())
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}")
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores,"
+          f" python {platform.python_version()}")
 
     entries = plan(cfg["seed"], cfg["world"])
     t = time.perf_counter()
@@ -63,7 +64,8 @@ def main():
         c = dict(cfg, data_dir=str(tmp / "data"), results_dir=str(tmp / "results"))
         (tmp / "cfg.yaml").write_text(yaml.safe_dump(c))
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "world", "--configfile", str(tmp / "cfg.yaml")],
+        subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "world",
+                        "--configfile", str(tmp / "cfg.yaml")],
                        cwd=ROOT, check=True, capture_output=True)
         print(f"snakemake --cores 2 world (default config): {time.perf_counter() - t:.1f} s wall")
         shutil.rmtree(tmp)

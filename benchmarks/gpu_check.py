@@ -38,7 +38,8 @@ from PIL import Image
 from bench_realsize import peak_mb, sync, timed_calls
 from tools import standins
 
-SD2INP, CLIP, VIT = "stabilityai/stable-diffusion-2-inpainting", "openai/clip-vit-base-patch16", "google/vit-base-patch16-224"
+SD2INP, CLIP, VIT = ("stabilityai/stable-diffusion-2-inpainting", "openai/clip-vit-base-patch16",
+                     "google/vit-base-patch16-224")
 BERT, LXMERT = "bert-base-uncased", "unc-nlp/lxmert-base-uncased"
 
 
@@ -54,7 +55,8 @@ def inpainting(folder: Path, dev: str, dtype: str, res: int, views: int, steps: 
     pipe = load_pipeline(str(folder), True, dev, dtype, "sdpa", False)
     image = Image.fromarray(np.random.default_rng(0).integers(0, 256, (res, res, 3), dtype=np.uint8))
     mask = Image.fromarray(np.full((res, res), 255, np.uint8), "L")
-    call = dict(prompt=["a photo of a living room with a sofa"] * views, image=[image] * views, mask_image=[mask] * views,
+    call = dict(prompt=["a photo of a living room with a sofa"] * views, image=[image] * views,
+                mask_image=[mask] * views,
                 height=res, width=res, guidance_scale=7.5, output_type="np")
     pipe(**call, num_inference_steps=1)  # warm-up
     reset_peak(dev)
@@ -81,8 +83,10 @@ def lora(folder: Path, dev: str, dtype: str, res: int, batch: int, steps: int, t
     stamps = timed_calls(m.unet)
     cfg = {"device": dev, "dtype": dtype, "rank": 64, "alpha": 64, "dropout": 0.0, "text_encoder": True,
            "unet_targets": "self_attention",
-           "lr": 1e-7, "weight_decay": 0.0, "batch_size": batch, "grad_accum": 1, "steps": steps, "resolution": [res, res],
-           "mixed_precision": "bf16" if dtype == "bfloat16" else "no", "gradient_checkpointing": True, "min_snr_gamma": None, "noise_offset": 0.0,
+           "lr": 1e-7, "weight_decay": 0.0, "batch_size": batch, "grad_accum": 1,
+           "steps": steps, "resolution": [res, res],
+           "mixed_precision": "bf16" if dtype == "bfloat16" else "no", "gradient_checkpointing": True,
+           "min_snr_gamma": None, "noise_offset": 0.0,
            "mask_strategy": "PRM", "checkpoint_every": 10**9}
     reset_peak(dev)
     adapt.fit(m, "inpaint", pairs, cfg, tmp / "adapter", seed=0, progress=False)
@@ -153,7 +157,8 @@ def duet(bert: Path, lxmert: Path, dev: str, small: bool, ft_iters: int, pre_ite
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cuda")
-    ap.add_argument("--small", action="store_true", help="one-layer stand-ins, 64 px, few iterations: a check of the script")
+    ap.add_argument("--small", action="store_true",
+                    help="one-layer stand-ins, 64 px, few iterations: a check of the script")
     ap.add_argument("--dtype", default="bfloat16", help="diffusion dtype; float32 for a CPU without bf16 units "
                     "(AVX2 only: bf16 is emulated there, tens of times slower)")
     ap.add_argument("--models", help="stand-ins folder to reuse (default: built in a temporary folder)")
@@ -167,8 +172,10 @@ def main():
         standins.build(models, [SD2INP, CLIP, VIT, BERT, LXMERT], size="small" if small else "full")
         built = time.perf_counter() - t0
         res = 64 if small else 512
-        fig = {"device": torch.cuda.get_device_name() if dev.startswith("cuda") else platform.processor() or platform.machine(),
-               "torch": torch.__version__, "small": small, "diffusion_dtype": args.dtype, "standins_build_s": round(built)}
+        fig = {"device": torch.cuda.get_device_name() if dev.startswith("cuda")
+                         else platform.processor() or platform.machine(),
+               "torch": torch.__version__, "small": small,
+               "diffusion_dtype": args.dtype, "standins_build_s": round(built)}
         fig.update(inpainting(models / SD2INP, dev, args.dtype, res, 2 if small else 36, 2 if small else 10))
         fig.update(lora(models / SD2INP, dev, args.dtype, res, 8, 3 if small else 8, tmp))
         fig.update(features(models / CLIP, models / VIT, dev, 64 if small else 1024))

@@ -116,7 +116,8 @@ def training_pairs(views_dir: str | Path, caption_files: list[str | Path], max_p
         panos = [panos[i] for i in sorted(keep)]
     pairs = [pair for pano in panos for pair in by_pano[pano]]
     if not pairs:
-        raise PanogenError(f"adapt: no (view, caption) pairs in {', '.join(map(str, caption_files)) or 'no caption files'}; "
+        raise PanogenError(f"adapt: no (view, caption) pairs"
+                           f" in {', '.join(map(str, caption_files)) or 'no caption files'}; "
                            "run the captions rule first")
     return pairs
 
@@ -184,7 +185,8 @@ def loss_fn(scheduler, pred: torch.Tensor, latents: torch.Tensor, noise: torch.T
     if min_snr_gamma:
         abar = scheduler.alphas_cumprod.to(timesteps.device)[timesteps]
         snr = abar / (1 - abar)
-        w = torch.clamp(snr, max=min_snr_gamma) / (snr + 1 if scheduler.config.prediction_type == "v_prediction" else snr)
+        w = torch.clamp(snr, max=min_snr_gamma) / (snr + 1 if scheduler.config.prediction_type == "v_prediction"
+                                                   else snr)
         err = err * w
     return err.mean()
 

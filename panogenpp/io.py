@@ -64,7 +64,8 @@ def progress_bar(iterable=None, *, progress: bool, **kwargs):
     return tqdm(iterable, disable=None if progress else True, **kwargs)
 
 
-LIBRARY_BARS = (("huggingface_hub.utils", "disable_progress_bars"), ("transformers.utils.logging", "disable_progress_bar"),
+LIBRARY_BARS = (("huggingface_hub.utils", "disable_progress_bars"),
+                ("transformers.utils.logging", "disable_progress_bar"),
                 ("diffusers.utils.logging", "disable_progress_bar"))
 
 

@@ -474,7 +474,8 @@ def _check_ndh_item(item: object, where: str, scans: Collection[str] | None, tes
              f"{where}: field 'start_pano'.pano")
     for name in ("heading", "elevation"):
         if not is_number(_field(start, name, f"{where}: field 'start_pano'", R2R_FIX)):
-            raise PanogenError(f"{where}: field 'start_pano'.{name} must be a number (got {describe_value(start[name])}); "
+            raise PanogenError(f"{where}: field 'start_pano'.{name} must be a number"
+                               f" (got {describe_value(start[name])}); "
                                f"{R2R_FIX}")
     history = item["nav_history"]
     if not isinstance(history, list):
@@ -589,9 +590,12 @@ def load_bboxes(path: str | Path) -> dict[tuple[str, str], list[str]]:
         for obj_id, box in objects.items():
             if not isinstance(box, dict) or not isinstance(box.get("visible_pos"), list):
                 raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: field 'visible_pos' must be a list "
-                                   f"of view indices (got {describe_value(box.get('visible_pos') if isinstance(box, dict) else box)}); {fix}")
+                                   f"of view indices (got "
+                                   f"{describe_value(box.get('visible_pos') if isinstance(box, dict) else box)}); "
+                                   f"{fix}")
             views, boxes = box["visible_pos"], box.get("bbox2d")
-            bad = next((v for v in views if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < N_VIEWS), None)
+            bad = next((v for v in views if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < N_VIEWS),
+                       None)
             if bad is not None:
                 raise PanogenError(f"{path}: entry {key!r} object {obj_id!r}: visible_pos holds {describe_value(bad)}, "
                                    f"not a view index 0..{N_VIEWS - 1}; {fix}")

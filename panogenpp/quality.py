@@ -128,7 +128,8 @@ def mmd2_unbiased(x: np.ndarray, y: np.ndarray) -> float:
                  - 2 * kxy.mean())
 
 
-def kid(a: np.ndarray, b: np.ndarray, subsets: int = 100, subset_size: int = 1000, seed: int = 0) -> tuple[float, float]:
+def kid(a: np.ndarray, b: np.ndarray, subsets: int = 100,
+        subset_size: int = 1000, seed: int = 0) -> tuple[float, float]:
     """KID: mean and std of mmd2_unbiased over `subsets` random subsets of min(subset_size, |a|, |b|)
     rows of each set (drawn without replacement; seeded)."""
     a, b = _features_pair(a, b, "KID")
@@ -323,7 +324,8 @@ def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor
                "FID_std": fid_bootstrap_std(feats, [(s, v) for s, v, _, _ in items], real["_feats"],
                                             qcfg["fid_bootstrap"], seed, name),
                "KID": k, "KID_std": k_std, "colour FD": frechet_distance(thumbs, real["_thumbs"])}
-    seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"], f"regenerate it: {rebuild_command(f)}"),
+    seams = [seam_score(read_panorama(f, v, fmt, views_cfg["width"], views_cfg["height"],
+                                      f"regenerate it: {rebuild_command(f)}"),
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
             "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs,

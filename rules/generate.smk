@@ -17,7 +17,8 @@ def get_generate_input(w):
     inputs = {"captions": [f"{WORK}/captions/{scan}.jsonl" for scan in scans],
               "connectivity": [f"{DATA}/connectivity/{scan}_connectivity.json" for scan in scans]}
     models = set_settings(config, s)[1]  # the set's own base models (PanoGen's inpainting model)
-    inputs["base"] = base_weights(models["inpaint"]) + (base_weights(models["text2img"]) if s["setting"] == "outpaint" else [])
+    inputs["base"] = base_weights(models["inpaint"]) + (base_weights(models["text2img"])
+                                                        if s["setting"] == "outpaint" else [])
     if s["setting"] == "inpaint":
         inputs["views"] = [f"{WORK}/views/{scan}" for scan in scans]
     if s["adapters"]:

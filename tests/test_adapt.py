@@ -51,7 +51,8 @@ def data(tmp_path_factory):
 def cfg(**kw):
     c = dict(device="cpu", dtype="float32", rank=4, alpha=4, dropout=0.0, unet_targets="self_attention",
              text_encoder=True, gradient_checkpointing=False, lr=1e-3, weight_decay=0.0, resolution=[64, 48], steps=4,
-             grad_accum=1, batch_size=2, mixed_precision="no", mask_strategy="PRM", checkpoint_every=2, min_snr_gamma=None,
+             grad_accum=1, batch_size=2, mixed_precision="no", mask_strategy="PRM",
+             checkpoint_every=2, min_snr_gamma=None,
              noise_offset=0.0, max_panoramas=None)
     c.update(kw)
     return c
@@ -129,7 +130,8 @@ def test_saved_adapter_loads_into_the_pipelines(bases, data, tmp_path):
     assert not (tmp_path / "t2i" / "checkpoints").exists()
     from safetensors.torch import load_file
     probe = torch.randn(1, 4, 12, 16, generator=torch.Generator().manual_seed(2))
-    pipe = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None, requires_safety_checker=False)
+    pipe = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None,
+                                                   requires_safety_checker=False)
     pipe.set_progress_bar_config(disable=True)
 
     def generate(**kw):
@@ -148,7 +150,8 @@ def test_saved_adapter_loads_into_the_pipelines(bases, data, tmp_path):
     adapted = _unet_out(pipe.unet, pipe.text_encoder, pipe.tokenizer, probe)
     assert not torch.allclose(adapted, base_out, atol=1e-5)
     # save -> load reproduces outputs: a second load gives the same adapted output
-    again = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None, requires_safety_checker=False)
+    again = StableDiffusionPipeline.from_pretrained(bases / "text2img", safety_checker=None,
+                                                    requires_safety_checker=False)
     again.load_lora_weights(tmp_path / "t2i")
     assert torch.allclose(_unet_out(again.unet, again.text_encoder, again.tokenizer, probe), adapted, atol=1e-6)
     # the 4-channel adapter loads into the 9-channel inpainting UNet: the attention layers match

@@ -39,7 +39,8 @@ def write_features(path, world, seed, keep=lambda scan, vp: True):
     for scan in load_scans(conn / "scans.txt"):
         for vp in load_graph(conn, scan).nodes:
             if keep(scan, vp):
-                rows.append((scan, vp, rng(seed, "test-features", scan, vp).normal(size=(36, FEATURE_DIM + LOGITS_DIM))))
+                rows.append((scan, vp,
+                             rng(seed, "test-features", scan, vp).normal(size=(36, FEATURE_DIM + LOGITS_DIM))))
     write_shard(path, rows, 64, 48, 60)
     with h5py.File(path, "a") as f:
         f.attrs["feature_dim"], f.attrs["logits_dim"] = FEATURE_DIM, LOGITS_DIM
@@ -78,7 +79,8 @@ def test_tokenizer_round_trip(agent_world, tmp_path):
 
 def test_mlm_masking_rates_and_labels(agent_world):
     tok = load_tokenizer(agent_world["tok"], 80)
-    texts = [e["instruction"] for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
+    texts = [e["instruction"]
+             for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
     enc = tok(texts * 20, padding=True, return_tensors="pt")
     ids, att = enc["input_ids"], enc["attention_mask"]
     inputs, labels = mask_tokens(ids, att, tok, rng(0, "test"))
@@ -476,7 +478,8 @@ def test_the_default_text_length_reads_every_instruction_whole(world_dir, tmp_pa
     lengths = {task: max(len(tok(e["instruction"])["input_ids"]) for split in ("train", "val_seen", "val_unseen")
                          for e in expand_episodes(load_r2r(world_dir / "annotations" / f"{task}_{split}.json")))
                for task in ("R2R", "R4R")}
-    assert lengths["R4R"] > lengths["R2R"] and lengths["R4R"] <= cfg["model"]["max_text"] == cfg["tokenizer"]["max_length"], lengths
+    assert (lengths["R4R"] > lengths["R2R"]
+            and lengths["R4R"] <= cfg["model"]["max_text"] == cfg["tokenizer"]["max_length"]), lengths
 
 
 def test_a_sampled_training_walk_stops_at_its_goal(agent_world):

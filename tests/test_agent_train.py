@@ -101,7 +101,8 @@ def test_a_rerun_with_a_new_input_starts_again(agent_world, tmp_path):
 
     run_pretrain(agent_world, tmp_path / "out")  # finished: ckpt/last.pt at the last iteration
     before = weights(tmp_path / "out" / "model.pt")
-    texts = [e["instruction"] for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
+    texts = [e["instruction"]
+             for e in expand_episodes(load_r2r(agent_world["world"] / "annotations" / "R2R_train.json"))]
     build_tokenizer(texts, merge(CFG, {"tokenizer": {"vocab_size": 60}}), tmp_path / "tok2")  # another vocabulary size
     run_pretrain(agent_world, tmp_path / "out", tok=tmp_path / "tok2")
     run_pretrain(agent_world, tmp_path / "fresh", tok=tmp_path / "tok2")
@@ -169,13 +170,15 @@ def test_finetune_keeps_best_checkpoint_resumes_and_predicts(agent_world, tmp_pa
     capsys.readouterr()
     run_finetune(agent_world, tmp_path / "killed", init=init)  # resumes at iteration 2
     assert "starting again" not in capsys.readouterr().err
-    assert same(weights(tmp_path / "ft" / "ckpt" / "last.pt")["model"], weights(tmp_path / "killed" / "ckpt" / "last.pt")["model"])
+    assert same(weights(tmp_path / "ft" / "ckpt" / "last.pt")["model"],
+                weights(tmp_path / "killed" / "ckpt" / "last.pt")["model"])
     assert same(weights(tmp_path / "ft" / "best.pt"), weights(tmp_path / "killed" / "best.pt"))
 
     ann = agent_world["world"] / "annotations" / "R2R_val_unseen.json"
     preds = predict(pick(CFG, AGENT_KEYS["predict"]), checkpoint=tmp_path / "ft" / "best.pt",
                     connectivity_dir=agent_world["world"] / "connectivity",
-                    annotations=ann, features_path=agent_world["features"]["original"], tokenizer_dir=agent_world["tok"])
+                    annotations=ann, features_path=agent_world["features"]["original"],
+                    tokenizer_dir=agent_world["tok"])
     episodes = expand_episodes(load_r2r(ann))
     assert [p["instr_id"] for p in preds] == [e["instr_id"] for e in episodes]
     for p, e in zip(preds, episodes):

@@ -149,7 +149,8 @@ def captioned(tmp_path):
     for ix in range(36):
         Image.new("RGB", (8, 8), (ix, 0, 0)).save(views / "scanA" / "vp1" / f"{ix}.png")
     captions.parent.mkdir()
-    captions.write_text("".join(json.dumps({"scan": "scanA", "viewpoint": "vp1", "view": ix, "caption": "a room"}) + "\n"
+    captions.write_text("".join(json.dumps({"scan": "scanA", "viewpoint": "vp1",
+                                            "view": ix, "caption": "a room"}) + "\n"
                                 for ix in range(36)))
     return views, captions
 
@@ -391,7 +392,8 @@ def test_rerun_after_a_kill_removes_only_its_own_stale_temporaries(tmp_path):
 
 
 @pytest.mark.parametrize("error, line, status", [
-    (PermissionError(13, "Permission denied", "out/table.csv"), "panogenpp: error: out/table.csv: Permission denied; ", 1),
+    (PermissionError(13, "Permission denied", "out/table.csv"),
+     "panogenpp: error: out/table.csv: Permission denied; ", 1),
     (KeyboardInterrupt(), "panogenpp: interrupted; run the same command again to resume", 130),
 ])
 def test_stage_cli_error_is_one_line(capsys, error, line, status):
@@ -541,7 +543,8 @@ def test_a_mistyped_model_folder_stops_before_a_finished_adapter_is_touched(gene
     before = output_hashes(base)
     adapter = base / "work" / "adapters" / "text2img" / "pytorch_lora_weights.safetensors"
     cfg = yaml.safe_load(config.read_text())
-    cfg["diffusion"]["text2img"] += "x"  # a changed param: without the check Snakemake reruns adapt, deleting its outputs first
+    # a changed param: without the check Snakemake reruns adapt, deleting its outputs first
+    cfg["diffusion"]["text2img"] += "x"
     typo = tmp_path / "typo.yaml"
     typo.write_text(yaml.safe_dump(cfg, sort_keys=False))
     run = subprocess.run([*SNAKEMAKE, "all_adapters", "--cores", "1", "--configfile", str(typo)], cwd=ROOT,
@@ -563,7 +566,8 @@ def test_agent_weights_that_do_not_load_are_one_line(tmp_path):
     cases = {"garbage.pt": (bytes(range(128, 256)) * 4, "not a torch file of agent weights (", True),
              "list.pt": ([1, 2], "not a state dict of agent weights", True),
              "wider.pt": ({"weight": torch.zeros(2, 4), "bias": torch.zeros(2)},
-                          "weights of another model size (1 tensors differ, e.g. weight (2, 4) against the configured (2, 3))",
+                          "weights of another model size (1 tensors differ,"
+                          " e.g. weight (2, 4) against the configured (2, 3))",
                           False),
              "fewer.pt": ({"weight": torch.zeros(2, 3)}, "(1 missing, 0 unexpected, e.g. bias)", False),
              "missing.pt": (None, "agent weights missing", True)}

@@ -408,7 +408,8 @@ def test_a_blank_caption_is_one_line_naming_the_view(world_setup, tmp_path):
     with pytest.raises(PanogenError) as e:
         read_captions(out)
     msg = str(e.value)
-    assert msg.startswith(f"{out}: line 41: view {record['view']} of viewpoint {record['viewpoint']} has a blank caption")
+    assert msg.startswith(f"{out}: line 41: view {record['view']}"
+                          f" of viewpoint {record['viewpoint']} has a blank caption")
     assert "snakemake --cores 2 -f" in msg and "\n" not in msg
 
     class Blank:
@@ -511,7 +512,8 @@ def test_blip2_captions_end_to_end(tiny_t5, tmp_path):
     items = list_views(views, SCAN)[:12]
     caps4 = make_captioner(blip_cfg(tiny_t5, batch_size=4), 0, None).caption(items)
     caps1 = make_captioner(blip_cfg(tiny_t5, batch_size=1), 0, None).caption(items)
-    assert CAPTIONS["num_beams"] > 1 and not CAPTIONS["prepend_prompt"]  # config.yaml: LAVIS's beam search, PanoGen's storage
+    # config.yaml: LAVIS's beam search, PanoGen's storage
+    assert CAPTIONS["num_beams"] > 1 and not CAPTIONS["prepend_prompt"]
     assert caps1 == caps4  # deterministic decoding: a view's caption does not depend on its batch
     assert all(isinstance(c, str) and c and not c.startswith("a photo of") for c in caps4)
     assert len(set(caps4)) >= 2  # the words depend on the image
@@ -552,7 +554,8 @@ def test_blip2_bad_config(tiny_t5):
         make_captioner(blip_cfg(tiny_t5, dtype="float8"), 0, None)
     with pytest.raises(PanogenError, match=r"^captions.num_beams: 0 must be at least 1$"):
         make_captioner(blip_cfg(tiny_t5, num_beams=0), 0, None)
-    with pytest.raises(PanogenError, match=r"^captions.min_new_tokens: 9 must lie in 0 .. captions.max_new_tokens \(8\)$"):
+    with pytest.raises(PanogenError,
+                       match=r"^captions.min_new_tokens: 9 must lie in 0 .. captions.max_new_tokens \(8\)$"):
         make_captioner(blip_cfg(tiny_t5, min_new_tokens=9), 0, None)
     with pytest.raises(PanogenError, match="captions.backend"):
         make_captioner({**CAPTIONS, "backend": "llava"}, 0, None)

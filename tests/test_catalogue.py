@@ -85,7 +85,8 @@ class Inputs:
         f = self.tmp / "captions" / f"{self.scan}.jsonl"
         if not f.exists():
             f.parent.mkdir(parents=True)
-            f.write_text("".join(json.dumps({"scan": self.scan, "viewpoint": vp, "view": ix, "caption": "a room"}) + "\n"
+            f.write_text("".join(json.dumps({"scan": self.scan, "viewpoint": vp,
+                                             "view": ix, "caption": "a room"}) + "\n"
                                  for vp in self.viewpoints()[:2] for ix in range(36)))
         return f
 
@@ -633,7 +634,8 @@ def rule_generate_inconsistent(r):  # captions that miss a view of a viewpoint i
                 if v.included]
     vp = select_viewpoints(included, cfg["generate"]["max_per_scan"], cfg["seed"], r.train)[0]
     captions = r.spoil(r.work("captions", f"{r.train}.jsonl"),
-                       lambda p: jsonl_edit(p, lambda rs: rs.remove(next(x for x in rs if (x["viewpoint"], x["view"]) == (vp, 4)))))
+                       lambda p: jsonl_edit(p, lambda rs: rs.remove(next(x for x in rs
+                                                                         if (x["viewpoint"], x["view"]) == (vp, 4)))))
     return (*_generate_job(r), [str(captions), f"viewpoint {vp} view 4", "snakemake --cores 2 -f"])
 
 
@@ -868,7 +870,8 @@ def rule_sanity_eval_malformed(r):  # an episode without its path
 
 @rule_case("inconsistent", 3)
 def rule_sanity_eval_inconsistent(r):  # a path through a viewpoint the scan's connectivity does not have
-    ann = r.spoil(r.data("annotations", "R2R_test.json"), lambda p: edit_json(p, lambda d: d[0]["path"].__setitem__(1, "f" * 32)))
+    ann = r.spoil(r.data("annotations", "R2R_test.json"),
+                  lambda p: edit_json(p, lambda d: d[0]["path"].__setitem__(1, "f" * 32)))
     return (*_sanity_eval_job(r), [str(ann), "item 0", "f" * 32])
 
 
@@ -932,7 +935,8 @@ def rule_agent_finetune_malformed(r):  # a torch file that is not a state dict
 
 @rule_case("inconsistent", 3)
 def rule_agent_finetune_inconsistent(r):  # pre-trained weights of another model width
-    pretrained = r.spoil(r.work("agent", "pretrain", "outpaint", "seed0", "model.pt"), lambda p: torch_edit(p, narrower))
+    pretrained = r.spoil(r.work("agent", "pretrain", "outpaint", "seed0", "model.pt"),
+                         lambda p: torch_edit(p, narrower))
     return (*_agent_finetune_job(r), [str(pretrained), "weights of another model size"])
 
 
@@ -951,7 +955,8 @@ def rule_captions_json_unreadable(r):
 
 @rule_case("malformed", 4)
 def rule_captions_json_malformed(r):  # a caption that is not a string
-    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"), lambda p: jsonl_edit(p, lambda rs: rs[5].update(caption=5)))
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"),
+                       lambda p: jsonl_edit(p, lambda rs: rs[5].update(caption=5)))
     return (*_captions_json_job(r), [f"{captions}: line 6", "bad field types"])
 
 
@@ -1016,7 +1021,8 @@ def rule_agent_tokenizer_malformed(r):  # an episode without its instructions
 @rule_case("inconsistent", 4)
 def rule_agent_tokenizer_inconsistent(r):  # instructions with more distinct characters than the vocabulary's size
     ann = r.spoil(r.data("annotations", "R2R_train.json"),
-                  lambda p: edit_json(p, lambda d: d[0]["instructions"].__setitem__(0, "".join(map(chr, range(0x4E00, 0x5300))))))
+                  lambda p: edit_json(p, lambda d: d[0]["instructions"].__setitem__(
+                      0, "".join(map(chr, range(0x4E00, 0x5300))))))
     return (*_agent_tokenizer_job(r), ["agent.tokenizer.vocab_size 1000", f"instructions of {ann}", "distinct"])
 
 
@@ -1037,8 +1043,10 @@ def rule_world_annotations_unreadable(r):
 
 @rule_case("malformed", 5)
 def rule_world_annotations_malformed(r):  # the metadata without its per-view part
-    meta = r.spoil(r.data("v1", "scans", r.unseen, "world_metadata.json"), lambda p: edit_json(p, lambda d: d.pop("views")))
-    return (*_world_annotations_job(r), [str(meta), "corrupt world metadata", "views", f"snakemake --cores 2 -f {meta}"])
+    meta = r.spoil(r.data("v1", "scans", r.unseen, "world_metadata.json"),
+                   lambda p: edit_json(p, lambda d: d.pop("views")))
+    return (*_world_annotations_job(r),
+            [str(meta), "corrupt world metadata", "views", f"snakemake --cores 2 -f {meta}"])
 
 
 @rule_case("inconsistent", 5)

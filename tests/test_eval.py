@@ -280,11 +280,13 @@ GOOD = [["a", 0.5, 0.0], ["b", 0.0, 0.0]]
     ([{"instr_id": "1_0", "trajectory": [["a", 0, 0], [3, 0.5, 0]]}],
      "field 'trajectory'[1][0] (viewpoint id) must be a string (got 3)"),
     ([{"instr_id": "1_0", "trajectory": [["a", 0]]}], "field 'trajectory'[0] must be [viewpoint id"),
-    ([{"instr_id": "1_0", "trajectory": [["a", 0, 0], ["x", 0, 0]]}], "'trajectory'[1] viewpoint 'x' is not a navigable"),
+    ([{"instr_id": "1_0", "trajectory": [["a", 0, 0], ["x", 0, 0]]}],
+     "'trajectory'[1] viewpoint 'x' is not a navigable"),
     ([{"instr_id": "1_0", "trajectory": []}], "item 0 (instr_id '1_0'): field 'trajectory' is empty"),
     ([{"instr_id": "1_0", "trajectory": GOOD}, {"instr_id": "1_0", "trajectory": GOOD}],
      "item 1 (instr_id '1_0'): field 'instr_id' duplicates item 0"),
-    ([{"instr_id": "1_0", "trajectory": [["b", 0, 0]]}], "field 'trajectory'[0] is at 'b', not at the episode's start 'a'"),
+    ([{"instr_id": "1_0", "trajectory": [["b", 0, 0]]}],
+     "field 'trajectory'[0] is at 'b', not at the episode's start 'a'"),
     ({"1_0": GOOD}, "top level must be a JSON list"),
     ([{"instr_id": 10, "trajectory": GOOD}], "field 'instr_id' must be a string"),
 ])
@@ -456,7 +458,8 @@ def test_reverie_metrics_by_hand(reverie, conn, g, walk, obj, expected):
 
 def test_reverie_files_are_scored_with_grounding_and_checked(reverie, conn, tmp_path, capsys):
     preds = tmp_path / "preds.json"
-    ev.write_submission(preds, [{"instr_id": "4_3_0", "trajectory": [["a", 0, 0], ["b", 0, 0], ["c", 0, 0]], "pred_objid": 3},
+    ev.write_submission(preds, [{"instr_id": "4_3_0",
+                                 "trajectory": [["a", 0, 0], ["b", 0, 0], ["c", 0, 0]], "pred_objid": 3},
                                 {"instr_id": "4_3_1", "trajectory": [["a", 0, 0], ["b", 0, 0]], "pred_objid": 9}])
     summaries, _ = ev.evaluate_files(preds, [reverie], conn)
     assert summaries[0]["SR"] == 50.0 and summaries[0]["RGS"] == 50.0 and summaries[0]["RGSPL"] == 50.0

@@ -61,7 +61,8 @@ def test_clip_encoder_dims_and_determinism(tiny_clip):
     assert f.shape == (36, 12) and f.dtype == np.float32 and enc.dim == 12 and enc.logits_dim == 0
     assert np.array_equal(f, clip_encoder(str(tiny_clip / "clip"), batch_size=7).encode(_views(0)))  # same bytes
     assert np.allclose(f, clip_encoder(str(tiny_clip / "clip"), batch_size=36).encode(_views(0)), atol=1e-5)
-    pre = clip_encoder(str(tiny_clip / "clip"), pre_projection=True, logits="imagenet", logits_model=str(tiny_clip / "vit"))
+    pre = clip_encoder(str(tiny_clip / "clip"), pre_projection=True, logits="imagenet",
+                       logits_model=str(tiny_clip / "vit"))
     g = pre.encode(_views(0))
     assert g.shape == (36, 24 + 1000) and pre.dim == 1024 and pre.feature_dim == 24 and pre.logits_dim == 1000
 

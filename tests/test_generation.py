@@ -107,7 +107,8 @@ def test_outpaint_order_makes_every_view_once_after_its_source():
 
 @pytest.fixture(scope="module")
 def gens(tiny_bases):
-    cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5, canvas="reproject", loop_closure=True,
+    cfg = dict(steps=2, guidance_scale=3.0, batch_size=12, group_size=2, keep=0.5,
+               canvas="reproject", loop_closure=True,
                mask_strategy="PRM", paste_back=True, frame=None, schedulers={"text2img": None, "inpaint": None})
     return {s: EnvironmentGenerator(s, s, _diffusion(tiny_bases), None, cfg, VIEWS, 0) for s in ("inpaint", "outpaint")}
 
@@ -135,7 +136,8 @@ def test_inpainting_setting_keeps_the_centre_crop_and_is_deterministic(gens, pan
     assert all(np.array_equal(a, b) for a, b in zip(out, again))
 
 
-@pytest.mark.parametrize("setting, canvas", [("inpaint", "reproject"), ("outpaint", "reproject"), ("outpaint", "shift")])
+@pytest.mark.parametrize("setting, canvas", [("inpaint", "reproject"),
+                                             ("outpaint", "reproject"), ("outpaint", "shift")])
 def test_pipelines_draw_at_the_frame_and_views_come_back_at_their_size(gens, panos, tiny_bases, setting, canvas):
     """generate.frame (SD 2.1's 512 x 512 at full size): every pipeline call is at the frame, every
     view comes back at the views' size; PRM's mask keeps PRM_CROP of the frame's sides (128 of 512),
@@ -218,7 +220,8 @@ def test_a_set_of_panogens_settings_uses_and_records_them(gens, panos, tiny_base
     assert {k: record[k] for k in ("canvas", "loop_closure", "paste_back", "schedulers", "models")} == {
         "canvas": "shift", "loop_closure": False, "paste_back": False, "schedulers": pg.schedulers,
         "models": {"inpaint": str(tiny_bases / "inpaint"), "text2img": str(tiny_bases / "text2img")}}
-    with pytest.raises(PanogenError, match=r"generate.sets.x.schedulers.text2img .*'Euler' is not a diffusers scheduler"):
+    with pytest.raises(PanogenError,
+                       match=r"generate.sets.x.schedulers.text2img .*'Euler' is not a diffusers scheduler"):
         EnvironmentGenerator("x", "outpaint", _diffusion(tiny_bases), None,
                              {**gcfg, "schedulers": {"text2img": "Euler", "inpaint": None}}, VIEWS, 0)
 
@@ -376,7 +379,8 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
     (bad / "adapter.json").write_text(json.dumps({"kind": "inpaint", "base": str(tiny_bases / "inpaint")}))
     diffusion = dict(text2img=str(tiny_bases / "text2img"), inpaint=str(tiny_bases / "inpaint"), device="cpu",
                      dtype="float32", attention="sdpa", vae_slicing=True)
-    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, canvas="reproject", loop_closure=False,
+    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5,
+               canvas="reproject", loop_closure=False,
                mask_strategy="PRM", paste_back=True, frame=None, schedulers={"text2img": None, "inpaint": None})
     with pytest.raises(PanogenError, match="does not fit"):
         EnvironmentGenerator("x", "inpaint", diffusion, {"inpaint": str(bad)}, cfg, dict(width=W, height=H, vfov=60), 0)
@@ -387,7 +391,8 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
 
 @pytest.mark.parametrize("record, says", [
     ({"kind": "text2img", "base": "TEXT2IMG"}, "trained as the text2img adapter of TEXT2IMG, but given as the inpaint"),
-    ({"kind": "inpaint", "base": "/elsewhere/sd-inpaint"}, "trained as the inpaint adapter of /elsewhere/sd-inpaint, but"),
+    ({"kind": "inpaint", "base": "/elsewhere/sd-inpaint"},
+     "trained as the inpaint adapter of /elsewhere/sd-inpaint, but"),
     (None, "cannot read the adapter's record"),
 ])
 def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record, says):
@@ -404,7 +409,8 @@ def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record
     if record is not None:
         record["base"] = record["base"].replace("TEXT2IMG", str(tiny_bases / "text2img"))
         (folder / "adapter.json").write_text(json.dumps(record))
-    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5, canvas="reproject", loop_closure=False,
+    cfg = dict(steps=1, guidance_scale=1.0, batch_size=4, group_size=1, keep=0.5,
+               canvas="reproject", loop_closure=False,
                mask_strategy="PRM", paste_back=True, frame=None, schedulers={"text2img": None, "inpaint": None})
     with pytest.raises(PanogenError) as err:
         EnvironmentGenerator("x", "inpaint", _diffusion(tiny_bases), {"inpaint": str(folder)}, cfg, VIEWS, 0)

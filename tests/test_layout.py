@@ -21,7 +21,8 @@ def _imports(path: Path, package: str) -> list[str]:
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")[:len(package.split(".")) - node.level + 1]
-                out += [".".join(base + [node.module])] if node.module else [".".join(base + [a.name]) for a in node.names]
+                out += ([".".join(base + [node.module])] if node.module
+                        else [".".join(base + [a.name]) for a in node.names])
             else:
                 out.append(node.module)
     return out

@@ -147,7 +147,8 @@ def fit_line(work: Path, pcfg: dict, cfg: dict = CFG) -> tuple[dict, list[int]]:
         x = torch.linspace(-1, 1, 8)[:, None]
         return (lin(x) - 3 * x).pow(2).mean(), {}
 
-    s = run_phase("line", pcfg, cfg, "model", work, {"lin": lin}, [{"params": list(lin.parameters()), "lr": pcfg["lr"]}],
+    s = run_phase("line", pcfg, cfg, "model", work, {"lin": lin},
+                  [{"params": list(lin.parameters()), "lr": pcfg["lr"]}],
                   step_fn)
     return s, ran
 

@@ -149,7 +149,8 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
     # the later set against the earlier one, on the same panoramas: noise minus copy, all above 0
     d = pd.read_csv(tmp_path / "d.csv").iloc[0]
     assert (d["set"], d["reference_set"], d["panoramas"]) == ("noise", "same", 2)
-    assert d["difference"] == pytest.approx(noise["FID"] - same["FID"], rel=1e-5) and 0 < d["low"] <= d["difference"] <= d["high"]
+    assert (d["difference"] == pytest.approx(noise["FID"] - same["FID"], rel=1e-5)
+            and 0 < d["low"] <= d["difference"] <= d["high"])
     # colour FD: the thumbnails' Frechet distance, by hand for the noise set
     from panogenpp.quality import thumbnail_features
 
@@ -184,7 +185,8 @@ def test_fid_difference_pairs_the_panoramas_and_refuses_other_ones():
     near = {"set": "near", "_feats": g.normal(size=(200, 4)), "_panoramas": panos}
     far = {"set": "far", "_feats": g.normal(size=(200, 4)) + 1.5, "_panoramas": panos}
     d = fid_difference(near, far, real, 200, 0.95, np.random.default_rng(0))
-    assert d["difference"] == pytest.approx(frechet_distance(near["_feats"], real) - frechet_distance(far["_feats"], real))
+    assert d["difference"] == pytest.approx(frechet_distance(near["_feats"], real)
+                                            - frechet_distance(far["_feats"], real))
     assert d["difference"] < 0 and d["high"] < 0 and d["excludes_zero"] and d["panoramas"] == 10
     same = fid_difference(near, near, real, 50, 0.95, np.random.default_rng(0))
     assert (same["difference"], same["low"], same["high"]) == (0.0, 0.0, 0.0)

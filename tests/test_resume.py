@@ -115,7 +115,8 @@ def test_killed_run_resumes_to_the_same_bytes(stage, generated_run, tmp_path, te
     for path, mtime in kept.items():  # nothing finished before the kill was written again
         assert path.stat().st_mtime_ns == mtime, path
     if stage == "captions":
-        assert _first_progress(logs / "captions" / f"{part.name[:-len('.jsonl.partial')]}.log", "captions") == lines_kept
+        assert _first_progress(logs / "captions" / f"{part.name[:-len('.jsonl.partial')]}.log",
+                               "captions") == lines_kept
     elif stage == "adapt":
         assert _first_progress(logs / "adapt" / f"{kind}.log", f"adapt {kind}") == step
     else:  # the staged panoramas of the killed job among the kept files

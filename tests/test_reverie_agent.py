@@ -266,7 +266,8 @@ def test_og_pretraining_and_finetuning_teach_the_agent_to_point_at_the_target(re
     world = reverie_world
     ann = world["world"] / "annotations"
     cfg = copy.deepcopy(CFG)
-    cfg["pretrain"].update(iterations=60, batch_size=8, checkpoint_every=60, tasks={"mlm": 0, "mrm": 0, "sap": 1, "og": 3})
+    cfg["pretrain"].update(iterations=60, batch_size=8, checkpoint_every=60,
+                           tasks={"mlm": 0, "mrm": 0, "sap": 1, "og": 3})
     pretrain(cfg, connectivity_dir=world["world"] / "connectivity", annotations=[ann / "REVERIE_train.json"],
              features=world["features"], generated=["gen"], tokenizer_dir=world["tok"], out_dir=tmp_path / "pre",
              seed=0, objects=world["objects"])
@@ -293,7 +294,8 @@ def test_og_pretraining_and_finetuning_teach_the_agent_to_point_at_the_target(re
     print(f"grounding accuracy at the path's end: {before:.3f} untrained, {after:.3f} pre-trained, chance {chance:.3f}")
     assert chance < 0.7 and after > chance + 0.15 and after > before, (before, after, chance)
 
-    res = finetune(cfg, connectivity_dir=world["world"] / "connectivity", train_annotations=[ann / "REVERIE_train.json"],
+    res = finetune(cfg, connectivity_dir=world["world"] / "connectivity",
+                   train_annotations=[ann / "REVERIE_train.json"],
                    val_annotations={"val_unseen": ann / "REVERIE_val_unseen.json"}, features=world["features"],
                    generated=["gen"], replace_prob=0.5, tokenizer_dir=world["tok"], init=tmp_path / "pre" / "model.pt",
                    out_dir=tmp_path / "ft", seed=0, objects=world["objects"])

@@ -48,7 +48,8 @@ def real_config(small: Path, tmp: Path) -> dict:
                "captions": {"model": str(small / BLIP2), "device": "cpu", "max_new_tokens": 3},
                "diffusion": {"text2img": str(small / SD21), "inpaint": str(small / SD2INP), "device": "cpu"},
                "adapt": {"steps": 1, "batch_size": 2, "resolution": [64, 64], "checkpoint_every": 1},
-               "generate": {"steps": 1, "frame": [64, 64], "sets": {"panogen": {"models": {"inpaint": str(small / SD2INP)}}}}}
+               "generate": {"steps": 1, "frame": [64, 64],
+                            "sets": {"panogen": {"models": {"inpaint": str(small / SD2INP)}}}}}
     return merge(load_config(ROOT / "configs/real.yaml"), overlay)
 
 
@@ -66,7 +67,8 @@ FLOAT32 = {"captions": {"dtype": "float32"}, "diffusion": {"dtype": "float32"}, 
 @pytest.mark.workflow
 def test_the_real_paths_run_on_the_real_architectures(small, tmp_path):
     cfg = real_config(small, tmp_path)
-    assert cfg["captions"]["dtype"] == cfg["diffusion"]["dtype"] == "bfloat16" and cfg["adapt"]["mixed_precision"] == "bf16"
+    assert (cfg["captions"]["dtype"] == cfg["diffusion"]["dtype"] == "bfloat16"
+            and cfg["adapt"]["mixed_precision"] == "bf16")
     run_the_real_paths(merge(cfg, FLOAT32), tmp_path, torch.float32)
 
 
@@ -164,7 +166,8 @@ def test_a_folder_of_another_architecture_stops_with_one_line(small, tmp_path):
     with pytest.raises(PanogenError) as err:
         check_models(merge(cfg, {"diffusion": {"text2img": str(bad)}}))
     msg = str(err.value)
-    assert "\n" not in msg and msg.startswith(f"config: diffusion.text2img: {bad} (StableDiffusionPipeline) does not fit")
+    assert "\n" not in msg and msg.startswith(f"config: diffusion.text2img: {bad}"
+                                              f" (StableDiffusionPipeline) does not fit")
     assert "cross-attention width 768 against the text encoder's 1024" in msg
 
     # the text-to-image model given as the inpainting model: 4 input channels, not 9

@@ -21,7 +21,8 @@ SKY = 256  # the embedded default's skybox face size
 
 @pytest.fixture(scope="module")
 def house():
-    return generate_house(0, "train", 0, "warm", {"viewpoints": [12, 24], "two_floor_prob": 0.0, "room_finishes": False})
+    return generate_house(0, "train", 0, "warm",
+                          {"viewpoints": [12, 24], "two_floor_prob": 0.0, "room_finishes": False})
 
 
 def _jpeg(a, q=95):
@@ -36,7 +37,8 @@ def psnr(a, b):
 
 def _with_marker(house, vp, heading, elevation, dist=0.3, size=0.012):
     """The house plus a small box at a known heading/elevation from viewpoint vp (docs/FORMATS.md)."""
-    d = np.array([math.sin(heading) * math.cos(elevation), math.cos(heading) * math.cos(elevation), math.sin(elevation)])
+    d = np.array([math.sin(heading) * math.cos(elevation),
+                  math.cos(heading) * math.cos(elevation), math.sin(elevation)])
     c = house.viewpoints[vp].position + dist * d
     import copy
     h = copy.copy(house)
@@ -129,7 +131,8 @@ def test_skybox_small_and_equirect_sources(house, sliced):
     vp = 4
     faces, views = out[vp]
     rot = house.viewpoints[vp].rotation
-    small = np.concatenate([np.asarray(Image.fromarray(f).resize((SKY // 2, SKY // 2), Image.BILINEAR)) for f in faces], 1)
+    small = np.concatenate([np.asarray(Image.fromarray(f).resize((SKY // 2, SKY // 2), Image.BILINEAR))
+                            for f in faces], 1)
     small_faces = small.reshape(SKY // 2, 6, SKY // 2, 3).transpose(1, 0, 2, 3)
     from_small = Slicer(W, H, VFOV).from_cube(small_faces, rot)
     # equirect source: a panorama in the skybox frame (centre column = face 3)
@@ -271,7 +274,8 @@ def test_equirect_of_wrong_aspect_ratio(tmp_path, house):
     Image.new("RGB", (300, 200)).save(eq / f"{vps[0].image_id}.jpg")
     run = _cli("--connectivity", str(conn), "--images", str(eq), "--out", str(tmp_path / "v"), "--source", "equirect")
     assert run.returncode == 1 and "Traceback" not in run.stderr
-    assert len(run.stderr.strip().splitlines()) == 1 and "aspect" in run.stderr and f"{vps[0].image_id}.jpg" in run.stderr
+    assert (len(run.stderr.strip().splitlines()) == 1 and "aspect" in run.stderr
+            and f"{vps[0].image_id}.jpg" in run.stderr)
 
 
 def test_skybox_small_with_bad_shape(tmp_path):

@@ -112,7 +112,8 @@ def test_the_pipeline_so_far_and_a_second_run_does_nothing(pipeline_run, test_co
     duet = curves[curves["method"] == "DUET"]
     best = duet[duet["iteration"] > 0]["SR val_unseen"].max()  # iteration 0, the pre-trained agent, is not kept
     # one seed: the table scores best.pt, the checkpoint of the curve's best val_unseen SR
-    assert float(str(table.set_index("method").loc["DUET", "val_unseen SR"]).split(" ")[0]) == pytest.approx(best, abs=0.006)
+    assert (float(str(table.set_index("method").loc["DUET", "val_unseen SR"]).split(" ")[0])
+            == pytest.approx(best, abs=0.006))
     assert (tmp_path / "results" / "figures" / "r2r_table_finetune.png").stat().st_size > 5000
     n_val = len(json.loads((data / "annotations" / "R2R_val_seen.json").read_text()))
     scores = pd.read_csv(tmp_path / "results" / "r2r_table_scores.csv")
@@ -296,7 +297,8 @@ def test_every_number_of_the_config_is_checked_finite(test_config):
         node[key[-1]] = (math.nan, math.inf, -math.inf)[n % 3]
         with pytest.raises(PanogenError) as err:
             check_config(cfg)
-        assert str(err.value).startswith(f"config: {'.'.join(map(str, key))}: ") and "not a finite number" in str(err.value)
+        assert (str(err.value).startswith(f"config: {'.'.join(map(str, key))}: ")
+                and "not a finite number" in str(err.value))
 
 
 def test_a_key_missing_from_the_merge_is_named(test_config):
@@ -320,12 +322,14 @@ def test_an_overlay_changes_only_what_it_names(tmp_path):
     base, test = load_config(), load_config(ROOT / "configs" / "test.yaml")
     assert test["world"]["houses"] == {"train": 1, "val_unseen": 1, "test": 1}
     assert test["world"]["families"]["train"] == ["warm"] and test["world"]["viewpoints"] == base["world"]["viewpoints"]
-    assert test["world"]["skybox"]["size"] == 64 and test["world"]["skybox"]["small"] == base["world"]["skybox"]["small"]
+    assert (test["world"]["skybox"]["size"] == 64
+            and test["world"]["skybox"]["small"] == base["world"]["skybox"]["small"])
     assert test["generate"]["sets"] == base["generate"]["sets"] and test["agent"]["model"] == base["agent"]["model"]
     overlay = tmp_path / "seeds.yaml"
     overlay.write_text("experiments: {seeds: [3, 4, 5]}\nresults_dir: " + str(tmp_path / "results") + "\n")
     both = load_config(ROOT / "configs" / "test.yaml", overlay)
-    assert both["experiments"]["seeds"] == [3, 4, 5] and both["experiments"]["ablations"] == test["experiments"]["ablations"]
+    assert (both["experiments"]["seeds"] == [3, 4, 5]
+            and both["experiments"]["ablations"] == test["experiments"]["ablations"])
     assert {k: v for k, v in both.items() if k not in ("experiments", "results_dir")} == \
         {k: v for k, v in test.items() if k not in ("experiments", "results_dir")}
     run = _snakemake("world_annotations", "--cores", "1", "-n", "--configfile", str(ROOT / "configs" / "test.yaml"),

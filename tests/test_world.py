@@ -268,7 +268,8 @@ def test_r4r_joins_paths_like_r4r(world_dir, test_config):
         assert gap <= 3.0
         assert it["path"][:len(a["path"]) - 1] == a["path"][:-1] and it["path"][-(len(b["path"]) - 1):] == b["path"][1:]
         assert it["distance"] == pytest.approx(a["distance"] + gap + b["distance"], abs=1e-5)
-        assert len(it["instructions"]) == 9 and it["instructions"][0] == f"{a['instructions'][0]} {b['instructions'][0]}"
+        assert (len(it["instructions"]) == 9
+                and it["instructions"][0] == f"{a['instructions'][0]} {b['instructions'][0]}")
 
 
 def test_every_format_round_trips(world_dir, test_config, tmp_path):

@@ -6,7 +6,8 @@ Matterport3D simulator's counts), scans.txt, R2R_{train,val_seen,val_unseen,test
 train / 11 val_unseen / 18 test scans with R2R's path counts, R4R_{train,val_seen,val_unseen}.json
 joined from them, and an empty
 v1/scans/{scan}/matterport_skybox_images/ per scan (the views rule's input). OUT_DIR/config.yaml
-is configs/real.yaml (resolved onto config.yaml) pointed at it, so `snakemake -n --configfile OUT_DIR/config.yaml TARGET`
+is configs/real.yaml (resolved onto config.yaml) pointed at it, so
+`snakemake -n --configfile OUT_DIR/config.yaml TARGET`
 plans the whole real run. `--scans 61,11,18` and `--viewpoints` give smaller shaped datasets.
 
 Viewpoints lie on a jittered 1.5-2.5 m grid per floor; edges join neighbours closer than 2.6 m

@@ -110,9 +110,12 @@ def init_model(mcfg: dict, init_from: str):
     v, t = model.config.vision_config, model.config.text_config
     have = {"image_size": v.image_size, "projection_dim": model.config.projection_dim,
             "max_length": t.max_position_embeddings,
-            **{f"vision.{k}": getattr(v, k) for k in mcfg["vision"]}, **{f"text.{k}": getattr(t, k) for k in mcfg["text"]}}
-    want = {"image_size": mcfg["image_size"], "projection_dim": mcfg["projection_dim"], "max_length": mcfg["max_length"],
-            **{f"vision.{k}": x for k, x in mcfg["vision"].items()}, **{f"text.{k}": x for k, x in mcfg["text"].items()}}
+            **{f"vision.{k}": getattr(v, k) for k in mcfg["vision"]},
+            **{f"text.{k}": getattr(t, k) for k in mcfg["text"]}}
+    want = {"image_size": mcfg["image_size"], "projection_dim": mcfg["projection_dim"],
+            "max_length": mcfg["max_length"],
+            **{f"vision.{k}": x for k, x in mcfg["vision"].items()},
+            **{f"text.{k}": x for k, x in mcfg["text"].items()}}
     bad = [f"{k}: {want[k]} (the folder's: {have[k]})" for k in want if want[k] != have[k]]
     if bad:
         raise PanogenError(f"model.init_from {init_from}: model.{'; model.'.join(bad)}; "
@@ -257,7 +260,8 @@ def main(argv=None) -> int:
         tiny.train_tokenizer(captions, mc["vocab_size"], mc["max_length"]).save_pretrained(tok_dir)
     tokenizer = CLIPTokenizer.from_pretrained(tok_dir, model_max_length=mc["max_length"])
     train_captions = [strip_colours(c) for c in captions] if tc["strip_colours"] else captions
-    enc = tokenizer(train_captions, padding="max_length", max_length=mc["max_length"], truncation=True, return_tensors="pt")
+    enc = tokenizer(train_captions, padding="max_length", max_length=mc["max_length"],
+                    truncation=True, return_tensors="pt")
     processor = build_processor(mc["image_size"], mc["center_crop"])
     t0 = time.time()
     pixels = uncropped(processor, images)  # (N, 3, S, L): random crops along L at train time (none if L = S)

@@ -187,10 +187,12 @@ def vit_classifier(out: Path, size: str) -> None:
 
     labels = {i: f"imagenet class {i}" for i in range(1000)}  # the real id2label names ImageNet's classes
     config = ViTConfig(hidden_size=_width(768, 64, size), intermediate_size=_width(3072, 128, size),
-                       num_hidden_layers=_layers(12, size), num_attention_heads=_width(12, 4, size), image_size=224, patch_size=16, id2label=labels,
+                       num_hidden_layers=_layers(12, size), num_attention_heads=_width(12, 4, size),
+                       image_size=224, patch_size=16, id2label=labels,
                        label2id={v: k for k, v in labels.items()})
     ViTForImageClassification(config).save_pretrained(out)
-    ViTImageProcessorPil(size={"height": 224, "width": 224}, image_mean=[0.5] * 3, image_std=[0.5] * 3).save_pretrained(out)
+    ViTImageProcessorPil(size={"height": 224, "width": 224}, image_mean=[0.5] * 3,
+                         image_std=[0.5] * 3).save_pretrained(out)
 
 
 def _bert_widths(size: str) -> dict:
@@ -230,7 +232,8 @@ def blip2(out: Path, size: str) -> None:
     text = T5Config(vocab_size=32128, d_model=_width(4096, 64, size), d_kv=_width(64, 16, size),
                     d_ff=_width(10240, 128, size), num_layers=layers, num_decoder_layers=layers,
                     num_heads=_width(64, 4, size), feed_forward_proj="gated-gelu", tie_word_embeddings=False,
-                    pad_token_id=tok.pad_token_id, eos_token_id=tok.eos_token_id, decoder_start_token_id=tok.pad_token_id)
+                    pad_token_id=tok.pad_token_id, eos_token_id=tok.eos_token_id,
+                    decoder_start_token_id=tok.pad_token_id)
     vision = Blip2VisionConfig(hidden_size=vit, intermediate_size=_width(6144, 128, size),
                                num_hidden_layers=_layers(VIT_LAYERS, size), num_attention_heads=_width(16, 4, size),
                                image_size=224, patch_size=14, layer_norm_eps=1e-6)
@@ -246,7 +249,8 @@ def blip2(out: Path, size: str) -> None:
     # than the model's 32,128, as the real one's 32,100 is), and away from padding
     gc.suppress_tokens = [tok.pad_token_id, tok.unk_token_id, image] + list(range(len(tok), 32128))
     model.save_pretrained(out)
-    processor = BlipImageProcessorPil(size={"height": 224, "width": 224}, image_mean=[0.48145466, 0.4578275, 0.40821073],
+    processor = BlipImageProcessorPil(size={"height": 224, "width": 224},
+                                      image_mean=[0.48145466, 0.4578275, 0.40821073],
                                       image_std=[0.26862954, 0.26130258, 0.27577711])
     Blip2Processor(image_processor=processor, tokenizer=tok, num_query_tokens=32).save_pretrained(out)
 

@@ -114,7 +114,8 @@ def build_text_encoder(cfg: dict | None = None, tokenizer=None):
     c = merged({"text": cfg or {}})["text"]
     vocab = len(tokenizer) if tokenizer is not None else c["vocab_size"]
     ids = {"bos_token_id": tokenizer.bos_token_id, "eos_token_id": tokenizer.eos_token_id,
-           "pad_token_id": tokenizer.pad_token_id} if tokenizer is not None else {"bos_token_id": 0, "eos_token_id": 1, "pad_token_id": 1}
+           "pad_token_id": tokenizer.pad_token_id} if tokenizer is not None else {"bos_token_id": 0, "eos_token_id": 1,
+                                                                                  "pad_token_id": 1}
     config = CLIPTextConfig(vocab_size=vocab, hidden_size=c["hidden_size"], intermediate_size=c["intermediate_size"],
                             num_hidden_layers=c["num_hidden_layers"], num_attention_heads=c["num_attention_heads"],
                             max_position_embeddings=c["max_length"], hidden_act="gelu",

@@ -1,4 +1,5 @@
-"""Rule adapt: train one LoRA adapter (text2img or inpaint, main or an ablation's) on the training scans' (view, caption) pairs."""
+"""Rule adapt: train one LoRA adapter (text2img or inpaint, main or an ablation's) on the training scans'
+(view, caption) pairs."""
 from pathlib import Path
 
 from panogenpp.adapt import train_adapter, training_pairs

@@ -253,7 +253,8 @@ def load_lxmert(cfg: dict):
     lx = lxmert.config
     need = {"hidden": (cfg["hidden"], lx.hidden_size), "heads": (cfg["heads"], lx.num_attention_heads),
             "ffn": (cfg["ffn"], lx.intermediate_size)}
-    wrong = [f"agent.model.{k} {ours} against LXMERT's {theirs}" for k, (ours, theirs) in need.items() if ours != theirs]
+    wrong = [f"agent.model.{k} {ours} against LXMERT's {theirs}"
+             for k, (ours, theirs) in need.items() if ours != theirs]
     wrong += [f"agent.model.{k} {cfg[k]} above LXMERT's {n} layers" for k, n in
               (("text_layers", lx.l_layers), ("cross_layers", lx.x_layers)) if cfg[k] > n]
     if lx.vocab_size != cfg["vocab_size"]:

@@ -13,7 +13,8 @@ from ..io import atomic_dir
 SPECIAL = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]
 
 
-def build_tokenizer(instructions: list[str], cfg: dict, out_dir, source: str | Path = "the training annotations") -> None:
+def build_tokenizer(instructions: list[str], cfg: dict, out_dir,
+                    source: str | Path = "the training annotations") -> None:
     """A lower-cased BERT WordPiece vocabulary for `instructions`, saved as a BertTokenizerFast folder
     at `out_dir` (atomically): the special tokens, every character seen (alone and as a "##"
     continuation, so that no word becomes [UNK]), then whole words by descending count (ties in

@@ -182,7 +182,8 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
         torch.nn.utils.clip_grad_norm_(model.parameters(), clip)
         opt.step()
         sched.step()
-        row = {"iteration": it + 1, **{k: float(v.detach()) if torch.is_tensor(v) else float(v) for k, v in losses.items()}}
+        row = {"iteration": it + 1,
+               **{k: float(v.detach()) if torch.is_tensor(v) else float(v) for k, v in losses.items()}}
         if not math.isfinite(row["loss"]):
             raise PanogenError(f"{stage}: loss is {row['loss']} at iteration {it + 1}; lower {stage}.lr")
         rows.append(row)

@@ -187,7 +187,8 @@ def caption_scan(captioner: Captioner, scan: str, views_dir: str | Path, out_jso
     todo = [it for it in items if (it.viewpoint, it.view) not in done]
     counts = {"scan": scan, "views": len(items), "done_before": len(items) - len(todo), "captioned": len(todo)}
     if todo and counts["done_before"]:  # in the log: a resumed job says where it starts again
-        print(f"captions {scan}: resuming with {counts['done_before']} of {len(items)} views done before", file=sys.stderr)
+        print(f"captions {scan}: resuming with {counts['done_before']} of {len(items)} views done before",
+              file=sys.stderr)
     if todo and hasattr(captioner, "prepare"):
         captioner.prepare(scan)  # e.g. the world backend loads (and checks) the scan's metadata
     if todo:
@@ -228,7 +229,8 @@ def export_captions_json(jsonl_paths, out_json: str | Path) -> dict:
             key = f"{r['scan']}_{r['viewpoint']}_{r['view']}"
             if key in merged and merged[key] != [r["caption"]]:
                 raise PanogenError(f"{p}: line {line}: {key} is captioned twice, differently (first at {first[key]}); "
-                                   f"give each scan's caption file once, or caption the scan again: {rebuild_command(p)}")
+                                   f"give each scan's caption file once,"
+                                   f" or caption the scan again: {rebuild_command(p)}")
             merged[key] = [r["caption"]]
             first.setdefault(key, f"line {line} of {p}")
     write_json(out_json, merged)

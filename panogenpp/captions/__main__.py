@@ -17,7 +17,8 @@ def main(argv: list[str] | None = None) -> None:
         description="Caption the 36 views of every panorama: one {scan}.jsonl per scan "
                     '({"scan", "viewpoint", "view", "caption"} per line), resumable.')
     ap.add_argument("--views", required=True, help="views folder: {views}/{scan}/{viewpoint}/{0..35}.png")
-    ap.add_argument("--scan", action="append", help="scan to caption (repeatable); default: every scan folder in --views")
+    ap.add_argument("--scan", action="append",
+                    help="scan to caption (repeatable); default: every scan folder in --views")
     ap.add_argument("--out", required=True, help="output folder, one {scan}.jsonl per scan")
     ap.add_argument("--export", metavar="CAPTIONS_JSON", help="also write PanoGen's captions.json for these scans")
     ap.add_argument("--backend", choices=("world", "blip2"),

@@ -164,7 +164,8 @@ class WorldCaptioner:
 
     def metadata(self, scan: str) -> tuple[Path, dict]:
         if scan not in self._meta:
-            self._meta[scan] = (scan_paths(self.data_dir, scan)["metadata"], load_metadata(self.data_dir, scan, keys=("style", "views")))
+            self._meta[scan] = (scan_paths(self.data_dir, scan)["metadata"],
+                                load_metadata(self.data_dir, scan, keys=("style", "views")))
         return self._meta[scan]
 
     def prepare(self, scan: str) -> None:

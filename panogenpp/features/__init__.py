@@ -83,7 +83,8 @@ def _open(path) -> h5py.File:
     try:
         return h5py.File(path, "r")
     except (OSError, FileNotFoundError) as exc:
-        raise PanogenError(f"{path}: not a readable HDF5 feature file ({exc}); delete it and rerun the features rule") from None
+        raise PanogenError(f"{path}: not a readable HDF5 feature file ({exc});"
+                           f" delete it and rerun the features rule") from None
 
 
 def _who(attrs: dict) -> str:
@@ -130,7 +131,8 @@ class FeatureReader:
             raise PanogenError(f"{self.path}: no features for {k}; {rebuild}")
         a = f[k][...].astype(np.float32)
         if a.shape != (N_VIEWS, self.dim):  # row i is view i
-            raise PanogenError(f"{self.path}: features of {k} have shape {a.shape}, expected ({N_VIEWS}, {self.dim}); {rebuild}")
+            raise PanogenError(f"{self.path}: features of {k} have shape {a.shape},"
+                               f" expected ({N_VIEWS}, {self.dim}); {rebuild}")
         finite = np.isfinite(a).all(axis=1)
         if not finite.all():  # an encoder never writes NaN or inf; one would spread through every score
             raise PanogenError(f"{self.path}: features of {k}: row {int(np.argmin(finite))} (a view) holds a NaN or "

@@ -67,7 +67,8 @@ class ClipEncoder:
             raise PanogenError(f"features.logits: {logits!r}, expected one of {', '.join(LOGITS)}")
         if logits == "imagenet" and not logits_model:
             raise PanogenError("features.logits_model: logits 'imagenet' needs the path or id of an ImageNet "
-                               "classifier (e.g. google/vit-base-patch16-224); or set features.logits to zero_shot/none")
+                               "classifier (e.g. google/vit-base-patch16-224);"
+                               " or set features.logits to zero_shot/none")
         if crops not in CROPS:
             raise PanogenError(f"features.crops: {crops!r}, expected 1 (CLIP's centre crop) or 3 (the whole view)")
         self.name, self.logits, self.crops = str(model), logits, crops
@@ -82,7 +83,8 @@ class ClipEncoder:
         self.classifier = self.cls_processor = None
         self.classes: list[str] = []
         if logits == "imagenet":
-            self.classifier, self.cls_processor = _load(AutoModelForImageClassification, logits_model, self.dtype, device)
+            self.classifier, self.cls_processor = _load(AutoModelForImageClassification,
+                                                        logits_model, self.dtype, device)
             labels = self.classifier.config.id2label
             self.classes = [labels[i] for i in range(self.classifier.config.num_labels)]
         elif logits == "zero_shot":
@@ -138,7 +140,8 @@ class ClipEncoder:
         out = []
         for s in range(0, len(texts), self.batch_size):
             t = tok(list(texts[s:s + self.batch_size]), padding=True, truncation=True, return_tensors="pt")
-            out.append(text_embeds(self.model, t.input_ids.to(self.device), t.attention_mask.to(self.device)).float().cpu())
+            out.append(text_embeds(self.model, t.input_ids.to(self.device),
+                                   t.attention_mask.to(self.device)).float().cpu())
         return torch.cat(out)
 
     @torch.no_grad()
@@ -208,7 +211,8 @@ def _load(cls, name: str, dtype: torch.dtype, device: str):
     from transformers import AutoImageProcessor
 
     try:
-        return cls.from_pretrained(name, dtype=dtype).to(device).eval().requires_grad_(False), AutoImageProcessor.from_pretrained(name)
+        return (cls.from_pretrained(name, dtype=dtype).to(device).eval().requires_grad_(False),
+                AutoImageProcessor.from_pretrained(name))
     except (OSError, ValueError) as exc:
         raise PanogenError(f"features: cannot load {name!r} ({str(exc).splitlines()[0]}); "
                            "give a local folder or a model id available offline") from None

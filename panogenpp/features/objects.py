@@ -46,7 +46,8 @@ def crop(view: np.ndarray, box) -> np.ndarray:
     H, W = view.shape[:2]
     sx, sy = W / BOX_FRAME[0], H / BOX_FRAME[1]
     x0, y0 = min(int(box[0] * sx), W - 1), min(int(box[1] * sy), H - 1)
-    x1, y1 = max(x0 + 1, min(W, math.ceil((box[0] + box[2]) * sx))), max(y0 + 1, min(H, math.ceil((box[1] + box[3]) * sy)))
+    x1, y1 = (max(x0 + 1, min(W, math.ceil((box[0] + box[2]) * sx))),
+              max(y0 + 1, min(H, math.ceil((box[1] + box[3]) * sy))))
     return view[y0:y1, x0:x1]
 
 

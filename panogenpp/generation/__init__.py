@@ -249,7 +249,8 @@ class EnvironmentGenerator:
         return {"set": self.name, "setting": self.setting, "models": self.models, "schedulers": self.schedulers,
                 "adapters": self.adapters, "seed": self.seed,
                 "frame": [self.width, self.height], "view_size": list(self.view_size),
-                **{k: self.cfg[k] for k in ("steps", "guidance_scale", "keep", "canvas", "loop_closure", "mask_strategy",
+                **{k: self.cfg[k] for k in ("steps", "guidance_scale", "keep", "canvas",
+                                            "loop_closure", "mask_strategy",
                                             "paste_back", "batch_size", "group_size")}}
 
 

@@ -20,7 +20,8 @@ def read_rgba(path: Path, output: Path) -> np.ndarray:
         with Image.open(path) as im:
             return np.asarray(im.convert("RGBA")).astype(float) / 255
     except (UnidentifiedImageError, OSError, SyntaxError) as exc:
-        raise PanogenError(f"{path}: not a readable image ({exc}); stitch it again: {rebuild_command(output)}") from None
+        raise PanogenError(f"{path}: not a readable image ({exc});"
+                           f" stitch it again: {rebuild_command(output)}") from None
 
 
 def comparison_figure(panoramas_dir: str | Path, sets: list[str], scans: list[str], rows: int, out: str | Path) -> None:

@@ -207,7 +207,8 @@ def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: 
         {"source": source, "width": width, "height": height, "vfov": vfov, "format": fmt,
          "viewpoints": [[v.image_id, np.asarray(v.rotation).tolist()] for v in viewpoints if v.included]}))
     done = 0
-    for vp in progress_bar([v for v in viewpoints if v.included], desc=f"views {Path(out_dir).name}", progress=progress):
+    for vp in progress_bar([v for v in viewpoints if v.included],
+                           desc=f"views {Path(out_dir).name}", progress=progress):
         if (stage / vp.image_id).is_dir():
             continue
         if source == "equirect":

@@ -164,7 +164,8 @@ def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progres
                 Image.fromarray(img).save(tmp / f"{v.image_id}_skybox{f}_sami.jpg", quality=sky["jpeg_quality"])
             if sky["small"]:
                 half = max(1, sky["size"] // 2)
-                small = np.concatenate([np.asarray(Image.fromarray(f).resize((half, half), Image.BILINEAR)) for f in faces], 1)
+                small = np.concatenate([np.asarray(Image.fromarray(f).resize((half, half), Image.BILINEAR))
+                                        for f in faces], 1)
                 Image.fromarray(small).save(tmp / f"{v.image_id}_skybox_small.jpg", quality=sky["jpeg_quality"])
     write_json(paths["metadata"], _house_meta(house, renderer))
     write_connectivity(paths["connectivity"], _connectivity(house))

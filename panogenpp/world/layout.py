@@ -220,7 +220,8 @@ def _assign_types(rng, rects, floor, two_floor):
 
 def _floor_plan(rng, two_floor):
     # two-floor houses have a smaller footprint so both floors together stay in the budget
-    W, D = (rng.uniform(6.5, 8.0), rng.uniform(7.2, 8.2)) if two_floor else (rng.uniform(8.0, 11.5), rng.uniform(7.0, 9.5))
+    W, D = ((rng.uniform(6.5, 8.0), rng.uniform(7.2, 8.2)) if two_floor
+            else (rng.uniform(8.0, 11.5), rng.uniform(7.0, 9.5)))
     strip = two_floor or rng.uniform() < 0.5
     sw = rng.uniform(1.6, 2.0) if strip else 0.0
     rooms: list[Room] = []
@@ -322,7 +323,8 @@ def _build_walls(rng, boxes, rooms, doors, footprint, finishes=False):
 
         def wall_box(a, b, za, zb, mat="wall", cls="wall", thick=WALL_T, room=-1, side=0):
             """side 0: centred on the wall line; -1 / +1: the half on its low / high side."""
-            c0, c1 = (c - thick / 2, c + thick / 2) if side == 0 else (c - thick / 2, c) if side < 0 else (c, c + thick / 2)
+            c0, c1 = ((c - thick / 2, c + thick / 2) if side == 0
+                      else (c - thick / 2, c) if side < 0 else (c, c + thick / 2))
             if axis == 0:
                 boxes.add((c0, a, za), (c1, b, zb), mat, cls, room)
             else:
@@ -360,10 +362,12 @@ def _build_walls(rng, boxes, rooms, doors, footprint, finishes=False):
         za, zb = room.z0 + 0.9, room.z0 + 2.1
         if axis == 0:
             boxes.add((face - 0.01, wc - ww / 2, za), (face + 0.01, wc + ww / 2, zb), "glass", "window", room.index)
-            boxes.add((face - 0.03, wc - ww / 2 - 0.05, za - 0.06), (face + 0.03, wc + ww / 2 + 0.05, za), "trim", "window", room.index)
+            boxes.add((face - 0.03, wc - ww / 2 - 0.05, za - 0.06),
+                      (face + 0.03, wc + ww / 2 + 0.05, za), "trim", "window", room.index)
         else:
             boxes.add((wc - ww / 2, face - 0.01, za), (wc + ww / 2, face + 0.01, zb), "glass", "window", room.index)
-            boxes.add((wc - ww / 2 - 0.05, face - 0.03, za - 0.06), (wc + ww / 2 + 0.05, face + 0.03, za), "trim", "window", room.index)
+            boxes.add((wc - ww / 2 - 0.05, face - 0.03, za - 0.06),
+                      (wc + ww / 2 + 0.05, face + 0.03, za), "trim", "window", room.index)
 
 
 def _room_below(room, axis, c) -> bool:

@@ -146,7 +146,8 @@ def draw_style(rng: np.random.Generator, family_name: str, room_finishes: bool =
     spec = {
         "wall": (rng.choice(fam.wall_kinds), wall, 0.15),
         "wall_accent": ("paint", _hsv(rng, fam.wall_hues, (fam.wall_sat[1], fam.wall_sat[1] + 0.2), fam.wall_val), 0.5),
-        "floor": (rng.choice(fam.floor_kinds), wood if u() < 0.6 else _hsv(rng, fam.wall_hues, (0.05, 0.25), (0.4, 0.7)), 0.18),
+        "floor": (rng.choice(fam.floor_kinds),
+                  wood if u() < 0.6 else _hsv(rng, fam.wall_hues, (0.05, 0.25), (0.4, 0.7)), 0.18),
         "floor_wet": ("tile", _hsv(rng, fam.wall_hues, (0.0, 0.15), (0.65, 0.9)), 0.4),
         "ceiling": ("paint", np.full(3, u(0.86, 0.96)), 1.0),
         "trim": ("plain", np.full(3, u(0.85, 0.97)) if u() < 0.6 else wood * 0.8, 1.0),
