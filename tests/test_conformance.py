@@ -12,11 +12,11 @@ from collections import Counter
 import numpy as np
 import pandas as pd
 import pytest
-from test_eval import SCAN, viewpoints
+from test_eval import SCAN, conn  # noqa: F401 (conn: the fixture, shared)
 
 from panogenpp import eval as ev
 from panogenpp.errors import PanogenError
-from panogenpp.mp3d import NDH_ALWAYS, NDH_TRAINING, load_bboxes, write_connectivity, write_scans
+from panogenpp.mp3d import NDH_ALWAYS, NDH_TRAINING, load_bboxes
 from panogenpp.seeding import rng
 from panogenpp.tables import TASK_COLUMNS, build_table
 
@@ -28,14 +28,6 @@ REVERIE_TEST_FIELDS = {"id", "scan", "path", "heading", "instructions"}  # DUET'
 NDH_QUALITY = {"navigator_game_quality": 4, "navigator_avg_quality": 4.2, "oracle_game_quality": 5,
                "oracle_avg_quality": 4.5, "R2R_success": 1, "R2R_spl": 1.0, "R2R_oracle_success": 1,
                "R2R_oracle_spl": 1.0}
-
-
-@pytest.fixture(scope="module")
-def conn(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("connectivity")
-    write_connectivity(folder / f"{SCAN}_connectivity.json", viewpoints())
-    write_scans(folder / "scans.txt", [SCAN])
-    return folder
 
 
 @pytest.fixture(scope="module")
