@@ -38,7 +38,8 @@ def model_config(cfg: dict, tokenizer, features: Features) -> dict:
 def run_config(cfg: dict) -> dict:
     """The agent config as a run's fingerprint sees it: stop_after only says where a run pauses, so
     the run resumed without it (or with another) is the same run."""
-    return {**cfg, **{s: {k: v for k, v in cfg[s].items() if k != "stop_after"} for s in ("pretrain", "finetune")}}
+    return {**cfg, **{s: {k: v for k, v in cfg[s].items() if k != "stop_after"}
+                      for s in ("pretrain", "finetune") if s in cfg}}  # a stage's rule passes only its keys
 
 
 def episodes_and_graphs(paths, connectivity_dir) -> tuple[list[dict], dict]:
