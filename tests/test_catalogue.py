@@ -570,6 +570,33 @@ def rule_case(kind: str, stage: int):
     return register
 
 
+# -- run 0: the viewer, which nothing waits for (first: its failed job touches no other rule's output)
+
+def _viewer_job(r: Run):
+    return str(r.results("viewer")), "viewer"
+
+
+@rule_case("unreadable", 0)
+def rule_viewer_unreadable(r):
+    pano = r.spoil(sorted(r.work("panoramas", "original", r.unseen).glob("*.png"))[0], garbage)
+    return (*_viewer_job(r), [str(pano), "not a readable image", f"snakemake --cores 2 -f {pano.parent}"])
+
+
+@rule_case("malformed", 0)
+def rule_viewer_malformed(r):  # a caption line without its caption
+    captions = r.spoil(r.work("captions", f"{r.train}.jsonl"),
+                       lambda p: jsonl_edit(p, lambda rs: rs[0].pop("caption")))
+    return (*_viewer_job(r), [f"{captions}: line 1"])
+
+
+@rule_case("inconsistent", 0)
+def rule_viewer_inconsistent(r):  # a panorama of a viewpoint the scan's connectivity does not have
+    folder = r.work("panoramas", "original", r.unseen)
+    first = sorted(folder.glob("*.png"))[0]
+    r.spoil(folder, lambda d: first.rename(d / ("f" * 32 + ".png")))
+    return (*_viewer_job(r), ["f" * 32, "not an included viewpoint", f"snakemake --cores 2 -f {folder}"])
+
+
 # -- run 1: the result table and generation of a set not generated yet (the SRM mask ablation)
 
 def _table_job(r: Run):

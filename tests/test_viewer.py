@@ -101,6 +101,24 @@ def test_viewer_data_neighbours_sets_captions_and_paths(folder):
                                               "instruction": "Walk north, then turn right."}]
 
 
+def test_a_scan_without_generated_sets_shows_its_originals(folder):
+    """A held-out scan has original panoramas only (sets are generated on the training scans): its
+    viewpoints show the original alone, and its own paths stay."""
+    import shutil
+
+    other = "otherScan"
+    conn = folder / "connectivity"
+    shutil.copy(conn / f"{SCAN}_connectivity.json", conn / f"{other}_connectivity.json")
+    shutil.copytree(folder / "panoramas" / "original" / SCAN, folder / "panoramas" / "original" / other)
+    data = viewer_data(SETS, {SCAN: "train", other: "val_unseen"}, folder / "panoramas", folder / "connectivity",
+                       {SCAN: folder / "captions" / f"{SCAN}.jsonl"}, [folder / "annotations" / "R2R_train.json"])
+    vps = data["scans"][other]["viewpoints"]
+    assert list(vps) == ["A", "B", "C"]
+    assert all(v["sets"] == ["original"] and v["captions"] is None for v in vps.values())
+    assert [p["path_id"] for p in data["scans"][other]["paths"]] == [9]
+    assert data["scans"][SCAN]["viewpoints"]["B"]["sets"] == ["original", "inpaint"]
+
+
 def test_views_sheet_puts_headings_across_and_the_upward_views_on_top():
     sheet = views_sheet(np.stack(_views(0)))
     assert sheet.shape == (18, 96, 3)

@@ -89,7 +89,9 @@ def viewer_data(sets: dict[str, str], scans: dict[str, str], panoramas_dir, conn
                 raise PanogenError(f"{folder / (vp + '.png')}: viewpoint {vp} is not an included viewpoint of "
                                    f"{connectivity_dir}/{scan}_connectivity.json; stitch the scan again: "
                                    f"{rebuild_command(folder)}")
-        present = {s: set(_panorama_viewpoints(panoramas_dir, s, scan)) for s in sets}
+        # a generated set has panoramas of its generated scans only (the rule's inputs): none elsewhere
+        present = {s: set(_panorama_viewpoints(panoramas_dir, s, scan))
+                   if s == "original" or (panoramas_dir / s / scan).is_dir() else set() for s in sets}
         captions = _captions(Path(caption_files[scan]), scan) if scan in caption_files else {}
         viewpoints = {}
         for vp in shown:
