@@ -25,10 +25,10 @@ def _key(path) -> str:
 
 
 def _non_finite(value, path=()):
-    """The path of the first NaN or infinite number in a config, or None. The schema cannot see them:
-    NaN fails every comparison, so a `minimum` never fires on it."""
+    """(path, value) of the first NaN or infinite number in a config, or None. The schema cannot see
+    them: NaN fails every comparison, so a `minimum` never fires on it."""
     if isinstance(value, float) and not math.isfinite(value):
-        return path
+        return path, value
     items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
     for key, item in items:
         found = _non_finite(item, (*path, key))
@@ -41,10 +41,7 @@ def check_config(cfg: dict, where: str = "config") -> dict:
     """Raise one PanogenError naming the first bad key and what was expected."""
     bad = _non_finite(cfg)
     if bad is not None:
-        value = cfg
-        for key in bad:
-            value = value[key]
-        raise PanogenError(f"{where}: {_key(bad)}: {value} is not a finite number; give a number")
+        raise PanogenError(f"{where}: {_key(bad[0])}: {bad[1]} is not a finite number; give a number")
     schema = yaml.safe_load(SCHEMA_PATH.read_text())
     validator = jsonschema.Draft202012Validator(schema)
     error = jsonschema.exceptions.best_match(validator.iter_errors(cfg))
