@@ -17,6 +17,7 @@
 #   fid_table       Table 6: FID (± bootstrap std), KID, colour FD, CLIP-score, seam score ({results}/fid_table.csv)
 #   viewer          {results}/viewer/index.html: a static, offline viewer of the original and generated panoramas,
 #                   the 36 views with their captions, the neighbours and R2R paths (open it in a browser)
+#   schedule        the DUET row's fine-tuning curves alone (configs/study_schedule.yaml fixes the study's schedule)
 #   study           Tables 1-3 and 6 (the ones that need no generated set of their own): with
 #                   --configfile configs/study.yaml, the study sized to tell the methods apart
 # Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
@@ -136,6 +137,11 @@ rule study:  # the tables configs/study.yaml is sized for: Tables 1-3 (R2R, R4R,
     input:
         expand(f"{RESULTS}/{{table}}.csv", table=["r2r_table", "r4r_table", "ablation_replace", "fid_table"]),
         rules.generation_figure.output,
+
+
+rule schedule:  # the DUET row's fine-tuning curves that fix the study's schedule (configs/study_schedule.yaml)
+    input:
+        expand(f"{WORK}/agent/R2R/none/seed{{seed}}/log.csv", seed=SEEDS),
 
 
 rule all_features:
