@@ -137,6 +137,7 @@ quality:                  # Table 6: {results}/fid_table.csv, generated sets aga
   fid_bootstrap: 20       # FID_std: FID's std over this many bootstrap resamples of the panoramas; 0: none
   difference_resamples: 200   # the FID differences between sets: paired bootstrap draws of the panoramas
   difference_level: 0.95      # and their interval's level
+  room_probe: {l2: 1.0e-3, steps: 200}   # room_acc: the room-type probe's L2 and L-BFGS steps (benchmarks/bench_features.py's)
 
 experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
   seeds: [0, 1]           # agent seeds; the tables show mean ± std over them

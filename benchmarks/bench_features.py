@@ -58,7 +58,7 @@ import torch
 from panogenpp.captions.world import view_room
 from panogenpp.features.encoders import ClipEncoder, image_embeds
 from panogenpp.features.extract import read_panorama, viewpoint_folders
-from panogenpp.quality import thumbnail_features
+from panogenpp.quality import fit_probe as quality_fit_probe, thumbnail_features
 from panogenpp.world.layout import CLASSES, ROOM_TYPES, STRUCTURE
 from panogenpp.world.styles import ROOM_FINISHES
 
@@ -121,28 +121,8 @@ def panorama_mean(f: np.ndarray) -> np.ndarray:
 
 
 def fit_probe(xtr, ytr, l2=1e-3, steps=200):
-    """An L2-regularised softmax regression fitted on (xtr, ytr); returns x -> class probabilities."""
-    mu, sd = xtr.mean(0), xtr.std(0) + 1e-6
-    a = torch.tensor((xtr - mu) / sd, dtype=torch.float64)
-    y = torch.tensor(ytr)
-    k = len(ROOM_TYPES)
-    w = torch.zeros(a.shape[1], k, dtype=torch.float64, requires_grad=True)
-    c = torch.zeros(k, dtype=torch.float64, requires_grad=True)
-    opt = torch.optim.LBFGS([w, c], max_iter=steps, line_search_fn="strong_wolfe")
-
-    def closure():
-        opt.zero_grad()
-        loss = torch.nn.functional.cross_entropy(a @ w + c, y) + l2 * (w ** 2).sum()
-        loss.backward()
-        return loss
-
-    opt.step(closure)
-
-    @torch.no_grad()
-    def predict(x):
-        return torch.softmax(torch.tensor((x - mu) / sd, dtype=torch.float64) @ w + c, 1).numpy()
-
-    return predict
+    """The library's room probe (`panogenpp.quality.fit_probe`) over the world's room types."""
+    return quality_fit_probe(xtr, ytr, len(ROOM_TYPES), l2, steps)
 
 
 def probe(xtr, ytr, xte, yte, l2=1e-3, steps=200) -> float:

@@ -261,7 +261,7 @@ properties:
     type: object
     additionalProperties: false
     required: [n_views, extractor, inception_weights, kid_subsets, kid_subset_size, fid_bootstrap, difference_resamples,
-               difference_level]
+               difference_level, room_probe]
     description: quality of the generated environments (rules/quality.smk, Table 6)
     properties:
       n_views: {type: [integer, "null"], minimum: 2, description: "views sampled per set (paper: 10000); null: all"}
@@ -272,6 +272,14 @@ properties:
       fid_bootstrap: {type: integer, minimum: 0, description: "bootstrap resamples of the panoramas for FID_std; 0: none"}
       difference_resamples: {type: integer, minimum: 0, description: "paired bootstrap draws of the FID differences between sets; 0: none"}
       difference_level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: "their interval's level, e.g. 0.95"}
+      room_probe:
+        type: object
+        additionalProperties: false
+        required: [l2, steps]
+        description: "room_acc: a softmax-regression room-type probe on the encoder embeddings, cross-fitted by house"
+        properties:
+          l2: {type: number, minimum: 0, description: "L2 penalty on the probe's weights"}
+          steps: {type: integer, minimum: 1, description: "L-BFGS iterations"}
   experiments:
     type: object
     additionalProperties: false

@@ -6,6 +6,9 @@
 - CLIP-score: 100 * max(cos(image embedding, caption embedding), 0) per generated view, averaged
   (the x100 convention of torchmetrics' CLIPScore), with the workflow's own CLIP encoder.
 - Seam score: see `seam_score`.
+- Room accuracy: whether a view still shows its room (`room_probe`): a linear room-type probe on the
+  encoder's embeddings, trained on original views only and cross-fitted by house, read on each set's
+  views beside the original views at the same positions.
 
 Features for FID/KID come from a named extractor: Inception-v3 pool3 (2048-d, pytorch-fid's
 network and weights file, loaded offline from `quality.inception_weights`) when configured, else
@@ -183,6 +186,97 @@ def thumbnail_features(images: np.ndarray, size: tuple[int, int] = (8, 6)) -> np
                      for im in images])
 
 
+def fit_probe(x: np.ndarray, y: np.ndarray, classes: int, l2: float, steps: int):
+    """An L2-regularised softmax regression on (x, y) (y in 0..classes-1), features standardised on x,
+    full-batch L-BFGS from zeros (deterministic); returns x -> class probabilities (N, classes)."""
+    import torch
+
+    mu, sd = x.mean(0), x.std(0) + 1e-6
+    a = torch.tensor((x - mu) / sd, dtype=torch.float64)
+    target = torch.as_tensor(np.asarray(y), dtype=torch.long)
+    w = torch.zeros(a.shape[1], classes, dtype=torch.float64, requires_grad=True)
+    c = torch.zeros(classes, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([w, c], max_iter=steps, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = torch.nn.functional.cross_entropy(a @ w + c, target) + l2 * (w ** 2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+
+    @torch.no_grad()
+    def predict(z):
+        return torch.softmax(torch.tensor((z - mu) / sd, dtype=torch.float64) @ w + c, 1).numpy()
+
+    return predict
+
+
+def view_rooms(data_dir: str | Path, scans) -> dict:
+    """{(scan, viewpoint, view): the room the view shows} from the world's metadata. The label is
+    `view_room` (the viewpoint's room unless the view mostly sees another, through a doorway), not the
+    viewpoint's room: a view looking into the kitchen shows a kitchen, whatever room the camera is in."""
+    from .captions.world import view_room
+    from .world.build import load_metadata
+
+    return {(scan, vp, ix): view_room(v) for scan in scans
+            for vp, views in load_metadata(data_dir, scan, keys=("views",))["views"].items()
+            for ix, v in enumerate(views)}
+
+
+def room_probe(real: dict, sets: list[dict], rooms: dict, l2: float, steps: int) -> tuple[dict, dict]:
+    """Whether a view still shows its room. A room-type probe (`fit_probe` on the encoder embeddings
+    `_emb`) is trained on original views only, cross-fitted by house: house h's views, original and
+    generated, are scored by the probe trained on the other houses' originals, so no score comes from
+    a probe that saw the house. rooms: {(scan, viewpoint, view): room} (`view_rooms`); real and each of
+    sets: {"set", "_emb": (N, D), "_views": (scan, viewpoint, view) per row}.
+    Returns ({set: {room_acc, room_acc_original, room_views}}, with the original's own row under
+    "original"; and a note for the table). A set's room_acc is its views' accuracy, room_acc_original
+    the original views' at the same (scan, viewpoint, view): the two are read side by side. Fewer than
+    two houses: no probe can be cross-fitted, every value NaN and the note says so."""
+    keys = [tuple(k) for k in real["_views"]]
+    unknown = [k for k in keys if k not in rooms]
+    if unknown:
+        s, v, ix = unknown[0]
+        raise PanogenError(f"world metadata of scan {s}: no room for view {ix} of viewpoint {v}; rebuild the world "
+                           "(python -m panogenpp.world) so its metadata describes the views that were rendered")
+    classes = sorted({rooms[k] for k in keys})
+    y = np.array([classes.index(rooms[k]) for k in keys])
+    house = np.array([k[0] for k in keys])
+    houses = sorted(set(house))
+    empty = {"room_acc": float("nan"), "room_acc_original": float("nan"), "room_views": 0}
+    if len(houses) < 2:
+        return ({name: dict(empty) for name in ["original", *(s["set"] for s in sets)]},
+                f"room probe: {len(houses)} house, none left to train a cross-fitted probe on")
+    probes, hit = {}, np.zeros(len(keys), bool)
+    for h in houses:
+        out = house == h
+        probes[h] = fit_probe(real["_emb"][~out], y[~out], len(classes), l2, steps)
+        hit[out] = probes[h](real["_emb"][out]).argmax(1) == y[out]
+    real_hit = dict(zip(keys, hit))
+    result = {"original": {"room_acc": float(hit.mean()), "room_acc_original": float(hit.mean()),
+                           "room_views": len(keys)}}
+    for s in sets:
+        idx = [i for i, k in enumerate(s["_views"]) if tuple(k) in real_hit]
+        if not idx:
+            result[s["set"]] = dict(empty)
+            continue
+        shared = [tuple(s["_views"][i]) for i in idx]
+        own = np.array([k[0] for k in shared])
+        ys = np.array([classes.index(rooms[k]) for k in shared])
+        emb = s["_emb"][idx]
+        gen_hit = np.zeros(len(idx), bool)
+        for h in sorted(set(own)):
+            at = own == h
+            gen_hit[at] = probes[h](emb[at]).argmax(1) == ys[at]
+        result[s["set"]] = {"room_acc": float(gen_hit.mean()),
+                            "room_acc_original": float(np.mean([real_hit[k] for k in shared])),
+                            "room_views": len(shared)}
+    return result, (f"room probe: softmax regression on the encoder embeddings (L2 {l2:g}), trained on original "
+                    f"views only, each of {len(houses)} houses scored by the probe of the other houses")
+
+
 # ----------------------------------------------------------------------------- extractors
 
 class EncoderExtractor:
@@ -328,12 +422,12 @@ def set_quality(name: str, folders: dict, fmt: str, real: dict | None, extractor
                                       f"regenerate it: {rebuild_command(f)}"),
                         views_cfg["vfov"]) for _, v, f in panos]
     return {**row, "CLIP-score": clip_score(emb, text), "seam score": float(np.mean(seams)),
-            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs,
+            "n_views": len(items), "n_panoramas": len(panos), "_feats": feats, "_thumbs": thumbs, "_emb": emb,
             "_panoramas": [(s, v) for s, v, _, _ in items], "_views": [(s, v, ix) for s, v, ix, _ in items]}
 
 
 def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qcfg: dict, views_cfg: dict,
-              seed: int, out: str | Path, device: str, labels: dict, differences_out: str | Path):
+              seed: int, out: str | Path, device: str, labels: dict, differences_out: str | Path, rooms: dict | None):
     """Write Table 6 to `out` (CSV): one row per generated set (named by labels, e.g. the sets'
     `label` in generate.sets), then the real views themselves as a reference row (FID, KID and
     colour FD blank). Colour FD is the Frechet distance of 8x6 RGB thumbnails (thumbnail_features):
@@ -341,7 +435,10 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
     tiny CLIP is trained to ignore. `differences_out` (CSV): the FID difference of every later set
     to every earlier one, with its paired-bootstrap interval (`fid_difference`,
     quality.difference_resamples draws at quality.difference_level), and how far apart their
-    views drawn from the same noise are (`view_distance`).
+    views drawn from the same noise are (`view_distance`). room_acc, room_acc_original and room_views:
+    the room-type probe's accuracy on the set's views and on the original views at the same positions
+    (`room_probe`, quality.room_probe's L2 and steps); rooms: {(scan, viewpoint, view): room}
+    (`view_rooms`), or None without a world's metadata (real scans): the columns empty, room_probe saying why.
 
     real_folders: {scan: original views folder} of the generated split's scans;
     gen_folders: {set: {scan: generated folder}}; captions: {(scan, viewpoint, view): caption}."""
@@ -364,13 +461,21 @@ def fid_table(real_folders: dict, gen_folders: dict, captions: dict, encoder, qc
             diffs.append({"method": a["method"], "set": a["set"], "reference": b["method"],
                           "reference_set": b["set"], "metric": "FID", **d, **view_distance(a, b, real)})
     rows.append({"method": "Original views (reference)", "set": "original", **real})
+    if rooms is None:
+        room = {r["set"]: {"room_acc": np.nan, "room_acc_original": np.nan, "room_views": 0} for r in rows}
+        room_note = "room probe: no world metadata (world: null), so no room labels"
+    else:
+        room, room_note = room_probe(real, rows[:-1], rooms, qcfg["room_probe"]["l2"], qcfg["room_probe"]["steps"])
+    for r in rows:
+        r.update(room[r["set"]])
     with atomic_path(differences_out) as tmp:
         pd.DataFrame(diffs).to_csv(tmp, index=False, float_format="%.6g")
-    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs", "_panoramas", "_views"])
+    df = pd.DataFrame(rows).drop(columns=["_feats", "_thumbs", "_emb", "_panoramas", "_views"])
     df["n_real"] = real["n_views"]
     df["extractor"] = extractor.name
+    df["room_probe"] = room_note
     df = df[["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score", "seam score", "extractor",
-             "n_views", "n_real", "n_panoramas"]]
+             "n_views", "n_real", "n_panoramas", "room_acc", "room_acc_original", "room_views", "room_probe"]]
     with atomic_path(out) as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     return df

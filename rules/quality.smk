@@ -1,6 +1,6 @@
-# Quality of the generated environments (Table 6): FID, KID, CLIP-score and seam score of every
-# configured generated set (generate.sets: the rows of Table 6) against the original views of the
-# same scans.
+# Quality of the generated environments (Table 6): FID, KID, CLIP-score, seam score and the room probe's
+# accuracy of every configured generated set (generate.sets: the rows of Table 6) against the original
+# views of the same scans. The room labels are the embedded world's metadata; real scans have none.
 
 
 rule fid_table:
@@ -8,6 +8,8 @@ rule fid_table:
         real=expand(f"{WORK}/views/{{scan}}", scan=GEN_SCANS),
         generated=expand(f"{WORK}/generated/{{set}}/{{scan}}", set=MAIN_SETS, scan=GEN_SCANS),
         captions=expand(f"{WORK}/captions/{{scan}}.jsonl", scan=GEN_SCANS),
+        metadata=(expand(f"{DATA}/v1/scans/{{scan}}/world_metadata.json", scan=GEN_SCANS)
+                  if config["world"] is not None else []),
     output:
         table=report(f"{RESULTS}/fid_table.csv", caption="../report/fid_table.rst", category="Tables"),
         differences=f"{RESULTS}/fid_table_differences.csv",
@@ -19,6 +21,8 @@ rule fid_table:
         scans=GEN_SCANS,
         generated_dir=f"{WORK}/generated",
         views_dir=f"{WORK}/views",
+        data_dir=DATA,
+        world=config["world"] is not None,
         features=config["features"],
         quality=config["quality"],
         views=view_settings("original"),

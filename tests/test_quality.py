@@ -131,14 +131,19 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
         _write(tmp_path / "gen" / "noise" / "scanA", vp, noisy)
     captions = {("scanA", vp, ix): "a photo of a kitchen" for vp in ("vp1", "vp2") for ix in range(36)}
     qcfg = {"n_views": None, "extractor": "auto", "inception_weights": None, "kid_subsets": 5,
-            "kid_subset_size": 30, "fid_bootstrap": 4, "difference_resamples": 50, "difference_level": 0.95}
+            "kid_subset_size": 30, "fid_bootstrap": 4, "difference_resamples": 50, "difference_level": 0.95,
+            "room_probe": {"l2": 1e-3, "steps": 50}}
     vcfg = {"format": "png", "width": 64, "height": 48, "vfov": 60}
     gen = {name: {"scanA": tmp_path / "gen" / name / "scanA"} for name in ("same", "noise")}
     df = fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "t.csv",
-                   "cpu", {"same": "Copy", "noise": "noise"}, tmp_path / "d.csv")
+                   "cpu", {"same": "Copy", "noise": "noise"}, tmp_path / "d.csv", None)
     back = pd.read_csv(tmp_path / "t.csv")
     assert list(back.columns) == ["method", "set", "FID", "FID_std", "KID", "KID_std", "colour FD", "CLIP-score",
-                                  "seam score", "extractor", "n_views", "n_real", "n_panoramas"]
+                                  "seam score", "extractor", "n_views", "n_real", "n_panoramas", "room_acc",
+                                  "room_acc_original", "room_views", "room_probe"]
+    # no world metadata (real scans): the room columns empty and the note says why
+    assert back["room_acc"].isna().all() and (back["room_views"] == 0).all()
+    assert back["room_probe"].str.contains("no world metadata").all()
     assert list(back["method"]) == ["Copy", "noise", "Original views (reference)"]
     assert back["extractor"].str.startswith("clip:").all() and back["extractor"].nunique() == 1
     assert list(back["n_views"]) == [72, 72, 72] and (back["n_real"] == 72).all()
@@ -165,14 +170,14 @@ def test_fid_table_has_table6_layout_and_names_its_extractor(tmp_path):
     (tmp_path / "gen" / "noise" / "scanA" / "vp1" / "3.png").unlink()
     with pytest.raises(PanogenError, match=r"vp1/3.png: missing"):
         fid_table({"scanA": tmp_path / "views" / "scanA"}, gen, captions, enc, qcfg, vcfg, 0, tmp_path / "u.csv",
-                  "cpu", {"same": "Copy", "noise": "noise"}, tmp_path / "u_d.csv")
+                  "cpu", {"same": "Copy", "noise": "noise"}, tmp_path / "u_d.csv", None)
     with pytest.raises(PanogenError, match="quality.inception_weights"):
         fid_table({}, {}, captions, enc, {**qcfg, "extractor": "inception"}, vcfg, 0, tmp_path / "u.csv", "cpu", {},
-                  tmp_path / "u_d.csv")
+                  tmp_path / "u_d.csv", None)
     for kind in ("inception", "auto"):  # auto with a mistyped path: an error, not the encoder's FID in its place
         with pytest.raises(PanogenError, match="quality.inception_weights: .*not found"):
             fid_table({}, {}, captions, enc, {**qcfg, "extractor": kind, "inception_weights": "no.pth"}, vcfg, 0,
-                      tmp_path / "u.csv", "cpu", {}, tmp_path / "u_d.csv")
+                      tmp_path / "u.csv", "cpu", {}, tmp_path / "u_d.csv", None)
     assert not (tmp_path / "u.csv").exists()
 
 
@@ -208,3 +213,74 @@ def test_view_distance_pairs_views_by_position_and_scales_by_the_real_views():
     assert d["view_distance"] == pytest.approx((1.0 + 1.0) / 2)  # |(3,5)-(3,4)| and |(5,1)-(5,0)|
     assert d["real_view_distance"] == pytest.approx(5.0)
     assert np.isnan(view_distance({"_feats": np.zeros((1, 2)), "_views": [("x", "y", 0)]}, b, real)["view_distance"])
+
+
+def _room_sets(houses=("A", "B", "C"), per_room=6):
+    """Three houses, two rooms, features that separate the rooms perfectly: dim 0 is +1 in a kitchen
+    and -1 in a bedroom, dim 1 noise."""
+    g = np.random.default_rng(7)
+    keys, emb, rooms = [], [], {}
+    for h in houses:
+        for vp, room in (("k", "kitchen"), ("b", "bedroom")):
+            for ix in range(per_room):
+                keys.append((h, vp, ix))
+                rooms[(h, vp, ix)] = room
+                emb.append([1.0 if room == "kitchen" else -1.0, g.normal()])
+    return keys, np.array(emb), rooms
+
+
+def test_room_probe_reads_the_room_of_every_view_and_none_of_a_swapped_set():
+    from panogenpp.quality import room_probe
+
+    keys, emb, rooms = _room_sets()
+    real = {"_emb": emb, "_views": keys}
+    same = {"set": "same", "_emb": emb.copy(), "_views": keys}
+    swapped = {"set": "swapped", "_emb": emb * [[-1, 1]], "_views": keys}  # every view another room's
+    half = [i for i, k in enumerate(keys) if k[0] == "A"]  # a set on house A's viewpoints only
+    part = {"set": "part", "_emb": emb[half], "_views": [keys[i] for i in half]}
+    out, note = room_probe(real, [same, swapped, part], rooms, 1e-3, 200)
+    assert out["original"] == {"room_acc": 1.0, "room_acc_original": 1.0, "room_views": 36}
+    assert out["same"] == {"room_acc": 1.0, "room_acc_original": 1.0, "room_views": 36}
+    assert out["swapped"]["room_acc"] == 0.0 and out["swapped"]["room_acc_original"] == 1.0
+    assert out["part"] == {"room_acc": 1.0, "room_acc_original": 1.0, "room_views": 12}
+    assert "3 houses" in note
+    # one house: no other house to train on, so no number rather than a probe scored on its own views
+    one = [i for i, k in enumerate(keys) if k[0] == "A"]
+    out, note = room_probe({"_emb": emb[one], "_views": [keys[i] for i in one]}, [part], rooms, 1e-3, 200)
+    assert np.isnan(out["part"]["room_acc"]) and np.isnan(out["original"]["room_acc"]) and "1 house" in note
+
+
+def test_room_probe_never_trains_on_the_house_it_scores():
+    from panogenpp.quality import fit_probe, room_probe
+
+    # features without any room signal, more dimensions than views: a probe that saw the scored views
+    # memorises them (1.0), the cross-fitted one is at chance
+    g = np.random.default_rng(3)
+    keys = [(h, f"v{i}", 0) for h in "ABC" for i in range(20)]
+    labels = g.permutation(np.repeat([0, 1], 30))
+    rooms = {k: ("kitchen", "bedroom")[y] for k, y in zip(keys, labels)}
+    emb = g.normal(size=(60, 200))
+    y = np.array([sorted({"kitchen", "bedroom"}).index(rooms[k]) for k in keys])
+    assert (fit_probe(emb, y, 2, 1e-3, 200)(emb).argmax(1) == y).mean() == 1.0  # what training on it gives
+    out, _ = room_probe({"_emb": emb, "_views": keys}, [], rooms, 1e-3, 200)
+    assert 0.25 < out["original"]["room_acc"] < 0.75
+    # house C carries a label the others never show: its probe, trained on A and B, cannot name it
+    rooms_c = {**rooms, **{k: "office" for k in keys if k[0] == "C"}}
+    sep = np.c_[[{"kitchen": 1, "bedroom": -1, "office": 0}[rooms_c[k]] for k in keys], np.zeros((60, 1))]
+    out, _ = room_probe({"_emb": sep, "_views": keys}, [], rooms_c, 1e-3, 200)
+    assert out["original"]["room_acc"] == pytest.approx(40 / 60)
+
+
+def test_view_rooms_labels_a_view_by_the_room_it_mostly_shows(tmp_path):
+    import json
+
+    from panogenpp.quality import view_rooms
+
+    meta = tmp_path / "v1" / "scans" / "s1" / "world_metadata.json"
+    meta.parent.mkdir(parents=True)
+    views = [{"view": 0, "room": "bedroom", "rooms": {"bedroom": 0.9, "kitchen": 0.1}},
+             {"view": 1, "room": "bedroom", "rooms": {"bedroom": 0.3, "kitchen": 0.7}}]  # through a doorway
+    meta.write_text(json.dumps({"scan": "s1", "views": {"vp": views}}))
+    assert view_rooms(tmp_path, ["s1"]) == {("s1", "vp", 0): "bedroom", ("s1", "vp", 1): "kitchen"}
+    with pytest.raises(PanogenError, match="s2/world_metadata.json: world metadata not found"):
+        view_rooms(tmp_path, ["s2"])

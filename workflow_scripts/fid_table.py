@@ -1,10 +1,10 @@
-"""Rule fid_table: Table 6 (FID, KID, CLIP-score, seam score) of the generated sets, and their paired
+"""Rule fid_table: Table 6 (FID, KID, CLIP-score, seam score, room probe) of the generated sets, and their paired
 FID differences."""
 import pandas as pd
 
 from panogenpp.captions import view_captions
 from panogenpp.features.extract import encoder_from_config
-from panogenpp.quality import fid_table
+from panogenpp.quality import fid_table, view_rooms
 from panogenpp.tables import plot_differences
 from panogenpp.workflow import run
 
@@ -19,9 +19,10 @@ def main():
                 for it, c in view_captions(p.views_dir, snakemake.input.captions)}  # noqa: F821
     real = {s: f"{p.views_dir}/{s}" for s in p.scans}
     generated = {name: {s: f"{p.generated_dir}/{name}/{s}" for s in p.scans} for name in p.sets}
+    rooms = view_rooms(p.data_dir, p.scans) if p.world else None  # real scans: no room labels
     out = snakemake.output  # noqa: F821
     fid_table(real, generated, captions, encoder_from_config(p.features), p.quality, p.views, p.seed,
-              out.table, p.features["device"], p.labels, out.differences)
+              out.table, p.features["device"], p.labels, out.differences, rooms)
     plot_differences(out.figure, pd.read_csv(out.differences), "fid_table")
 
 
