@@ -283,7 +283,7 @@ properties:
   experiments:
     type: object
     additionalProperties: false
-    required: [seeds, replace_prob, augment, pretrain_with_generated, bootstrap, ablations]
+    required: [seeds, replace_prob, augment, pretrain_with_generated, bootstrap, paper_effect, ablations]
     description: the result tables (panogenpp/experiments.py, rules/agent.smk)
     properties:
       seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0}, description: "agent seeds; tables show mean ± std over them"}
@@ -307,6 +307,7 @@ properties:
         properties:
           resamples: {type: integer, minimum: 100, description: "bootstrap draws (seeds and episodes resampled)"}
           level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: "interval level, e.g. 0.95"}
+      paper_effect: {type: number, exclusiveMinimum: 0, description: "the paper's R2R SR gain in points (+2): R2R's SR comparisons flag an MDE above it"}
       ablations:
         type: object
         additionalProperties: false

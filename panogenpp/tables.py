@@ -13,12 +13,20 @@ of a metric is taken episode by episode and seed by seed, and its interval comes
 bootstrap (`paired_bootstrap`): the seeds and the episodes are resampled with replacement, one draw
 for both rows, and the interval is the percentile interval of the resampled mean differences. Rows
 whose seeds or episodes differ are not paired: comparing them is an error.
+
+Power: next to each difference its interval's half-width and the minimum detectable effect (MDE) of
+the design, the smallest true difference it finds at 80 % power in a two-sided 5 % test:
+MDE = (z_0.975 + z_0.80) * SE = (1.96 + 0.84) * SE, with SE read off the bootstrap interval as a
+normal one's, SE = half-width / z_((1 + level) / 2) (half-width / 1.96 at level 0.95). On R2R's SR
+the paper's gain (experiments.paper_effect, +2 points) is set beside it: where MDE > that, the
+design cannot detect the paper's effect, and the row says so.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from statistics import NormalDist
 
 import numpy as np
 import pandas as pd
@@ -38,6 +46,7 @@ TASK_COLUMNS = {"CVDN": (*COLUMNS, "GP"), "REVERIE": ("TL", "OSR", "SR", "SPL", 
 HEADERS = {"SPL": "SPL[official]", "SPL_reference": "SPL[reference]"}  # which SPL form a column holds
 TASK_COMPARED = {"CVDN": (*COMPARED, "GP"), "REVERIE": (*COMPARED, "RGS", "RGSPL")}
 METRES = ("TL", "NE", "GP")
+ALPHA, POWER = 0.05, 0.80  # the MDE's test (two-sided) and power: the usual design convention
 
 
 def read_table(path: str | Path, kind: str, columns: Sequence[str]) -> pd.DataFrame:
@@ -140,11 +149,22 @@ def _paired(frames: dict, exp: str, ref: str, seeds: Sequence[int], split: str) 
     return a, b
 
 
+def power(low: float, high: float, level: float) -> tuple[float, float]:
+    """(half-width, MDE) of an interval [low, high] at `level`: SE = half-width / z_((1 + level) / 2)
+    as for a normal interval, MDE = (z_(1 - ALPHA / 2) + z_POWER) * SE (module docstring)."""
+    z = NormalDist().inv_cdf
+    half = (high - low) / 2
+    return half, (z(1 - ALPHA / 2) + z(POWER)) * half / z((1 + level) / 2)
+
+
 def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_path, seeds: Sequence[int],
             splits: Sequence[str], resamples: int, level: float, seed: int, table: str,
-            metrics: Sequence[str] = COMPARED) -> pd.DataFrame:
+            metrics: Sequence[str] = COMPARED, paper_effect: float | None = None) -> pd.DataFrame:
     """One row per (compared experiment, reference, split, metric): the mean paired difference in
-    percent points (metres for METRES), its interval and whether the interval excludes 0.
+    percent points (metres for METRES), its interval and whether the interval excludes 0, then the
+    interval's half-width and the design's MDE (`power`); for SR, given the paper's effect size
+    (paper_effect, SR points), whether the MDE reaches it (detects_paper_effect) and power_note
+    saying so where not (other metrics, or no paper_effect: blank).
     comparisons: (experiment, reference experiment, reference label); episode_path(experiment,
     seed) -> its episodes.csv."""
     needed = {e for c in comparisons for e in c[:2]}
@@ -159,22 +179,35 @@ def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_p
                                                                - np.stack([x[metric].to_numpy(float) for x in b]))
                 low, high = paired_bootstrap(diff, resamples, level,
                                              rng(seed, "bootstrap", table, exp, ref, split, metric))
+                half, mde = power(low, high, level)
+                flagged = metric == "SR" and paper_effect is not None
                 rows.append({"method": labels[exp], "experiment": exp, "reference": ref_label,
                              "reference_experiment": ref, "split": split, "metric": metric,
                              "difference": float(diff.mean()), "low": low, "high": high, "level": level,
                              "excludes_zero": bool(low > 0 or high < 0), "seeds": len(seeds),
-                             "episodes": diff.shape[1]})
+                             "episodes": diff.shape[1], "half_width": half, "mde": mde,
+                             "paper_effect": paper_effect if flagged else np.nan,
+                             "detects_paper_effect": bool(mde <= paper_effect) if flagged else None,
+                             "power_note": (f"cannot detect the paper's +{paper_effect:g}"
+                                            if flagged and mde > paper_effect else "")})
     return pd.DataFrame(rows)
 
 
 def with_differences(table: pd.DataFrame, diffs: pd.DataFrame) -> pd.DataFrame:
     """The table with a column per (split, metric, reference): "+1.67 [-11.11, +15.56]", a "*" where
-    the interval excludes 0; blank for the rows not compared with that reference."""
+    the interval excludes 0; then, after all of those, one per (split, metric, reference) with the
+    interval's half-width and the design's MDE: "±13.33, MDE 19.06", and "; cannot detect the
+    paper's +2" where the power note says so. Blank for the rows not compared with that reference."""
     out = table.copy()
-    for (split, metric, ref), group in diffs.groupby(["split", "metric", "reference"], sort=False):
+    groups = list(diffs.groupby(["split", "metric", "reference"], sort=False))
+    for (split, metric, ref), group in groups:
         cells = {r.experiment: f"{r.difference:+.2f} [{r.low:+.2f}, {r.high:+.2f}]" + (" *" if r.excludes_zero else "")
                  for r in group.itertuples()}
         out[f"{split} Δ{metric} vs {ref}"] = [cells.get(e, "") for e in out["experiment"]]
+    for (split, metric, ref), group in groups:  # after the differences: the existing columns keep their places
+        cells = {r.experiment: f"±{r.half_width:.2f}, MDE {r.mde:.2f}" + (f"; {r.power_note}" if r.power_note else "")
+                 for r in group.itertuples()}
+        out[f"{split} power Δ{metric} vs {ref}"] = [cells.get(e, "") for e in out["experiment"]]
     return out
 
 

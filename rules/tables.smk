@@ -31,6 +31,7 @@ rule table:
         rows=lambda w: table_rows(config, RESULT_TABLES[w.table].rows),
         comparisons=lambda w: table_comparisons(config, RESULT_TABLES[w.table].rows),
         bootstrap=config["experiments"]["bootstrap"],
+        paper_effect=config["experiments"]["paper_effect"],
         seed=config["seed"],
         sanity=lambda w: RESULT_TABLES[w.table].sanity,
         seeds=SEEDS,

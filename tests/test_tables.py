@@ -88,11 +88,53 @@ def test_cells_give_the_difference_its_interval_and_a_star_where_it_leaves_out_z
     table = pd.DataFrame({"method": ["DUET", "X", "Y"], "experiment": ["none", "x", "y"]})
     diffs = pd.DataFrame([
         {"experiment": "x", "reference": "DUET", "split": "val_unseen", "metric": "SR", "difference": 4.0,
-         "low": 1.25, "high": 6.5, "excludes_zero": True},
+         "low": 1.25, "high": 6.5, "excludes_zero": True, "half_width": 2.625, "mde": 3.75, "power_note": ""},
         {"experiment": "y", "reference": "DUET", "split": "val_unseen", "metric": "SR", "difference": -1.0,
-         "low": -3.0, "high": 2.0, "excludes_zero": False}])
+         "low": -3.0, "high": 2.0, "excludes_zero": False, "half_width": 2.5, "mde": 3.57,
+         "power_note": "cannot detect the paper's +4"}])
     out = with_differences(table, diffs)
     assert list(out["val_unseen ΔSR vs DUET"]) == ["", "+4.00 [+1.25, +6.50] *", "-1.00 [-3.00, +2.00]"]
+    # the power column comes after the differences, the existing columns keep their places
+    assert list(out.columns) == ["method", "experiment", "val_unseen ΔSR vs DUET", "val_unseen power ΔSR vs DUET"]
+    assert list(out["val_unseen power ΔSR vs DUET"]) == ["", "±2.62, MDE 3.75",
+                                                         "±2.50, MDE 3.57; cannot detect the paper's +4"]
+
+
+def test_power_reads_the_se_off_the_interval_and_scales_it_to_80_percent_power():
+    from panogenpp.tables import power
+
+    # a 95 % interval of half-width 1.96 is SE 1: MDE = 1.95996 + 0.84162 (the normal quantiles)
+    half, mde = power(-1.96, 1.96, 0.95)
+    assert half == pytest.approx(1.96) and mde == pytest.approx(2.80158, abs=1e-4)
+    # asymmetric: the half-width is half the interval's length; a 90 % interval's SE is half-width / 1.6449
+    half, mde = power(1.0, 4.29, 0.90)
+    assert half == pytest.approx(1.645) and mde == pytest.approx(2.80158 * 1.645 / 1.644854, abs=1e-4)
+
+
+def test_compare_states_the_power_and_flags_the_paper_effect_on_sr_only(tmp_path):
+    # 8 episodes, one seed: A succeeds on 0-3, B on none; the difference of SR is 50 points, +-~35
+    _episodes(tmp_path, "a", 0, [1, 1, 1, 1, 0, 0, 0, 0])
+    _episodes(tmp_path, "b", 0, [0] * 8)
+    path = (lambda e, s: tmp_path / e / f"seed{s}" / "episodes.csv")
+    diffs = compare([("a", "b", "B")], {"a": "A", "b": "B"}, path, [0], ["val_unseen"], 400, 0.95, 0, "t",
+                    paper_effect=2.0)
+    assert list(diffs.columns)[:13] == ["method", "experiment", "reference", "reference_experiment", "split", "metric",
+                                        "difference", "low", "high", "level", "excludes_zero", "seeds", "episodes"]
+    assert list(diffs.columns)[13:] == ["half_width", "mde", "paper_effect", "detects_paper_effect", "power_note"]
+    sr, spl = diffs.iloc[0], diffs.iloc[1]
+    assert sr["half_width"] == pytest.approx((sr["high"] - sr["low"]) / 2)
+    assert sr["mde"] == pytest.approx((1.959964 + 0.841621) * sr["half_width"] / 1.959964, rel=1e-5)
+    # the interval is tens of points wide: a +2 effect is out of its reach; SPL is not the paper's SR effect
+    assert sr["mde"] > 20 and sr["detects_paper_effect"] is False
+    assert sr["power_note"] == "cannot detect the paper's +2"
+    assert np.isnan(spl["paper_effect"]) and spl["detects_paper_effect"] is None and spl["power_note"] == ""
+    # an effect larger than the MDE is detectable: the flag turns, the note is blank
+    diffs = compare([("a", "b", "B")], {"a": "A", "b": "B"}, path, [0], ["val_unseen"], 400, 0.95, 0, "t",
+                    paper_effect=60.0)
+    assert diffs.iloc[0]["detects_paper_effect"] is True and diffs.iloc[0]["power_note"] == ""
+    # no paper effect given (CVDN, REVERIE, R4R): the power still stated, no flag
+    diffs = compare([("a", "b", "B")], {"a": "A", "b": "B"}, path, [0], ["val_unseen"], 400, 0.95, 0, "t")
+    assert diffs.iloc[0]["mde"] > 20 and diffs.iloc[0]["detects_paper_effect"] is None
 
 
 def test_table_one_compares_every_set_with_duet_and_the_adapted_sets_with_panogen(test_config):
