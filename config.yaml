@@ -137,7 +137,7 @@ quality:                  # Table 6: {results}/fid_table.csv, generated sets aga
   fid_bootstrap: 20       # FID_std: FID's std over this many bootstrap resamples of the panoramas; 0: none
   difference_resamples: 200   # the FID differences between sets: paired bootstrap draws of the panoramas
   difference_level: 0.95      # and their interval's level
-  room_probe: {l2: 1.0e-3, steps: 200}   # room_acc: the room-type probe's L2 and L-BFGS steps (benchmarks/bench_features.py's)
+  room_probe: {l2: 1.0e-3, steps: 200}   # room_acc: the room-type probe's L2 and L-BFGS steps (bench_features.py's)
 
 experiments:              # the result tables (panogenpp/experiments.py; rules/agent.smk)
   seeds: [0, 1]           # agent seeds; the tables show mean ± std over them
@@ -146,7 +146,7 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
     panogen: {replace_prob: 0.3}   # PanoGen's (its fine-tuning scripts: --aug_prob 0.3)
   pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
   bootstrap: {resamples: 2000, level: 0.95}   # the tables' paired comparisons: seeds and episodes resampled
-  paper_effect: 2.0       # the paper's R2R SR gain (+2 to +3 points): R2R's SR comparisons say where their MDE exceeds it
+  paper_effect: 2.0       # the paper's R2R SR gain (+2 to +3 points): R2R's SR comparisons flag an MDE above it
   ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
     set: outpaint         # the adapted set the replace-ratio, panorama-count and rank ablations vary
     mask_set: inpaint     # the inpainting set the mask ablation varies

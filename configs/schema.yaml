@@ -307,7 +307,7 @@ properties:
         properties:
           resamples: {type: integer, minimum: 100, description: "bootstrap draws (seeds and episodes resampled)"}
           level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: "interval level, e.g. 0.95"}
-      paper_effect: {type: number, exclusiveMinimum: 0, description: "the paper's R2R SR gain in points (+2): R2R's SR comparisons flag an MDE above it"}
+      paper_effect: {type: number, exclusiveMinimum: 0, description: "the paper's R2R SR gain in points (+2)"}
       ablations:
         type: object
         additionalProperties: false
