@@ -10,9 +10,15 @@ world:
   viewpoints: [12, 24]
   two_floor_prob: 0.3
   room_finishes: true     # walls and floors by room type (tiled kitchens, carpeted bedrooms)
+  # how houses get their split. house: R2R's protocol, every house's style, finishes and furniture drawn
+  # from one population (families.all) and the houses dealt to the splits by a seeded permutation, so
+  # held-out houses are new houses, not a new look. style: a domain-shift world, training houses drawn
+  # from families.train and val_unseen/test houses from families.heldout
+  split: house              # house | style
   families:
-    train: [warm, classic, rustic]      # training houses
-    heldout: [modern, pastel]           # val_unseen and test houses: a different look
+    all: [warm, classic, rustic, modern, pastel]   # split: house, every house's family
+    train: [warm, classic, rustic]      # split: style, training houses
+    heldout: [modern, pastel]           # split: style, val_unseen and test houses: a different look
   skybox: {size: 192, supersample: 1, jpeg_quality: 95, small: true}  # 192: a view's 2.1 px/degree, as 1024 faces are for 640 x 480 views
   episodes: {train: 24, val_seen: 4, val_unseen: 10, test: 10}
   r4r: {threshold: 3.0, max_paths: 300}

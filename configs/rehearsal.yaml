@@ -17,7 +17,8 @@ world:                    # three Matterport3D-shaped scans (train, val_unseen, 
   viewpoints: [10, 14]
   two_floor_prob: 0.3
   room_finishes: true
-  families: {train: [warm, classic, rustic], heldout: [modern, pastel]}
+  split: house
+  families: {all: [warm, classic, rustic, modern, pastel], train: [warm, classic, rustic], heldout: [modern, pastel]}
   skybox: {size: 1024, supersample: 1, jpeg_quality: 95, small: true}   # Matterport3D's skybox faces
   episodes: {train: 24, val_seen: 4, val_unseen: 10, test: 10}
   r4r: {threshold: 3.0, max_paths: 300}

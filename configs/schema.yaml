@@ -175,7 +175,7 @@ properties:
     type: [object, "null"]
     description: the procedural Matterport3D-format world of the embedded default (null for real data under data_dir)
     additionalProperties: false
-    required: [houses, viewpoints, two_floor_prob, room_finishes, families, skybox, episodes, r4r]
+    required: [houses, viewpoints, two_floor_prob, room_finishes, split, families, skybox, episodes, r4r]
     properties:
       houses:
         type: object
@@ -200,17 +200,21 @@ properties:
       room_finishes:
         type: boolean
         description: "walls and floors finished by room type (tiled kitchens and bathrooms, carpeted bedrooms...); false: the house's walls everywhere"
+      split:
+        enum: [house, style]
+        description: "house: R2R's protocol, one population (families.all) dealt to the splits at random; style: training houses from families.train, the others from families.heldout"
       families:
         type: object
         additionalProperties: false
-        required: [train, heldout]
-        description: style families of training and held-out houses
+        required: [all, train, heldout]
+        description: "style families: the population (all, split: house) or training and held-out houses' (split: style)"
         properties:
-          train: &families
+          all: &families
             type: array
             minItems: 1
             items: {enum: [warm, classic, rustic, modern, pastel, industrial]}
             description: list of style families (warm, classic, rustic, modern, pastel, industrial)
+          train: *families
           heldout: *families
       skybox:
         type: object

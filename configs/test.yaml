@@ -8,7 +8,7 @@ work_dir: work/test
 world:                    # three houses, small skyboxes
   houses: {train: 1, val_unseen: 1, test: 1}
   two_floor_prob: 0.5
-  families: {train: [warm], heldout: [modern]}
+  families: {all: [warm, modern]}   # the default's house protocol, two of its looks
   skybox: {size: 64, jpeg_quality: 90}
   episodes: {train: 6, val_seen: 2, val_unseen: 4, test: 4}
   r4r: {max_paths: 40}

@@ -321,7 +321,9 @@ def test_an_overlay_changes_only_what_it_names(tmp_path):
 
     base, test = load_config(), load_config(ROOT / "configs" / "test.yaml")
     assert test["world"]["houses"] == {"train": 1, "val_unseen": 1, "test": 1}
-    assert test["world"]["families"]["train"] == ["warm"] and test["world"]["viewpoints"] == base["world"]["viewpoints"]
+    assert test["world"]["families"]["all"] == ["warm", "modern"]
+    assert test["world"]["families"]["train"] == base["world"]["families"]["train"]  # the mapping merged
+    assert test["world"]["viewpoints"] == base["world"]["viewpoints"]
     assert (test["world"]["skybox"]["size"] == 64
             and test["world"]["skybox"]["small"] == base["world"]["skybox"]["small"])
     assert test["generate"]["sets"] == base["generate"]["sets"] and test["agent"]["model"] == base["agent"]["model"]

@@ -14,7 +14,7 @@ from PIL import Image
 
 from panogenpp import geometry as G
 from panogenpp.mp3d import ScanGraph, load_connectivity, load_r2r, load_scans, write_connectivity, write_r2r
-from panogenpp.world import plan, scan_paths
+from panogenpp.world import house_of, plan, scan_paths
 from panogenpp.world.layout import CAMERA_H, CLASS_ID, MAX_EDGE, MIN_SPACING, ROOM_TYPES, generate_house, line_of_sight
 from panogenpp.world.render import Renderer
 
@@ -162,14 +162,14 @@ def test_metadata_has_36_views_with_rooms_and_objects(world_dir, test_config):
             assert mean(["ceiling", "light"], views[24:]) > 0.03 and mean(["ceiling"], views[:12]) < 0.01
 
 
-def test_heldout_houses_use_other_styles(test_config):
+def test_houses_draw_from_the_population(test_config):
+    """The test world splits by house (the default's protocol): every house's family from families.all."""
     cfg = test_config["world"]
-    for e in plan(test_config["seed"], cfg):
-        fams = cfg["families"]["train" if e["split"] == "train" else "heldout"]
-        assert e["family"] in fams
-    assert not set(cfg["families"]["train"]) & set(cfg["families"]["heldout"])
+    assert cfg["split"] == "house"
+    assert {e["family"] for e in plan(test_config["seed"], cfg)} <= set(cfg["families"]["all"])
     default = yaml.safe_load((ROOT / "config.yaml").read_text())["world"]["families"]
-    assert not set(default["train"]) & set(default["heldout"])
+    assert set(default["all"]) == set(default["train"]) | set(default["heldout"])
+    assert not set(default["train"]) & set(default["heldout"])  # the style protocol: no look on both sides
 
 
 def test_episodes_are_shortest_paths_of_at_least_5m(world_dir, test_config):
@@ -376,8 +376,7 @@ SPLIT_NAMES = ("train", "val_seen", "val_unseen", "test")
 def world_houses(test_config):
     """The test world's houses as the world drew them (the same seed and config as world_dir's)."""
     cfg = test_config["world"]
-    return {e["scan"]: generate_house(test_config["seed"], e["split"], e["index"], e["family"], cfg)
-            for e in plan(test_config["seed"], cfg)}
+    return {e["scan"]: house_of(test_config["seed"], cfg, e) for e in plan(test_config["seed"], cfg)}
 
 
 def _meta(world_dir, scan):

@@ -2,11 +2,11 @@
 
 Stand-in for web-scale pre-training (LAION for Stable Diffusion): houses from the same procedural
 generator as the workflow's world, but drawn with *generic* style families ("vivid", "random",
-"dark", "monochrome", "industrial") that are neither the workflow's training families (warm,
-classic, rustic) nor its held-out ones (modern, pastel). The later LoRA domain adaptation then
-has an appearance gap to close. Views are rendered at random headings and elevations (not only
-the 36 discretised ones) and captioned from the renderer's class/room fractions by the world
-captioner (`panogenpp.captions.world.world_caption`).
+"dark", "monochrome", "industrial") outside the population of the workflow's world (warm, classic,
+rustic, modern, pastel, which world.split: style divides between training and held-out houses).
+The later LoRA domain adaptation then has an appearance gap to close. Views are rendered at random
+headings and elevations (not only the 36 discretised ones) and captioned from the renderer's
+class/room fractions by the world captioner (`panogenpp.captions.world.world_caption`).
 
 A separate held-out set of TARGET-domain views (the five workflow families, seeds disjoint from
 the workflow's) measures the VAE's reconstruction; it is never trained on.

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,17 +33,37 @@ R4R_SPLITS = ("train", "val_seen", "val_unseen")
 META_SIZE = (64, 48)  # per-view metadata is measured on a small render of each of the 36 views
 REVERIE_SIZE = (640, 480)  # REVERIE's boxes are in pixels of its 640x480 views: 10x the metadata's
 BOX_RANGE = 3.0  # metres from the camera to an object's centre: REVERIE boxes only objects this close
+POPULATION = "house"  # the id stream of the house protocol's houses: no split among a house's keys
 
 
 def plan(seed: int, wcfg: dict) -> list[dict]:
-    """The world's scans: id, split, index and style family, cheap enough for DAG building."""
-    out = []
-    for split in SPLITS:
-        families = wcfg["families"]["train" if split == "train" else "heldout"]
-        for k in range(wcfg["houses"][split]):
-            family = families[int(make_rng(seed, "family", split, k).integers(len(families)))]
-            out.append({"scan": scan_id(seed, split, k), "split": split, "index": k, "family": family})
-    return out
+    """The world's scans: id, split, index and style family, cheap enough for DAG building.
+
+    world.split "house" (R2R's protocol): the houses are one population, house i drawn from (seed, i)
+    alone with its family from world.families.all, and a seeded permutation deals them to the splits,
+    so no split's houses are chosen by look; index is the house's number in the population.
+    "style" (a domain-shift world): each split's houses drawn apart, the training ones from
+    world.families.train and the others from world.families.heldout; index counts within the split."""
+    if wcfg["split"] == "style":
+        return [_entry(seed, split, split, k, wcfg["families"]["train" if split == "train" else "heldout"])
+                for split in SPLITS for k in range(wcfg["houses"][split])]
+    counts = [wcfg["houses"][split] for split in SPLITS]
+    order = make_rng(seed, "split", POPULATION).permutation(sum(counts))
+    ends = np.cumsum(counts)
+    return [_entry(seed, POPULATION, split, int(i), wcfg["families"]["all"])
+            for split, end, n in zip(SPLITS, ends, counts) for i in sorted(order[end - n:end])]
+
+
+def _entry(seed: int, stream: str, split: str, index: int, families: list[str]) -> dict:
+    family = families[int(make_rng(seed, "family", stream, index).integers(len(families)))]
+    return {"scan": scan_id(seed, stream, index), "split": split, "index": index, "family": family}
+
+
+def house_of(seed: int, wcfg: dict, entry: dict) -> House:
+    """The house of a plan() entry. Under the house protocol its draws key on (seed, index) alone, so
+    its look and layout do not depend on the split it was dealt to; the split is only recorded."""
+    stream = POPULATION if wcfg["split"] == "house" else entry["split"]
+    return replace(generate_house(seed, stream, entry["index"], entry["family"], wcfg), split=entry["split"])
 
 
 def scan_paths(data_dir: str | Path, scan: str) -> dict[str, Path]:
@@ -151,7 +172,7 @@ def _house_meta(house: House, renderer: Renderer) -> dict:
 
 def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progress: bool = True) -> None:
     """Generate, render and write one house. Each output is complete or absent."""
-    house = generate_house(seed, entry["split"], entry["index"], entry["family"], wcfg)
+    house = house_of(seed, wcfg, entry)
     if house.scan != entry["scan"]:
         raise PanogenError(f"world: planned scan {entry['scan']} but generated {house.scan}")
     paths = scan_paths(data_dir, house.scan)

@@ -142,9 +142,9 @@ def _hex_id(*keys) -> str:
 _B62 = "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
 
 
-def scan_id(seed: int, split: str, k: int) -> str:
-    """An 11-character id shaped like Matterport3D's (e.g. 17DRP5sb8fy)."""
-    n = int.from_bytes(hashlib.sha256(f"{seed}\x1fscan\x1f{split}\x1f{k}".encode()).digest()[:9], "little")
+def scan_id(seed: int, stream: str, k: int) -> str:
+    """An 11-character id shaped like Matterport3D's (e.g. 17DRP5sb8fy), of house k of a stream."""
+    n = int.from_bytes(hashlib.sha256(f"{seed}\x1fscan\x1f{stream}\x1f{k}".encode()).digest()[:9], "little")
     out = []
     for _ in range(11):
         n, r = divmod(n, 62)
@@ -588,9 +588,10 @@ def _connectivity(house_pos, floor_z, lo, hi):
     return unobstructed, visible | unobstructed
 
 
-def generate_house(seed: int, split: str, k: int, family: str, cfg: dict) -> House:
-    """Draw house k of a split, deterministic from (seed, split, k); retries until it is valid."""
-    scan = scan_id(seed, split, k)
+def generate_house(seed: int, stream: str, k: int, family: str, cfg: dict) -> House:
+    """Draw house k of a stream (a split, or the world's one population: build.house_of), deterministic
+    from (seed, stream, k) and recorded as of split `stream`; retries until it is valid."""
+    scan = scan_id(seed, stream, k)
     vmin, vmax = cfg["viewpoints"]
     for attempt in range(400):
         rng = make_rng(seed, "world", scan, attempt)
@@ -621,7 +622,7 @@ def generate_house(seed: int, split: str, k: int, family: str, cfg: dict) -> Hou
                 @ geometry.level_skybox_rotation(rng.uniform(0, 2 * np.pi))
             vps.append(ViewpointSpec(_hex_id(seed, scan, n), pos[n], float(floor_z[n]), s[3], rot, s[4]))
         style = draw_style(make_rng(seed, "style", scan), family, finishes)
-        return House(scan, split, style, rooms, lo, hi, mat, cls, box_room, objects, vps,
+        return House(scan, stream, style, rooms, lo, hi, mat, cls, box_room, objects, vps,
                      unobstructed, visible, boxes.box_obj(), boxes.instances, floors=2 if two_floor else 1,
                      meta={"footprint": [round(float(v), 3) for v in footprint], "attempt": attempt})
     raise PanogenError(

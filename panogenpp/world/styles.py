@@ -1,7 +1,8 @@
 """House styles: palettes, surface materials and lighting.
 
-Training houses and held-out houses draw from different style families; that appearance gap
-is the domain gap that generated environments are meant to close.
+A house's look is drawn from a style family. The default world draws every house's family from one
+population (config world.families.all, split: house), as R2R's houses are one population; the style
+protocol (split: style) gives training and held-out houses different families, a domain-shift world.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class Family:
 
 
 FAMILIES: dict[str, Family] = {
-    # training families: warm, traditional interiors
+    # the world's population (world.families.all); the style protocol trains on these three, warm and traditional
     "warm": Family(((0.06, 0.14),), (0.15, 0.35), (0.75, 0.92), ("paint", "paint", "wallpaper"),
                    ("wood", "wood", "rug"), (0.06, 0.1), (0.45, 0.7), ((0.0, 0.1), (0.55, 0.65)),
                    (0.35, 0.6), (1.0, 0.86, 0.68), (0.9, 1.2), (0.3, 0.4)),
@@ -48,18 +49,19 @@ FAMILIES: dict[str, Family] = {
     "rustic": Family(((0.02, 0.08),), (0.35, 0.55), (0.55, 0.8), ("paint", "stone"),
                      ("wood", "stone"), (0.05, 0.09), (0.3, 0.55), ((0.08, 0.14), (0.0, 0.04)),
                      (0.4, 0.65), (1.0, 0.82, 0.6), (0.9, 1.2), (0.3, 0.38)),
-    # held-out families: cool, modern interiors
+    # and holds out these two, cool and modern
     "modern": Family(((0.55, 0.7),), (0.0, 0.08), (0.8, 0.97), ("paint", "plain"),
                      ("stone", "tile"), (0.1, 0.14), (0.75, 0.9), ((0.55, 0.7), (0.0, 1.0)),
                      (0.0, 0.2), (0.82, 0.9, 1.0), (1.0, 1.35), (0.38, 0.48)),
     "pastel": Family(((0.8, 0.95), (0.42, 0.5)), (0.18, 0.35), (0.82, 0.95), ("paint", "wallpaper"),
                      ("tile", "wood"), (0.1, 0.13), (0.82, 0.95), ((0.85, 0.95), (0.45, 0.52)),
                      (0.25, 0.45), (0.9, 0.94, 1.0), (1.0, 1.3), (0.36, 0.46)),
+    # in no default world: a generic corpus family (tools/corpus.py) a world may still name
     "industrial": Family(((0.0, 1.0),), (0.0, 0.05), (0.35, 0.55), ("stone", "plain"),
                          ("stone",), (0.05, 0.1), (0.15, 0.3), ((0.0, 1.0),),
                          (0.5, 0.8), (0.95, 0.95, 1.0), (1.1, 1.4), (0.25, 0.35)),
     # generic families: the stand-in for web-scale pre-training data (panogenpp.diffusion.corpus);
-    # looks that are neither the training nor the held-out families above
+    # looks outside the world's population above
     "vivid": Family(((0.0, 1.0),), (0.55, 0.9), (0.55, 0.9), ("paint", "wallpaper", "tile"),
                     ("tile", "rug", "plain", "paint"), (0.0, 1.0), (0.3, 0.8), ((0.0, 1.0),),
                     (0.6, 0.95), (1.0, 1.0, 1.0), (1.0, 1.3), (0.3, 0.4)),
