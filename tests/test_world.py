@@ -159,7 +159,8 @@ def test_metadata_has_36_views_with_rooms_and_objects(world_dir, test_config):
                 return np.mean([sum(v["objects"].get(c, 0) for c in cls) for v in vs])
             ground = ("floor", "rug", "stairs")
             assert mean(ground, views[:12]) > 0.1 and mean(["floor", "rug"], views[24:]) < 0.02
-            assert mean(["ceiling", "light"], views[24:]) > 0.03 and mean(["ceiling"], views[:12]) < 0.01
+            # above: the ceiling, or at the foot of a two-floor house's stairs their flight overhead
+            assert mean(["ceiling", "light", "stairs"], views[24:]) > 0.03 and mean(["ceiling"], views[:12]) < 0.01
 
 
 def test_houses_draw_from_the_population(test_config):
