@@ -105,6 +105,11 @@ generate:                 # new environments (Section 3.3); each set is a rule o
                           # an experiment reproject-p50); the layout of sets
     reproject: {setting: outpaint, adapters: true, canvas: reproject, loop_closure: true, paste_back: true,
                 label: "PanoGen++ outpainting (reprojected canvases)"}
+    # the controls (panogenpp/controls.py; rows of the study's tables: experiments.extra_rows): the world renders
+    # each covered viewpoint again in another style of the same distribution (needs the world), or each
+    # covered viewpoint gets another covered viewpoint's original views
+    restyled: {setting: restyle, label: "Restyled (positive control)"}
+    shuffled: {setting: shuffle, label: "Shuffled (negative control)"}
 
 # ---- features and quality (issue 6): rules/features.smk, rules/quality.smk
 features:                 # view features for the agent: {work}/features/{set}.hdf5, DUET's layout
@@ -143,6 +148,8 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
   replace_prob: 0.5       # p: each visited viewpoint's features replaced by the generated set's (paper's best)
   augment:                # a set's own fine-tuning augmentation, where it differs from agent.finetune's
     panogen: {replace_prob: 0.3}   # PanoGen's (its fine-tuning scripts: --aug_prob 0.3)
+  extra_rows: []          # sets of generate.extra_sets that are rows of the main tables (after generate.sets') and
+                          # Table 6: configs/study.yaml's controls
   pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
   bootstrap: {resamples: 2000, level: 0.95}   # the tables' paired comparisons: seeds and episodes resampled
   ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv

@@ -150,9 +150,11 @@ properties:
         additionalProperties:
           type: object
           additionalProperties: false
-          required: [setting, adapters]
+          required: [setting]
+          if: {properties: {setting: {enum: [inpaint, outpaint]}}}
+          then: {required: [adapters]}
           properties:
-            setting: {enum: [inpaint, outpaint]}
+            setting: {enum: [inpaint, outpaint, restyle, shuffle], description: "inpaint | outpaint (the diffusion models; adapters required) | restyle | shuffle (the controls: setting and label only)"}
             adapters: {type: boolean}
             mask_strategy: {enum: [PRM, SRM, ERM, HIM]}
             canvas: *canvas
@@ -275,7 +277,7 @@ properties:
   experiments:
     type: object
     additionalProperties: false
-    required: [seeds, replace_prob, augment, pretrain_with_generated, bootstrap, ablations]
+    required: [seeds, replace_prob, augment, extra_rows, pretrain_with_generated, bootstrap, ablations]
     description: the result tables (panogenpp/experiments.py, rules/agent.smk)
     properties:
       seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0}, description: "agent seeds; tables show mean ± std over them"}
@@ -290,6 +292,11 @@ properties:
             replace_prob: {type: number, minimum: 0, maximum: 1, description: "its p (the main rows' is experiments.replace_prob)"}
             replace_candidates: {type: boolean, description: "the candidates' view features replaced too"}
             keep_per_episode: {type: boolean, description: "one draw per episode, not per observation"}
+      extra_rows:
+        type: array
+        uniqueItems: true
+        items: {type: string}
+        description: "sets of generate.extra_sets that are rows of the main tables (after generate.sets') and of Table 6"
       pretrain_with_generated: {type: boolean, description: "pre-train on the generated set too (Algorithm 2), not only fine-tune"}
       bootstrap:
         type: object

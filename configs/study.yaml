@@ -29,6 +29,7 @@ generate:
 
 experiments:
   seeds: [0, 1, 2]
+  extra_rows: [restyled, shuffled]   # the controls bracket the methods' effect (issue 44): rows of Tables 1, 2, 6
 
 agent:
   pretrain: {iterations: 600}                   # the schedule the default ran before it became a 15-minute demo

@@ -10,7 +10,8 @@ Snakemake builds, reruns and resumes like the main rows.
 
 Names (they become paths and wildcards, so they are [A-Za-z0-9-] only):
   generated set      the config's sets (generate.sets, the tables' rows, and generate.extra_sets, built
-                     only when a target asks for one), plus "{base}-{MASK}" (mask ablation, e.g. inpaint-SRM),
+                     only when a target asks for one or experiments.extra_rows makes it a row: the
+                     study's controls, panogenpp.controls), plus "{base}-{MASK}" (mask ablation, e.g. inpaint-SRM),
                      "{base}-r{rank}" and "{base}-n{panoramas}" (adapter ablations, e.g. outpaint-r4)
   adapter variant    "r{rank}" / "n{panoramas}": adapters trained with that one setting changed
   experiment         "none" (no generated set) or "{set}-p{percent}", e.g. outpaint-p50
@@ -18,6 +19,7 @@ Names (they become paths and wildcards, so they are [A-Za-z0-9-] only):
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from .errors import PanogenError
@@ -56,6 +58,31 @@ def adapter_variants(cfg: dict) -> dict[str, dict]:
 
 
 SET_OVERRIDES = ("mask_strategy", "canvas", "loop_closure", "paste_back")  # generate.* keys a set may set itself
+DIFFUSION_SETTINGS = ("inpaint", "outpaint")  # drawn by the diffusion models (rules/generate.smk)
+CONTROL_SETTINGS = ("restyle", "shuffle")  # the controls' (panogenpp.controls, rules/controls.smk)
+
+
+@dataclass(frozen=True)
+class GeneratedSet:
+    """One generated set: a spec of generate.sets / generate.extra_sets, or an ablation's variant of one."""
+    setting: str  # inpaint | outpaint (the diffusion models) | restyle | shuffle (the controls)
+    adapters: bool  # generated with the LoRA adapters (a control: false)
+    label: str  # its row name in the tables (the config's label, else its name)
+    mask_strategy: str | None = None  # the generate keys it sets itself (SET_OVERRIDES); None: generate.*'s
+    canvas: str | None = None
+    loop_closure: bool | None = None
+    paste_back: bool | None = None
+    schedulers: dict = field(default_factory=dict)  # model kind -> scheduler class, where it sets its own
+    models: dict = field(default_factory=dict)  # model kind -> its own base model in place of diffusion.*
+    adapter: str | None = None  # an adapter ablation's variant name (r4, n8); None: the main adapters
+
+    @classmethod
+    def from_spec(cls, name: str, spec: dict) -> GeneratedSet:
+        return cls(**{"label": name, "adapters": False, **spec})
+
+    def overrides(self) -> dict:
+        """The generate keys it sets itself, with their values."""
+        return {k: getattr(self, k) for k in SET_OVERRIDES if getattr(self, k) is not None}
 
 
 def configured_sets(cfg: dict) -> dict[str, dict]:
@@ -68,43 +95,59 @@ def configured_sets(cfg: dict) -> dict[str, dict]:
     return {**main, **extra}
 
 
-def set_settings(cfg: dict, spec: dict) -> tuple[dict, dict]:
+def table_sets(cfg: dict) -> list[str]:
+    """The generated sets that are rows of the main tables (Tables 1 and 2, CVDN's, REVERIE's) and of
+    Table 6: generate.sets, then the extra sets experiments.extra_rows names (the study's controls)."""
+    extra = cfg["generate"]["extra_sets"]
+    for name in cfg["experiments"]["extra_rows"]:
+        if name not in extra:
+            raise PanogenError(f"config: experiments.extra_rows: {name!r} is not a set of generate.extra_sets "
+                               f"({', '.join(extra)}); name one of them or remove it")
+    return [*cfg["generate"]["sets"], *cfg["experiments"]["extra_rows"]]
+
+
+def set_settings(cfg: dict, spec: GeneratedSet) -> tuple[dict, dict]:
     """A generated set's (generate section, diffusion section): config.yaml's, with what the set
     overrides (generate.sets.NAME: mask_strategy, canvas, loop_closure, paste_back, schedulers per
     model kind, models per kind, e.g. PanoGen's own inpainting model)."""
-    gen = {**cfg["generate"], **{k: spec[k] for k in SET_OVERRIDES if k in spec}}
-    gen["schedulers"] = {**cfg["generate"]["schedulers"], **spec.get("schedulers", {})}
-    return gen, {**cfg["diffusion"], **spec.get("models", {})}
+    gen = {**cfg["generate"], **spec.overrides()}
+    gen["schedulers"] = {**cfg["generate"]["schedulers"], **spec.schedulers}
+    return gen, {**cfg["diffusion"], **spec.models}
 
 
-def generated_sets(cfg: dict) -> dict[str, dict]:
+def generated_sets(cfg: dict) -> dict[str, GeneratedSet]:
     """Every generated set a target can ask for: the configured ones first (in config order, the
-    extra sets after the tables'), then the ablation sets. Each spec has setting, adapters, label,
-    and optionally the generate keys it sets itself and adapter (a variant name)."""
+    extra sets after the tables'), then the ablation sets."""
     main = cfg["generate"]["sets"]
     configured = configured_sets(cfg)
-    for name, spec in configured.items():  # an adapter fits the base model it was trained on (diffusion.*) only
-        if spec["adapters"] and "models" in spec:
-            where = "sets" if name in main else "extra_sets"
+    for name, spec in configured.items():
+        where = "sets" if name in main else "extra_sets"
+        if spec["setting"] in DIFFUSION_SETTINGS and "adapters" not in spec:
+            raise PanogenError(f"config: generate.{where}.{name}: a {spec['setting']} set needs adapters: "
+                               "true or false")
+        if spec["setting"] in CONTROL_SETTINGS and set(spec) - {"setting", "label"}:
+            raise PanogenError(f"config: generate.{where}.{name}: a {spec['setting']} control has a setting and "
+                               f"a label only, not {', '.join(sorted(set(spec) - {'setting', 'label'}))}; remove them")
+        if spec.get("adapters") and "models" in spec:  # an adapter fits the base model it was trained on only
             raise PanogenError(f"config: generate.{where}.{name}: an adapted set generates with the adapted base "
                                "models (diffusion.text2img / diffusion.inpaint); remove its models or set "
                                "adapters: false")
-    sets = {name: {"label": name, **spec} for name, spec in configured.items()}
+    sets = {name: GeneratedSet.from_spec(name, spec) for name, spec in configured.items()}
     ab = cfg["experiments"]["ablations"]
     base = ab["set"]
-    if base not in main or not main[base]["adapters"]:
+    if base not in main or not sets[base].adapters:
         raise PanogenError(f"config: experiments.ablations.set {base!r} must name an adapted set of "
-                           f"generate.sets ({', '.join(n for n, s in main.items() if s['adapters'])})")
+                           f"generate.sets ({', '.join(n for n in main if sets[n].adapters)})")
     mask_base = ab["mask_set"]
     if mask_base not in main or main[mask_base]["setting"] != "inpaint":
         raise PanogenError(f"config: experiments.ablations.mask_set {mask_base!r} must name an inpainting set "
                            "of generate.sets")
-    default_mask = set_settings(cfg, main[mask_base])[0]["mask_strategy"]
+    default_mask = set_settings(cfg, sets[mask_base])[0]["mask_strategy"]
     for m in ab["mask_strategy"]:
         if m != default_mask:
-            sets[f"{mask_base}-{m}"] = {**sets[mask_base], "mask_strategy": m, "label": f"{mask_base} {m}"}
+            sets[f"{mask_base}-{m}"] = replace(sets[mask_base], mask_strategy=m, label=f"{mask_base} {m}")
     for variant in adapter_variants(cfg):
-        sets[f"{base}-{variant}"] = {**sets[base], "adapter": variant, "label": f"{base} {variant}"}
+        sets[f"{base}-{variant}"] = replace(sets[base], adapter=variant, label=f"{base} {variant}")
     return sets
 
 
@@ -122,11 +165,11 @@ def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
     ex, sets = cfg["experiments"], generated_sets(cfg)
     ab, p = ex["ablations"], ex["replace_prob"]
     if table == "r2r":
-        return [("DUET", "none")] + [(sets[s]["label"], set_experiment(cfg, s)) for s in cfg["generate"]["sets"]]
+        return [("DUET", "none")] + [(sets[s].label, set_experiment(cfg, s)) for s in table_sets(cfg)]
     if table == "replace":
         return [(f"p = {q:g}", experiment_id(ab["set"], q)) for q in ab["replace_prob"]]
     if table == "mask":  # a mask the inpainting adapter never trained on says so in its row
-        default = set_settings(cfg, cfg["generate"]["sets"][ab["mask_set"]])[0]["mask_strategy"]
+        default = set_settings(cfg, sets[ab["mask_set"]])[0]["mask_strategy"]
         seen = cfg["adapt"]["mask_strategy"]
         seen = [seen] if isinstance(seen, str) else list(seen)
         return [(m if m in seen else f"{m} (adapter trained on {', '.join(seen)} only)",
@@ -141,9 +184,9 @@ def table_rows(cfg: dict, table: str) -> list[tuple[str, str]]:
 
 def table_comparisons(cfg: dict, table: str) -> list[tuple[str, str, str]]:
     """(experiment, reference experiment, reference label) of the paired comparisons of one table:
-    Table 1/2 ("r2r") compare every generated set's row with DUET's (no augmentation) and every
-    adapted set's row with every baseline set's (adapters: false, i.e. PanoGen); an ablation table
-    compares each row with its first."""
+    Table 1/2 ("r2r") compare every generated set's row (the controls' too) with DUET's (no augmentation)
+    and every adapted set's row of generate.sets with every baseline set's there (adapters: false,
+    i.e. PanoGen); an ablation table compares each row with its first."""
     rows = table_rows(cfg, table)
     if table != "r2r":
         (label0, exp0), *rest = rows
@@ -151,7 +194,7 @@ def table_comparisons(cfg: dict, table: str) -> list[tuple[str, str, str]]:
     sets = cfg["generate"]["sets"]
     (duet_label, duet), *set_rows = rows
     pairs = [(exp, duet, duet_label) for _, exp in set_rows]
-    by_set = dict(zip(sets, set_rows))
+    by_set = dict(zip(sets, set_rows))  # generate.sets' rows come first; the extra rows after them have no pairs
     for name, (_, exp) in by_set.items():
         if sets[name]["adapters"]:
             pairs += [(exp, base_exp, base_label) for base, (base_label, base_exp) in by_set.items()

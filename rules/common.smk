@@ -5,10 +5,13 @@
 import os
 
 from panogenpp.config import AGENT_KEYS, pick
-from panogenpp.experiments import adapter_variants, experiments, generated_sets, result_tables, set_settings
+from panogenpp.experiments import (CONTROL_SETTINGS, DIFFUSION_SETTINGS, adapter_variants, experiments,
+                                   generated_sets, result_tables, set_settings, table_sets)
 
-GEN_SETS = generated_sets(config)  # every generated set: the configured ones, then the ablations'
-MAIN_SETS = list(config["generate"]["sets"])  # the tables' rows (and Table 6's)
+GEN_SETS = generated_sets(config)  # name -> GeneratedSet: the configured ones, then the ablations'
+DIFFUSION_SETS = [s for s, spec in GEN_SETS.items() if spec.setting in DIFFUSION_SETTINGS]  # rule generate's
+CONTROL_SETS = [s for s, spec in GEN_SETS.items() if spec.setting in CONTROL_SETTINGS]  # rule controls'
+MAIN_SETS = table_sets(config)  # the main tables' rows (and Table 6's): generate.sets, experiments.extra_rows
 GEN_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["generate"]["splits"]]  # the scans generated sets have
 CAPTION_SCANS = [s for s in SCANS if SPLIT_OF[s] in config["captions"]["splits"]]  # the captioned scans
 ADAPTER_VARIANTS = adapter_variants(config)  # the adapter ablations' variants, by name

@@ -2,7 +2,8 @@
 # writes a shard per scan (kept by a killed job) before merging them (panogenpp.features.extract.encode_set).
 # "original" has every scan (the agent needs all splits); a generated set (the configured ones and
 # the ablations', GEN_SETS of rules/common.smk) has the scans it generated, its views encoded at the frame
-# they were drawn at (generate.frame), as PanoGen's features saw its 512 x 512 outputs.
+# they were drawn at (generate.frame), as PanoGen's features saw its 512 x 512 outputs; a control's views
+# (rendered or copied at the views' size) as the originals are.
 import re
 
 FEATURE_SETS = {"original": SCANS, **{s: GEN_SCANS for s in GEN_SETS}}
@@ -28,7 +29,7 @@ rule features:
         scans=lambda w: FEATURE_SETS[w.set],
         features=config["features"],
         views=lambda w: view_settings(w.set),
-        frame=lambda w: None if w.set == "original" else set_generate_settings(w.set)["frame"],
+        frame=lambda w: set_generate_settings(w.set)["frame"] if w.set in DIFFUSION_SETS else None,  # controls: views' size
     threads: 1
     resources:
         gpu=gpus("features"),

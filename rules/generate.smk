@@ -18,12 +18,12 @@ def get_generate_input(w):
               "connectivity": [f"{DATA}/connectivity/{scan}_connectivity.json" for scan in scans]}
     models = set_settings(config, s)[1]  # the set's own base models (PanoGen's inpainting model)
     inputs["base"] = base_weights(models["inpaint"]) + (base_weights(models["text2img"])
-                                                        if s["setting"] == "outpaint" else [])
-    if s["setting"] == "inpaint":
+                                                        if s.setting == "outpaint" else [])
+    if s.setting == "inpaint":
         inputs["views"] = [f"{WORK}/views/{scan}" for scan in scans]
-    if s["adapters"]:
-        kinds = ["inpaint"] + (["text2img"] if s["setting"] == "outpaint" else [])
-        variant = f"{s['adapter']}/" if "adapter" in s else ""
+    if s.adapters:
+        kinds = ["inpaint"] + (["text2img"] if s.setting == "outpaint" else [])
+        variant = f"{s.adapter}/" if s.adapter else ""
         inputs["adapters"] = [f"{WORK}/adapters/{variant}{k}/pytorch_lora_weights.safetensors" for k in kinds]
     return inputs
 
@@ -35,10 +35,10 @@ rule generate:
         [directory(f"{WORK}/generated/{{set}}/{scan}") for scan in GEN_SCANS] if GEN_PER_SET
         else directory(f"{WORK}/generated/{{set}}/{{scan}}"),
     wildcard_constraints:
-        set="|".join(map(re.escape, GEN_SETS)),
+        set="|".join(map(re.escape, DIFFUSION_SETS)),  # the controls are rules/controls.smk's
     params:
         scans=generate_scans,
-        spec=lambda w: pick(GEN_SETS[w.set], ["setting", "adapters"]),  # its label is the tables' only
+        spec=lambda w: {"setting": GEN_SETS[w.set].setting, "adapters": GEN_SETS[w.set].adapters},  # no label
         generate=lambda w: set_generate_settings(w.set),
         diffusion=lambda w: set_diffusion_settings(w.set),
         views=view_settings("original"),  # the views it starts from

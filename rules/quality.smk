@@ -15,7 +15,7 @@ rule fid_table:
                       category="Tables"),
     params:
         sets=MAIN_SETS,
-        labels={s: GEN_SETS[s]["label"] for s in MAIN_SETS},
+        labels={s: GEN_SETS[s].label for s in MAIN_SETS},
         scans=GEN_SCANS,
         generated_dir=f"{WORK}/generated",
         views_dir=f"{WORK}/views",

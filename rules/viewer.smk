@@ -29,7 +29,7 @@ rule viewer:
                                                  VIEWER_NONE)
     params:
         note="" if VIEWER_GENERATED else VIEWER_NONE,
-        sets={s: "original" if s == "original" else GEN_SETS[s]["label"] for s in VIEWER_SETS},
+        sets={s: "original" if s == "original" else GEN_SETS[s].label for s in VIEWER_SETS},
         scans={scan: SPLIT_OF[scan] for scan in SCANS},
         panoramas_dir=f"{WORK}/panoramas",
         views_dirs={s: {scan: views_folder(s, scan) for scan in (SCANS if s == "original" else GEN_SCANS)}

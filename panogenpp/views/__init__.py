@@ -19,6 +19,7 @@ from .. import geometry
 from ..errors import PanogenError, rebuild_command
 
 SOURCES = ("skybox", "skybox_small", "equirect")
+JPG_QUALITY = 95  # views.format jpg
 
 
 def read_rgb(path: Path, fix: str) -> np.ndarray:
@@ -218,7 +219,7 @@ def slice_scan(viewpoints, images_dir: str | Path, out_dir: str | Path, source: 
             views = slicer.from_cube(load_faces(images_dir, vp.image_id, source), vp.rotation)
         with atomic_dir(stage / vp.image_id) as tmp:
             for ix, img in enumerate(views):
-                Image.fromarray(img).save(tmp / f"{ix}.{fmt}", **({"quality": 95} if fmt == "jpg" else {}))
+                Image.fromarray(img).save(tmp / f"{ix}.{fmt}", **({"quality": JPG_QUALITY} if fmt == "jpg" else {}))
         done += 1
     commit_dir(stage, out_dir)
     return done

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from ..seeding import rng as make_rng
 from .episodes import make_ndh, make_r2r, make_r4r, make_reverie, ndh_test_item, reverie_test_item
 from .layout import House, generate_house, scan_id
 from .render import Renderer, class_fractions
+from .styles import draw_style
 
 SPLITS = ("train", "val_unseen", "test")
 EPISODE_SPLITS = ("train", "val_seen", "val_unseen", "test")
@@ -38,11 +40,41 @@ def plan(seed: int, wcfg: dict) -> list[dict]:
     """The world's scans: id, split, index and style family, cheap enough for DAG building."""
     out = []
     for split in SPLITS:
-        families = wcfg["families"]["train" if split == "train" else "heldout"]
+        families = split_families(wcfg, split)
         for k in range(wcfg["houses"][split]):
             family = families[int(make_rng(seed, "family", split, k).integers(len(families)))]
             out.append({"scan": scan_id(seed, split, k), "split": split, "index": k, "family": family})
     return out
+
+
+def split_families(wcfg: dict, split: str) -> list[str]:
+    """The style families plan() draws a house of this split from."""
+    return wcfg["families"]["train" if split == "train" else "heldout"]
+
+
+def restyled_house(seed: int, wcfg: dict, entry: dict) -> House:
+    """A plan entry's house as write_scan builds it, in another style of the same distribution: a family
+    from the list plan() drew the house's from, then its palettes, materials, finishes and lighting, all
+    seeded from (seed, "restyle", scan); rooms, furniture and viewpoints unchanged (panogenpp.controls)."""
+    house = generate_house(seed, entry["split"], entry["index"], entry["family"], wcfg)
+    g = make_rng(seed, "restyle", house.scan)
+    families = split_families(wcfg, entry["split"])
+    family = families[int(g.integers(len(families)))]
+    return dataclasses.replace(house, style=draw_style(g, family, bool(wcfg["room_finishes"])))
+
+
+def write_skybox(renderer: Renderer, vp: int, sky: dict, folder: Path) -> None:
+    """Viewpoint vp's six skybox faces (and, with sky's small, the strip of half-size faces) as
+    Matterport3D's JPEG files in folder, at sky's size, supersampling and quality."""
+    image_id = renderer.house.viewpoints[vp].image_id
+    faces = renderer.skybox(vp, sky["size"], sky["supersample"])
+    for f, img in enumerate(faces):
+        Image.fromarray(img).save(folder / f"{image_id}_skybox{f}_sami.jpg", quality=sky["jpeg_quality"])
+    if sky["small"]:
+        half = max(1, sky["size"] // 2)
+        small = np.concatenate([np.asarray(Image.fromarray(f).resize((half, half), Image.BILINEAR))
+                                for f in faces], 1)
+        Image.fromarray(small).save(folder / f"{image_id}_skybox_small.jpg", quality=sky["jpeg_quality"])
 
 
 def scan_paths(data_dir: str | Path, scan: str) -> dict[str, Path]:
@@ -158,15 +190,8 @@ def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progres
     renderer = Renderer(house)
     sky = wcfg["skybox"]
     with atomic_dir(paths["skybox"]) as tmp:
-        for i, v in enumerate(progress_bar(house.viewpoints, desc=f"render {house.scan}", progress=progress)):
-            faces = renderer.skybox(i, sky["size"], sky["supersample"])
-            for f, img in enumerate(faces):
-                Image.fromarray(img).save(tmp / f"{v.image_id}_skybox{f}_sami.jpg", quality=sky["jpeg_quality"])
-            if sky["small"]:
-                half = max(1, sky["size"] // 2)
-                small = np.concatenate([np.asarray(Image.fromarray(f).resize((half, half), Image.BILINEAR))
-                                        for f in faces], 1)
-                Image.fromarray(small).save(tmp / f"{v.image_id}_skybox_small.jpg", quality=sky["jpeg_quality"])
+        for i in progress_bar(range(len(house.viewpoints)), desc=f"render {house.scan}", progress=progress):
+            write_skybox(renderer, i, sky, tmp)
     write_json(paths["metadata"], _house_meta(house, renderer))
     write_connectivity(paths["connectivity"], _connectivity(house))
 
