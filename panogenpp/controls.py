@@ -32,7 +32,7 @@ from .errors import PanogenError
 from .generation import commit_scan
 from .io import atomic_dir, partial_dir, progress_bar, run_fingerprint
 from .seeding import rng
-from .views import JPG_QUALITY, Slicer, load_faces, read_rgb, rebuild_views, view_path
+from .views import JPG_QUALITY, Slicer, load_faces, read_views, view_path
 
 SETTINGS = ("restyle", "shuffle")
 
@@ -116,15 +116,13 @@ def shuffle_scan(name: str, seed: int, scan: str, sources: dict, views_dir: str 
         if (stage / vp / "generation.json").exists():
             continue
         folder = Path(views_dir) / src_scan
+        views = read_views(folder, src_vp, fmt)  # all there, readable and of one size, before any is copied
         with atomic_dir(stage / vp) as tmp:
             for ix in range(geometry.N_VIEWS):
-                src = view_path(folder, src_vp, ix, fmt)
-                if not src.is_file():
-                    raise PanogenError(f"{src}: view image missing; {rebuild_views(folder)}")
                 if fmt == "png":
-                    shutil.copyfile(src, tmp / f"{ix}.png")
+                    shutil.copyfile(view_path(folder, src_vp, ix, fmt), tmp / f"{ix}.png")
                 else:
-                    Image.fromarray(read_rgb(src, rebuild_views(folder))).save(tmp / f"{ix}.png")
+                    Image.fromarray(views[ix]).save(tmp / f"{ix}.png")
             _write_record(tmp, {"set": name, "setting": "shuffle", "seed": seed, "scan": scan, "viewpoint": vp,
                                 "source": {"scan": src_scan, "viewpoint": src_vp}})
         done += 1

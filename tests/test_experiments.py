@@ -1,5 +1,6 @@
 """The experiment names behind the result tables, and the tables built from score files."""
 import copy
+from dataclasses import replace
 
 import pandas as pd
 import pytest
@@ -61,9 +62,9 @@ def test_ablation_sets_vary_one_thing(cfg):
     sets = generated_sets(cfg)
     assert list(sets)[:3] == ["panogen", "inpaint", "outpaint"]
     # PRM is the inpainting set's own strategy: only HIM needs a set of its own
-    assert sets["inpaint-HIM"] == {**sets["inpaint"], "mask_strategy": "HIM", "label": "inpaint HIM"}
+    assert sets["inpaint-HIM"] == replace(sets["inpaint"], mask_strategy="HIM", label="inpaint HIM")
     assert "inpaint-PRM" not in sets
-    assert sets["outpaint-r16"]["adapter"] == "r16" and sets["outpaint-n5"]["adapter"] == "n5"
+    assert sets["outpaint-r16"].adapter == "r16" and sets["outpaint-n5"].adapter == "n5"
     assert adapter_variants(cfg) == {"r4": {"rank": 4, "alpha": 4}, "r16": {"rank": 16, "alpha": 16},
                                      "n2": {"max_panoramas": 2}, "n5": {"max_panoramas": 5}}
     assert table_rows(cfg, "mask") == [("PRM", "inpaint-p50"), ("HIM (adapter trained on PRM only)", "inpaint-HIM-p50")]

@@ -232,6 +232,8 @@ def test_panogen_and_panogenpp_outpainting_differ_by_adapters_and_base_models_al
     settings are the panogen set's, key for key; its spec differs by the adapters and its label, its
     base models (configs/real.yaml) by the inpainting model only. The reprojecting set is an extra set,
     in no table, with another canvas, loop closure and paste-back and otherwise outpaint's settings."""
+    from dataclasses import fields
+
     from panogenpp.config import load_config
     from panogenpp.experiments import experiments, generated_sets, set_settings, table_rows
 
@@ -241,12 +243,12 @@ def test_panogen_and_panogenpp_outpainting_differ_by_adapters_and_base_models_al
     assert pg_gen == op_gen
     assert (pg_gen["canvas"], pg_gen["loop_closure"], pg_gen["paste_back"]) == ("shift", False, False)
     assert pg_gen["schedulers"] == {"text2img": "EulerDiscreteScheduler", "inpaint": None}
-    differ = {k for k in {**sets["panogen"], **sets["outpaint"]} if sets["panogen"].get(k) != sets["outpaint"].get(k)}
+    differ = {f.name for f in fields(sets["panogen"]) if getattr(sets["panogen"], f.name) != getattr(sets["outpaint"], f.name)}
     assert differ == ({"adapters", "label", "models"} if overlay else {"adapters", "label"})
     assert {k for k in pg_models if pg_models[k] != op_models[k]} == ({"inpaint"} if overlay else set())
     rp_gen = set_settings(cfg, sets["reproject"])[0]
     assert {k for k in op_gen if op_gen[k] != rp_gen[k]} == {"canvas", "loop_closure", "paste_back"}
-    assert sets["reproject"]["adapters"] and "reproject" not in cfg["generate"]["sets"]
+    assert sets["reproject"].adapters and "reproject" not in cfg["generate"]["sets"]
     assert [e for _, e in table_rows(cfg, "r2r")] == ["none", "panogen-p30", "inpaint-p50", "outpaint-p50"]
     assert experiments(cfg)["reproject-p50"] == {"set": "reproject", "replace_prob": 0.5, "finetune": {}}
 
