@@ -29,7 +29,8 @@ rule features:
         scans=lambda w: FEATURE_SETS[w.set],
         features=config["features"],
         views=lambda w: view_settings(w.set),
-        frame=lambda w: set_generate_settings(w.set)["frame"] if w.set in DIFFUSION_SETS else None,  # controls: views' size
+        # a diffusion set's frame; the originals' and the controls' views are at the views' size
+        frame=lambda w: set_generate_settings(w.set)["frame"] if w.set in DIFFUSION_SETS else None,
     threads: 1
     resources:
         gpu=gpus("features"),

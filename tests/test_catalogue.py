@@ -1084,6 +1084,40 @@ def rule_world_annotations_inconsistent(r):  # the metadata of another scan in t
     return (*_world_annotations_job(r), [str(meta), f"metadata of scan {r.test}, not of {r.unseen}"])
 
 
+def _controls_job(r: Run):  # the shuffled control, not built by the shared run: its covered viewpoints' views
+    import yaml
+
+    from panogenpp.generation import select_viewpoints
+    from panogenpp.mp3d import load_connectivity
+
+    cfg = yaml.safe_load(r.config.read_text())
+    included = [v.image_id for v in load_connectivity(r.data("connectivity", f"{r.train}_connectivity.json"))
+                if v.included]
+    covered = select_viewpoints(included, cfg["generate"]["max_per_scan"], cfg["seed"], r.train)
+    return (str(r.work("generated", "shuffled", r.train)), "controls/shuffled"), r.work("views", r.train), covered
+
+
+@rule_case("unreadable", 5)
+def rule_controls_unreadable(r):
+    job, views, covered = _controls_job(r)
+    view = r.spoil(views / covered[0] / "3.png", garbage)
+    return (*job, [str(view), "not a readable image", f"snakemake --cores 2 -f {views}"])
+
+
+@rule_case("malformed", 5)
+def rule_controls_malformed(r):  # one view of another size than its 35 siblings
+    job, views, covered = _controls_job(r)
+    view = r.spoil(views / covered[0] / "5.png", lambda p: resize(p, (32, 24)))
+    return (*job, [str(view), "view is 32x24", "view 0 of the viewpoint is 64x48"])
+
+
+@rule_case("inconsistent", 5)
+def rule_controls_inconsistent(r):  # a covered viewpoint of the connectivity without its views
+    job, views, covered = _controls_job(r)
+    r.spoil(views, lambda d: shutil.rmtree(d / covered[1]))
+    return (*job, [str(views / covered[1] / "0.png"), "missing"])
+
+
 def _hashes(base: Path) -> dict[str, str]:
     """The run's outputs (conftest.output_hashes) but results/config.yaml, the resolved config of
     the latest run, which every run rewrites."""

@@ -243,7 +243,8 @@ def test_panogen_and_panogenpp_outpainting_differ_by_adapters_and_base_models_al
     assert pg_gen == op_gen
     assert (pg_gen["canvas"], pg_gen["loop_closure"], pg_gen["paste_back"]) == ("shift", False, False)
     assert pg_gen["schedulers"] == {"text2img": "EulerDiscreteScheduler", "inpaint": None}
-    differ = {f.name for f in fields(sets["panogen"]) if getattr(sets["panogen"], f.name) != getattr(sets["outpaint"], f.name)}
+    pg, op = sets["panogen"], sets["outpaint"]
+    differ = {f.name for f in fields(pg) if getattr(pg, f.name) != getattr(op, f.name)}
     assert differ == ({"adapters", "label", "models"} if overlay else {"adapters", "label"})
     assert {k for k in pg_models if pg_models[k] != op_models[k]} == ({"inpaint"} if overlay else set())
     rp_gen = set_settings(cfg, sets["reproject"])[0]
