@@ -183,6 +183,7 @@ def test_shuffled_jpg_views_keep_their_pixels(scene, tmp_path):
     assert np.array_equal(read_views(out, vps[0], "png"), read_views(tmp_path / "jpg" / scan, vps[1], "jpg"))
 
 
+@pytest.mark.workflow  # runs snakemake -n: the slow tier
 def test_the_study_plans_the_controls_and_the_default_does_not(test_config):
     """configs/study.yaml makes them rows of Tables 1 and 6 (one controls job per set); the default's main
     command plans no control; a control's folder is the controls rule's, never generate's."""

@@ -36,7 +36,8 @@ def test_a_sets_own_augmentation_reaches_its_fine_tuning_only(cfg):
     assert ex["inpaint-p50"]["finetune"] == ex["none"]["finetune"] == {}
     cfg["experiments"]["augment"] = {"panogenn": {"replace_prob": 0.3}}
     with pytest.raises(PanogenError, match=r"^config: experiments.augment.panogenn: no such set in generate.sets or "
-                                           r"generate.extra_sets \(panogen, inpaint, outpaint, reproject\); name one "
+                                           r"generate.extra_sets \(panogen, inpaint, outpaint, reproject, restyled, "
+                                           r"shuffled\); name one "
                                            r"of them or remove it$"):
         experiments(cfg)
 
@@ -56,6 +57,29 @@ def test_an_extra_set_is_a_target_in_no_table(cfg):
     own["generate"]["extra_sets"]["reproject"]["models"] = {"inpaint": "elsewhere"}
     with pytest.raises(PanogenError, match=r"^config: generate.extra_sets.reproject: an adapted set generates"):
         generated_sets(own)
+
+
+def test_extra_rows_join_the_main_tables_after_the_sets(cfg):
+    """experiments.extra_rows (the study's controls): rows of the main tables after generate.sets', each
+    compared with DUET only (the adapted-vs-PanoGen pairs stay among generate.sets)."""
+    from panogenpp.experiments import table_comparisons, table_sets
+
+    plain = table_comparisons(cfg, "r2r")
+    cfg["experiments"]["extra_rows"] = ["restyled", "shuffled"]
+    assert table_sets(cfg) == ["panogen", "inpaint", "outpaint", "restyled", "shuffled"]
+    assert table_rows(cfg, "r2r")[-2:] == [("Restyled (positive control)", "restyled-p50"),
+                                           ("Shuffled (negative control)", "shuffled-p50")]
+    assert table_comparisons(cfg, "r2r") == plain[:3] + [("restyled-p50", "none", "DUET"),
+                                                         ("shuffled-p50", "none", "DUET")] + plain[3:]
+    assert generated_sets(cfg)["shuffled"].adapters is False
+    cfg["experiments"]["extra_rows"] = ["restyle"]
+    with pytest.raises(PanogenError, match=r"^config: experiments.extra_rows: 'restyle' is not a set of "
+                                           r"generate.extra_sets \(reproject, restyled, shuffled\)"):
+        table_sets(cfg)
+    cfg["generate"]["extra_sets"]["shuffled"]["adapters"] = True
+    with pytest.raises(PanogenError, match=r"^config: generate.extra_sets.shuffled: a shuffle control has a "
+                                           r"setting and a label only, not adapters; remove them$"):
+        generated_sets(cfg)
 
 
 def test_ablation_sets_vary_one_thing(cfg):

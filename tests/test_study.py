@@ -43,12 +43,12 @@ def test_study_plans_tables_1_to_3_and_6(study, tmp_path):
     counts = job_counts("study", "--configfile", str(ROOT / "configs" / "study.yaml"), str(paths))
     houses = sum(study["world"]["houses"].values())
     n_seeds = len(study["experiments"]["seeds"])
-    r2r = {e for _, e in table_rows(study, "r2r")}  # DUET and the three sets
+    r2r = {e for _, e in table_rows(study, "r2r")}  # DUET, the three sets and the two controls
     replace = {e for _, e in table_rows(study, "replace")}  # p = 0 ... 0.7 on the outpainting set
-    assert len(r2r) == 4 and len(replace) == 5 and len(r2r & replace) == 1
+    assert len(r2r) == 6 and len(replace) == 5 and len(r2r & replace) == 1
     assert counts["world_scan"] == houses and counts["views"] == houses
-    assert counts["generate"] == 3 and counts["adapt"] == 2 and counts["fid_table"] == 1
-    assert counts["agent_pretrain"] == 4 * n_seeds  # none and each set (replace's p share the set's)
+    assert counts["generate"] == 3 and counts["controls"] == 2 and counts["adapt"] == 2 and counts["fid_table"] == 1
+    assert counts["agent_pretrain"] == 6 * n_seeds  # none, each set and each control (replace's p share the set's)
     finetunes = (2 * len(r2r) + len(replace - r2r)) * n_seeds  # R2R and R4R rows, the ablation's other p
     assert counts["agent_finetune"] == counts["agent_eval"] == finetunes
     assert counts["table"] == 3 and counts["sanity_eval"] == 2 * 2 * n_seeds
