@@ -191,14 +191,15 @@ def table_comparisons(cfg: dict, table: str) -> list[tuple[str, str, str]]:
     if table != "r2r":
         (label0, exp0), *rest = rows
         return [(exp, exp0, label0) for _, exp in rest]
-    sets = cfg["generate"]["sets"]
+    sets = generated_sets(cfg)
     (duet_label, duet), *set_rows = rows
     pairs = [(exp, duet, duet_label) for _, exp in set_rows]
-    by_set = dict(zip(sets, set_rows))  # generate.sets' rows come first; the extra rows after them have no pairs
+    # generate.sets' rows come first; the extra rows after them (the controls) have no pairs of their own
+    by_set = dict(zip(cfg["generate"]["sets"], set_rows))
     for name, (_, exp) in by_set.items():
-        if sets[name]["adapters"]:
+        if sets[name].adapters:
             pairs += [(exp, base_exp, base_label) for base, (base_label, base_exp) in by_set.items()
-                      if not sets[base]["adapters"]]
+                      if not sets[base].adapters]
     return pairs
 
 
