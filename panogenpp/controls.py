@@ -34,8 +34,6 @@ from .io import atomic_dir, partial_dir, progress_bar, run_fingerprint
 from .seeding import rng
 from .views import JPG_QUALITY, Slicer, load_faces, read_views, view_path
 
-SETTINGS = ("restyle", "shuffle")
-
 
 def _write_record(folder: Path, record: dict) -> None:
     (folder / "generation.json").write_text(json.dumps(record, indent=1) + "\n")
