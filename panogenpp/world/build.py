@@ -26,6 +26,7 @@ from ..seeding import rng as make_rng
 from .episodes import make_ndh, make_r2r, make_r4r, make_reverie, ndh_test_item, reverie_test_item
 from .layout import House, generate_house, scan_id
 from .render import Renderer, class_fractions
+from .styles import draw_style
 
 SPLITS = ("train", "val_unseen", "test")
 EPISODE_SPLITS = ("train", "val_seen", "val_unseen", "test")
@@ -45,12 +46,12 @@ def plan(seed: int, wcfg: dict) -> list[dict]:
     "style" (a domain-shift world): each split's houses drawn apart, the training ones from
     world.families.train and the others from world.families.heldout; index counts within the split."""
     if wcfg["split"] == "style":
-        return [_entry(seed, split, split, k, wcfg["families"]["train" if split == "train" else "heldout"])
+        return [_entry(seed, split, split, k, split_families(wcfg, split))
                 for split in SPLITS for k in range(wcfg["houses"][split])]
     counts = [wcfg["houses"][split] for split in SPLITS]
     order = make_rng(seed, "split", POPULATION).permutation(sum(counts))
     ends = np.cumsum(counts)
-    return [_entry(seed, POPULATION, split, int(i), wcfg["families"]["all"])
+    return [_entry(seed, POPULATION, split, int(i), split_families(wcfg, split))
             for split, end, n in zip(SPLITS, ends, counts) for i in sorted(order[end - n:end])]
 
 
@@ -64,6 +65,38 @@ def house_of(seed: int, wcfg: dict, entry: dict) -> House:
     its look and layout do not depend on the split it was dealt to; the split is only recorded."""
     stream = POPULATION if wcfg["split"] == "house" else entry["split"]
     return replace(generate_house(seed, stream, entry["index"], entry["family"], wcfg), split=entry["split"])
+
+
+def split_families(wcfg: dict, split: str) -> list[str]:
+    """The style families plan() draws a house of this split from."""
+    if wcfg["split"] == "house":
+        return wcfg["families"]["all"]
+    return wcfg["families"]["train" if split == "train" else "heldout"]
+
+
+def restyled_house(seed: int, wcfg: dict, entry: dict) -> House:
+    """A plan entry's house as write_scan builds it, in another style of the same distribution: a family
+    from the list plan() drew the house's from, then its palettes, materials, finishes and lighting, all
+    seeded from (seed, "restyle", scan); rooms, furniture and viewpoints unchanged (panogenpp.controls)."""
+    house = house_of(seed, wcfg, entry)
+    g = make_rng(seed, "restyle", house.scan)
+    families = split_families(wcfg, entry["split"])
+    family = families[int(g.integers(len(families)))]
+    return replace(house, style=draw_style(g, family, bool(wcfg["room_finishes"])))
+
+
+def write_skybox(renderer: Renderer, vp: int, sky: dict, folder: Path) -> None:
+    """Viewpoint vp's six skybox faces (and, with sky's small, the strip of half-size faces) as
+    Matterport3D's JPEG files in folder, at sky's size, supersampling and quality."""
+    image_id = renderer.house.viewpoints[vp].image_id
+    faces = renderer.skybox(vp, sky["size"], sky["supersample"])
+    for f, img in enumerate(faces):
+        Image.fromarray(img).save(folder / f"{image_id}_skybox{f}_sami.jpg", quality=sky["jpeg_quality"])
+    if sky["small"]:
+        half = max(1, sky["size"] // 2)
+        small = np.concatenate([np.asarray(Image.fromarray(f).resize((half, half), Image.BILINEAR))
+                                for f in faces], 1)
+        Image.fromarray(small).save(folder / f"{image_id}_skybox_small.jpg", quality=sky["jpeg_quality"])
 
 
 def scan_paths(data_dir: str | Path, scan: str) -> dict[str, Path]:
@@ -179,15 +212,8 @@ def write_scan(seed: int, wcfg: dict, entry: dict, data_dir: str | Path, progres
     renderer = Renderer(house)
     sky = wcfg["skybox"]
     with atomic_dir(paths["skybox"]) as tmp:
-        for i, v in enumerate(progress_bar(house.viewpoints, desc=f"render {house.scan}", progress=progress)):
-            faces = renderer.skybox(i, sky["size"], sky["supersample"])
-            for f, img in enumerate(faces):
-                Image.fromarray(img).save(tmp / f"{v.image_id}_skybox{f}_sami.jpg", quality=sky["jpeg_quality"])
-            if sky["small"]:
-                half = max(1, sky["size"] // 2)
-                small = np.concatenate([np.asarray(Image.fromarray(f).resize((half, half), Image.BILINEAR))
-                                        for f in faces], 1)
-                Image.fromarray(small).save(tmp / f"{v.image_id}_skybox_small.jpg", quality=sky["jpeg_quality"])
+        for i in progress_bar(range(len(house.viewpoints)), desc=f"render {house.scan}", progress=progress):
+            write_skybox(renderer, i, sky, tmp)
     write_json(paths["metadata"], _house_meta(house, renderer))
     write_connectivity(paths["connectivity"], _connectivity(house))
 
