@@ -17,7 +17,7 @@ import argparse
 
 import torch
 
-from panogenpp.agent.model import DUET
+from panogenpp.agent.model import DUET, DUETConfig
 from panogenpp.config import load_config
 
 # component -> (DUET fine-tuning, DUET pre-training extra); None: DUET has no such part
@@ -71,8 +71,8 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load_config(args.config)["agent"]["model"]
     with torch.device("meta"):
-        net = DUET({**cfg, "bert_init": None, "lxmert_init": None, "vocab_size": 30522, "max_text": 512,
-                    "feature_dim": 512, "logits_dim": 1000, "objects": False})
+        net = DUET(DUETConfig.from_config({**cfg, "bert_init": None, "lxmert_init": None, "max_text": 512},
+                                          vocab_size=30522, feature_dim=512, logits_dim=1000, objects=False))
     ours = components(net)
     print(f"| component | panogenpp ({args.config}) | DUET |\n|---|---|---|")
     for name, n in ours.items():

@@ -268,7 +268,7 @@ def test_mlm_reads_both_branches_through_the_tied_decoder(agent_world):
         assert not torch.allclose(base, logits({**g, "nodes": g["nodes"] + 1.0}, l))
         assert not torch.allclose(base, logits(g, {**l, "tokens": l["tokens"] + 1.0}))
         # the decoder is the word embedding matrix: logits = transform(h) . E^T + bias
-        h = model.mlm_head[:-1](torch.randn(3, model.cfg["hidden"]))
+        h = model.mlm_head[:-1](torch.randn(3, model.cfg.hidden))
         assert torch.allclose(model.mlm_head[-1](h), h @ emb.T + model.mlm_head[-1].bias, atol=1e-5)
     loss = F.cross_entropy(logits(g, l).flatten(0, 1), ids.flatten())
     loss.backward()

@@ -142,7 +142,7 @@ def copy_json_only(src: Path, dst: Path) -> Path:
 def test_the_agent_tokenizer_fits_lxmert(tmp_path):
     """real.yaml's agent: bert-base-uncased's tokenizer (published size and special ids) and a DUET
     initialised from LXMERT, whose vocabulary must be the tokenizer's (one-layer stand-ins)."""
-    from panogenpp.agent.model import DUET
+    from panogenpp.agent.model import DUET, DUETConfig
     from panogenpp.agent.text import load_tokenizer
 
     standins.build(tmp_path, ["bert-base-uncased", "unc-nlp/lxmert-base-uncased"], size="small")
@@ -152,9 +152,9 @@ def test_the_agent_tokenizer_fits_lxmert(tmp_path):
     assert tok.convert_tokens_to_ids(["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]) == [0, 100, 101, 102, 103]
     assert tok("a chair")["input_ids"][0] == 101 and tok("a chair")["input_ids"][-1] == 102
     model = {**cfg["model"], "lxmert_init": str(tmp_path / "unc-nlp/lxmert-base-uncased"), "text_layers": 1,
-             "cross_layers": 1, "pano_layers": 1, "vocab_size": len(tok), "feature_dim": 512, "logits_dim": 1000,
-             "objects": False}
-    DUET(model)  # loads LXMERT into it: raises on a width, depth or vocabulary that does not fit
+             "cross_layers": 1, "pano_layers": 1}
+    # loads LXMERT into it: raises on a width, depth or vocabulary that does not fit
+    DUET(DUETConfig.from_config(model, vocab_size=len(tok), feature_dim=512, logits_dim=1000, objects=False))
 
 
 def test_a_folder_of_another_architecture_stops_with_one_line(small, tmp_path):

@@ -1,4 +1,4 @@
-"""DUET ("Think Global, Act Local", Chen et al., CVPR 2022), sized from a config dict.
+"""DUET ("Think Global, Act Local", Chen et al., CVPR 2022), sized by a DUETConfig.
 
     instruction ──► text encoder (BERT layers) ─────────────────────────────┐ (keys/values)
     36 views + angles + navigability ──► panorama encoder ──► view tokens    │
@@ -30,6 +30,8 @@ view tokens of the local branch), SAP (the logits above).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 
@@ -43,6 +45,34 @@ GLOBAL_POS_DIM, LOCAL_POS_DIM = 7, 14
 # relative heading and elevation, then the box's height / 480, width / 640 and their product; a view's box is 1, 1, 1
 LOC_DIM = 7
 OBJECT_TYPE = 2  # DUET's nav types: 0 other view, 1 candidate, 2 object
+
+
+@dataclass(frozen=True)
+class DUETConfig:
+    """The model's sizes: config.yaml's agent.model and what the input files decide. No field has a
+    default: the config holds every default, and from_config is the one place that builds it."""
+
+    hidden: int  # width of every token and layer (DUET: bert-base's 768)
+    heads: int  # attention heads of every layer
+    ffn: int  # feed-forward width of the text, panorama and cross-modal layers (DUET: 4 x hidden)
+    text_layers: int  # BERT layers of the text encoder (DUET: 9)
+    pano_layers: int  # panorama encoder layers (DUET: 2)
+    cross_layers: int  # cross-modal layers of each branch, global and local (DUET: 4)
+    dropout: float  # hidden and attention dropout of every layer (DUET: 0.1)
+    max_text: int  # instruction tokens: the text encoder's position embeddings (LXMERT's own when it gives them)
+    max_steps: int  # navigation steps the global map's step embeddings cover (at least agent.finetune.max_steps)
+    bert_init: str | None  # a BERT folder or id for the text encoder, or None: random weights
+    lxmert_init: str | None  # an LXMERT folder or id for the text encoder and the cross-modal layers, or None
+    vocab_size: int  # the tokenizer's vocabulary (the text encoder's word embeddings, the MLM head's outputs)
+    feature_dim: int  # width of a view's feature vector, from the feature file
+    logits_dim: int  # width of the file's class logits after each feature (MRM's targets); 0: MRM regresses features
+    objects: bool  # REVERIE's object tokens and grounding head (an object feature file is given)
+
+    @classmethod
+    def from_config(cls, model: dict, *, vocab_size: int, feature_dim: int, logits_dim: int,
+                    objects: bool) -> DUETConfig:
+        """agent.model (every key of its schema) with the sizes the tokenizer and feature files decide."""
+        return cls(**model, vocab_size=vocab_size, feature_dim=feature_dim, logits_dim=logits_dim, objects=objects)
 
 
 def no_weight_decay(name: str) -> bool:
@@ -104,61 +134,59 @@ class CrossLayer(nn.Module):
 
 
 class DUET(nn.Module):
-    """cfg: hidden, heads, ffn, text_layers, pano_layers, cross_layers, dropout, vocab_size, feature_dim,
-    logits_dim (0: MRM regresses features), max_text, max_steps, bert_init, lxmert_init (a folder or id,
-    or None; at most one: LXMERT gives the text encoder and the cross-modal layers, BERT the text encoder),
-    objects (REVERIE's object tokens and grounding head)."""
+    """DUET sized by `cfg`; at most one of cfg.bert_init and cfg.lxmert_init (LXMERT gives the text
+    encoder and the cross-modal layers, BERT the text encoder)."""
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg: DUETConfig):
         super().__init__()
         from transformers import BertConfig, BertModel
 
-        self.cfg = dict(cfg)
-        h, heads, drop, ffn = cfg["hidden"], cfg["heads"], cfg["dropout"], cfg["ffn"]
-        if cfg["bert_init"] and cfg["lxmert_init"]:
+        self.cfg = cfg
+        h, heads, drop, ffn = cfg.hidden, cfg.heads, cfg.dropout, cfg.ffn
+        if cfg.bert_init and cfg.lxmert_init:
             raise PanogenError("agent.model: bert_init and lxmert_init both given; set one of them to null "
                                "(LXMERT initialises the text encoder too)")
-        lxmert = load_lxmert(cfg) if cfg["lxmert_init"] else None
-        if cfg["bert_init"]:
+        lxmert = load_lxmert(cfg) if cfg.lxmert_init else None
+        if cfg.bert_init:
             try:
-                self.text = BertModel.from_pretrained(cfg["bert_init"], num_hidden_layers=cfg["text_layers"],
+                self.text = BertModel.from_pretrained(cfg.bert_init, num_hidden_layers=cfg.text_layers,
                                                       add_pooling_layer=False)
             except (OSError, ValueError) as exc:
-                raise PanogenError(f"agent.model.bert_init {cfg['bert_init']!r}: cannot be loaded "
+                raise PanogenError(f"agent.model.bert_init {cfg.bert_init!r}: cannot be loaded "
                                    f"({str(exc).splitlines()[0]}); give a local BERT folder") from None
             if self.text.config.hidden_size != h:
-                raise PanogenError(f"agent.model.bert_init {cfg['bert_init']}: hidden size "
+                raise PanogenError(f"agent.model.bert_init {cfg.bert_init}: hidden size "
                                    f"{self.text.config.hidden_size}, but agent.model.hidden is {h}; make them equal")
         else:  # random weights, at LXMERT's position and token-type counts when its weights are copied below
             lx = lxmert.config if lxmert is not None else None
             self.text = BertModel(BertConfig(
-                vocab_size=cfg["vocab_size"], hidden_size=h, num_hidden_layers=cfg["text_layers"],
+                vocab_size=cfg.vocab_size, hidden_size=h, num_hidden_layers=cfg.text_layers,
                 num_attention_heads=heads, intermediate_size=ffn,
-                max_position_embeddings=lx.max_position_embeddings if lx else cfg["max_text"],
+                max_position_embeddings=lx.max_position_embeddings if lx else cfg.max_text,
                 type_vocab_size=lx.type_vocab_size if lx else 2,
                 hidden_dropout_prob=drop, attention_probs_dropout_prob=drop), add_pooling_layer=False)
-        self.img = nn.Sequential(nn.Linear(cfg["feature_dim"], h), nn.LayerNorm(h))
+        self.img = nn.Sequential(nn.Linear(cfg.feature_dim, h), nn.LayerNorm(h))
         self.loc = nn.Sequential(nn.Linear(LOC_DIM, h), nn.LayerNorm(h))
         self.nav_type = nn.Embedding(3, h)  # 0 other view, 1 navigable candidate, 2 object
         self.img_norm = nn.LayerNorm(h)  # DUET's image embedding ends in a LayerNorm and a dropout
         self.img_drop = nn.Dropout(drop)
         self.pano = nn.TransformerEncoder(  # DUET's: pre-norm layers and a final LayerNorm
             nn.TransformerEncoderLayer(h, heads, ffn, drop, activation="gelu", batch_first=True, norm_first=True),
-            cfg["pano_layers"], norm=nn.LayerNorm(h), enable_nested_tensor=False)
-        self.step = nn.Embedding(cfg["max_steps"] + 2, h)
+            cfg.pano_layers, norm=nn.LayerNorm(h), enable_nested_tensor=False)
+        self.step = nn.Embedding(cfg.max_steps + 2, h)
         self.gpos = nn.Sequential(nn.Linear(GLOBAL_POS_DIM, h), nn.LayerNorm(h))
         self.lpos = nn.Sequential(nn.Linear(LOCAL_POS_DIM, h), nn.LayerNorm(h))
-        self.global_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg["cross_layers"]))
-        self.local_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg["cross_layers"]))
+        self.global_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg.cross_layers))
+        self.local_layers = nn.ModuleList(CrossLayer(h, heads, ffn, drop) for _ in range(cfg.cross_layers))
         self.dist_bias = nn.Linear(1, 1)
         self.global_head, self.local_head = mlp(h, h, 1), mlp(h, h, 1)
         self.fuse = mlp(2 * h, h, 1)  # DUET's fusion MLP on the two stop tokens
         self.mlm_head = mlp(h, h, self.text.config.vocab_size)
         self.mlm_head[-1].weight = self.text.embeddings.word_embeddings.weight  # tied, as BERT's MLM head
-        self.mrm_head = mlp(h, h, cfg["logits_dim"] or cfg["feature_dim"])
+        self.mrm_head = mlp(h, h, cfg.logits_dim or cfg.feature_dim)
         if lxmert is not None:
-            copy_lxmert(self, lxmert, cfg["lxmert_init"])
-        if cfg["objects"]:  # created last: the other parameters draw the same initial values as without
+            copy_lxmert(self, lxmert, cfg.lxmert_init)
+        if cfg.objects:  # created last: the other parameters draw the same initial values as without
             self.og_head = mlp(h, h, 1)
 
     # -- encoders
@@ -241,24 +269,24 @@ class DUET(nn.Module):
 # -- LXMERT initialisation, as DUET's pre-training does it (`init_pretrained: lxmert`): the language
 # layers and embeddings to the text encoder, the first cross_layers cross-modality layers to both
 # branches, the MLM head; LXMERT's object-relation (visual) layers and heads are not used.
-def load_lxmert(cfg: dict):
+def load_lxmert(cfg: DUETConfig):
     from transformers import LxmertForPreTraining
 
-    name = cfg["lxmert_init"]
+    name = cfg.lxmert_init
     try:
         lxmert = LxmertForPreTraining.from_pretrained(name)
     except (OSError, ValueError) as exc:
         raise PanogenError(f"agent.model.lxmert_init {name!r}: cannot be loaded ({str(exc).splitlines()[0]}); "
                            "give a local LXMERT folder (e.g. unc-nlp/lxmert-base-uncased downloaded)") from None
     lx = lxmert.config
-    need = {"hidden": (cfg["hidden"], lx.hidden_size), "heads": (cfg["heads"], lx.num_attention_heads),
-            "ffn": (cfg["ffn"], lx.intermediate_size)}
+    need = {"hidden": (cfg.hidden, lx.hidden_size), "heads": (cfg.heads, lx.num_attention_heads),
+            "ffn": (cfg.ffn, lx.intermediate_size)}
     wrong = [f"agent.model.{k} {ours} against LXMERT's {theirs}"
              for k, (ours, theirs) in need.items() if ours != theirs]
-    wrong += [f"agent.model.{k} {cfg[k]} above LXMERT's {n} layers" for k, n in
-              (("text_layers", lx.l_layers), ("cross_layers", lx.x_layers)) if cfg[k] > n]
-    if lx.vocab_size != cfg["vocab_size"]:
-        wrong.append(f"its vocabulary {lx.vocab_size} against the tokenizer's {cfg['vocab_size']}")
+    wrong += [f"agent.model.{k} {getattr(cfg, k)} above LXMERT's {n} layers" for k, n in
+              (("text_layers", lx.l_layers), ("cross_layers", lx.x_layers)) if getattr(cfg, k) > n]
+    if lx.vocab_size != cfg.vocab_size:
+        wrong.append(f"its vocabulary {lx.vocab_size} against the tokenizer's {cfg.vocab_size}")
     if wrong:
         raise PanogenError(f"agent.model.lxmert_init {name}: does not fit the agent ({'; '.join(wrong)}); "
                            "size agent.model (and agent.tokenizer) as LXMERT is")
@@ -310,7 +338,7 @@ def copy_lxmert(model: nn.Module, lxmert, name: str) -> None:
     theirs = lxmert.state_dict()
     ours = dict(model.named_parameters(remove_duplicate=False))
     with torch.no_grad():
-        for target, sources in lxmert_names(model.cfg["text_layers"], model.cfg["cross_layers"]).items():
+        for target, sources in lxmert_names(model.cfg.text_layers, model.cfg.cross_layers).items():
             value = torch.cat([theirs[s] for s in sources])
             if value.shape != ours[target].shape:
                 raise PanogenError(f"agent.model.lxmert_init {name}: {', '.join(sources)} has shape "

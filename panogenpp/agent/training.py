@@ -25,14 +25,9 @@ from ..eval import load_episodes
 from ..mp3d import load_graph
 from ..seeding import derive_seed
 from .env import Features
-from .model import DUET, no_weight_decay
+from .model import DUET, DUETConfig, no_weight_decay
 from .text import load_tokenizer
 from .walk import Agent
-
-def model_config(cfg: dict, tokenizer, features: Features) -> dict:
-    """The `agent.model` section with the sizes the files decide (vocabulary, feature widths)."""
-    return {**cfg["model"], "vocab_size": len(tokenizer), "feature_dim": features.feature_dim,
-            "logits_dim": features.logits_dim, "objects": features.objects is not None}
 
 
 def run_config(cfg: dict) -> dict:
@@ -56,14 +51,16 @@ def build_agent(cfg: dict, features: Features, graphs: dict, tokenizer_dir, seed
     torch.set_num_threads(int(cfg["threads"]))
     tokenizer = load_tokenizer(tokenizer_dir, cfg["model"]["max_text"])
     torch.manual_seed(derive_seed(seed, "init") % 2**63)
-    model = DUET(model_config(cfg, tokenizer, features)).to(device)
+    mcfg = DUETConfig.from_config(cfg["model"], vocab_size=len(tokenizer), feature_dim=features.feature_dim,
+                                  logits_dim=features.logits_dim, objects=features.objects is not None)
+    model = DUET(mcfg).to(device)
     steps = int(cfg["finetune"]["max_steps"])
-    if steps > model.cfg["max_steps"]:  # the step embeddings would be indexed past their end
+    if steps > mcfg.max_steps:  # the step embeddings would be indexed past their end
         raise PanogenError(f"agent.finetune.max_steps is {steps} but agent.model.max_steps is "
-                           f"{model.cfg['max_steps']}: the model has step embeddings for that many steps; "
+                           f"{mcfg.max_steps}: the model has step embeddings for that many steps; "
                            f"raise agent.model.max_steps to at least {steps} (pre-training reruns) or lower "
                            f"agent.finetune.max_steps")
-    return Agent(model, tokenizer, features, graphs, model.cfg["max_text"], steps, device,
+    return Agent(model, tokenizer, features, graphs, mcfg.max_text, steps, device,
                  max_objects=int(cfg["max_objects"]))
 
 
