@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -39,6 +40,24 @@ def rebuild_command(*outputs: str | Path) -> str:
     """The command that rebuilds spoilt outputs of rules. Snakemake does not rerun a job whose
     output exists and is newer than its inputs, so a plain rerun would stop at the same file."""
     return f"snakemake --cores 2 -f {' '.join(map(str, outputs))} (your --configfile after it)"
+
+
+def read_json(path: str | Path, fix: str):
+    """The JSON value in file `path`, or one PanogenError line naming the file, what is wrong with it
+    (missing, unreadable or not UTF-8, not valid JSON) and `fix`, what to run or do about it."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PanogenError(f"{path}: file not found; check the path or {fix}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = str(exc).replace("\n", " ")
+        raise PanogenError(f"{path}: cannot be read ({reason}); {fix}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PanogenError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}); "
+                           f"{fix}") from None
 
 
 def error_line(exc: BaseException) -> str | None:

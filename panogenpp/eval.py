@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from panogenpp.errors import PanogenError, exit_on_error
+from panogenpp.errors import PanogenError, exit_on_error, read_json
 from panogenpp.mp3d import (ScanGraph, check_on_graph, describe_value, expand_episodes, is_ndh, is_number,
                             is_reverie, is_reverie_test, load_bboxes, load_graph, load_ndh, load_r2r, load_scans,
                             ndh_episodes, reverie_episodes)
@@ -410,17 +410,7 @@ def load_predictions(path: str | Path, episodes: Mapping[str, dict] | Iterable[d
     (a connectivity folder or scan -> ScanGraph) too: every viewpoint is an included node of the
     episode's scan and each point is reachable from the previous one."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise PanogenError(f"{path}: file not found; check the predictions path") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PanogenError(f"{path}: cannot be read ({str(exc).replace(chr(10), ' ')}); "
-                           "check the predictions path") from None
-    except json.JSONDecodeError as exc:
-        raise PanogenError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column "
-                           f"{exc.colno}); {PRED_FIX}") from None
-    predictions = _check_predictions(data, str(path))
+    predictions = _check_predictions(read_json(path, PRED_FIX), str(path))
     if episodes is None:
         return predictions
     index = _episode_index(episodes)

@@ -14,24 +14,19 @@ workflow at start-up with one line, not hours into a cluster job.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from .errors import PanogenError
+from .errors import PanogenError, read_json
 
 SD_PARTS = ("unet", "vae", "text_encoder", "tokenizer", "scheduler")
 
 
 def _json(folder: Path, name: str, key: str, what: str) -> dict:
     path = folder / name
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.is_file():
         raise PanogenError(f"{key}: {folder}: no {name} ({what}); give the whole folder as save_pretrained "
-                           "wrote it (or as the hub download has it)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PanogenError(f"{key}: {path}: not a readable JSON file ({exc.__class__.__name__}); "
-                           "download or save the model again") from None
+                           "wrote it (or as the hub download has it)")
+    return read_json(path, f"download or save the model of {key} again")
 
 
 def _has_tokenizer(folder: Path, key: str, what: str) -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
-from panogenpp.errors import PanogenError, check_id
+from panogenpp.errors import PanogenError, check_id, read_json
 from panogenpp.geometry import N_VIEWS
 from panogenpp.io import atomic_path, write_json, write_text
 
@@ -51,24 +51,8 @@ def is_number(value: object) -> bool:
     return isinstance(value, int) or math.isfinite(value)
 
 
-def _read_json(path: Path, fix: str):
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise PanogenError(f"{path}: file not found; check the path or {fix}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = str(exc).replace("\n", " ")
-        raise PanogenError(f"{path}: cannot be read ({reason}); {fix}") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PanogenError(
-            f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}); {fix}"
-        ) from None
-
-
 def _read_list(path: Path, what: str, fix: str) -> list:
-    data = _read_json(path, fix)
+    data = read_json(path, fix)
     if not isinstance(data, list):
         raise PanogenError(
             f"{path}: top level must be a JSON list of {what} (got {type(data).__name__}); {fix}"
@@ -577,7 +561,7 @@ def load_bboxes(path: str | Path) -> dict[tuple[str, str], list[str]]:
     within 3 m, as REVERIE boxes objects), in file order."""
     path = Path(path)
     fix = "give REVERIE's BBoxes.json (or the world's)"
-    data = _read_json(path, fix)
+    data = read_json(path, fix)
     if not isinstance(data, dict):
         raise PanogenError(f"{path}: top level must be an object keyed '{{scan}}_{{viewpoint}}' (got "
                            f"{type(data).__name__}); {fix}")
@@ -752,7 +736,7 @@ def split_scans(data_dir: str | Path) -> dict[str, str]:
     out: dict[str, str] = {}
     splits_file = ann / "splits.json"
     if splits_file.exists():
-        split_lists = _read_json(splits_file, "regenerate it or delete it to derive splits from the R2R files")
+        split_lists = read_json(splits_file, "regenerate it or delete it to derive splits from the R2R files")
         for split in ("train", "val_unseen", "test"):
             for scan in split_lists.get(split, []):
                 out[check_id(scan, "scan id", f"{splits_file}: {split}")] = split

@@ -240,6 +240,46 @@ def test_empty_annotation_list_is_reported(world_copy):
                       "trained or scored on it"]
 
 
+# --------------------------------------------------------------------------- errors.read_json
+
+
+@pytest.mark.parametrize("content, says", [
+    (None, "file not found; check the path or rerun X"),
+    (b'{"a": 1}\xff', "cannot be read ('utf-8' codec can't decode byte 0xff in position 8: invalid start byte); "
+                      "rerun X"),
+    (b'{"a": 1,\n "b": }', "not valid JSON (Expecting value at line 2, column 7); rerun X"),
+    (b"", "not valid JSON (Expecting value at line 1, column 1); rerun X"),
+])
+def test_read_json_says_what_is_wrong_with_the_file_and_the_fix(tmp_path, content, says):
+    from panogenpp.errors import read_json
+
+    path = tmp_path / "x.json"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(PanogenError) as err:
+        read_json(path, "rerun X")
+    assert str(err.value) == f"{path}: {says}"
+
+
+def test_read_json_returns_the_files_value(tmp_path):
+    from panogenpp.errors import read_json
+
+    (tmp_path / "x.json").write_text('{"a": [1, 2.5, null], "é": "ü"}', encoding="utf-8")
+    assert read_json(tmp_path / "x.json", "unused") == {"a": [1, 2.5, None], "é": "ü"}
+    assert read_json(str(tmp_path / "x.json"), "unused") == {"a": [1, 2.5, None], "é": "ü"}  # a str path too
+
+
+def test_a_model_folders_spoilt_json_names_the_file_and_the_key(tmp_path):
+    from panogenpp.model_folders import check_folder
+
+    (tmp_path / "config.json").write_text('{"model_type": "clip",')
+    with pytest.raises(PanogenError) as err:
+        check_folder("features.encoder", tmp_path, {}, where="my.yaml")
+    assert str(err.value) == (f"my.yaml: {tmp_path / 'config.json'}: not valid JSON (Expecting property name "
+                              "enclosed in double quotes at line 1, column 23); download or save the model of "
+                              "features.encoder again")
+
+
 # --------------------------------------------------------------------------- config overlays
 
 

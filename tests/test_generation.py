@@ -393,7 +393,7 @@ def test_adapter_that_does_not_fit_the_model(tiny_bases, tmp_path):
     ({"kind": "text2img", "base": "TEXT2IMG"}, "trained as the text2img adapter of TEXT2IMG, but given as the inpaint"),
     ({"kind": "inpaint", "base": "/elsewhere/sd-inpaint"},
      "trained as the inpaint adapter of /elsewhere/sd-inpaint, but"),
-    (None, "cannot read the adapter's record"),
+    (None, "file not found; check the path or give the inpaint adapter's folder"),
 ])
 def test_adapter_of_another_kind_or_base_is_refused(tiny_bases, tmp_path, record, says):
     """A text-to-image adapter copied over the inpainting one's folder loads without a shape error at

@@ -52,7 +52,7 @@ from PIL import Image
 from .. import geometry
 from ..captions.jsonl import recaption_hint
 from ..diffusion.pipelines import load_pipeline
-from ..errors import PanogenError, rebuild_command
+from ..errors import PanogenError, read_json, rebuild_command
 from ..io import atomic_dir, commit_dir, partial_dir, partial_path, progress_bar, run_fingerprint
 from ..masks import make_mask
 from ..seeding import derive_seed, rng
@@ -275,11 +275,7 @@ def _load_adapter(pipe, folder: str, kind: str, model: str) -> None:
         raise PanogenError(f"{path}: adapter missing; run the adapt rule")
     record_file = Path(folder) / "adapter.json"
     fix = f"give the {kind} adapter's folder, or retrain it on {model}: {rebuild_command(record_file)}"
-    try:
-        record = json.loads(record_file.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PanogenError(f"{record_file}: cannot read the adapter's record of its kind and base model "
-                           f"({type(exc).__name__}); {fix}") from None
+    record = read_json(record_file, fix)
     if not isinstance(record, dict) or not {"kind", "base"} <= set(record):
         raise PanogenError(f"{record_file}: no 'kind' and 'base' keys (the adapter's kind and base model); {fix}")
     if record["kind"] != kind or not _same_model(record["base"], model):

@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image
 
 from .. import geometry
-from ..errors import PanogenError, exit_on_error, rebuild_command
+from ..errors import PanogenError, exit_on_error, read_json, rebuild_command
 from ..io import atomic_dir, progress_bar, write_json
 from ..mp3d import ScanGraph, Viewpoint, load_connectivity, write_connectivity, write_r2r, write_scans
 from ..seeding import rng as make_rng
@@ -62,17 +62,12 @@ def load_metadata(data_dir: str | Path, scan: str, viewpoints: list[Viewpoint] |
     """A scan's world_metadata.json, checked: readable JSON with the keys its reader uses, of this
     scan, and (given the scan's connectivity) describing its viewpoints, so a spoilt file is one
     line that names it and the command that writes it again, not a KeyError further on."""
-    import json
-
     path = scan_paths(data_dir, scan)["metadata"]
     if not path.is_file():
         raise PanogenError(f"{path}: world metadata not found; run the world rule "
                            "(python -m panogenpp.world) or pass the right --data-dir")
     rebuild = rebuild_command(path)
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise PanogenError(f"{path}: corrupt world metadata (not JSON); rebuild it: {rebuild}") from None
+    meta = read_json(path, f"rebuild the corrupt world metadata: {rebuild}")
     missing = [k for k in ("scan", *keys) if k not in meta] if isinstance(meta, dict) else ["scan", *keys]
     if missing:
         raise PanogenError(f"{path}: corrupt world metadata (no {', '.join(missing)}); rebuild it: {rebuild}")
