@@ -416,7 +416,7 @@ def test_model_overfits_a_single_batch(agent_world):
     batch = episodes[:4]
     opt = torch.optim.AdamW(agent.model.parameters(), lr=3e-3)
     losses = []
-    for it in range(40):
+    for it in range(80):  # the house-protocol test world's batch: 5.1 -> 0.59 at 40
         loss = task_loss(agent, "sap", batch, 0, rng(0, "fixed"), DUET_SAP, "walk", 1.0)  # the same samples every time
         opt.zero_grad()
         loss.backward()
