@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from panogenpp.captions import read_captions, view_captions  # noqa: E402
 from panogenpp.config import add_config_argument, load_config  # noqa: E402
-from panogenpp.experiments import set_settings  # noqa: E402
+from panogenpp.experiments import generated_sets, set_settings  # noqa: E402
 from panogenpp.features.extract import encoder_from_config  # noqa: E402
 from panogenpp.generation import EnvironmentGenerator, generate_scan  # noqa: E402
 from panogenpp.mp3d import load_connectivity  # noqa: E402
@@ -54,15 +54,17 @@ def main():
     adapters = {k: str(work / "adapters" / k) for k in ("text2img", "inpaint")}
     t0 = time.perf_counter()
     folders, labels = {}, {}
-    for name, spec in cfg["generate"]["sets"].items():
-        if not spec["adapters"]:
+    sets = generated_sets(cfg)
+    for name in cfg["generate"]["sets"]:
+        spec = sets[name]
+        if not spec.adapters:
             continue
         gcfg, dcfg = set_settings(cfg, spec)
         for adapted in (False, True):
             gen_name = f"{name}-{'adapted' if adapted else 'base'}"
-            gen = EnvironmentGenerator(gen_name, spec["setting"], dcfg, adapters if adapted else None, gcfg,
+            gen = EnvironmentGenerator(gen_name, spec.setting, dcfg, adapters if adapted else None, gcfg,
                                        cfg["views"], cfg["seed"])
-            folders[gen_name], labels[gen_name] = {}, f"{spec['label']}, {'adapted' if adapted else 'base models'}"
+            folders[gen_name], labels[gen_name] = {}, f"{spec.label}, {'adapted' if adapted else 'base models'}"
             for scan in scans:
                 vps = [v for s, v in pick if s == scan]
                 if not vps:

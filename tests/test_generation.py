@@ -186,10 +186,10 @@ def test_a_set_of_panogens_settings_uses_and_records_them(gens, panos, tiny_base
     with Euler, each view is saved as the pipeline drew it (the kept band redrawn, not pasted back),
     and generation.json says so."""
     from panogenpp.config import load_config
-    from panogenpp.experiments import set_settings
+    from panogenpp.experiments import generated_sets, set_settings
 
     cfg = load_config()
-    gcfg, dcfg = set_settings(cfg, cfg["generate"]["sets"]["panogen"])
+    gcfg, dcfg = set_settings(cfg, generated_sets(cfg)["panogen"])
     assert (gcfg["canvas"], gcfg["loop_closure"], gcfg["paste_back"]) == ("shift", False, False)
     assert dcfg == cfg["diffusion"]
     gcfg = {**gens["outpaint"].cfg, **{k: gcfg[k] for k in ("canvas", "loop_closure", "paste_back", "schedulers")}}
