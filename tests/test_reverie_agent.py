@@ -220,7 +220,9 @@ def test_object_tokens_follow_the_views_and_only_they_get_grounding_logits(rever
         assert not l["cand"][i, 1 + ob["n_views"]:].any()  # objects are never navigable
     # a node's map embedding is the mean of its view tokens only
     out = agent.encode_panos(obs[:1])[0]
-    assert torch.allclose(eps[0].memory[eps[0].current][0], agent.encode_panos(obs[:1])[0][:obs[0]["n_views"]].mean(0))
+    here = 1 + maps[0].index(eps[0].current)
+    assert torch.allclose(g["nodes"][0, here], out[:obs[0]["n_views"]].mean(0), atol=1e-6)
+    assert not torch.allclose(g["nodes"][0, here], out.mean(0), atol=1e-3)  # the objects' tokens would move it
     assert out.shape[0] == obs[0]["n_views"] + len(obs[0]["objects"])
 
 

@@ -167,7 +167,7 @@ class Episode:
     headings: list = field(default_factory=list)   # heading at each point of `path`
     visited: dict = field(default_factory=dict)    # node -> step of its (first) visit, 1-based
     known: nx.Graph = field(default_factory=nx.Graph)
-    memory: dict = field(default_factory=dict)     # node -> (sum of embeddings, count), see walk.py
+    memory: dict = field(default_factory=dict)     # node -> the TokenBank rows whose mean it is, see walk.py
     stop_scores: dict = field(default_factory=dict)  # visited node -> the stop probability there
     grounded: dict = field(default_factory=dict)  # REVERIE: visited node -> the object pointed at there
     stopped: bool = False

@@ -79,11 +79,11 @@ def finetune(cfg: dict, *, connectivity_dir, train_annotations, val_annotations:
         batch = [episodes[i] for i in r.choice(len(episodes), batch_size, replace=False)]
         batch = [teacher_path(graphs[e["scan"]], e, rng(seed, "finetune", it, "teacher", e["instr_id"]),
                               float(fcfg["ndh_navigator_path"]), bool(fcfg["reverie_multi_endpoints"])) for e in batch]
-        tf, _ = agent.rollout(batch, "teacher", it)
         if not lam_sample:  # teacher forcing alone
+            tf, _ = agent.rollout(batch, "teacher", it)
             return {"loss": lam * tf, "loss_tf": tf.item(), "loss_pid": 0.0}
         gen = torch.Generator(agent.device).manual_seed(derive_seed(seed, "finetune", it, "sample") % 2**63)
-        pid, _ = agent.rollout(batch, "sample", it, gen)
+        (tf, pid), _ = agent.rollouts(batch, ("teacher", "sample"), it, gen)  # side by side: one model call a step
         return {"loss": lam * tf + lam_sample * pid, "loss_tf": tf.item(), "loss_pid": pid.item()}
 
     metrics = ("SR",) + ((select,) if select != "SR" else ()) + (("RGS",) if objects else ())

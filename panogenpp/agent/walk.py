@@ -5,6 +5,8 @@ saw it)."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -66,6 +68,39 @@ def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.
                             path_dist / DIST_SCALE, path_steps / STEP_SCALE])
 
 
+@functools.lru_cache(maxsize=None)
+def pano_layout(graph, viewpoint: str) -> dict:
+    """What observe draws from the graph alone (cached: graphs are static): the views in token order
+    (each candidate's view, then every view no candidate uses), their absolute headings and
+    elevations (a candidate's own angle), token types and candidate nodes."""
+    cands = candidates(graph, viewpoint)
+    used = [c.view_index for c in cands]
+    rest = [ix for ix in range(36) if ix not in set(used)]
+    return {"used": used, "rest": rest, "views": used + rest, "nodes": [c.viewpoint for c in cands],
+            "types": [1] * len(used) + [0] * len(rest),
+            "headings": np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]]),
+            "elevations": np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])}
+
+
+class TokenBank:
+    """The panorama tokens one batch of walks encoded, step after step, as rows of one tensor: a
+    map node's embedding is a mean of bank rows (Episode.memory), so each step gathers every node
+    at once instead of a tensor operation per node (fewer autograd nodes, the same values)."""
+
+    def __init__(self):
+        self.parts, self.size = [], 0
+
+    def add(self, out: torch.Tensor) -> list[int]:
+        """Bank (N, V, H) tokens; returns each panorama's first row."""
+        n, v, h = out.shape
+        self.parts.append(out.reshape(n * v, h))
+        self.size += n * v
+        return [self.size - n * v + i * v for i in range(n)]
+
+    def rows(self) -> torch.Tensor:
+        return torch.cat(self.parts) if len(self.parts) > 1 else self.parts[0]
+
+
 class Agent:
     def __init__(self, model, tokenizer, features: Features, graphs: dict, max_text: int, max_steps: int,
                  device: str = "cpu", *, max_objects: int):
@@ -81,17 +116,13 @@ class Agent:
         its angle features, then the box features, 1, 1, 1 on a view as DUET's agents give them."""
         pano, cand_feats, targets, name = self.features.observe(ep.scan, ep.current, ep.instr_id, step, iteration)
         heading = ep.headings[-1]
-        cands = candidates(ep.graph, ep.current)
-        used = [c.view_index for c in cands]
-        rest = [ix for ix in range(36) if ix not in set(used)]
-        views = used + rest
-        headings = np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]])
-        elevations = np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])
-        ob = {"feats": np.concatenate([cand_feats[used], pano[rest]]),
-              "loc": np.column_stack([angle_feats(wrap(headings - heading), elevations),
+        lay = pano_layout(ep.graph, ep.current)
+        views = lay["views"]
+        feats = pano[views] if cand_feats is pano else np.concatenate([cand_feats[lay["used"]], pano[lay["rest"]]])
+        ob = {"feats": feats, "types": lay["types"], "views": views, "nodes": lay["nodes"], "n_views": len(views),
+              "loc": np.column_stack([angle_feats(wrap(lay["headings"] - heading), lay["elevations"]),
                                       np.ones((len(views), 3))]).astype(np.float32),
-              "types": [1] * len(used) + [0] * len(rest), "views": views, "nodes": [c.viewpoint for c in cands],
-              "targets": None if targets is None else targets[views], "n_views": len(views)}
+              "targets": None if targets is None else targets[views]}
         if self.features.objects is not None:  # REVERIE: the objects follow the views
             feats, ids, directions, sizes = (x[:self.max_objects]
                                              for x in self.features.objects_at(ep.scan, ep.current, name))
@@ -100,39 +131,46 @@ class Agent:
                       loc=np.concatenate([ob["loc"], loc.astype(np.float32)]), objects=[int(x) for x in ids])
         return ob
 
-    def encode_panos(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> list[torch.Tensor]:
+    def encode_batch(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> torch.Tensor:
+        """(N, V, H): the panoramas' tokens, padded to the longest (padding rows are not zero)."""
         n, v = len(obs), max(len(o["types"]) for o in obs)
-        feats = torch.zeros(n, v, obs[0]["feats"].shape[1])
-        loc, types = torch.zeros(n, v, LOC_DIM), torch.zeros(n, v, dtype=torch.long)
-        pad = torch.ones(n, v, dtype=torch.bool)
+        # built in numpy (cheap row writes), then moved once
+        feats = np.zeros((n, v, obs[0]["feats"].shape[1]), np.float32)
+        loc, types = np.zeros((n, v, LOC_DIM), np.float32), np.zeros((n, v), np.int64)
+        pad = np.ones((n, v), bool)
         for i, o in enumerate(obs):
             k = len(o["types"])
-            f = torch.from_numpy(o["feats"])
+            feats[i, :k], loc[i, :k], types[i, :k], pad[i, :k] = o["feats"], o["loc"], o["types"], False
             if masks is not None and masks[i] is not None:  # MRM: masked views are zeroed (never objects)
-                m = np.zeros(k, bool)
-                m[:len(masks[i])] = masks[i]
-                f = f.masked_fill(torch.from_numpy(m)[:, None], 0.0)
-            feats[i, :k], loc[i, :k] = f, torch.from_numpy(o["loc"])
-            types[i, :k], pad[i, :k] = torch.tensor(o["types"]), False
-        d = self.device  # inputs are built on the CPU, then moved once
-        feats = feats.to(d)
+                feats[i, :len(masks[i])][masks[i]] = 0.0
+        d = self.device
+        feats = torch.from_numpy(feats).to(d)
         if self.feat_dropout and self.model.training:
             feats = F.dropout(feats, self.feat_dropout)
-        out = self.model.encode_panorama(feats, loc.to(d), types.to(d), pad.to(d))
+        return self.model.encode_panorama(feats, torch.from_numpy(loc).to(d), torch.from_numpy(types).to(d),
+                                          torch.from_numpy(pad).to(d))
+
+    def encode_panos(self, obs: list[dict], masks: list[np.ndarray] | None = None) -> list[torch.Tensor]:
+        """Each panorama's tokens, (its token count, H)."""
+        out = self.encode_batch(obs, masks)
         return [out[i, :len(o["types"])] for i, o in enumerate(obs)]
 
     @staticmethod
-    def update_map(ep: Episode, ob: dict, out: torch.Tensor) -> None:
-        # a visited node is rewritten with the mean of its panorama's view tokens (objects left out)
-        ep.memory[ep.current] = (out[:ob["n_views"]].mean(0), 1)
+    def update_map(ep: Episode, ob: dict, base: int) -> None:
+        """Record which bank rows make each node's embedding; `base`: the bank row of the panorama's
+        first token. A visited node is rewritten with the mean of its panorama's view tokens
+        (objects left out), an unvisited one is the mean of the candidate tokens that saw it."""
+        ep.memory[ep.current] = list(range(base, base + ob["n_views"]))
         for k, node in enumerate(ob["nodes"]):
             if node not in ep.visited:
-                s, c = ep.memory.get(node, (0.0, 0))
-                ep.memory[node] = (s + out[k], c + 1)
+                ep.memory.setdefault(node, []).append(base + k)
 
     # -- one step's DUET inputs
-    def step_inputs(self, eps: list[Episode], obs: list[dict], outs: list[torch.Tensor]):
-        h = outs[0].shape[-1]
+    def step_inputs(self, eps: list[Episode], obs: list[dict], bank: TokenBank, bases: list[int]):
+        """DUET's global and local inputs of each walk at its current panorama obs[i], whose first
+        token is bank row bases[i]."""
+        rows = bank.rows()
+        h = rows.shape[-1]
         maps = [ep.map_nodes() for ep in eps]
         b, m, k = len(eps), 1 + max(map(len, maps)), 1 + max(len(o["types"]) for o in obs)
         # built in numpy (cheap item writes), then moved once
@@ -142,12 +180,17 @@ class Agent:
         # DUET's local positions: the start seen from here on every token, then the candidate's own
         l = {"pos": np.zeros((b, k, LOCAL_POS_DIM), np.float32), "pad": np.ones((b, k), bool),
              "cand": np.zeros((b, k), bool), "node": np.zeros((b, k), np.int64)}
-        nodes_rows, token_rows = [], []
-        for i, (ep, ob, out, nodes) in enumerate(zip(eps, obs, outs, maps)):
+        # every node's and token's embedding gathered from the bank at once (row 0, the stop, stays zero)
+        node_at, node_from, counts = [], [], np.ones((b, m), np.float32)
+        token_at, token_from = [], []
+        for i, (ep, ob, base, nodes) in enumerate(zip(eps, obs, bases, maps)):
             n = len(nodes)
-            sums, counts = zip(*(ep.memory[x] for x in nodes))  # a node's embedding: the mean of what saw it
-            nodes_rows.append(torch.cat([out.new_zeros(1, h), torch.stack(sums) / out.new_tensor(counts)[:, None]]))
-            token_rows.append(torch.cat([out.new_zeros(1, h), out]))
+            for j, x in enumerate(nodes):  # a node's embedding: the mean of what saw it
+                node_at += [i * m + 1 + j] * len(ep.memory[x])
+                node_from += ep.memory[x]
+                counts[i, 1 + j] = len(ep.memory[x])
+            token_at += range(i * k + 1, i * k + 1 + len(ob["types"]))
+            token_from += range(base, base + len(ob["types"]))
             dist, steps = known_distances(ep, nodes)
             here = nodes.index(ep.current)
             pos = position_feats(ep, nodes, ep.headings[-1], dist[here], steps[here])
@@ -168,8 +211,11 @@ class Agent:
                 l.setdefault("obj", np.zeros((b, k), bool))[i, 1 + ob["n_views"]:1 + len(ob["types"])] = True
         g = {name: torch.from_numpy(x).to(self.device) for name, x in g.items()}
         l = {name: torch.from_numpy(x).to(self.device) for name, x in l.items()}
-        g["nodes"] = torch.nn.utils.rnn.pad_sequence(nodes_rows, batch_first=True)
-        l["tokens"] = torch.nn.utils.rnn.pad_sequence(token_rows, batch_first=True)
+        def gather(at, src, size):
+            return rows.new_zeros(size, h).index_add(0, torch.tensor(at, device=rows.device), rows[src])
+
+        g["nodes"] = gather(node_at, node_from, b * m).view(b, m, h) / torch.from_numpy(counts).to(self.device)[..., None]
+        l["tokens"] = gather(token_at, token_from, b * k).view(b, k, h)
         return g, l, maps
 
     # -- whole episodes
@@ -184,55 +230,74 @@ class Agent:
         (argmax, no loss).  Returns (loss summed over steps, averaged over episodes; None when
         greedy) and the finished Episodes.  At most max_steps - 1 moves: DUET stops every walk at
         t == max_action_len - 1 (its r2r/agent.py rollout)."""
-        ids, mask = (x.to(self.device) for x in self.text(episodes))
+        losses, walks = self.rollouts(episodes, (mode,), iteration, generator)
+        return losses[0], walks[0]
+
+    def rollouts(self, episodes: list[dict], modes: tuple[str, ...], iteration: int = 0, generator=None):
+        """One rollout of `episodes` per mode (see rollout), walked side by side in one batch: each
+        walk sees what it would alone (its own text encoding, dropout drawn per row), the model
+        runs once per step for all of them.  `generator` draws the sampled actions, in the order of
+        the sampled walks still going, as a rollout of that mode alone draws them (at most one
+        'sample' mode).  Returns ([loss per mode], [the finished Episodes per mode])."""
+        n = len(episodes)
+        rows = list(episodes) * len(modes)
+        mode_of = [m for m in modes for _ in episodes]
+        ids, mask = (x.to(self.device).repeat(len(modes), 1) for x in self.text(episodes))
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
-        eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
-        goals = [goal_nodes(e) for e in episodes]
-        loss = torch.zeros((), device=self.device)
+        eps = [start_episode(self.graphs[e["scan"]], e) for e in rows]
+        goals = [goal_nodes(e) for e in rows]
+        losses = [None if m == "greedy" else torch.zeros((), device=self.device) for m in modes]
+        bank = TokenBank()
         for t in range(self.max_steps):  # DUET's max_action_len: decision max_steps - 1 is a forced stop
             active = [i for i, e in enumerate(eps) if not e.stopped]
             if not active:
                 break
             obs = [self.observe(eps[i], t, iteration) for i in active]
-            outs = self.encode_panos(obs)
-            for i, ob, out in zip(active, obs, outs):
-                self.update_map(eps[i], ob, out)
-            g, l, maps = self.step_inputs([eps[i] for i in active], obs, outs)
+            bases = bank.add(self.encode_batch(obs))
+            for i, ob, base in zip(active, obs, bases):
+                self.update_map(eps[i], ob, base)
+            g, l, maps = self.step_inputs([eps[i] for i in active], obs, bank, bases)
             res = self.model(txt[active], txt_pad[active], g, l)
             logits = res["fused"]
             if "og" in res:
                 self.ground([eps[i] for i in active], obs, res["og"])
-            if mode != "greedy":
-                experts = [teacher_next(self.graphs[eps[i].scan], eps[i], episodes[i]["path"], t, goals[i])
+            action = logits.argmax(-1)
+            for k, mode in enumerate(modes):
+                js = [j for j, i in enumerate(active) if i // n == k]  # this mode's walks among the active
+                if mode == "greedy" or not js:
+                    continue
+                here = [active[j] for j in js]
+                experts = [teacher_next(self.graphs[eps[i].scan], eps[i], rows[i]["path"], t, goals[i])
                            if mode == "teacher"
-                           else expert_next(self.graphs[eps[i].scan], eps[i], goals[i]) for i in active]
-                target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in enumerate(experts)],
+                           else expert_next(self.graphs[eps[i].scan], eps[i], goals[i]) for i in here]
+                target = torch.tensor([0 if x is None else maps[j].index(x) + 1 for j, x in zip(js, experts)],
                                       device=self.device)
-                loss = loss + F.cross_entropy(logits, target, reduction="sum") / len(episodes)
+                sel = torch.tensor(js, device=self.device)
+                losses[k] = losses[k] + F.cross_entropy(logits[sel], target, reduction="sum") / n
                 if "og" in res:  # grounding is taught where the target is seen (DUET's gt_end_vps)
-                    loss = loss + self.grounding_loss([episodes[i] for i in active], [eps[i] for i in active], obs,
-                                                      res["og"], goals=[episodes[i]["visible_from"] for i in active]) \
-                        / len(episodes)
-            if mode == "teacher":
-                action = target
-            elif mode == "sample":
-                action = torch.multinomial(torch.softmax(logits.detach(), -1), 1, generator=generator).squeeze(1)
-            else:
-                action = logits.argmax(-1)
-            stop_prob = torch.softmax(logits.detach(), -1)[:, 0]
-            for j, i in enumerate(active):
-                ep, a = eps[i], int(action[j])
-                ep.stop_scores[ep.current] = float(stop_prob[j])
+                    losses[k] = losses[k] + self.grounding_loss(
+                        [rows[i] for i in here], [eps[i] for i in here], [obs[j] for j in js], res["og"][sel],
+                        goals=[rows[i]["visible_from"] for i in here]) / n
+                if mode == "teacher":
+                    action[sel] = target
+                else:  # over these walks' own map width: multinomial's draws depend on the column count
+                    width = 1 + max(len(maps[j]) for j in js)
+                    action[sel] = torch.multinomial(torch.softmax(logits[sel, :width].detach(), -1), 1,
+                                                    generator=generator).squeeze(1)
+            stop_prob = torch.softmax(logits.detach(), -1)[:, 0].tolist()
+            for j, (i, a) in enumerate(zip(active, action.tolist())):
+                ep = eps[i]
+                ep.stop_scores[ep.current] = stop_prob[j]
                 # as in DUET, a sampled training walk stops at its goal: past it the demonstrator
                 # could only lead away (a visited node is no action), teaching the agent not to stop there
-                forced = mode == "sample" and ep.current in goals[i]
+                forced = mode_of[i] == "sample" and ep.current in goals[i]
                 if a == 0 or forced or t == self.max_steps - 1:
                     # DUET stops at the visited node with the highest stop probability
                     ep.move(max(ep.stop_scores, key=ep.stop_scores.get))
                     ep.stopped = True
                 else:
                     ep.move(maps[j][a - 1])
-        return (None if mode == "greedy" else loss), eps
+        return losses, [eps[k * n:(k + 1) * n] for k in range(len(modes))]
 
     @staticmethod
     def ground(eps: list[Episode], obs: list[dict], og: torch.Tensor) -> None:
@@ -262,17 +327,17 @@ class Agent:
         return the DUET inputs there: (g, l, maps, eps, current observations).  mrm_masks[i]
         masks view tokens of the current panorama (None: no masking)."""
         eps = [start_episode(self.graphs[e["scan"]], e) for e in episodes]
-        last = [None] * len(eps)
+        last, bank = [None] * len(eps), TokenBank()
         for t in range(max(ts) + 1):
             active = [i for i in range(len(eps)) if t <= ts[i]]
             obs = [self.observe(eps[i], t, iteration) for i in active]
             masks = None if mrm_masks is None else [mrm_masks[i] if t == ts[i] else None for i in active]
-            outs = self.encode_panos(obs, masks)
-            for i, ob, out in zip(active, obs, outs):
-                self.update_map(eps[i], ob, out)
+            bases = bank.add(self.encode_batch(obs, masks))
+            for i, ob, base in zip(active, obs, bases):
+                self.update_map(eps[i], ob, base)
                 if t == ts[i]:
-                    last[i] = (ob, out)
+                    last[i] = (ob, base)
                 else:
                     eps[i].move(episodes[i]["path"][t + 1])
-        g, l, maps = self.step_inputs(eps, [x[0] for x in last], [x[1] for x in last])
+        g, l, maps = self.step_inputs(eps, [x[0] for x in last], bank, [x[1] for x in last])
         return g, l, maps, eps, [x[0] for x in last]

@@ -1,0 +1,117 @@
+"""An agent iteration's cost on the study's sizes (configs/study.yaml's agent: hidden 64, one layer
+each, fine-tuning batch 16 and 10 steps, text up to 128 tokens): seconds per fine-tuning iteration
+(teacher-forced + sampled rollout, its backward and step), per pre-training iteration, and per
+greedy validation of R2R val_unseen (540 episodes, eval_batch_size 64), each timed apart, without
+validation inside the training loops.
+
+The code under test comes first on the path (CODE, default this checkout), so two checkouts time
+the same work on the same inputs; the inputs are made by this checkout (`prepare`) once:
+the study world's houses and episodes (skyboxes of 8 px: the agent reads no pixels), random
+features of the study's widths (128 + 39 logits) for every viewpoint, a generated set for every
+training viewpoint (fine-tuning at p = 0.5, as the study's augmented rows), and the tokenizer.
+
+Run: python benchmarks/bench_agent_iteration.py prepare DIR
+     CODE=/path/to/checkout python benchmarks/bench_agent_iteration.py time DIR [--iterations 10]
+(alternate the two checkouts' `time` runs; figures go to benchmarks/RESULTS.md by hand)
+"""
+import argparse
+import copy
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, os.environ.get("CODE", str(ROOT)))
+
+import numpy as np  # noqa: E402
+
+STUDY = ROOT / "configs" / "study.yaml"
+
+
+def prepare(out: Path):
+    from panogenpp.agent import build_tokenizer
+    from panogenpp.config import load_config
+    from panogenpp.features import write_shard
+    from panogenpp.mp3d import expand_episodes, load_graph, load_r2r, load_scans
+    from panogenpp.world import plan, write_annotations, write_scan
+
+    cfg = load_config(STUDY)
+    wcfg = copy.deepcopy(cfg["world"])
+    wcfg["skybox"].update(size=8, small=False)
+    world = out / "world"
+    entries = plan(cfg["seed"], wcfg)
+    if not (world / "annotations").exists():  # a world made before is kept (its houses take minutes)
+        for e in entries:
+            write_scan(cfg["seed"], wcfg, e, world, progress=False)
+        write_annotations(cfg["seed"], wcfg, world)
+    conn = world / "connectivity"
+    train = {e["scan"] for e in entries if e["split"] == "train"}
+    rng = np.random.default_rng(0)
+    items = [(s, vp) for s in load_scans(conn / "scans.txt") for vp in load_graph(conn, s).nodes]
+    attrs = {"feature_dim": 128, "logits_dim": 39}
+    write_shard(out / "original.hdf5", [(s, vp, rng.standard_normal((36, 167))) for s, vp in items], 128, 96, 60,
+                attrs)
+    write_shard(out / "generated.hdf5", [(s, vp, rng.standard_normal((36, 167))) for s, vp in items if s in train],
+                128, 96, 60, attrs)
+    build_tokenizer([e["instruction"] for e in expand_episodes(load_r2r(world / "annotations" / "R2R_train.json"))],
+                    cfg["agent"], out / "tokenizer")
+
+
+def timed(args):
+    import torch
+    from panogenpp.agent import finetune, pretrain
+    from panogenpp.agent.env import Features
+    from panogenpp.agent.training import build_agent, episodes_and_graphs
+    from panogenpp.agent.finetune import greedy
+    from panogenpp.config import load_config
+
+    d = Path(args.dir)
+    world = d / "world"
+    ann, conn = world / "annotations", world / "connectivity"
+    cfg = copy.deepcopy(load_config(STUDY)["agent"])  # this checkout's study config, so both codes do the same work
+    n = args.iterations
+    cfg["pretrain"].update(iterations=n, checkpoint_every=n)
+    cfg["finetune"].update(iterations=n, eval_every=n)
+    feats = {"original": d / "original.hdf5", "generated": d / "generated.hdf5"}
+    common = dict(connectivity_dir=conn, features=feats, generated=["generated"], tokenizer_dir=d / "tokenizer",
+                  seed=0)
+    out = {}
+    from transformers import BertModel  # noqa: F401  (imported before the clocks start: seconds, once per job)
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        pretrain(cfg, annotations=[ann / "R2R_train.json"], out_dir=Path(tmp) / "pre", **common)
+        out["pretrain"] = (time.perf_counter() - t) / n
+        t = time.perf_counter()
+        res = finetune(cfg, train_annotations=[ann / "R2R_train.json"], val_annotations={}, replace_prob=0.5,
+                       init=None, out_dir=Path(tmp) / "ft", **common)
+        out["finetune"] = (time.perf_counter() - t) / n
+        eps, graphs = episodes_and_graphs([ann / "R2R_val_unseen.json"], conn)
+        agent = build_agent(cfg, Features({"original": feats["original"]}), graphs, d / "tokenizer")
+        agent.model.load_state_dict(torch.load(Path(tmp) / "ft" / "best.pt", weights_only=True))
+        t = time.perf_counter()
+        preds = greedy(agent, eps, int(cfg["finetune"]["eval_batch_size"]))
+        out["greedy"] = time.perf_counter() - t
+    # a digest of the results, to compare across code versions (equal where the code keeps the results)
+    moves = sum(len(p["trajectory"]) for p in preds)
+    import panogenpp
+    print(f"code {Path(panogenpp.__file__).parents[1]}: pretrain {out['pretrain']:.3f} s/it, finetune "
+          f"{out['finetune']:.3f} s/it, greedy val_unseen ({len(preds)} episodes) {out['greedy']:.2f} s; "
+          f"replaced share {res['replaced_share']:.4f}, predicted path points {moves}, load {os.getloadavg()[0]:.1f}")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("what", choices=("prepare", "time"))
+    ap.add_argument("dir")
+    ap.add_argument("--iterations", type=int, default=10)
+    args = ap.parse_args()
+    if args.what == "prepare":
+        prepare(Path(args.dir))
+    else:
+        timed(args)
+
+
+if __name__ == "__main__":
+    main()
