@@ -12,7 +12,9 @@ training viewpoint (fine-tuning at p = 0.5, as the study's augmented rows), and 
 
 Run: python benchmarks/bench_agent_iteration.py prepare DIR
      CODE=/path/to/checkout python benchmarks/bench_agent_iteration.py time DIR [--iterations 10]
-(alternate the two checkouts' `time` runs; figures go to benchmarks/RESULTS.md by hand)
+(alternate the two checkouts' `time` runs; figures go to benchmarks/RESULTS.md by hand). Set-up is
+inside each stage's time (loading episodes and graphs, building the model: a fraction of a second);
+the CPU time of the process is the figure on a shared machine, where contention inflates wall time.
 """
 import argparse
 import copy
@@ -60,6 +62,7 @@ def prepare(out: Path):
 
 
 def timed(args):
+    import panogenpp
     import torch
     from panogenpp.agent import finetune, pretrain
     from panogenpp.agent.env import Features
@@ -80,25 +83,26 @@ def timed(args):
     out = {}
     from transformers import BertModel  # noqa: F401  (imported before the clocks start: seconds, once per job)
     with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         pretrain(cfg, annotations=[ann / "R2R_train.json"], out_dir=Path(tmp) / "pre", **common)
-        out["pretrain"] = (time.perf_counter() - t) / n
-        t = time.perf_counter()
+        out["pretrain"] = (time.perf_counter() - t) / n, (time.process_time() - c) / n
+        t, c = time.perf_counter(), time.process_time()
         res = finetune(cfg, train_annotations=[ann / "R2R_train.json"], val_annotations={}, replace_prob=0.5,
                        init=None, out_dir=Path(tmp) / "ft", **common)
-        out["finetune"] = (time.perf_counter() - t) / n
+        out["finetune"] = (time.perf_counter() - t) / n, (time.process_time() - c) / n
         eps, graphs = episodes_and_graphs([ann / "R2R_val_unseen.json"], conn)
         agent = build_agent(cfg, Features({"original": feats["original"]}), graphs, d / "tokenizer")
         agent.model.load_state_dict(torch.load(Path(tmp) / "ft" / "best.pt", weights_only=True))
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         preds = greedy(agent, eps, int(cfg["finetune"]["eval_batch_size"]))
-        out["greedy"] = time.perf_counter() - t
+        out["greedy"] = time.perf_counter() - t, time.process_time() - c
     # a digest of the results, to compare across code versions (equal where the code keeps the results)
     moves = sum(len(p["trajectory"]) for p in preds)
-    import panogenpp
-    print(f"code {Path(panogenpp.__file__).parents[1]}: pretrain {out['pretrain']:.3f} s/it, finetune "
-          f"{out['finetune']:.3f} s/it, greedy val_unseen ({len(preds)} episodes) {out['greedy']:.2f} s; "
-          f"replaced share {res['replaced_share']:.4f}, predicted path points {moves}, load {os.getloadavg()[0]:.1f}")
+    print(f"code {Path(panogenpp.__file__).parents[1]}: s/iteration (wall, CPU of this process) pretrain "
+          f"{out['pretrain'][0]:.3f} {out['pretrain'][1]:.3f}, finetune {out['finetune'][0]:.3f} "
+          f"{out['finetune'][1]:.3f}; greedy val_unseen ({len(preds)} episodes) {out['greedy'][0]:.2f} s "
+          f"{out['greedy'][1]:.2f} s; replaced share {res['replaced_share']:.4f}, predicted path points {moves}, "
+          f"load {os.getloadavg()[0]:.1f}")
 
 
 def main():

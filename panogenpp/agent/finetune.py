@@ -27,7 +27,7 @@ from ..io import run_fingerprint
 from .training import build_agent, episodes_and_graphs, load_weights, run_config, save_state, train
 
 
-@torch.no_grad()
+@torch.inference_mode()  # no autograd bookkeeping at all (validation's share of fine-tuning is large)
 def greedy(agent, episodes: list[dict], batch_size: int) -> list[dict]:
     """Leaderboard predictions [{instr_id, trajectory: [[vp, heading, elevation], ...]}], and on
     REVERIE `pred_objid`: the object grounded where the agent stopped (-1 where it sees none)."""

@@ -31,6 +31,7 @@ view tokens of the local branch), SAP (the logits above).
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from ..errors import PanogenError
@@ -84,8 +85,29 @@ class CrossLayer(nn.Module):
         self.lang_norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(2))
         self.drop = nn.Dropout(dropout)
 
-    def forward(self, x, x_pad, txt, txt_pad, bias=None):
-        x = self.norms[0](x + self.drop(self.cross(x, txt, txt, key_padding_mask=txt_pad, need_weights=False)[0]))
+    def text_keys(self, txt, txt_pad):
+        """The cross-attention's keys and values of the text (B, heads, L, H / heads) and the mask
+        of the tokens to attend (B, 1, 1, L): a rollout's text is fixed, so they are projected once
+        for all its steps (rows picked per step) instead of at every step."""
+        b, n, h = txt.shape
+        kv = F.linear(txt, self.cross.in_proj_weight[h:], self.cross.in_proj_bias[h:])
+        k, v = kv.view(b, n, 2, self.heads, h // self.heads).permute(2, 0, 3, 1, 4)
+        return k, v, ~txt_pad[:, None, None, :]
+
+    def attend_text(self, x, keys):
+        """nn.MultiheadAttention's cross(x, txt, txt) from text_keys (the same weights and dropout)."""
+        k, v, attend = keys
+        b, n, h = x.shape
+        a = self.cross
+        q = F.linear(x, a.in_proj_weight[:h], a.in_proj_bias[:h]).view(b, n, self.heads, h // self.heads)
+        out = F.scaled_dot_product_attention(q.transpose(1, 2), k, v, attn_mask=attend,
+                                             dropout_p=a.dropout if self.training else 0.0)
+        return a.out_proj(out.transpose(1, 2).reshape(b, n, h))
+
+    def forward(self, x, x_pad, txt, txt_pad, bias=None, keys=None):
+        """keys: text_keys(txt, txt_pad), when the caller has them (then txt is not read)."""
+        keys = self.text_keys(txt, txt_pad) if keys is None else keys
+        x = self.norms[0](x + self.drop(self.attend_text(x, keys)))
         mask = None
         if bias is not None:  # (B, N, N) -> (B*heads, N, N), padded keys at -inf
             mask = bias.masked_fill(x_pad[:, None, :], float("-inf")).repeat_interleave(self.heads, dim=0)
@@ -180,8 +202,13 @@ class DUET(nn.Module):
     def local_inputs(self, l):
         return l["tokens"] + self.lpos(l["pos"])
 
-    def forward(self, txt, txt_pad, g, l):
-        """txt (B, L, H), txt_pad (B, L) bool (True = padding).
+    def text_keys(self, txt, txt_pad) -> list:
+        """Every cross layer's text_keys, global layers first: forward's `keys`."""
+        return [layer.text_keys(txt, txt_pad) for layer in (*self.global_layers, *self.local_layers)]
+
+    def forward(self, txt, txt_pad, g, l, keys=None):
+        """txt (B, L, H), txt_pad (B, L) bool (True = padding); keys: text_keys(txt, txt_pad), or
+        rows of it (then txt is not read).
         g: nodes (B, M, H) (row 0 = stop, zeros), steps (B, M), pos (B, M, 7), dists (B, M, M),
            pad (B, M), visited (B, M) bool.
         l: tokens (B, K, H) (row 0 = stop), pos (B, K, 14), pad (B, K), cand (B, K) bool (stop
@@ -191,11 +218,13 @@ class DUET(nn.Module):
         with objects the grounding logits "og" (B, K), -inf off the object tokens."""
         x = self.global_inputs(g)
         bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
-        for layer in self.global_layers:
-            x = layer(x, g["pad"], txt, txt_pad, bias)
+        keys = self.text_keys(txt, txt_pad) if keys is None else keys
+        n = len(self.global_layers)
+        for layer, kv in zip(self.global_layers, keys[:n]):
+            x = layer(x, g["pad"], txt, txt_pad, bias, keys=kv)
         y = self.local_inputs(l)
-        for layer in self.local_layers:
-            y = layer(y, l["pad"], txt, txt_pad)
+        for layer, kv in zip(self.local_layers, keys[n:]):
+            y = layer(y, l["pad"], txt, txt_pad, keys=kv)
         g_valid = ~g["pad"] & ~g["visited"]
         g_valid[:, 0] = True
         w = torch.sigmoid(self.fuse(torch.cat([x[:, 0], y[:, 0]], -1)))  # (B, 1)

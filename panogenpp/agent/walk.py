@@ -35,23 +35,31 @@ def box_feats(sizes: np.ndarray) -> np.ndarray:
 def known_distances(ep: Episode, nodes: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """All-pairs shortest distances over the agent's known graph (Floyd-Warshall on the map), and
     the number of edges along each of those paths."""
-    index = {n: i for i, n in enumerate(nodes)}
-    n = len(nodes)
-    d = np.full((n, n), np.inf)
-    np.fill_diagonal(d, 0.0)
+    return known_distances_batch([ep], [nodes])[0]
+
+
+def known_distances_batch(eps: list[Episode], maps: list[list[str]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """known_distances of each walk, the walks' Floyd-Warshall relaxations done together (padded to
+    the largest map, where nothing is reachable): the same sums and comparisons in the same order."""
+    b, m = len(eps), max(map(len, maps))
+    d = np.full((b, m, m), np.inf)
+    d[:, np.arange(m), np.arange(m)] = 0.0
     steps = np.zeros_like(d)
-    edges = [(index[u], index[v], w) for u, v, w in ep.known.edges(data="weight")]
-    if edges:
-        u, v, w = map(np.array, zip(*edges))
-        d[u, v] = d[v, u] = w
-        steps[u, v] = steps[v, u] = 1
-    # a node with one neighbour is on no shortest path between two others: only the rest relax
-    for k in (index[x] for x in nodes if ep.known.degree(x) > 1):
-        through = d[:, k:k + 1] + d[k:k + 1, :]
-        shorter = through < d
+    relax = np.zeros((b, m), bool)  # a node with one neighbour is on no shortest path between two others
+    for i, (ep, nodes) in enumerate(zip(eps, maps)):
+        index = {n: j for j, n in enumerate(nodes)}
+        edges = [(index[u], index[v], w) for u, v, w in ep.known.edges(data="weight")]
+        if edges:
+            u, v, w = map(np.array, zip(*edges))
+            d[i, u, v] = d[i, v, u] = w
+            steps[i, u, v] = steps[i, v, u] = 1
+        relax[i, :len(nodes)] = [ep.known.degree(x) > 1 for x in nodes]
+    for k in np.flatnonzero(relax.any(0)):
+        through = d[:, :, k:k + 1] + d[:, k:k + 1, :]
+        shorter = (through < d) & relax[:, k, None, None]
         d = np.where(shorter, through, d)
-        steps = np.where(shorter, steps[:, k:k + 1] + steps[k:k + 1, :], steps)
-    return d, steps
+        steps = np.where(shorter, steps[:, :, k:k + 1] + steps[:, k:k + 1, :], steps)
+    return [(d[i, :len(nodes), :len(nodes)], steps[i, :len(nodes), :len(nodes)]) for i, nodes in enumerate(maps)]
 
 
 def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.ndarray,
@@ -183,7 +191,8 @@ class Agent:
         # every node's and token's embedding gathered from the bank at once (row 0, the stop, stays zero)
         node_at, node_from, counts = [], [], np.ones((b, m), np.float32)
         token_at, token_from = [], []
-        for i, (ep, ob, base, nodes) in enumerate(zip(eps, obs, bases, maps)):
+        known = known_distances_batch(eps, maps)
+        for i, (ep, ob, base, nodes, (dist, steps)) in enumerate(zip(eps, obs, bases, maps, known)):
             n = len(nodes)
             for j, x in enumerate(nodes):  # a node's embedding: the mean of what saw it
                 node_at += [i * m + 1 + j] * len(ep.memory[x])
@@ -191,7 +200,6 @@ class Agent:
                 counts[i, 1 + j] = len(ep.memory[x])
             token_at += range(i * k + 1, i * k + 1 + len(ob["types"]))
             token_from += range(base, base + len(ob["types"]))
-            dist, steps = known_distances(ep, nodes)
             here = nodes.index(ep.current)
             pos = position_feats(ep, nodes, ep.headings[-1], dist[here], steps[here])
             g["pos"][i, 1:n + 1] = pos
@@ -211,8 +219,9 @@ class Agent:
                 l.setdefault("obj", np.zeros((b, k), bool))[i, 1 + ob["n_views"]:1 + len(ob["types"])] = True
         g = {name: torch.from_numpy(x).to(self.device) for name, x in g.items()}
         l = {name: torch.from_numpy(x).to(self.device) for name, x in l.items()}
-        def gather(at, src, size):
-            return rows.new_zeros(size, h).index_add(0, torch.tensor(at, device=rows.device), rows[src])
+        def gather(at, src, size):  # index lists through numpy: torch.tensor of a long list is slow
+            at, src = (torch.from_numpy(np.asarray(x, np.int64)).to(rows.device) for x in (at, src))
+            return rows.new_zeros(size, h).index_add(0, at, rows[src])
 
         g["nodes"] = gather(node_at, node_from, b * m).view(b, m, h) / torch.from_numpy(counts).to(self.device)[..., None]
         l["tokens"] = gather(token_at, token_from, b * k).view(b, k, h)
@@ -244,6 +253,7 @@ class Agent:
         mode_of = [m for m in modes for _ in episodes]
         ids, mask = (x.to(self.device).repeat(len(modes), 1) for x in self.text(episodes))
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
+        keys = self.model.text_keys(txt, txt_pad)  # once a rollout; each step takes its walks' rows
         eps = [start_episode(self.graphs[e["scan"]], e) for e in rows]
         goals = [goal_nodes(e) for e in rows]
         losses = [None if m == "greedy" else torch.zeros((), device=self.device) for m in modes]
@@ -257,7 +267,8 @@ class Agent:
             for i, ob, base in zip(active, obs, bases):
                 self.update_map(eps[i], ob, base)
             g, l, maps = self.step_inputs([eps[i] for i in active], obs, bank, bases)
-            res = self.model(txt[active], txt_pad[active], g, l)
+            rows_now = torch.tensor(active, device=self.device)
+            res = self.model(None, None, g, l, [tuple(x[rows_now] for x in kv) for kv in keys])
             logits = res["fused"]
             if "og" in res:
                 self.ground([eps[i] for i in active], obs, res["og"])

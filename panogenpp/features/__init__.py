@@ -12,6 +12,7 @@ reads one viewpoint at a time, so many training processes never each hold a full
 
 from __future__ import annotations
 
+import functools
 import os
 from collections import OrderedDict
 from pathlib import Path
@@ -142,8 +143,8 @@ class FeatureReader:
             self._cache.popitem(last=False)
         return a
 
-    @property
-    def dim(self) -> int:
+    @functools.cached_property
+    def dim(self) -> int:  # cached: every cache miss of get() checks it
         f = self._h5()
         first = next(iter(f.keys()), None)
         if first is None:
