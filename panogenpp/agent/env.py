@@ -184,10 +184,12 @@ class Episode:
     def map_nodes(self) -> list[str]:
         """Visited nodes in visit order, then observed-only nodes in order of first sight."""
         seen = list(self.visited)
+        known = set(seen)  # membership in a set: the list's order is the map's
         for node in list(self.visited):
             for c in candidates(self.graph, node):
-                if c.viewpoint not in self.visited and c.viewpoint not in seen:
+                if c.viewpoint not in known:
                     seen.append(c.viewpoint)
+                    known.add(c.viewpoint)
         return seen
 
     def move(self, target: str) -> None:
