@@ -53,7 +53,8 @@ TASKS = ("mlm", "mrm", "sap", "og")
 def mask_tokens(ids: torch.Tensor, attention: torch.Tensor, tokenizer, r: np.random.Generator, prob=0.15):
     """BERT masking: (inputs, labels) with labels -100 wherever a token is not masked."""
     ids = ids.clone()
-    special = torch.tensor([[t in tokenizer.all_special_ids for t in row] for row in ids.tolist()])
+    specials = set(tokenizer.all_special_ids)  # the tokenizer builds that list anew at each access
+    special = torch.tensor([[t in specials for t in row] for row in ids.tolist()])
     eligible = (attention == 1) & ~special
     pick = torch.from_numpy(r.random(ids.shape) < prob) & eligible
     for i in range(len(ids)):  # at least one masked token per instruction
@@ -61,7 +62,7 @@ def mask_tokens(ids: torch.Tensor, attention: torch.Tensor, tokenizer, r: np.ran
             pick[i, int(r.choice(np.flatnonzero(eligible[i].numpy())))] = True
     labels = torch.where(pick, ids, torch.full_like(ids, -100))
     u = torch.from_numpy(r.random(ids.shape))
-    normal = [t for t in range(len(tokenizer)) if t not in tokenizer.all_special_ids]
+    normal = [t for t in range(len(tokenizer)) if t not in specials]
     random_ids = torch.from_numpy(np.asarray(normal)[r.integers(len(normal), size=ids.shape)])
     ids[pick & (u < 0.8)] = tokenizer.mask_token_id
     swap = pick & (u >= 0.8) & (u < 0.9)
