@@ -223,7 +223,8 @@ class Agent:
             at, src = (torch.from_numpy(np.asarray(x, np.int64)).to(rows.device) for x in (at, src))
             return rows.new_zeros(size, h).index_add(0, at, rows[src])
 
-        g["nodes"] = gather(node_at, node_from, b * m).view(b, m, h) / torch.from_numpy(counts).to(self.device)[..., None]
+        counts = torch.from_numpy(counts).to(self.device)[..., None]
+        g["nodes"] = gather(node_at, node_from, b * m).view(b, m, h) / counts
         l["tokens"] = gather(token_at, token_from, b * k).view(b, k, h)
         return g, l, maps
 
