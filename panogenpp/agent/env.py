@@ -167,7 +167,7 @@ class Episode:
     headings: list = field(default_factory=list)   # heading at each point of `path`
     visited: dict = field(default_factory=dict)    # node -> step of its (first) visit, 1-based
     known: nx.Graph = field(default_factory=nx.Graph)
-    memory: dict = field(default_factory=dict)     # node -> (sum of embeddings, count), see walk.py
+    memory: dict = field(default_factory=dict)     # node -> the TokenBank rows whose mean it is, see walk.py
     stop_scores: dict = field(default_factory=dict)  # visited node -> the stop probability there
     grounded: dict = field(default_factory=dict)  # REVERIE: visited node -> the object pointed at there
     stopped: bool = False
@@ -184,10 +184,12 @@ class Episode:
     def map_nodes(self) -> list[str]:
         """Visited nodes in visit order, then observed-only nodes in order of first sight."""
         seen = list(self.visited)
+        known = set(seen)  # membership in a set: the list's order is the map's
         for node in list(self.visited):
             for c in candidates(self.graph, node):
-                if c.viewpoint not in self.visited and c.viewpoint not in seen:
+                if c.viewpoint not in known:
                     seen.append(c.viewpoint)
+                    known.add(c.viewpoint)
         return seen
 
     def move(self, target: str) -> None:
