@@ -172,9 +172,10 @@ agent:                    # the DUET agent (panogenpp/agent); real sizes and sch
   threads: 1
   device: cpu
   max_objects: 20           # REVERIE: objects per viewpoint, the first in file order (DUET's --max_objects 20)
-  tokenizer: {name: null, vocab_size: 1000, min_frequency: 1, max_length: 128}  # name null: a WordPiece trained on R2R_train
-  # max_text / max_length 128: R4R's joined instructions reach 113 tokens here (80 cut 28 % of them)
-  model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 128,
+  tokenizer: {name: null, vocab_size: 1000, min_frequency: 1, max_length: 200}  # name null: a WordPiece trained on R2R_train
+  # max_text / max_length 200, DUET's: R4R's joined instructions reach 131 tokens in the test world and 148 in the
+  # study's (128 cut 27 of its 540 val_unseen ones); batches pad to their longest, so the bound costs nothing
+  model: {hidden: 64, heads: 4, ffn: 256, text_layers: 1, pano_layers: 1, cross_layers: 1, dropout: 0.0, max_text: 200,
           max_steps: 15, bert_init: null, lxmert_init: null}
   pretrain: {iterations: 150, batch_size: 16, lr: 1.0e-3, lr_schedule: constant, warmup: 0, weight_decay: 0.0, grad_clip: 5.0,
              betas: [0.9, 0.98],   # DUET's r2r_pretrain.json
