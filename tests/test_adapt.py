@@ -83,16 +83,17 @@ def test_frozen_base_is_bit_identical_and_loss_falls(bases, data, tmp_path):
     pairs = A.training_pairs(views, files, 1, 0)[:2]  # overfit two pairs
     m = A.load_models(str(bases / "text2img"))
     before = {k: v.clone() for mod in (m.unet, m.text_encoder, m.vae) for k, v in mod.state_dict().items()}
-    c = cfg(steps=150, lr=1e-2, rank=8, alpha=8, checkpoint_every=1000)
+    # 60 steps at 32x32, lr 3e-2: the loss falls about as far as 150 steps at 64x48, lr 1e-2 (a fifth of the work)
+    c = cfg(steps=60, lr=3e-2, rank=8, alpha=8, checkpoint_every=1000, resolution=[32, 32])
     probe = torch.randn(1, 4, 12, 16, generator=torch.Generator().manual_seed(1))
 
     def fixed_loss():
         g = torch.Generator().manual_seed(5)
-        images, caps = A.load_batch(pairs, [0, 1], 64, 48)
+        images, caps = A.load_batch(pairs, [0, 1], 32, 32)
         total = 0.0
         for _ in range(8):
             t = torch.randint(0, 1000, (2,), generator=g)
-            noise = torch.randn(2, 4, 12, 16, generator=g)
+            noise = torch.randn(2, 4, 8, 8, generator=g)
             with torch.no_grad():
                 x, lat = A.unet_inputs(m, images, noise, t, None)
                 ids = m.tokenizer(caps, padding="max_length", max_length=m.tokenizer.model_max_length,
@@ -112,10 +113,10 @@ def test_frozen_base_is_bit_identical_and_loss_falls(bases, data, tmp_path):
     m.text_encoder.eval()
     after = fixed_loss()
     print("fixed-draw loss", base_loss, "->", after)
-    assert after < 0.95 * base_loss  # measured 1.060 -> 0.971 (self-attention LoRA on a random base)
+    assert after < 0.95 * base_loss  # measured 1.061 -> 0.986 (self-attention LoRA on a random base)
     assert not torch.allclose(_unet_out(m.unet, m.text_encoder, m.tokenizer, probe), base_out, atol=1e-4)
     rows = (tmp_path / "a" / "loss.csv").read_text().splitlines()
-    assert rows[0] == "step,loss" and len(rows) == 151 and (tmp_path / "a" / "loss.png").stat().st_size > 1000
+    assert rows[0] == "step,loss" and len(rows) == 61 and (tmp_path / "a" / "loss.png").stat().st_size > 1000
 
 
 @pytest.mark.workflow  # a LoRA training of its own: the slow tier
