@@ -4,6 +4,7 @@ with the bytes of an uninterrupted run and redoes none of the work finished befo
 import os
 import random
 import re
+import shutil
 import signal
 import subprocess
 import time
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import SNAKEMAKE, output_hashes, workflow_config
+from conftest import SNAKEMAKE, output_hashes
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.workflow  # the slow tier (pyproject.toml markers)
@@ -39,6 +40,18 @@ CASES = {
     "adapt": ("all_adapters", _adapt_checkpointed),
     "generate": ("all_generated", _generation_started),
 }
+# The outputs of each stage and of those after it (the generated sets' panoramas and their figure last):
+# removed from a copy of the shared run, the run before the kill does that stage's work, not the stages before.
+STAGE_OUTPUTS = {"captions": ["work/captions"], "adapt": ["work/adapters"],
+                 "generate": ["work/generated", "work/panoramas/*", "results/figures/generation_comparison.png"]}
+
+
+def _remove_from(base: Path, stage: str) -> None:
+    stages = list(STAGE_OUTPUTS)
+    for pattern in (p for s in stages[stages.index(stage):] for p in STAGE_OUTPUTS[s]):
+        for path in base.glob(pattern):
+            if path.name != "original":  # the original panoramas come from the views, before captioning
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 def _kill_during(cmd: list[str], moment, work: Path, delay: float) -> None:
@@ -84,11 +97,12 @@ def _first_progress(log: Path, label: str) -> int:
 
 
 @pytest.mark.parametrize("stage", list(CASES))
-def test_killed_run_resumes_to_the_same_bytes(stage, generated_run, tmp_path, test_config, tiny_bases):
+def test_killed_run_resumes_to_the_same_bytes(stage, generated_run, run_copy):
     target, moment = CASES[stage]
     reference = generated_run[2]  # an uninterrupted run of every case's target (conftest)
-    config = workflow_config(tmp_path / "run", test_config, tiny_bases)
-    work, logs = tmp_path / "run" / "work", tmp_path / "run" / "results" / "logs"
+    base, config = run_copy  # the shared run's stages before this one, finished (their times kept)
+    _remove_from(base, stage)
+    work, logs = base / "work", base / "results" / "logs"
     cmd = _command([target], config)
     _kill_during(cmd, moment, work, delay=random.Random(stage).uniform(0.0, 0.3))
 
@@ -123,7 +137,7 @@ def test_killed_run_resumes_to_the_same_bytes(stage, generated_run, tmp_path, te
         assert {_final(p) for p in staged} <= set(kept)
     assert not list(work.rglob("*.partial")), "a staging file or folder was left behind"
 
-    resumed = output_hashes(tmp_path / "run")
+    resumed = output_hashes(base)
     assert resumed, "nothing written"
     assert set(resumed) <= set(reference)
     assert {f: reference[f] for f in resumed} == resumed
