@@ -251,8 +251,8 @@ def test_killed_training_resumes_to_the_same_weights(bases, data, tmp_path, test
     conf["adapt"].update(steps=8, checkpoint_every=2, batch_size=2, resolution=[64, 48], mask_strategy="SRM")
     config = tmp_path / "c.yaml"
     config.write_text(yaml.safe_dump(conf))
+    # the uninterrupted run beside the one killed (one thread each: the two cores)
     full = _adapt_cli(bases, data, tmp_path / "full", config)
-    assert full.wait(timeout=600) == 0, full.stderr.read().decode()[-2000:]
     killed = _adapt_cli(bases, data, tmp_path / "killed", config)
     ckpts = tmp_path / "killed" / "checkpoints"
     deadline = time.time() + 300
@@ -263,6 +263,7 @@ def test_killed_training_resumes_to_the_same_weights(bases, data, tmp_path, test
     assert any(ckpts.glob("step_*.pt")), "killed after a checkpoint"
     assert not (tmp_path / "killed" / A.ADAPTER_FILE).exists()
     resumed = _adapt_cli(bases, data, tmp_path / "killed", config)
+    assert full.wait(timeout=600) == 0, full.stderr.read().decode()[-2000:]
     assert resumed.wait(timeout=600) == 0, resumed.stderr.read().decode()[-2000:]
     from safetensors.torch import load_file
     a, b = load_file(tmp_path / "full" / A.ADAPTER_FILE), load_file(tmp_path / "killed" / A.ADAPTER_FILE)
