@@ -18,7 +18,7 @@
 #   viewer          {results}/viewer/index.html: a static, offline viewer of the original and generated panoramas,
 #                   the 36 views with their captions, the neighbours and R2R paths (open it in a browser)
 #   schedule        the DUET row's fine-tuning curves alone (configs/study_schedule.yaml fixes the study's schedule)
-#   study           Tables 1-3 and 6 (the ones that need no generated set of their own): with
+#   study           experiments.study_tables (Tables 1-3 and 6: the ones that need no generated set of their own): with
 #                   --configfile configs/study.yaml, the study sized to tell the methods apart
 # Run: snakemake --cores 2 results/r2r_table.csv   (config.yaml; an overlay of it with --configfile)
 import os
@@ -134,9 +134,9 @@ rule all_generated:
         rules.generation_figure.output,
 
 
-rule study:  # the tables configs/study.yaml is sized for: Tables 1-3 (R2R, R4R, the replacement ratio p) and 6 (FID)
+rule study:  # the tables configs/study.yaml is sized for (experiments.study_tables): Tables 1-3 and 6 by default
     input:
-        expand(f"{RESULTS}/{{table}}.csv", table=["r2r_table", "r4r_table", "ablation_replace", "fid_table"]),
+        expand(f"{RESULTS}/{{table}}.csv", table=config["experiments"]["study_tables"]),
         rules.generation_figure.output,
 
 

@@ -160,6 +160,7 @@ experiments:              # the result tables (panogenpp/experiments.py; rules/a
   pretrain_with_generated: true   # Algorithm 2: pre-train on the original and the generated set
   bootstrap: {resamples: 2000, level: 0.95}   # the tables' paired comparisons: seeds and episodes resampled
   paper_effect: 2.0       # the paper's R2R SR gain (+2 to +3 points): R2R's SR comparisons flag an MDE above it
+  study_tables: [r2r_table, r4r_table, ablation_replace, fid_table]   # what the `study` target builds (docs/study.md)
   ablations:              # each its own target: results/ablation_{replace,mask,panoramas,rank}.csv
     set: outpaint         # the adapted set the replace-ratio, panorama-count and rank ablations vary
     mask_set: inpaint     # the inpainting set the mask ablation varies

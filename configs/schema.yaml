@@ -289,7 +289,8 @@ properties:
   experiments:
     type: object
     additionalProperties: false
-    required: [seeds, replace_prob, augment, extra_rows, pretrain_with_generated, bootstrap, paper_effect, ablations]
+    required: [seeds, replace_prob, augment, extra_rows, pretrain_with_generated, bootstrap, paper_effect, study_tables,
+               ablations]
     description: the result tables (panogenpp/experiments.py, rules/agent.smk)
     properties:
       seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0}, description: "agent seeds; tables show mean ± std over them"}
@@ -319,6 +320,13 @@ properties:
           resamples: {type: integer, minimum: 100, description: "bootstrap draws (seeds and episodes resampled)"}
           level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: "interval level, e.g. 0.95"}
       paper_effect: {type: number, exclusiveMinimum: 0, description: "the paper's R2R SR gain in points (+2)"}
+      study_tables:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [r2r_table, r4r_table, cvdn_table, reverie_table, ablation_replace, ablation_mask, ablation_panoramas,
+                       ablation_rank, fid_table]}
+        description: "the tables the study target builds ({results}/{table}.csv)"
       ablations:
         type: object
         additionalProperties: false
