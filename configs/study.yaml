@@ -2,8 +2,8 @@
 # An overlay of config.yaml (what differs); its sizes were fixed from what it must resolve,
 # before any of its results were seen:
 #   snakemake --cores 2 study --configfile configs/study.yaml
-# (the target `study`: results/study/{r2r_table,r4r_table,ablation_replace,fid_table}.csv)
-# The rest comes from config.yaml (192 px skybox faces, 4 denoising steps). The run in
+# (the target `study`: experiments.study_tables below, results/study/{r2r_table,ablation_replace,fid_table}.csv)
+# The rest comes from config.yaml (192 px skybox faces, 4 denoising steps; world.split house). The run in
 # benchmarks/RESULTS.md: see its "The study" section (time, code, machine).
 results_dir: results/study
 work_dir: work/study
@@ -30,12 +30,17 @@ generate:
 experiments:
   seeds: [0, 1, 2]
   extra_rows: [restyled, shuffled]   # the controls bracket the methods' effect (issue 44): rows of Tables 1, 2, 6
+  # the budget (2 h 30 min on 2 cores) at the schedule below, estimated from the agent's cost per iteration
+  # (RESULTS "Agent iteration cost") before the run: about 4 h 30 min on the 2 cores with R4R and Table 3's five
+  # ratios, 2 h 50 min without them. Dropped in the issue's order: R4R (the random walk beats every agent on SR in this
+  # world), then Table 3's p = 0.1 and 0.7. It still does not fit; it runs in resumable pieces (docs/study.md).
+  study_tables: [r2r_table, ablation_replace, fid_table]
+  ablations: {replace_prob: [0.0, 0.3, 0.5]}
 
 agent:
   pretrain: {iterations: 600}                   # the schedule the default ran before it became a 15-minute demo
-  # fine-tuning: 120 iterations of 16 episodes (3.3 passes over R2R's 576 training instructions) at the
-  # default's lr, validated on val_unseen every 60 (0, 60, 120; val_seen is scored at the end by agent_eval).
-  # Fixed for its cost before the run at 9801113: the run at 0f68064 (validated on both splits every 40) took
-  # 2 h 2 min, and DUET's embeddings and MLM since cost 1.1x; R4R's val_seen holds 540 long episodes as
-  # its val_unseen does, so validating it too doubled R4R's validation.
-  finetune: {iterations: 120, eval_every: 60, val_splits: [val_unseen]}
+  # fine-tuning: fixed on the DUET row alone before any other row ran (configs/study_schedule.yaml): DUET's three
+  # seeds fine-tuned 800 iterations of 16 episodes, validated on val_unseen every 40; the mean over seeds first had
+  # two validations within 1 point of its maximum (49.8) at 680 (640: 49.2; 0: 39.3, 120: 40.5, 400: 47.4)
+  # (benchmarks/study_schedule.py; RESULTS "The study"). val_seen is scored at the end by agent_eval.
+  finetune: {iterations: 680, eval_every: 40, val_splits: [val_unseen]}
