@@ -44,11 +44,13 @@ def test_study_plans_tables_1_to_3_and_6(study, tmp_path):
     houses = sum(study["world"]["houses"].values())
     n_seeds = len(study["experiments"]["seeds"])
     r2r = {e for _, e in table_rows(study, "r2r")}  # DUET, the three sets and the two controls
-    replace = {e for _, e in table_rows(study, "replace")}  # p = 0 ... 0.7 on the outpainting set
-    assert len(r2r) == 6 and len(replace) == 5 and len(r2r & replace) == 1
+    replace = {e for _, e in table_rows(study, "replace")}  # p = 0, 0.3, 0.5 on the outpainting set
+    assert len(r2r) == 6 and len(replace) == 3 and len(r2r & replace) == 1
+    # issue 44's budget cut: R4R is not in the study (its tables are R2R's, Table 3's and FID's)
+    assert study["experiments"]["study_tables"] == ["r2r_table", "ablation_replace", "fid_table"]
     assert counts["world_scan"] == houses and counts["views"] == houses
     assert counts["generate"] == 3 and counts["controls"] == 2 and counts["adapt"] == 2 and counts["fid_table"] == 1
     assert counts["agent_pretrain"] == 6 * n_seeds  # none, each set and each control (replace's p share the set's)
-    finetunes = (2 * len(r2r) + len(replace - r2r)) * n_seeds  # R2R and R4R rows, the ablation's other p
+    finetunes = (len(r2r) + len(replace - r2r)) * n_seeds  # R2R's rows and the ablation's other p
     assert counts["agent_finetune"] == counts["agent_eval"] == finetunes
-    assert counts["table"] == 3 and counts["sanity_eval"] == 2 * 2 * n_seeds
+    assert counts["table"] == 2 and counts["sanity_eval"] == 2 * n_seeds  # random and oracle on R2R per seed
