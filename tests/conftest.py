@@ -10,6 +10,16 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
+# The session fixtures of the shared pipeline run: every test that uses one runs in one xdist worker
+# (tests/run.sh: -n 2 --dist loadgroup), which builds them once; the other tests spread over the rest.
+SHARED_RUN = {"generated_run", "pipeline_run", "run_copy", "pipeline_copy", "rule_runs"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if SHARED_RUN & set(item.fixturenames):
+            item.add_marker(pytest.mark.xdist_group("shared_run"))
+
 
 def job_counts(*args) -> dict[str, int]:
     """Snakemake's planned jobs per rule (`snakemake -n ARGS`, its "Job stats" table)."""

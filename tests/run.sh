@@ -17,4 +17,6 @@ if [ ${#missing[@]} -gt 0 ]; then
     $sudo env DEBIAN_FRONTEND=noninteractive DEBCONF_NOWARNINGS=yes \
         apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
-exec python -m pytest -q "$@"
+# Two workers (-n 2): the tests of the shared pipeline run go to one of them (conftest.SHARED_RUN),
+# the others spread over both; a later -n on the command line wins (-n 0: one process).
+exec python -m pytest -q -n 2 --dist loadgroup "$@"

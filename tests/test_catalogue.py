@@ -1128,39 +1128,46 @@ def _hashes(base: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="session")
 def rule_runs(pipeline_run, tmp_path_factory):
-    """For each kind, its cases run on their own copy of the shared run, run by run: {case name:
-    (the snakemake run, the job's log, its words, what the run changed or added)}."""
+    """Each kind's cases run on its own copy of the shared run, run by run; the three kinds' copies
+    run side by side (separate folders: one Snakemake each). {kind: {case name: (the snakemake run,
+    the job's log, its words, what the run changed or added)}}."""
     from conftest import SNAKEMAKE, _copy_run
 
     base, _, run = pipeline_run
     assert run.returncode == 0, run.stderr[-3000:]
-    done: dict[str, dict] = {}
-
-    def of(kind: str) -> dict:
-        if kind not in done:
-            folder = tmp_path_factory.mktemp(kind)
-            r = Run(folder / "run", _copy_run(base, folder / "run"))
-            results = {}
-            for stage in sorted({c.stage for c in RULE_CASES[kind]}):
-                cases = [c for c in RULE_CASES[kind] if c.stage == stage]
-                made = {c.__name__: c(r) for c in cases}
+    runs = {}
+    for kind in RULE_CASES:
+        folder = tmp_path_factory.mktemp(kind)
+        runs[kind] = Run(folder / "run", _copy_run(base, folder / "run"))
+    results: dict[str, dict] = {kind: {} for kind in RULE_CASES}
+    for stage in sorted({c.stage for cases in RULE_CASES.values() for c in cases}):
+        started = {}
+        for kind, r in runs.items():
+            made = {c.__name__: c(r) for c in RULE_CASES[kind] if c.stage == stage}
+            if made:
                 before = _hashes(r.base)
-                snake = subprocess.run([*SNAKEMAKE, *(t for t, _, _ in made.values()), "-k", "--cores", "2",
-                                        "--configfile", str(r.config)], cwd=ROOT, capture_output=True, text=True)
-                after = _hashes(r.base)
-                changed = sorted(k for k in before if after.get(k) != before[k])
-                # nothing new but staging files (".name.partial" folders, "name.partial" files: kept for a resumed run)
-                added = sorted(k for k in set(after) - set(before)
-                       if not (k.endswith(".partial") or any(p.startswith(".") for p in Path(k).parts)))
-                for name, (target, log, words) in made.items():
-                    log_file = r.results("logs", f"{log}.log")
-                    results[name] = (snake, log_file.read_text() if log_file.exists() else None, words,
-                                     changed + added)
-                r.put_back()
-            done[kind] = results
-        return done[kind]
-
-    return of
+                # files, not pipes: a full pipe would hold its Snakemake up until we read it
+                out, err = (open(r.base.parent / f"stage{stage}.{end}", "w+") for end in ("out", "err"))
+                snake = subprocess.Popen([*SNAKEMAKE, *(t for t, _, _ in made.values()), "-k", "--cores", "2",
+                                          "--configfile", str(r.config)], cwd=ROOT, text=True, stdout=out, stderr=err)
+                started[kind] = (made, before, snake, out, err)
+        for kind, (made, before, snake, out, err) in started.items():
+            r = runs[kind]
+            snake.wait()
+            with out, err:
+                texts = [f.seek(0) or f.read() for f in (out, err)]
+            done = subprocess.CompletedProcess(snake.args, snake.returncode, *texts)
+            after = _hashes(r.base)
+            changed = sorted(k for k in before if after.get(k) != before[k])
+            # nothing new but staging files (".name.partial" folders, "name.partial" files: kept for a resumed run)
+            added = sorted(k for k in set(after) - set(before)
+                           if not (k.endswith(".partial") or any(p.startswith(".") for p in Path(k).parts)))
+            for name, (target, log, words) in made.items():
+                log_file = r.results("logs", f"{log}.log")
+                results[kind][name] = (done, log_file.read_text() if log_file.exists() else None, words,
+                                       changed + added)
+            r.put_back()
+    return results
 
 
 ALL_RULE_CASES = [c for kind in RULE_CASES.values() for c in kind]
@@ -1171,7 +1178,7 @@ ALL_RULE_CASES = [c for kind in RULE_CASES.values() for c in kind]
 def test_rule(case, rule_runs):
     """The job fails, its log ends with the one error line (no traceback in it), the line names
     every word and is on the terminal too, and every file the run had finished is as it was."""
-    snake, text, words, changed = rule_runs(case.kind)[case.__name__]
+    snake, text, words, changed = rule_runs[case.kind][case.__name__]
     assert snake.returncode != 0, snake.stdout[-2000:] + snake.stderr[-2000:]
     assert text is not None, snake.stderr[-3000:]  # the job ran: no other case's job held it back
     assert "Traceback" not in text, text

@@ -145,6 +145,9 @@ def _test_profile(folder: Path) -> Path:
 
 def test_tiny_workflow_on_slurm_matches_a_local_run(slurm, tmp_path, test_config, tiny_bases, generated_run):
     cluster = workflow_config(tmp_path / "slurm", test_config, tiny_bases)
+    # the world as the local run wrote it (a cluster's users bring their Matterport3D folder): Slurm runs
+    # every stage after it, and the bytes compared below are the whole run's, world included
+    shutil.copytree(generated_run[0].parent / "generated_only" / "data", tmp_path / "slurm" / "data")
     profile = _test_profile(tmp_path / "profile")
     logdir = tmp_path / "slurm_logs"
     run = subprocess.run([*SNAKEMAKE, *TARGETS, "--profile", str(profile), "--configfile", str(cluster),
