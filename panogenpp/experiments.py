@@ -203,6 +203,20 @@ def table_comparisons(cfg: dict, table: str) -> list[tuple[str, str, str]]:
     return pairs
 
 
+def table_controls(cfg: dict, table: str) -> tuple[str, str] | None:
+    """(positive, negative) control experiments of a main table ("r2r" rows: Tables 1, 2, CVDN's,
+    REVERIE's) where its rows hold one restyle and one shuffle control (experiments.extra_rows), else
+    None: the table then reads each row between them (tables.control_share)."""
+    if table != "r2r":
+        return None
+    sets = generated_sets(cfg)
+    found = {setting: [n for n in cfg["experiments"]["extra_rows"] if sets[n].setting == setting]
+             for setting in CONTROL_SETTINGS}
+    if any(len(names) != 1 for names in found.values()):
+        return None
+    return tuple(set_experiment(cfg, found[setting][0]) for setting in CONTROL_SETTINGS)
+
+
 def augment(cfg: dict, gen_set: str) -> dict:
     """The fine-tuning augmentation a generated set is applied with where it differs from
     agent.finetune's (experiments.augment.SET: replace_prob, replace_candidates, keep_per_episode;

@@ -115,21 +115,31 @@ def paired_bootstrap(diff: np.ndarray, resamples: int, level: float, rng: np.ran
     what the episode-by-seed noise puts into it, the method-of-moments estimate). Resampling both
     levels as they are counts that noise twice, and more with few seeds (2-3): 99.7 % coverage of a
     95 % interval on independent draws (tests/test_tables.py). One seed: the episodes alone."""
-    diff = np.asarray(diff, dtype=float)
-    seeds, episodes = diff.shape
-    mean, by_seed, by_episode = diff.mean(), diff.mean(1), diff.mean(0)
-    scale = 0.0
-    if seeds > 1 and by_seed.var() > 0:
-        noise = diff - by_seed[:, None] - by_episode[None, :] + mean
-        error_ms = (noise ** 2).sum() / ((seeds - 1) * max(episodes - 1, 1))
-        scale = np.sqrt(max(0.0, (by_seed.var(ddof=1) - error_ms / episodes) / by_seed.var()))
-    draws = np.empty(resamples)
-    for i in range(resamples):
-        e = by_episode[rng.integers(episodes, size=episodes)].mean()
-        s = by_seed[rng.integers(seeds, size=seeds)].mean() - mean if scale else 0.0
-        draws[i] = e + scale * s
+    draws = bootstrap_means([diff], resamples, rng)[:, 0]
     low, high = np.quantile(draws, [(1 - level) / 2, (1 + level) / 2])
     return float(low), float(high)
+
+
+def bootstrap_means(diffs: Sequence[np.ndarray], resamples: int, rng: np.random.Generator) -> np.ndarray:
+    """resamples x len(diffs) bootstrap means (paired_bootstrap's draw) of paired-difference arrays of
+    one design (the same seeds x episodes): one draw of the seeds and the episodes for all of them,
+    so that a statistic of several means (control_share's ratio) keeps their correlation."""
+    diffs = [np.asarray(d, dtype=float) for d in diffs]
+    seeds, episodes = diffs[0].shape
+    means = np.array([d.mean() for d in diffs])
+    by_seed, by_episode = np.stack([d.mean(1) for d in diffs]), np.stack([d.mean(0) for d in diffs])
+    scale = np.zeros(len(diffs))
+    for k, d in enumerate(diffs):
+        if seeds > 1 and by_seed[k].var() > 0:
+            noise = d - by_seed[k][:, None] - by_episode[k][None, :] + means[k]
+            error_ms = (noise ** 2).sum() / ((seeds - 1) * max(episodes - 1, 1))
+            scale[k] = np.sqrt(max(0.0, (by_seed[k].var(ddof=1) - error_ms / episodes) / by_seed[k].var()))
+    draws = np.empty((resamples, len(diffs)))
+    for i in range(resamples):
+        e = by_episode[:, rng.integers(episodes, size=episodes)].mean(1)
+        s = by_seed[:, rng.integers(seeds, size=seeds)].mean(1) - means if scale.any() else 0.0
+        draws[i] = e + scale * s
+    return draws
 
 
 def _paired(frames: dict, exp: str, ref: str, seeds: Sequence[int], split: str) -> tuple[list, list]:
@@ -159,15 +169,18 @@ def power(low: float, high: float, level: float) -> tuple[float, float]:
 
 def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_path, seeds: Sequence[int],
             splits: Sequence[str], resamples: int, level: float, seed: int, table: str,
-            metrics: Sequence[str] = COMPARED, paper_effect: float | None = None) -> pd.DataFrame:
+            metrics: Sequence[str] = COMPARED, paper_effect: float | None = None,
+            controls: tuple[str, str] | None = None) -> pd.DataFrame:
     """One row per (compared experiment, reference, split, metric): the mean paired difference in
     percent points (metres for METRES), its interval and whether the interval excludes 0, then the
     interval's half-width and the design's MDE (`power`); for SR, given the paper's effect size
     (paper_effect, SR points), whether the MDE reaches it (detects_paper_effect) and power_note
-    saying so where not (other metrics, or no paper_effect: blank).
+    saying so where not (other metrics, or no paper_effect: blank). Given the table's controls
+    (positive, negative experiment), each other row's SR rows add its share of the gap between them
+    (`control_share`).
     comparisons: (experiment, reference experiment, reference label); episode_path(experiment,
     seed) -> its episodes.csv."""
-    needed = {e for c in comparisons for e in c[:2]}
+    needed = {e for c in comparisons for e in c[:2]} | set(controls or ())
     frames = {(e, s): read_table(episode_path(e, s), "an episode table", ("split", "instr_id", *metrics))
               for e in needed for s in seeds}
     rows = []
@@ -190,7 +203,34 @@ def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_p
                              "detects_paper_effect": bool(mde <= paper_effect) if flagged else None,
                              "power_note": (f"cannot detect the paper's +{paper_effect:g}"
                                             if flagged and mde > paper_effect else "")})
+                if controls and metric == "SR" and exp not in controls:
+                    rows[-1].update(control_share(frames, exp, *controls, seeds, split, resamples, level,
+                                                  rng(seed, "control_share", table, exp, split)))
     return pd.DataFrame(rows)
+
+
+def control_share(frames: dict, exp: str, positive: str, negative: str, seeds: Sequence[int], split: str,
+                  resamples: int, level: float, rng: np.random.Generator) -> dict:
+    """Where a row's SR lies between the controls', in percent of their gap:
+    100 * (SR_exp - SR_negative) / (SR_positive - SR_negative), on the means over seeds and episodes
+    (0: no better than the wrong-place panoramas; 100: as good as the ideal new appearances). Its
+    interval is the percentile interval of the ratio over joint draws of the seeds and episodes (one
+    draw for both differences, `bootstrap_means`); it is given only where the gap itself is resolved
+    (its interval above 0); else blank and control_note says why."""
+    (a, n), (p, _) = _paired(frames, exp, negative, seeds, split), _paired(frames, positive, negative, seeds, split)
+    num, gap = (100.0 * np.stack([x["SR"].to_numpy(float) - y["SR"].to_numpy(float) for x, y in zip(top, n)])
+                for top in (a, p))
+    draws = bootstrap_means([num, gap], resamples, rng)
+    tails = [(1 - level) / 2, (1 + level) / 2]
+    gap_low, gap_high = np.quantile(draws[:, 1], tails)
+    out = {"control_share": 100 * num.mean() / gap.mean() if gap.mean() else np.nan,
+           "control_low": np.nan, "control_high": np.nan, "control_gap": gap.mean(), "control_note": ""}
+    if gap_low > 0:
+        out["control_low"], out["control_high"] = np.quantile(100 * draws[:, 0] / draws[:, 1], tails)
+    else:
+        out["control_note"] = (f"the controls' gap is not resolved ({gap.mean():+.2f} SR "
+                               f"[{gap_low:+.2f}, {gap_high:+.2f}])")
+    return out
 
 
 def with_differences(table: pd.DataFrame, diffs: pd.DataFrame) -> pd.DataFrame:
@@ -208,6 +248,11 @@ def with_differences(table: pd.DataFrame, diffs: pd.DataFrame) -> pd.DataFrame:
         cells = {r.experiment: f"±{r.half_width:.2f}, MDE {r.mde:.2f}" + (f"; {r.power_note}" if r.power_note else "")
                  for r in group.itertuples()}
         out[f"{split} power Δ{metric} vs {ref}"] = [cells.get(e, "") for e in out["experiment"]]
+    if "control_share" in diffs:  # the rows' place between the controls (compare's controls), once per split
+        for split, group in diffs[diffs["control_gap"].notna()].groupby("split", sort=False):
+            cells = {r.experiment: r.control_note or f"{r.control_share:+.0f} % [{r.control_low:+.0f}, "
+                     f"{r.control_high:+.0f}]" for r in group.itertuples()}
+            out[f"{split} SR: share of the gap between the controls"] = [cells.get(e, "") for e in out["experiment"]]
     return out
 
 

@@ -1,7 +1,7 @@
 # The result tables from the agents' scores: Table 1 (R2R) and Table 2 (R4R) with the random-walk
 # and shortest-path-oracle rows, and the ablations' Tables 3-5 and Figure 6 (panogenpp.experiments).
 # (RESULT_TABLES, file name -> ResultTable(task, rows, sanity): rules/common.smk)
-from panogenpp.experiments import table_comparisons, table_rows
+from panogenpp.experiments import table_comparisons, table_controls, table_rows
 
 
 def get_table_input(w):
@@ -30,6 +30,7 @@ rule table:
     params:
         rows=lambda w: table_rows(config, RESULT_TABLES[w.table].rows),
         comparisons=lambda w: table_comparisons(config, RESULT_TABLES[w.table].rows),
+        controls=lambda w: table_controls(config, RESULT_TABLES[w.table].rows),
         bootstrap=config["experiments"]["bootstrap"],
         paper_effect=config["experiments"]["paper_effect"],
         seed=config["seed"],

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from panogenpp.errors import PanogenError
-from panogenpp.experiments import table_comparisons
+from panogenpp.experiments import table_comparisons, table_controls
 from panogenpp.tables import compare, paired_bootstrap, with_differences
 
 
@@ -135,6 +135,51 @@ def test_compare_states_the_power_and_flags_the_paper_effect_on_sr_only(tmp_path
     # no paper effect given (CVDN, REVERIE, R4R): the power still stated, no flag
     diffs = compare([("a", "b", "B")], {"a": "A", "b": "B"}, path, [0], ["val_unseen"], 400, 0.95, 0, "t")
     assert diffs.iloc[0]["mde"] > 20 and diffs.iloc[0]["detects_paper_effect"] is None
+
+
+def test_a_row_is_read_between_the_controls_as_its_share_of_their_gap(tmp_path):
+    """40 episodes, two seeds: the shuffled control succeeds on 8, the restyled one on 28, the method on
+    18: half the gap (50 %), every seed alike. A control's own rows carry no share, nor does SPL."""
+    path = (lambda e, s: tmp_path / e / f"seed{s}" / "episodes.csv")
+    for seed in (0, 1):
+        for exp, wins in (("none", 10), ("neg", 8), ("pos", 28), ("m", 18)):
+            _episodes(tmp_path, exp, seed, [1] * wins + [0] * (40 - wins))
+    comparisons = [(e, "none", "DUET") for e in ("m", "pos", "neg")]
+    labels = {"none": "DUET", "m": "M", "pos": "Restyled", "neg": "Shuffled"}
+    diffs = compare(comparisons, labels, path, [0, 1], ["val_unseen"], 1000, 0.95, 0, "t", controls=("pos", "neg"))
+    m = diffs[(diffs["experiment"] == "m") & (diffs["metric"] == "SR")].iloc[0]
+    assert m["control_share"] == pytest.approx(50.0) and m["control_gap"] == pytest.approx(50.0)
+    assert m["control_low"] < 50 < m["control_high"] and m["control_note"] == ""
+    # the ratio's interval: both differences drawn from the same episodes (a joint draw), not independently
+    assert 25 < m["control_low"] and m["control_high"] < 75
+    others = diffs[(diffs["experiment"] != "m") | (diffs["metric"] != "SR")]
+    assert others["control_gap"].isna().all()
+    table = with_differences(pd.DataFrame({"method": list(labels.values()), "experiment": list(labels)}), diffs)
+    cell = table.set_index("experiment")["val_unseen SR: share of the gap between the controls"]
+    assert cell["m"] == f"+50 % [{m['control_low']:+.0f}, {m['control_high']:+.0f}]"
+    assert cell["none"] == cell["pos"] == cell["neg"] == ""
+    # controls that do not differ: no share is read off them, and the row says why
+    for seed in (0, 1):
+        _episodes(tmp_path, "pos", seed, [1] * 8 + [0] * 32)
+    diffs = compare(comparisons, labels, path, [0, 1], ["val_unseen"], 400, 0.95, 0, "t", controls=("pos", "neg"))
+    m = diffs[(diffs["experiment"] == "m") & (diffs["metric"] == "SR")].iloc[0]
+    assert np.isnan(m["control_share"]) and np.isnan(m["control_low"])
+    assert m["control_note"] == "the controls' gap is not resolved (+0.00 SR [+0.00, +0.00])"
+    # without controls (the default's tables) the comparisons have no such columns
+    assert "control_share" not in compare(comparisons, labels, path, [0, 1], ["val_unseen"], 50, 0.95, 0, "t")
+
+
+def test_the_main_table_reads_its_rows_between_the_controls_it_holds(test_config):
+    import copy
+
+    assert table_controls(test_config, "r2r") is None  # no control is a row of the test tables
+    cfg = copy.deepcopy(test_config)
+    cfg["experiments"]["extra_rows"] = ["shuffled", "restyled"]
+    p = f"{round(100 * cfg['experiments']['replace_prob'])}"
+    assert table_controls(cfg, "r2r") == (f"restyled-p{p}", f"shuffled-p{p}")  # positive first, in any row order
+    assert table_controls(cfg, "replace") is None
+    cfg["experiments"]["extra_rows"] = ["restyled"]
+    assert table_controls(cfg, "r2r") is None  # one control alone brackets nothing
 
 
 def test_table_one_compares_every_set_with_duet_and_the_adapted_sets_with_panogen(test_config):

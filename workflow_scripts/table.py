@@ -16,7 +16,8 @@ def main():
                     lambda exp, seed: f"{p.results_dir}/agent/{p.task}/{exp}/seed{seed}/episodes.csv", p.seeds,
                     SPLITS, p.bootstrap["resamples"], p.bootstrap["level"], p.seed, w.table,
                     metrics=TASK_COMPARED.get(p.task, COMPARED),
-                    paper_effect=p.paper_effect if p.task == "R2R" else None)  # the paper's gain is R2R's SR
+                    paper_effect=p.paper_effect if p.task == "R2R" else None,  # the paper's gain is R2R's SR
+                    controls=p.controls)
     table = with_differences(table, diffs)
     write_csv(out.scores, long)
     write_csv(out.differences, diffs)
