@@ -216,7 +216,7 @@ def control_share(frames: dict, exp: str, positive: str, negative: str, seeds: S
     (0: no better than the wrong-place panoramas; 100: as good as the ideal new appearances). Its
     interval is the percentile interval of the ratio over joint draws of the seeds and episodes (one
     draw for both differences, `bootstrap_means`); it is given only where the gap itself is resolved
-    (its interval above 0); else blank and control_note says why."""
+    (its interval above 0); else blank, and control_note says so with the gap."""
     (a, n), (p, _) = _paired(frames, exp, negative, seeds, split), _paired(frames, positive, negative, seeds, split)
     num, gap = (100.0 * np.stack([x["SR"].to_numpy(float) - y["SR"].to_numpy(float) for x, y in zip(top, n)])
                 for top in (a, p))
@@ -228,8 +228,8 @@ def control_share(frames: dict, exp: str, positive: str, negative: str, seeds: S
     if gap_low > 0:
         out["control_low"], out["control_high"] = np.quantile(100 * draws[:, 0] / draws[:, 1], tails)
     else:
-        out["control_note"] = (f"the controls' gap is not resolved ({gap.mean():+.2f} SR "
-                               f"[{gap_low:+.2f}, {gap_high:+.2f}])")
+        out["control_note"] = (f"no share: the controls' gap, {gap.mean():+.2f} SR [{gap_low:+.2f}, {gap_high:+.2f}], "
+                               "does not lie above 0")
     return out
 
 

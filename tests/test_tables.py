@@ -164,7 +164,7 @@ def test_a_row_is_read_between_the_controls_as_its_share_of_their_gap(tmp_path):
     diffs = compare(comparisons, labels, path, [0, 1], ["val_unseen"], 400, 0.95, 0, "t", controls=("pos", "neg"))
     m = diffs[(diffs["experiment"] == "m") & (diffs["metric"] == "SR")].iloc[0]
     assert np.isnan(m["control_share"]) and np.isnan(m["control_low"])
-    assert m["control_note"] == "the controls' gap is not resolved (+0.00 SR [+0.00, +0.00])"
+    assert m["control_note"] == "no share: the controls' gap, +0.00 SR [+0.00, +0.00], does not lie above 0"
     # without controls (the default's tables) the comparisons have no such columns
     assert "control_share" not in compare(comparisons, labels, path, [0, 1], ["val_unseen"], 50, 0.95, 0, "t")
 
