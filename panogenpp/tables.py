@@ -204,29 +204,31 @@ def compare(comparisons: Sequence[tuple[str, str, str]], labels: dict, episode_p
                              "power_note": (f"cannot detect the paper's +{paper_effect:g}"
                                             if flagged and mde > paper_effect else "")})
                 if controls and metric == "SR" and exp not in controls:
-                    rows[-1].update(control_share(frames, exp, *controls, seeds, split, resamples, level,
-                                                  rng(seed, "control_share", table, exp, split)))
+                    rows[-1].update(control_share(frames, exp, *controls, seeds, split, resamples, level, seed, table))
     return pd.DataFrame(rows)
 
 
 def control_share(frames: dict, exp: str, positive: str, negative: str, seeds: Sequence[int], split: str,
-                  resamples: int, level: float, rng: np.random.Generator) -> dict:
+                  resamples: int, level: float, seed: int, table: str) -> dict:
     """Where a row's SR lies between the controls', in percent of their gap:
     100 * (SR_exp - SR_negative) / (SR_positive - SR_negative), on the means over seeds and episodes
-    (0: no better than the wrong-place panoramas; 100: as good as the ideal new appearances). Its
-    interval is the percentile interval of the ratio over joint draws of the seeds and episodes (one
-    draw for both differences, `bootstrap_means`); it is given only where the gap itself is resolved
-    (its interval above 0); else blank, and control_note says so with the gap."""
+    (0: no better than the wrong-place panoramas; 100: as good as the ideal new appearances). The gap
+    control_gap = SR_positive - SR_negative has its paired interval (control_gap_low, _high: one
+    draw per table and split, the same on every row); the share is given only where that interval
+    lies above 0, else blank, and control_note says so with the gap. The share's interval is the
+    percentile interval of the ratio over joint draws of the seeds and episodes (one draw for both
+    differences, `bootstrap_means`)."""
     (a, n), (p, _) = _paired(frames, exp, negative, seeds, split), _paired(frames, positive, negative, seeds, split)
     num, gap = (100.0 * np.stack([x["SR"].to_numpy(float) - y["SR"].to_numpy(float) for x, y in zip(top, n)])
                 for top in (a, p))
-    draws = bootstrap_means([num, gap], resamples, rng)
-    tails = [(1 - level) / 2, (1 + level) / 2]
-    gap_low, gap_high = np.quantile(draws[:, 1], tails)
-    out = {"control_share": 100 * num.mean() / gap.mean() if gap.mean() else np.nan,
-           "control_low": np.nan, "control_high": np.nan, "control_gap": gap.mean(), "control_note": ""}
+    gap_low, gap_high = paired_bootstrap(gap, resamples, level, rng(seed, "control_gap", table, split))
+    out = {"control_share": np.nan, "control_low": np.nan, "control_high": np.nan, "control_gap": gap.mean(),
+           "control_gap_low": gap_low, "control_gap_high": gap_high, "control_note": ""}
     if gap_low > 0:
-        out["control_low"], out["control_high"] = np.quantile(100 * draws[:, 0] / draws[:, 1], tails)
+        draws = bootstrap_means([num, gap], resamples, rng(seed, "control_share", table, exp, split))
+        out["control_share"] = 100 * num.mean() / gap.mean()
+        out["control_low"], out["control_high"] = np.quantile(100 * draws[:, 0] / draws[:, 1],
+                                                              [(1 - level) / 2, (1 + level) / 2])
     else:
         out["control_note"] = (f"no share: the controls' gap, {gap.mean():+.2f} SR [{gap_low:+.2f}, {gap_high:+.2f}], "
                                "does not lie above 0")

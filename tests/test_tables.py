@@ -139,31 +139,37 @@ def test_compare_states_the_power_and_flags_the_paper_effect_on_sr_only(tmp_path
 
 def test_a_row_is_read_between_the_controls_as_its_share_of_their_gap(tmp_path):
     """40 episodes, two seeds: the shuffled control succeeds on 8, the restyled one on 28, the method on
-    18: half the gap (50 %), every seed alike. A control's own rows carry no share, nor does SPL."""
+    18: half the gap (50 %), a second method on 13 (25 %), every seed alike. A control's own rows carry
+    no share, nor does SPL."""
     path = (lambda e, s: tmp_path / e / f"seed{s}" / "episodes.csv")
     for seed in (0, 1):
-        for exp, wins in (("none", 10), ("neg", 8), ("pos", 28), ("m", 18)):
+        for exp, wins in (("none", 10), ("neg", 8), ("pos", 28), ("m", 18), ("m2", 13)):
             _episodes(tmp_path, exp, seed, [1] * wins + [0] * (40 - wins))
-    comparisons = [(e, "none", "DUET") for e in ("m", "pos", "neg")]
-    labels = {"none": "DUET", "m": "M", "pos": "Restyled", "neg": "Shuffled"}
+    comparisons = [(e, "none", "DUET") for e in ("m", "m2", "pos", "neg")]
+    labels = {"none": "DUET", "m": "M", "m2": "M2", "pos": "Restyled", "neg": "Shuffled"}
     diffs = compare(comparisons, labels, path, [0, 1], ["val_unseen"], 1000, 0.95, 0, "t", controls=("pos", "neg"))
     m = diffs[(diffs["experiment"] == "m") & (diffs["metric"] == "SR")].iloc[0]
     assert m["control_share"] == pytest.approx(50.0) and m["control_gap"] == pytest.approx(50.0)
     assert m["control_low"] < 50 < m["control_high"] and m["control_note"] == ""
+    assert m["control_gap_low"] < 50 < m["control_gap_high"]
     # the ratio's interval: both differences drawn from the same episodes (a joint draw), not independently
     assert 25 < m["control_low"] and m["control_high"] < 75
-    others = diffs[(diffs["experiment"] != "m") | (diffs["metric"] != "SR")]
+    # a second row: a quarter of the gap; the gap and its interval are the controls', the same on every row
+    m2 = diffs[(diffs["experiment"] == "m2") & (diffs["metric"] == "SR")].iloc[0]
+    assert m2["control_share"] == pytest.approx(25.0) and m2["control_low"] < 25 < m2["control_high"]
+    assert (m2["control_gap_low"], m2["control_gap_high"]) == (m["control_gap_low"], m["control_gap_high"])
+    others = diffs[~diffs["experiment"].isin(["m", "m2"]) | (diffs["metric"] != "SR")]
     assert others["control_gap"].isna().all()
     table = with_differences(pd.DataFrame({"method": list(labels.values()), "experiment": list(labels)}), diffs)
     cell = table.set_index("experiment")["val_unseen SR: share of the gap between the controls"]
     assert cell["m"] == f"+50 % [{m['control_low']:+.0f}, {m['control_high']:+.0f}]"
-    assert cell["none"] == cell["pos"] == cell["neg"] == ""
+    assert cell["none"] == cell["pos"] == cell["neg"] == "" and cell["m2"].startswith("+25 % [")
     # controls that do not differ: no share is read off them, and the row says why
     for seed in (0, 1):
         _episodes(tmp_path, "pos", seed, [1] * 8 + [0] * 32)
     diffs = compare(comparisons, labels, path, [0, 1], ["val_unseen"], 400, 0.95, 0, "t", controls=("pos", "neg"))
     m = diffs[(diffs["experiment"] == "m") & (diffs["metric"] == "SR")].iloc[0]
-    assert np.isnan(m["control_share"]) and np.isnan(m["control_low"])
+    assert np.isnan(m["control_share"]) and np.isnan(m["control_low"]) and m["control_gap"] == 0
     assert m["control_note"] == "no share: the controls' gap, +0.00 SR [+0.00, +0.00], does not lie above 0"
     # without controls (the default's tables) the comparisons have no such columns
     assert "control_share" not in compare(comparisons, labels, path, [0, 1], ["val_unseen"], 50, 0.95, 0, "t")
