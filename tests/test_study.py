@@ -54,3 +54,17 @@ def test_study_plans_tables_1_to_3_and_6(study, tmp_path):
     finetunes = (len(r2r) + len(replace - r2r)) * n_seeds  # R2R's rows and the ablation's other p
     assert counts["agent_finetune"] == counts["agent_eval"] == finetunes
     assert counts["table"] == 2 and counts["sanity_eval"] == 2 * n_seeds  # random and oracle on R2R per seed
+
+
+def test_the_dropout_follow_up_changes_the_study_by_duets_dropouts_alone(study):
+    """configs/study_dropout.yaml: the study with DUET's model dropout 0.1 and feature dropout 0.4, every
+    other key the study's (so its agents are comparable with the study's, episode by episode)."""
+    import copy
+
+    follow_up = load_config("configs/study.yaml", "configs/study_dropout.yaml")
+    check_config(follow_up, "config.yaml + configs/study.yaml + configs/study_dropout.yaml")
+    assert follow_up["agent"]["model"]["dropout"] == 0.1 and follow_up["agent"]["finetune"]["feat_dropout"] == 0.4
+    assert study["agent"]["model"]["dropout"] == 0.0 and study["agent"]["finetune"]["feat_dropout"] == 0.0
+    back = copy.deepcopy(follow_up)
+    back["agent"]["model"]["dropout"], back["agent"]["finetune"]["feat_dropout"] = 0.0, 0.0
+    assert back == study
