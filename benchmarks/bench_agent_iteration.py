@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, os.environ.get("CODE", str(ROOT)))
 
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 STUDY = ROOT / "configs" / "study.yaml"
 
@@ -61,6 +62,11 @@ def prepare(out: Path):
                     cfg["agent"], out / "tokenizer")
 
 
+def merged(base: dict, over: dict) -> dict:
+    return {**base, **{k: merged(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+                       for k, v in over.items()}}
+
+
 def timed(args):
     import panogenpp
     import torch
@@ -73,7 +79,14 @@ def timed(args):
     d = Path(args.dir)
     world = d / "world"
     ann, conn = world / "annotations", world / "connectivity"
-    cfg = copy.deepcopy(load_config(STUDY)["agent"])  # this checkout's study config, so both codes do the same work
+    # this checkout's resolved agent section (config.yaml + the study's overlay) as the overlay of the code's own
+    # config, so both codes do the same work (the rest of the study's config may hold keys an older code does not know)
+    agent = merged(yaml.safe_load((ROOT / "config.yaml").read_text())["agent"],
+                   yaml.safe_load(STUDY.read_text())["agent"])
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
+        yaml.safe_dump({"agent": agent}, f)
+        f.flush()
+        cfg = copy.deepcopy(load_config(f.name)["agent"])
     n = args.iterations
     cfg["pretrain"].update(iterations=n, checkpoint_every=n)
     cfg["finetune"].update(iterations=n, eval_every=n)

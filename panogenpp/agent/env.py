@@ -141,13 +141,17 @@ class Features:
         feats, ids, directions, sizes = self.objects[name].get(scan, viewpoint)
         return feats[:, :self.feature_dim], ids, directions, sizes
 
+    def count(self, name: str) -> None:
+        """One observation from set `name` (observe counts its own; a walk given its twin's, walk.py, here)."""
+        self.observed += 1
+        self.replaced += name != "original"
+
     def observe(self, scan: str, viewpoint: str, instr_id: str, step: int, iteration: int = 0):
         """(pano (36, F), candidate views (36, F), MRM targets (36, L) or None, set name).  A generated
         set replaces the feature columns only: the MRM targets stay the original views' class logits,
         as PanoGen's pretrain_src/data/dataset.py overwrites view_fts[:, :image_feat_size] alone."""
         name = self.choose(scan, viewpoint, instr_id, step, iteration)
-        self.observed += 1
-        self.replaced += name != "original"
+        self.count(name)
         original = self.readers["original"].get(scan, viewpoint)
         row = original if name == "original" else self.readers[name].get(scan, viewpoint)
         pano, targets = row[:, :self.feature_dim], original[:, self.feature_dim:] if self.logits_dim else None

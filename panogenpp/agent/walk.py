@@ -62,18 +62,23 @@ def known_distances_batch(eps: list[Episode], maps: list[list[str]]) -> list[tup
     return [(d[i, :len(nodes), :len(nodes)], steps[i, :len(nodes), :len(nodes)]) for i, nodes in enumerate(maps)]
 
 
-def position_feats(ep: Episode, nodes: list[str], heading: float, path_dist: np.ndarray,
-                   path_steps: np.ndarray) -> np.ndarray:
-    """(N, 7): DUET's position of each of `nodes` seen from the current viewpoint: the relative
-    heading and elevation (sin, cos; 0 for the current node itself), the straight distance, the
-    shortest known path's length and its steps (path_dist, path_steps: from the current node)."""
-    t = np.stack([ep.graph.positions[x] for x in nodes]) - ep.graph.positions[ep.current]
+def position_feats(eps: list[Episode], maps: list[list[str]], path_dist: list[np.ndarray],
+                   path_steps: list[np.ndarray]) -> list[np.ndarray]:
+    """(N, 7) of each walk: DUET's position of each of its map nodes seen from its current viewpoint
+    and heading: the relative heading and elevation (sin, cos; 0 for the current node itself), the
+    straight distance, the shortest known path's length and its steps (path_dist, path_steps: from
+    the current node). Computed for all walks at once (the same values as one walk at a time)."""
+    sizes = [len(nodes) for nodes in maps]
+    t = np.stack([ep.graph.positions[x] for ep, nodes in zip(eps, maps) for x in nodes])
+    t -= np.repeat(np.stack([ep.graph.positions[ep.current] for ep in eps]), sizes, axis=0)
     flat = np.hypot(t[:, 0], t[:, 1])
-    here = np.array([x == ep.current for x in nodes])
+    here = np.array([x == ep.current for ep, nodes in zip(eps, maps) for x in nodes])
+    heading = np.repeat([ep.headings[-1] for ep in eps], sizes)
     rel_heading = np.where(here, 0.0, wrap(np.arctan2(t[:, 0], t[:, 1]) - heading))
     rel_elevation = np.where(here, 0.0, np.arctan2(t[:, 2], flat))
-    return np.column_stack([angle_feats(rel_heading, rel_elevation), np.linalg.norm(t, axis=1) / DIST_SCALE,
-                            path_dist / DIST_SCALE, path_steps / STEP_SCALE])
+    out = np.column_stack([angle_feats(rel_heading, rel_elevation), np.linalg.norm(t, axis=1) / DIST_SCALE,
+                           np.concatenate(path_dist) / DIST_SCALE, np.concatenate(path_steps) / STEP_SCALE])
+    return np.split(out, np.cumsum(sizes)[:-1])
 
 
 @functools.lru_cache(maxsize=None)
@@ -88,6 +93,12 @@ def pano_layout(graph, viewpoint: str) -> dict:
             "types": [1] * len(used) + [0] * len(rest),
             "headings": np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]]),
             "elevations": np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])}
+
+
+def draws_dropout(model: torch.nn.Module) -> bool:
+    """Whether training `model` draws dropout masks anywhere (BERT's own layers included)."""
+    return any(isinstance(m, torch.nn.Dropout) and m.p > 0 or isinstance(m, torch.nn.MultiheadAttention) and m.dropout
+               for m in model.modules())
 
 
 class TokenBank:
@@ -128,6 +139,7 @@ class Agent:
         views = lay["views"]
         feats = pano[views] if cand_feats is pano else np.concatenate([cand_feats[lay["used"]], pano[lay["rest"]]])
         ob = {"feats": feats, "types": lay["types"], "views": views, "nodes": lay["nodes"], "n_views": len(views),
+              "set": name,
               "loc": np.column_stack([angle_feats(wrap(lay["headings"] - heading), lay["elevations"]),
                                       np.ones((len(views), 3))]).astype(np.float32),
               "targets": None if targets is None else targets[views]}
@@ -192,7 +204,10 @@ class Agent:
         node_at, node_from, counts = [], [], np.ones((b, m), np.float32)
         token_at, token_from = [], []
         known = known_distances_batch(eps, maps)
-        for i, (ep, ob, base, nodes, (dist, steps)) in enumerate(zip(eps, obs, bases, maps, known)):
+        heres = [nodes.index(ep.current) for ep, nodes in zip(eps, maps)]
+        positions = position_feats(eps, maps, [d[j] for (d, _), j in zip(known, heres)],
+                                   [st[j] for (_, st), j in zip(known, heres)])
+        for i, (ep, ob, base, nodes, (dist, _), pos) in enumerate(zip(eps, obs, bases, maps, known, positions)):
             n = len(nodes)
             for j, x in enumerate(nodes):  # a node's embedding: the mean of what saw it
                 node_at += [i * m + 1 + j] * len(ep.memory[x])
@@ -200,8 +215,6 @@ class Agent:
                 counts[i, 1 + j] = len(ep.memory[x])
             token_at += range(i * k + 1, i * k + 1 + len(ob["types"]))
             token_from += range(base, base + len(ob["types"]))
-            here = nodes.index(ep.current)
-            pos = position_feats(ep, nodes, ep.headings[-1], dist[here], steps[here])
             g["pos"][i, 1:n + 1] = pos
             g["dists"][i, 1:n + 1, 1:n + 1] = dist / DIST_SCALE
             g["pad"][i, :n + 1] = False
@@ -252,7 +265,12 @@ class Agent:
         n = len(episodes)
         rows = list(episodes) * len(modes)
         mode_of = [m for m in modes for _ in episodes]
-        ids, mask = (x.to(self.device).repeat(len(modes), 1) for x in self.text(episodes))
+        # Twins: one episode's walks in two modes that have walked the same way so far see the same inputs, so
+        # where no dropout draws each row its own masks they are computed once, and each episode's text too
+        share = not (self.model.training and (self.feat_dropout or draws_dropout(self.model)))
+        ids, mask = (x.to(self.device) for x in self.text(episodes))
+        if not share:
+            ids, mask = ids.repeat(len(modes), 1), mask.repeat(len(modes), 1)
         txt, txt_pad = self.model.encode_text(ids, mask), mask == 0
         keys = self.model.text_keys(txt, txt_pad)  # once a rollout; each step takes its walks' rows
         eps = [start_episode(self.graphs[e["scan"]], e) for e in rows]
@@ -263,13 +281,30 @@ class Agent:
             active = [i for i, e in enumerate(eps) if not e.stopped]
             if not active:
                 break
-            obs = [self.observe(eps[i], t, iteration) for i in active]
+            own, twin, slot = [], [], {}  # the walks computed; each active walk's position among them
+            for i in active:
+                key = (i % n, tuple(eps[i].path)) if share else i
+                if key not in slot:
+                    slot[key] = len(own)
+                    own.append(i)
+                twin.append(slot[key])
+            obs = [self.observe(eps[i], t, iteration) for i in own]
             bases = bank.add(self.encode_batch(obs))
-            for i, ob, base in zip(active, obs, bases):
-                self.update_map(eps[i], ob, base)
-            g, l, maps = self.step_inputs([eps[i] for i in active], obs, bank, bases)
-            rows_now = torch.tensor(active, device=self.device)
-            res = self.model(None, None, g, l, [tuple(x[rows_now] for x in kv) for kv in keys])
+            for i, j in zip(active, twin):
+                self.update_map(eps[i], obs[j], bases[j])
+                if i != own[j]:  # its twin's observation is the walk's own
+                    self.features.count(obs[j]["set"])
+            g, l, maps = self.step_inputs([eps[i] for i in own], obs, bank, bases)
+            text_rows = [i % n for i in own] if share else own
+            if text_rows != list(range(len(ids))):  # the rows of the walks still going
+                at = torch.tensor(text_rows, device=self.device)
+                res = self.model(None, None, g, l, [tuple(x[at] for x in kv) for kv in keys])
+            else:
+                res = self.model(None, None, g, l, keys)
+            if len(own) < len(active):  # a twin's outputs are the walk's
+                at = torch.tensor(twin, device=self.device)
+                res = {name: x[at] for name, x in res.items()}
+                obs, maps = [obs[j] for j in twin], [maps[j] for j in twin]
             logits = res["fused"]
             if "og" in res:
                 self.ground([eps[i] for i in active], obs, res["og"])

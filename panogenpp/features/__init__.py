@@ -96,17 +96,19 @@ def _plain(v):
     return v.tolist() if isinstance(v, np.ndarray) else v
 
 
-class FeatureReader:
-    """Read-only, lazily opened (once per process, so it is fork-safe), with a small LRU cache."""
+CACHE_BYTES = 256 * 2**20  # a reader's LRU cache: about 1,000 of DUET's viewpoints, a small world's all of them
 
-    def __init__(self, path: str | Path, cache: int = 256):
+
+class FeatureReader:
+    """Read-only, lazily opened (once per process, so it is fork-safe), with an LRU cache of CACHE_BYTES."""
+
+    def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.exists():
             raise PanogenError(f"{self.path}: feature file missing; run the features rule")
         self._file = None
         self._pid = None
         self._cache: OrderedDict[str, np.ndarray] = OrderedDict()
-        self._size = cache
 
     def _h5(self) -> h5py.File:
         if self._file is None or self._pid != os.getpid():
@@ -139,7 +141,7 @@ class FeatureReader:
             raise PanogenError(f"{self.path}: features of {k}: row {int(np.argmin(finite))} (a view) holds a NaN or "
                                f"infinite value; {rebuild}")
         self._cache[k] = a
-        if len(self._cache) > self._size:
+        if len(self._cache) * a.nbytes > CACHE_BYTES:
             self._cache.popitem(last=False)
         return a
 
