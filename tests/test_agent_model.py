@@ -544,42 +544,55 @@ def test_mrm_ends_on_the_whole_path_or_a_prefix_as_duets_mrc_dataset():
     assert abs(whole.mean() - 0.2) < 4 * np.sqrt(0.2 * 0.8 / 2000)
 
 
-def test_twin_walks_are_computed_once_and_give_what_each_rollout_gives_alone(agent_world):
+def test_twin_walks_and_seen_panoramas_are_computed_once_with_the_same_results(agent_world, monkeypatch):
     """Fine-tuning walks its teacher-forced and sampled rollouts side by side. Without dropout a walk and
-    its twin (the same episode, walked the same way so far: every pair at step 0) are computed once and
-    each episode's text is encoded once; the losses, walks, gradients and observation counts are those
-    of the two rollouts run one at a time. With dropout every walk is its own row (its own masks)."""
+    its twin (the same episode, walked the same way so far: every pair at step 0) are computed once,
+    each episode's text is encoded once and a panorama seen before in the rollout (same place, heading
+    and set) is not encoded again. The losses, walks, gradients and observation counts are those of the
+    two rollouts run one at a time with every walk computed on its own. With dropout every walk is its
+    own row (its own masks)."""
+    from panogenpp.agent import walk
+
     agent, episodes = make_agent(agent_world)
     agent.model.train()
-    forward, batches = agent.model.forward, []
+    forward, encode, rows, panoramas = agent.model.forward, agent.encode_batch, [], []
 
-    def counted(*args):
-        batches.append(args[2]["pad"].shape[0])
+    def counted_forward(*args):
+        rows.append(args[2]["pad"].shape[0])
         return forward(*args)
 
-    agent.model.forward = counted
+    def counted_encode(obs, masks=None):
+        panoramas.append(len(obs))
+        return encode(obs, masks)
 
-    def run(walk):
+    agent.model.forward, agent.encode_batch = counted_forward, counted_encode
+
+    def run(walk_them):
         agent.model.zero_grad()
-        batches.clear()
+        rows.clear()
+        panoramas.clear()
         seen = agent.features.observed
-        losses, walks = walk()
+        losses, walks = walk_them()
         (0.2 * losses[0] + losses[1]).backward()
         grads = [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in agent.model.parameters()]
-        return losses, [[w.path for w in ws] for ws in walks], grads, agent.features.observed - seen, list(batches)
+        return (losses, [[w.path for w in ws] for ws in walks], grads, agent.features.observed - seen, list(rows),
+                sum(panoramas))
 
     def alone():
         (t, teacher), (s, sampled) = (agent.rollout(episodes, "teacher", 3),
                                       agent.rollout(episodes, "sample", 3, torch.Generator().manual_seed(5)))
         return [t, s], [teacher, sampled]
 
-    a = run(alone)
+    with monkeypatch.context() as m:  # the reference: nothing shared (as if dropout were drawn, at p = 0)
+        m.setattr(walk, "draws_dropout", lambda model: True)
+        a = run(alone)
     b = run(lambda: agent.rollouts(episodes, ("teacher", "sample"), 3, torch.Generator().manual_seed(5)))
     torch.testing.assert_close(torch.stack(b[0]), torch.stack(a[0]), rtol=1e-5, atol=1e-6)
-    assert b[1] == a[1] and b[3] == a[3]  # the same walks, every observation counted
+    assert b[1] == a[1] and b[3] == a[3] == a[5]  # the same walks, every observation counted
     for x, y in zip(b[2], a[2]):
         torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-6)
     n = len(episodes)
     assert b[4][0] == n and sum(b[4]) <= sum(a[4]) - n  # step 0: every walk has its twin
+    assert b[5] < a[5] - n  # fewer panoramas encoded than observed: the twins' and the ones seen before
     agent.feat_dropout = 0.4
     assert run(lambda: agent.rollouts(episodes, ("teacher", "sample"), 3, torch.Generator().manual_seed(5)))[4][0] == 2 * n

@@ -115,14 +115,12 @@ class CrossLayer(nn.Module):
         self.lang_norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(2))
         self.drop = nn.Dropout(dropout)
 
-    def text_keys(self, txt, txt_pad):
-        """The cross-attention's keys and values of the text (B, heads, L, H / heads) and the mask
-        of the tokens to attend (B, 1, 1, L): a rollout's text is fixed, so they are projected once
-        for all its steps (rows picked per step) instead of at every step."""
+    def text_keys(self, txt):
+        """The cross-attention's keys and values of the text, (2, B, heads, L, H / heads): a rollout's
+        text is fixed, so they are projected once for all its steps instead of at every step."""
         b, n, h = txt.shape
         kv = F.linear(txt, self.cross.in_proj_weight[h:], self.cross.in_proj_bias[h:])
-        k, v = kv.view(b, n, 2, self.heads, h // self.heads).permute(2, 0, 3, 1, 4)
-        return k, v, ~txt_pad[:, None, None, :]
+        return kv.view(b, n, 2, self.heads, h // self.heads).permute(2, 0, 3, 1, 4)
 
     def attend_text(self, x, keys):
         """nn.MultiheadAttention's cross(x, txt, txt) from text_keys (the same weights and dropout)."""
@@ -135,8 +133,9 @@ class CrossLayer(nn.Module):
         return a.out_proj(out.transpose(1, 2).reshape(b, n, h))
 
     def forward(self, x, x_pad, txt, txt_pad, bias=None, keys=None):
-        """keys: text_keys(txt, txt_pad), when the caller has them (then txt is not read)."""
-        keys = self.text_keys(txt, txt_pad) if keys is None else keys
+        """keys: (k, v, the mask of the text tokens to attend (B, 1, 1, L)) from text_keys, when the
+        caller has them (then txt is not read)."""
+        keys = (*self.text_keys(txt), ~txt_pad[:, None, None, :]) if keys is None else keys
         x = self.norms[0](x + self.drop(self.attend_text(x, keys)))
         mask = None
         if bias is not None:  # (B, N, N) -> (B*heads, N, N), padded keys at -inf
@@ -230,9 +229,12 @@ class DUET(nn.Module):
     def local_inputs(self, l):
         return l["tokens"] + self.lpos(l["pos"])
 
-    def text_keys(self, txt, txt_pad) -> list:
-        """Every cross layer's text_keys, global layers first: forward's `keys`."""
-        return [layer.text_keys(txt, txt_pad) for layer in (*self.global_layers, *self.local_layers)]
+    def text_keys(self, txt, txt_pad) -> tuple:
+        """forward's `keys`: every cross layer's text_keys stacked, global layers first (layers, 2, B,
+        heads, L, H / heads), and the mask of the text tokens to attend (B, 1, 1, L); a step takes its
+        walks' rows of both at once (dim 2 and 0)."""
+        layers = (*self.global_layers, *self.local_layers)
+        return torch.stack([layer.text_keys(txt) for layer in layers]), ~txt_pad[:, None, None, :]
 
     def forward(self, txt, txt_pad, g, l, keys=None):
         """txt (B, L, H), txt_pad (B, L) bool (True = padding); keys: text_keys(txt, txt_pad), or
@@ -246,13 +248,13 @@ class DUET(nn.Module):
         with objects the grounding logits "og" (B, K), -inf off the object tokens."""
         x = self.global_inputs(g)
         bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
-        keys = self.text_keys(txt, txt_pad) if keys is None else keys
+        kv, attend = self.text_keys(txt, txt_pad) if keys is None else keys
         n = len(self.global_layers)
-        for layer, kv in zip(self.global_layers, keys[:n]):
-            x = layer(x, g["pad"], txt, txt_pad, bias, keys=kv)
+        for j, layer in enumerate(self.global_layers):
+            x = layer(x, g["pad"], txt, txt_pad, bias, keys=(*kv[j], attend))
         y = self.local_inputs(l)
-        for layer, kv in zip(self.local_layers, keys[n:]):
-            y = layer(y, l["pad"], txt, txt_pad, keys=kv)
+        for j, layer in enumerate(self.local_layers):
+            y = layer(y, l["pad"], txt, txt_pad, keys=(*kv[n + j], attend))
         g_valid = ~g["pad"] & ~g["visited"]
         g_valid[:, 0] = True
         w = torch.sigmoid(self.fuse(torch.cat([x[:, 0], y[:, 0]], -1)))  # (B, 1)

@@ -151,7 +151,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
     out_dir = Path(out_dir)
     ckpt = out_dir / "ckpt" / "last.pt"
     opt = torch.optim.AdamW(param_groups(stage, model), lr=float(scfg["lr"]), betas=tuple(map(float, scfg["betas"])),
-                            weight_decay=float(scfg["weight_decay"]))
+                            weight_decay=float(scfg["weight_decay"]), foreach=True)
     sched = lr_scheduler(opt, scfg)
     start, rows, extra = 0, [], {}
     state = torch.load(ckpt, map_location="cpu", weights_only=True) if ckpt.exists() else None
@@ -177,7 +177,7 @@ def train(stage: str, scfg: dict, model: torch.nn.Module, seed: int, out_dir, st
         losses = step(it)
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), clip)
+        torch.nn.utils.clip_grad_norm_(model.parameters(), clip, foreach=True)
         opt.step()
         sched.step()
         row = {"iteration": it + 1,

@@ -266,7 +266,8 @@ class Agent:
         rows = list(episodes) * len(modes)
         mode_of = [m for m in modes for _ in episodes]
         # Twins: one episode's walks in two modes that have walked the same way so far see the same inputs, so
-        # where no dropout draws each row its own masks they are computed once, and each episode's text too
+        # where no dropout draws each row its own masks they are computed once, and each episode's text and each
+        # panorama (a place seen at one heading in one set) too
         share = not (self.model.training and (self.feat_dropout or draws_dropout(self.model)))
         ids, mask = (x.to(self.device) for x in self.text(episodes))
         if not share:
@@ -276,7 +277,7 @@ class Agent:
         eps = [start_episode(self.graphs[e["scan"]], e) for e in rows]
         goals = [goal_nodes(e) for e in rows]
         losses = [None if m == "greedy" else torch.zeros((), device=self.device) for m in modes]
-        bank = TokenBank()
+        bank, encoded = TokenBank(), {}  # (scan, viewpoint, heading, set) -> the bank row of its panorama's first token
         for t in range(self.max_steps):  # DUET's max_action_len: decision max_steps - 1 is a forced stop
             active = [i for i, e in enumerate(eps) if not e.stopped]
             if not active:
@@ -289,7 +290,17 @@ class Agent:
                     own.append(i)
                 twin.append(slot[key])
             obs = [self.observe(eps[i], t, iteration) for i in own]
-            bases = bank.add(self.encode_batch(obs))
+            if share:  # a panorama seen before in this rollout from the same place, heading and set is not encoded again
+                seen = [(eps[i].scan, eps[i].current, eps[i].headings[-1], ob["set"]) for i, ob in zip(own, obs)]
+                fresh = {}
+                for j, key in enumerate(seen):
+                    if key not in encoded:
+                        fresh.setdefault(key, j)
+                if fresh:
+                    encoded.update(zip(fresh, bank.add(self.encode_batch([obs[j] for j in fresh.values()]))))
+                bases = [encoded[key] for key in seen]
+            else:
+                bases = bank.add(self.encode_batch(obs))
             for i, j in zip(active, twin):
                 self.update_map(eps[i], obs[j], bases[j])
                 if i != own[j]:  # its twin's observation is the walk's own
@@ -298,7 +309,7 @@ class Agent:
             text_rows = [i % n for i in own] if share else own
             if text_rows != list(range(len(ids))):  # the rows of the walks still going
                 at = torch.tensor(text_rows, device=self.device)
-                res = self.model(None, None, g, l, [tuple(x[at] for x in kv) for kv in keys])
+                res = self.model(None, None, g, l, (keys[0][:, :, at], keys[1][at]))
             else:
                 res = self.model(None, None, g, l, keys)
             if len(own) < len(active):  # a twin's outputs are the walk's
