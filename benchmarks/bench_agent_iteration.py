@@ -12,12 +12,14 @@ training viewpoint (fine-tuning at p = 0.5, as the study's augmented rows), and 
 
 Run: python benchmarks/bench_agent_iteration.py prepare DIR
      CODE=/path/to/checkout python benchmarks/bench_agent_iteration.py time DIR [--iterations 10]
-(alternate the two checkouts' `time` runs; figures go to benchmarks/RESULTS.md by hand). Set-up is
-inside each stage's time (loading episodes and graphs, building the model: a fraction of a second);
-the CPU time of the process is the figure on a shared machine, where contention inflates wall time.
+(alternate the two checkouts' `time` runs; figures go to benchmarks/RESULTS.md by hand). A training
+stage's figure runs from its first iteration's start to its last's (set-up and the last checkpoint
+left out: about half a second); greedy validation's is the whole call. The CPU time of the process
+is the figure on a shared machine, where contention inflates wall time.
 """
 import argparse
 import copy
+import importlib
 import os
 import sys
 import tempfile
@@ -67,6 +69,21 @@ def merged(base: dict, over: dict) -> dict:
                        for k, v in over.items()}}
 
 
+def clocked(module) -> list:
+    """Wrap `module.train` so that each iteration's start is clocked (wall, CPU): the iterations' own
+    cost, without the set-up before them or the checkpoint after the last."""
+    marks, inner = [], module.train
+
+    def train(stage, scfg, model, seed, out_dir, step, *args, **kwargs):
+        def clocked_step(it):
+            marks.append((time.perf_counter(), time.process_time()))
+            return step(it)
+        return inner(stage, scfg, model, seed, out_dir, clocked_step, *args, **kwargs)
+
+    module.train = train
+    return marks
+
+
 def timed(args):
     import panogenpp
     import torch
@@ -95,14 +112,13 @@ def timed(args):
                   seed=0)
     out = {}
     from transformers import BertModel  # noqa: F401  (imported before the clocks start: seconds, once per job)
+    marks = {stage: clocked(importlib.import_module(f"panogenpp.agent.{stage}")) for stage in ("pretrain", "finetune")}
     with tempfile.TemporaryDirectory() as tmp:
-        t, c = time.perf_counter(), time.process_time()
         pretrain(cfg, annotations=[ann / "R2R_train.json"], out_dir=Path(tmp) / "pre", **common)
-        out["pretrain"] = (time.perf_counter() - t) / n, (time.process_time() - c) / n
-        t, c = time.perf_counter(), time.process_time()
         res = finetune(cfg, train_annotations=[ann / "R2R_train.json"], val_annotations={}, replace_prob=0.5,
                        init=None, out_dir=Path(tmp) / "ft", **common)
-        out["finetune"] = (time.perf_counter() - t) / n, (time.process_time() - c) / n
+        for stage, m in marks.items():  # from the first iteration's start to the last's: n - 1 whole iterations
+            out[stage] = tuple((b - a) / (len(m) - 1) for a, b in zip(m[0], m[-1]))
         eps, graphs = episodes_and_graphs([ann / "R2R_val_unseen.json"], conn)
         agent = build_agent(cfg, Features({"original": feats["original"]}), graphs, d / "tokenizer")
         agent.model.load_state_dict(torch.load(Path(tmp) / "ft" / "best.pt", weights_only=True))
