@@ -1,5 +1,5 @@
 """An agent iteration's cost on the study's sizes (configs/study.yaml's agent: hidden 64, one layer
-each, fine-tuning batch 16 and 10 steps, text up to 128 tokens): seconds per fine-tuning iteration
+each, fine-tuning batch 16 and 10 steps, text up to 200 tokens): seconds per fine-tuning iteration
 (teacher-forced + sampled rollout, its backward and step), per pre-training iteration, and per
 greedy validation of R2R val_unseen (540 episodes, eval_batch_size 64), each timed apart, without
 validation inside the training loops.
@@ -12,7 +12,9 @@ training viewpoint (fine-tuning at p = 0.5, as the study's augmented rows), and 
 
 Run: python benchmarks/bench_agent_iteration.py prepare DIR
      CODE=/path/to/checkout python benchmarks/bench_agent_iteration.py time DIR [--iterations 10]
-(alternate the two checkouts' `time` runs; figures go to benchmarks/RESULTS.md by hand). A training
+     CODE=/path/to/checkout python benchmarks/bench_agent_iteration.py study S [--iterations 10]
+(`study`: fine-tuning alone on the study's own work, S a finished study run folder: see study_job;
+alternate the two checkouts' runs; figures go to benchmarks/RESULTS.md by hand). A training
 stage's figure runs from its first iteration's start to its last's (set-up and the last checkpoint
 left out: about half a second); greedy validation's is the whole call. The CPU time of the process
 is the figure on a shared machine, where contention inflates wall time.
@@ -84,6 +86,46 @@ def clocked(module) -> list:
     return marks
 
 
+def study_agent(load_config) -> dict:
+    """This checkout's resolved agent section (config.yaml + the study's overlay) read by the code under
+    test as an overlay of its own config, so both codes do the same work (the rest of the study's config
+    may hold keys an older code does not know)."""
+    agent = merged(yaml.safe_load((ROOT / "config.yaml").read_text())["agent"],
+                   yaml.safe_load(STUDY.read_text())["agent"])
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
+        yaml.safe_dump({"agent": agent}, f)
+        f.flush()
+        return copy.deepcopy(load_config(f.name)["agent"])
+
+
+def study_job(args):
+    """The study's own fine-tuning work: its outpainting row's seed 0 from that row's pre-trained model
+    (a trained agent: its walks are a study job's, not an untrained one's), p = 0.5, the study's
+    world, features and tokenizer, from the study run folder args.dir."""
+    import panogenpp
+    from panogenpp.agent import finetune
+    from panogenpp.config import load_config
+
+    s = Path(args.dir)
+    world, work = s / "data" / "study_world", s / "work" / "study"
+    cfg = study_agent(load_config)
+    n = args.iterations
+    cfg["finetune"].update(iterations=n, eval_every=n)
+    from transformers import BertModel  # noqa: F401  (imported before the clocks start)
+    marks = clocked(importlib.import_module("panogenpp.agent.finetune"))
+    with tempfile.TemporaryDirectory() as tmp:
+        res = finetune(cfg, connectivity_dir=world / "connectivity", train_annotations=[world / "annotations" /
+                       "R2R_train.json"], val_annotations={}, features={
+                           "original": work / "features" / "original.hdf5",
+                           "outpaint": work / "features" / "outpaint.hdf5"},
+                       generated=["outpaint"], replace_prob=0.5, tokenizer_dir=work / "agent" / "tokenizer",
+                       init=work / "agent" / "pretrain" / "outpaint" / "seed0" / "model.pt", out_dir=Path(tmp),
+                       seed=0)
+    wall, cpu = ((b - a) / (len(marks) - 1) for a, b in zip(marks[0], marks[-1]))
+    print(f"code {Path(panogenpp.__file__).parents[1]}: the study's fine-tuning, s/iteration (wall, CPU of this "
+          f"process) {wall:.3f} {cpu:.3f}; replaced share {res['replaced_share']:.4f}, load {os.getloadavg()[0]:.1f}")
+
+
 def timed(args):
     import panogenpp
     import torch
@@ -96,14 +138,7 @@ def timed(args):
     d = Path(args.dir)
     world = d / "world"
     ann, conn = world / "annotations", world / "connectivity"
-    # this checkout's resolved agent section (config.yaml + the study's overlay) as the overlay of the code's own
-    # config, so both codes do the same work (the rest of the study's config may hold keys an older code does not know)
-    agent = merged(yaml.safe_load((ROOT / "config.yaml").read_text())["agent"],
-                   yaml.safe_load(STUDY.read_text())["agent"])
-    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
-        yaml.safe_dump({"agent": agent}, f)
-        f.flush()
-        cfg = copy.deepcopy(load_config(f.name)["agent"])
+    cfg = study_agent(load_config)
     n = args.iterations
     cfg["pretrain"].update(iterations=n, checkpoint_every=n)
     cfg["finetune"].update(iterations=n, eval_every=n)
@@ -136,14 +171,11 @@ def timed(args):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=("prepare", "time"))
+    ap.add_argument("what", choices=("prepare", "time", "study"))
     ap.add_argument("dir")
     ap.add_argument("--iterations", type=int, default=10)
     args = ap.parse_args()
-    if args.what == "prepare":
-        prepare(Path(args.dir))
-    else:
-        timed(args)
+    {"prepare": lambda a: prepare(Path(a.dir)), "time": timed, "study": study_job}[args.what](args)
 
 
 if __name__ == "__main__":

@@ -96,7 +96,7 @@ def _plain(v):
     return v.tolist() if isinstance(v, np.ndarray) else v
 
 
-CACHE_BYTES = 256 * 2**20  # a reader's LRU cache: about 1,000 of DUET's viewpoints, a small world's all of them
+CACHE_BYTES = 64 * 2**20  # a reader's LRU cache: about 260 of DUET's viewpoints (254 KB), a small world's every one
 
 
 class FeatureReader:
