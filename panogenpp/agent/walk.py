@@ -175,6 +175,19 @@ class Agent:
         out = self.encode_batch(obs, masks)
         return [out[i, :len(o["types"])] for i, o in enumerate(obs)]
 
+    def encode_once(self, eps: list[Episode], obs: list[dict], bank: TokenBank, encoded: dict) -> list[int]:
+        """Each panorama's first bank row, encoding only those not seen before in this rollout from the
+        same place, heading and set (`encoded`: (scan, viewpoint, heading, set) -> row, updated). Only
+        where no dropout is drawn: the same inputs then give the same tokens."""
+        seen = [(ep.scan, ep.current, ep.headings[-1], ob["set"]) for ep, ob in zip(eps, obs)]
+        fresh: dict = {}
+        for j, key in enumerate(seen):
+            if key not in encoded:
+                fresh.setdefault(key, j)
+        if fresh:
+            encoded.update(zip(fresh, bank.add(self.encode_batch([obs[j] for j in fresh.values()]))))
+        return [encoded[key] for key in seen]
+
     @staticmethod
     def update_map(ep: Episode, ob: dict, base: int) -> None:
         """Record which bank rows make each node's embedding; `base`: the bank row of the panorama's
@@ -277,7 +290,7 @@ class Agent:
         eps = [start_episode(self.graphs[e["scan"]], e) for e in rows]
         goals = [goal_nodes(e) for e in rows]
         losses = [None if m == "greedy" else torch.zeros((), device=self.device) for m in modes]
-        bank, encoded = TokenBank(), {}  # (scan, viewpoint, heading, set) -> the bank row of its panorama's first token
+        bank, encoded = TokenBank(), {}  # encoded: see encode_once
         for t in range(self.max_steps):  # DUET's max_action_len: decision max_steps - 1 is a forced stop
             active = [i for i, e in enumerate(eps) if not e.stopped]
             if not active:
@@ -290,17 +303,8 @@ class Agent:
                     own.append(i)
                 twin.append(slot[key])
             obs = [self.observe(eps[i], t, iteration) for i in own]
-            if share:  # a panorama seen before in this rollout from the same place, heading and set is not encoded again
-                seen = [(eps[i].scan, eps[i].current, eps[i].headings[-1], ob["set"]) for i, ob in zip(own, obs)]
-                fresh = {}
-                for j, key in enumerate(seen):
-                    if key not in encoded:
-                        fresh.setdefault(key, j)
-                if fresh:
-                    encoded.update(zip(fresh, bank.add(self.encode_batch([obs[j] for j in fresh.values()]))))
-                bases = [encoded[key] for key in seen]
-            else:
-                bases = bank.add(self.encode_batch(obs))
+            bases = self.encode_once([eps[i] for i in own], obs, bank, encoded) if share else bank.add(
+                self.encode_batch(obs))
             for i, j in zip(active, twin):
                 self.update_map(eps[i], obs[j], bases[j])
                 if i != own[j]:  # its twin's observation is the walk's own
@@ -314,7 +318,7 @@ class Agent:
                 res = self.model(None, None, g, l, keys)
             if len(own) < len(active):  # a twin's outputs are the walk's
                 at = torch.tensor(twin, device=self.device)
-                res = {name: x[at] for name, x in res.items()}
+                res = {name: res[name][at] for name in ("fused", "og") if name in res}  # what a rollout reads
                 obs, maps = [obs[j] for j in twin], [maps[j] for j in twin]
             logits = res["fused"]
             if "og" in res:
