@@ -595,4 +595,5 @@ def test_twin_walks_and_seen_panoramas_are_computed_once_with_the_same_results(a
     assert b[4][0] == n and sum(b[4]) <= sum(a[4]) - n  # step 0: every walk has its twin
     assert b[5] < a[5] - n  # fewer panoramas encoded than observed: the twins' and the ones seen before
     agent.feat_dropout = 0.4
-    assert run(lambda: agent.rollouts(episodes, ("teacher", "sample"), 3, torch.Generator().manual_seed(5)))[4][0] == 2 * n
+    dropped = run(lambda: agent.rollouts(episodes, ("teacher", "sample"), 3, torch.Generator().manual_seed(5)))
+    assert dropped[4][0] == 2 * n
