@@ -66,11 +66,6 @@ def prepare(out: Path):
                     cfg["agent"], out / "tokenizer")
 
 
-def merged(base: dict, over: dict) -> dict:
-    return {**base, **{k: merged(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
-                       for k, v in over.items()}}
-
-
 def clocked(module) -> list:
     """Wrap `module.train` so that each iteration's start is clocked (wall, CPU): the iterations' own
     cost, without the set-up before them or the checkpoint after the last."""
@@ -86,12 +81,14 @@ def clocked(module) -> list:
     return marks
 
 
-def study_agent(load_config) -> dict:
+def study_agent() -> dict:
     """This checkout's resolved agent section (config.yaml + the study's overlay) read by the code under
     test as an overlay of its own config, so both codes do the same work (the rest of the study's config
     may hold keys an older code does not know)."""
-    agent = merged(yaml.safe_load((ROOT / "config.yaml").read_text())["agent"],
-                   yaml.safe_load(STUDY.read_text())["agent"])
+    from panogenpp.config import load_config, merge
+
+    agent = merge(yaml.safe_load((ROOT / "config.yaml").read_text())["agent"],
+                  yaml.safe_load(STUDY.read_text())["agent"])
     with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
         yaml.safe_dump({"agent": agent}, f)
         f.flush()
@@ -104,11 +101,10 @@ def study_job(args):
     world, features and tokenizer, from the study run folder args.dir."""
     import panogenpp
     from panogenpp.agent import finetune
-    from panogenpp.config import load_config
 
     s = Path(args.dir)
     world, work = s / "data" / "study_world", s / "work" / "study"
-    cfg = study_agent(load_config)
+    cfg = study_agent()
     n = args.iterations
     cfg["finetune"].update(iterations=n, eval_every=n)
     from transformers import BertModel  # noqa: F401  (imported before the clocks start)
@@ -133,12 +129,11 @@ def timed(args):
     from panogenpp.agent.env import Features
     from panogenpp.agent.training import build_agent, episodes_and_graphs
     from panogenpp.agent.finetune import greedy
-    from panogenpp.config import load_config
 
     d = Path(args.dir)
     world = d / "world"
     ann, conn = world / "annotations", world / "connectivity"
-    cfg = study_agent(load_config)
+    cfg = study_agent()
     n = args.iterations
     cfg["pretrain"].update(iterations=n, checkpoint_every=n)
     cfg["finetune"].update(iterations=n, eval_every=n)
