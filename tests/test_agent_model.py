@@ -516,8 +516,8 @@ def test_a_rollout_makes_at_most_max_steps_minus_one_moves(agent_world, monkeypa
     agent, episodes = make_agent(agent_world, merge(TINY, {"finetune": {"max_steps": 4}}))
     forward, calls = agent.model.forward, []
 
-    def never_stop(*args):
-        res = forward(*args)
+    def never_stop(*args, **kwargs):
+        res = forward(*args, **kwargs)
         calls.append(1)
         fused = res["fused"].clone()
         movable = torch.isfinite(fused[:, 1:]).any(1)
@@ -557,9 +557,9 @@ def test_twin_walks_and_seen_panoramas_are_computed_once_with_the_same_results(a
     agent.model.train()
     forward, encode, rows, panoramas = agent.model.forward, agent.encode_batch, [], []
 
-    def counted_forward(*args):
+    def counted_forward(*args, **kwargs):
         rows.append(args[2]["pad"].shape[0])
-        return forward(*args)
+        return forward(*args, **kwargs)
 
     def counted_encode(obs, masks=None):
         panoramas.append(len(obs))
@@ -597,3 +597,64 @@ def test_twin_walks_and_seen_panoramas_are_computed_once_with_the_same_results(a
     agent.feat_dropout = 0.4
     dropped = run(lambda: agent.rollouts(episodes, ("teacher", "sample"), 3, torch.Generator().manual_seed(5)))
     assert dropped[4][0] == 2 * n
+
+
+def test_self_attention_and_the_panorama_layer_are_torchs_own():
+    """model.self_attention and pano_layer against nn.MultiheadAttention and nn.TransformerEncoderLayer
+    with the same weights: outputs and every gradient, padded keys and an additive bias included."""
+    from torch import nn
+
+    from panogenpp.agent.model import padding_mask, pano_layer, self_attention
+    torch.manual_seed(0)
+    x = torch.randn(3, 5, 8)
+    pad = torch.tensor([[0, 0, 0, 0, 0], [0, 0, 0, 1, 1], [0, 1, 1, 1, 1]], dtype=torch.bool)
+    bias = torch.randn(3, 5, 5)
+    attn = nn.MultiheadAttention(8, 2, batch_first=True)
+
+    def both(ours, theirs, module):
+        out = []
+        for f in (ours, theirs):
+            module.zero_grad()
+            xi = x.clone().requires_grad_()
+            y = f(xi)
+            (y * torch.linspace(-1, 1, y.numel()).view_as(y)).sum().backward()  # every output weighed differently
+            out.append((y, xi.grad, [p.grad.clone() for p in module.parameters()]))
+        (y, gx, gp), (y2, gx2, gp2) = out
+        torch.testing.assert_close(y, y2)
+        torch.testing.assert_close(gx, gx2)
+        for a, b in zip(gp, gp2):
+            torch.testing.assert_close(a, b)
+
+    both(lambda xi: self_attention(attn, xi, padding_mask(pad)),
+         lambda xi: attn(xi, xi, xi, key_padding_mask=pad, need_weights=False)[0], attn)
+    masked = bias.masked_fill(pad[:, None, :], float("-inf"))
+    both(lambda xi: self_attention(attn, xi, masked[:, None]),
+         lambda xi: attn(xi, xi, xi, attn_mask=masked.repeat_interleave(2, dim=0), need_weights=False)[0], attn)
+    layer = nn.TransformerEncoderLayer(8, 2, 16, 0.0, activation="gelu", batch_first=True, norm_first=True)
+    both(lambda xi: pano_layer(layer, xi, padding_mask(pad)), lambda xi: layer(xi, src_key_padding_mask=pad), layer)
+    assert padding_mask(pad).shape == (3, 1, 1, 5) and padding_mask(pad)[1, 0, 0].tolist() == [0, 0, 0, -np.inf, -np.inf]
+
+
+def test_a_rollout_computes_the_last_local_layer_on_the_candidates_alone(agent_world):
+    """every_token=False (what a rollout asks): the same fused logits and gradients as the whole local
+    branch, with the last local layer run on the stop and candidate tokens only."""
+    cfg = merge(TINY, {"model": {"cross_layers": 2}})
+    agent, episodes = make_agent(agent_world, cfg)
+    batch = episodes[:4]
+    ids, att = agent.text(batch)
+    out = {}
+    for every in (True, False):
+        agent.model.zero_grad()
+        g, l, maps, eps, obs = agent.history(batch, [0, 1, 2, 1], 0)  # the panoramas' encoding is in the graph
+        res = agent.model(agent.model.encode_text(ids, att), att == 0, g, l, every_token=every)
+        fused = res["fused"]
+        (fused.masked_fill(~torch.isfinite(fused), 0) * torch.linspace(1, 2, fused.shape[1])).sum().backward()
+        out[every] = res, [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in agent.model.parameters()]
+    (whole, grads), (trimmed, grads2) = out[True], out[False]
+    n = max(len(o["nodes"]) for o in obs) + 1  # the stop and the most candidates of a walk
+    assert trimmed["local"].shape == (4, n) < whole["local"].shape and trimmed["local_out"].shape[1] == n
+    torch.testing.assert_close(trimmed["fused"], whole["fused"])
+    torch.testing.assert_close(trimmed["local"], whole["local"][:, :n])
+    assert torch.isinf(whole["local"][:, n:]).all()  # nothing beyond the candidates was read
+    for a, b in zip(grads, grads2):
+        torch.testing.assert_close(a, b)

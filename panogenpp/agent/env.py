@@ -69,10 +69,25 @@ def candidates(graph: ScanGraph, viewpoint: str) -> tuple[Candidate, ...]:
     return tuple(out)
 
 
+@functools.lru_cache(maxsize=None)
+def edge_heading(graph: ScanGraph, u: str, v: str) -> float | None:
+    """The heading of a move from u to v (None where v is straight above or below u: the heading stays)."""
+    dx, dy = (graph.positions[v] - graph.positions[u])[:2]
+    return math.atan2(dx, dy) % (2 * math.pi) if dx or dy else None
+
+
 def token_count(graph: ScanGraph, viewpoint: str) -> int:
     """DUET's panorama tokens: one per candidate plus every view that no candidate uses."""
     cands = candidates(graph, viewpoint)
     return len(cands) + 36 - len({c.view_index for c in cands})
+
+
+@functools.lru_cache(maxsize=4096)
+def draw(seed: int, stage: str, iteration: int, keys: tuple, n: int) -> tuple[float, int]:
+    """Features.choose's draw: a uniform number and one of n sets (cached: one episode's walks side by
+    side draw the same keys at a step)."""
+    r = rng(seed, stage, iteration, *keys)
+    return r.random(), int(r.integers(n))
 
 
 class Features:
@@ -128,9 +143,8 @@ class Features:
             return "original"
         # One draw per episode (step "episode") keeps the environment fixed while the agent walks.
         keys = ("batch",) if self.per_batch else (instr_id, "episode" if self.keep else step)
-        r = rng(self.seed, self.stage, iteration, *keys)
-        replace, pick = r.random() < self.p, int(r.integers(len(self.generated)))
-        if not replace:
+        u, pick = draw(self.seed, self.stage, iteration, keys, len(self.generated))
+        if u >= self.p:
             return "original"
         name = self.generated[pick]
         return name if name in sets else sets[pick % len(sets)]
@@ -203,8 +217,8 @@ class Episode:
             return
         route = nx.shortest_path(self.known, self.current, target, weight="weight")
         for u, v in zip(route, route[1:]):
-            dx, dy = (self.graph.positions[v] - self.graph.positions[u])[:2]
-            self.headings.append(math.atan2(dx, dy) % (2 * math.pi) if dx or dy else self.headings[-1])
+            h = edge_heading(self.graph, u, v)
+            self.headings.append(self.headings[-1] if h is None else h)
             self.path.append(v)
         self.visit(target)
 

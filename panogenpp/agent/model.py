@@ -97,6 +97,36 @@ def feed_forward(hidden: int, ffn: int, dropout: float) -> nn.Sequential:
     return nn.Sequential(nn.Linear(hidden, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, hidden))
 
 
+def self_attention(attn: nn.MultiheadAttention, x, mask, source=None):
+    """attn(x, source, source) (source: x itself unless given) with an additive float mask broadcast to
+    (B, heads, N, S): the same weights, dropout and attention kernel. On x alone the packed projection is
+    split by one unbind; nn.MultiheadAttention takes q, k and v by three selects, and each select's
+    backward writes a zero tensor of all three."""
+    b, n, h = x.shape
+    heads, d = attn.num_heads, h // attn.num_heads
+    if source is None:
+        qkv = F.linear(x, attn.in_proj_weight, attn.in_proj_bias).view(b, n, 3, heads, d)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)
+    else:
+        q = F.linear(x, attn.in_proj_weight[:h], attn.in_proj_bias[:h]).view(b, n, heads, d).transpose(1, 2)
+        kv = F.linear(source, attn.in_proj_weight[h:], attn.in_proj_bias[h:]).view(b, -1, 2, heads, d)
+        k, v = kv.permute(2, 0, 3, 1, 4).unbind(0)
+    out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=attn.dropout if attn.training else 0.0)
+    return attn.out_proj(out.transpose(1, 2).reshape(b, n, h))
+
+
+def padding_mask(pad):
+    """(B, 1, 1, N) additive mask of padded keys (True in `pad`) at -inf."""
+    return torch.zeros(pad.shape, dtype=torch.float32, device=pad.device).masked_fill(pad, float("-inf"))[:, None, None]
+
+
+def pano_layer(layer: nn.TransformerEncoderLayer, x, mask):
+    """A pre-norm nn.TransformerEncoderLayer (GELU) through self_attention: x + attention(norm1(x)), then
+    x + feed-forward(norm2(x)), with the layer's own modules."""
+    x = x + layer.dropout1(self_attention(layer.self_attn, layer.norm1(x), mask))
+    return x + layer.dropout2(layer.linear2(layer.dropout(F.gelu(layer.linear1(layer.norm2(x))))))
+
+
 class CrossLayer(nn.Module):
     """Visual tokens attend to the text, then to each other (optionally with an additive bias).
     The language side (pre-training's MLM) attends to the visual tokens through the same
@@ -132,17 +162,21 @@ class CrossLayer(nn.Module):
                                              dropout_p=a.dropout if self.training else 0.0)
         return a.out_proj(out.transpose(1, 2).reshape(b, n, h))
 
-    def forward(self, x, x_pad, txt, txt_pad, bias=None, keys=None):
+    def forward(self, x, x_pad, txt, txt_pad, bias=None, keys=None, queries=None):
         """keys: (k, v, the mask of the text tokens to attend (B, 1, 1, L)) from text_keys, when the
-        caller has them (then txt is not read)."""
+        caller has them (then txt is not read). queries: the outputs of the first `queries` tokens
+        alone (each still attends to every token), or None: every token's."""
         keys = (*self.text_keys(txt), ~txt_pad[:, None, None, :]) if keys is None else keys
         x = self.norms[0](x + self.drop(self.attend_text(x, keys)))
-        mask = None
-        if bias is not None:  # (B, N, N) -> (B*heads, N, N), padded keys at -inf
-            mask = bias.masked_fill(x_pad[:, None, :], float("-inf")).repeat_interleave(self.heads, dim=0)
-        x = self.norms[1](x + self.drop(self.self_attn(x, x, x, attn_mask=mask,
-                                                       key_padding_mask=None if bias is not None else x_pad,
-                                                       need_weights=False)[0]))
+        if bias is not None:  # (B, N, N) -> (B, 1, N, N), padded keys at -inf
+            mask = bias.masked_fill(x_pad[:, None, :], float("-inf"))[:, None]
+        else:
+            mask = padding_mask(x_pad)
+        if queries is None:
+            x = x + self.drop(self_attention(self.self_attn, x, mask))
+        else:
+            x = x[:, :queries] + self.drop(self_attention(self.self_attn, x[:, :queries], mask[:, :, :queries], x))
+        x = self.norms[1](x)
         return self.norms[2](x + self.drop(self.ffn(x)))
 
     def language(self, txt, txt_pad, vis, vis_pad):
@@ -220,7 +254,10 @@ class DUET(nn.Module):
         # the text's token-type embedding 1 marks the visual tokens, as DUET's shared one
         visual = self.text.embeddings.token_type_embeddings.weight[1]
         x = self.img_drop(self.img_norm(self.img(feats) + self.loc(loc) + self.nav_type(types) + visual))
-        return self.pano(x, src_key_padding_mask=pad)
+        mask = padding_mask(pad)
+        for layer in self.pano.layers:
+            x = pano_layer(layer, x, mask)
+        return self.pano.norm(x)
 
     # -- one navigation step (row 0 of both branches' inputs, the stop token, is zeros before its positions)
     def global_inputs(self, g):
@@ -236,9 +273,11 @@ class DUET(nn.Module):
         layers = (*self.global_layers, *self.local_layers)
         return torch.stack([layer.text_keys(txt) for layer in layers]), ~txt_pad[:, None, None, :]
 
-    def forward(self, txt, txt_pad, g, l, keys=None):
+    def forward(self, txt, txt_pad, g, l, keys=None, every_token=True):
         """txt (B, L, H), txt_pad (B, L) bool (True = padding); keys: text_keys(txt, txt_pad), or
-        rows of it (then txt is not read).
+        rows of it (then txt is not read). every_token False (a rollout, which reads the fused and
+        grounding logits alone): the last local layer and the local head run for the stop and candidate
+        tokens only (K below becomes the last candidate's column + 1; every token with objects).
         g: nodes (B, M, H) (row 0 = stop, zeros), steps (B, M), pos (B, M, 7), dists (B, M, M),
            pad (B, M), visited (B, M) bool.
         l: tokens (B, K, H) (row 0 = stop), pos (B, K, 14), pad (B, K), cand (B, K) bool (stop
@@ -250,11 +289,17 @@ class DUET(nn.Module):
         bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
         kv, attend = self.text_keys(txt, txt_pad) if keys is None else keys
         n = len(self.global_layers)
+        kv = kv.unbind(0)  # one backward node for all layers (a select's backward writes a zero tensor of all)
         for j, layer in enumerate(self.global_layers):
             x = layer(x, g["pad"], txt, txt_pad, bias, keys=(*kv[j], attend))
         y = self.local_inputs(l)
+        queries = None
+        if not every_token and "obj" not in l:  # the stop and candidates come first (walk.step_inputs)
+            queries = int(l["cand"].any(0).nonzero().max()) + 1
+            l = {**l, "cand": l["cand"][:, :queries], "node": l["node"][:, :queries]}
         for j, layer in enumerate(self.local_layers):
-            y = layer(y, l["pad"], txt, txt_pad, keys=(*kv[n + j], attend))
+            y = layer(y, l["pad"], txt, txt_pad, keys=(*kv[n + j], attend),
+                      queries=queries if j == len(self.local_layers) - 1 else None)
         g_valid = ~g["pad"] & ~g["visited"]
         g_valid[:, 0] = True
         w = torch.sigmoid(self.fuse(torch.cat([x[:, 0], y[:, 0]], -1)))  # (B, 1)

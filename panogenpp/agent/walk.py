@@ -89,10 +89,20 @@ def pano_layout(graph, viewpoint: str) -> dict:
     cands = candidates(graph, viewpoint)
     used = [c.view_index for c in cands]
     rest = [ix for ix in range(36) if ix not in set(used)]
+    elevations = np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])
     return {"used": used, "rest": rest, "views": used + rest, "nodes": [c.viewpoint for c in cands],
             "types": [1] * len(used) + [0] * len(rest),
             "headings": np.concatenate([[c.heading for c in cands], VIEW_HEADINGS[rest]]),
-            "elevations": np.concatenate([[c.elevation for c in cands], VIEW_ELEVATIONS[rest]])}
+            "sin_cos_elevation": (np.sin(elevations), np.cos(elevations))}
+
+
+def view_loc(lay: dict, heading: float) -> np.ndarray:
+    """(N, LOC_DIM) float32 location features of a panorama's views (pano_layout) seen at `heading`:
+    angle_feats of the relative heading and elevation, then the box features 1, 1, 1."""
+    rel = wrap(lay["headings"] - heading)
+    loc = np.ones((len(rel), LOC_DIM), np.float32)
+    loc[:, 0], loc[:, 1], (loc[:, 2], loc[:, 3]) = np.sin(rel), np.cos(rel), lay["sin_cos_elevation"]
+    return loc
 
 
 def draws_dropout(model: torch.nn.Module) -> bool:
@@ -104,20 +114,29 @@ def draws_dropout(model: torch.nn.Module) -> bool:
 class TokenBank:
     """The panorama tokens one batch of walks encoded, step after step, as rows of one tensor: a
     map node's embedding is a mean of bank rows (Episode.memory), so each step gathers every node
-    at once instead of a tensor operation per node (fewer autograd nodes, the same values)."""
+    at once instead of a tensor operation per node (fewer autograd nodes, the same values). Each
+    panorama's mean over its views (a visited node's embedding) is banked too, as one row computed
+    once, not gathered again from its views at every later step."""
 
     def __init__(self):
-        self.parts, self.size = [], 0
+        self.parts, self.size, self.mean = [], 0, {}  # mean: a panorama's first row -> its views' mean row
 
-    def add(self, out: torch.Tensor) -> list[int]:
-        """Bank (N, V, H) tokens; returns each panorama's first row."""
+    def add(self, out: torch.Tensor, n_views: list[int]) -> list[int]:
+        """Bank (N, V, H) tokens, the first n_views[i] of panorama i its views; returns each panorama's
+        first row."""
         n, v, h = out.shape
-        self.parts.append(out.reshape(n * v, h))
-        self.size += n * v
-        return [self.size - n * v + i * v for i in range(n)]
+        weights = np.zeros((n, 1, v), np.float32)
+        for i, k in enumerate(n_views):
+            weights[i, 0, :k] = 1.0 / k
+        means = torch.bmm(torch.from_numpy(weights).to(out.device), out).view(n, h)
+        self.parts += [out.reshape(n * v, h), means]
+        first = [self.size + i * v for i in range(n)]
+        self.mean.update((row, self.size + n * v + i) for i, row in enumerate(first))
+        self.size += n * v + n
+        return first
 
     def rows(self) -> torch.Tensor:
-        return torch.cat(self.parts) if len(self.parts) > 1 else self.parts[0]
+        return torch.cat(self.parts)
 
 
 class Agent:
@@ -140,8 +159,7 @@ class Agent:
         feats = pano[views] if cand_feats is pano else np.concatenate([cand_feats[lay["used"]], pano[lay["rest"]]])
         ob = {"feats": feats, "types": lay["types"], "views": views, "nodes": lay["nodes"], "n_views": len(views),
               "set": name,
-              "loc": np.column_stack([angle_feats(wrap(lay["headings"] - heading), lay["elevations"]),
-                                      np.ones((len(views), 3))]).astype(np.float32),
+              "loc": view_loc(lay, heading),
               "targets": None if targets is None else targets[views]}
         if self.features.objects is not None:  # REVERIE: the objects follow the views
             feats, ids, directions, sizes = (x[:self.max_objects]
@@ -185,15 +203,17 @@ class Agent:
             if key not in encoded:
                 fresh.setdefault(key, j)
         if fresh:
-            encoded.update(zip(fresh, bank.add(self.encode_batch([obs[j] for j in fresh.values()]))))
+            new = [obs[j] for j in fresh.values()]
+            encoded.update(zip(fresh, bank.add(self.encode_batch(new), [o["n_views"] for o in new])))
         return [encoded[key] for key in seen]
 
     @staticmethod
-    def update_map(ep: Episode, ob: dict, base: int) -> None:
+    def update_map(ep: Episode, ob: dict, bank: TokenBank, base: int) -> None:
         """Record which bank rows make each node's embedding; `base`: the bank row of the panorama's
         first token. A visited node is rewritten with the mean of its panorama's view tokens
-        (objects left out), an unvisited one is the mean of the candidate tokens that saw it."""
-        ep.memory[ep.current] = list(range(base, base + ob["n_views"]))
+        (objects left out: the bank's mean row), an unvisited one is the mean of the candidate tokens
+        that saw it."""
+        ep.memory[ep.current] = [bank.mean[base]]
         for k, node in enumerate(ob["nodes"]):
             if node not in ep.visited:
                 ep.memory.setdefault(node, []).append(base + k)
@@ -245,13 +265,13 @@ class Agent:
                 l.setdefault("obj", np.zeros((b, k), bool))[i, 1 + ob["n_views"]:1 + len(ob["types"])] = True
         g = {name: torch.from_numpy(x).to(self.device) for name, x in g.items()}
         l = {name: torch.from_numpy(x).to(self.device) for name, x in l.items()}
-        def gather(at, src, size):  # index lists through numpy: torch.tensor of a long list is slow
-            at, src = (torch.from_numpy(np.asarray(x, np.int64)).to(rows.device) for x in (at, src))
-            return rows.new_zeros(size, h).index_add(0, at, rows[src])
-
-        counts = torch.from_numpy(counts).to(self.device)[..., None]
-        g["nodes"] = gather(node_at, node_from, b * m).view(b, m, h) / counts
-        l["tokens"] = gather(token_at, token_from, b * k).view(b, k, h)
+        # nodes then tokens in one gather: each gather's backward writes a zero tensor of the whole bank
+        at = np.concatenate([np.asarray(node_at, np.int64), b * m + np.asarray(token_at, np.int64)])
+        src = np.asarray(node_from + token_from, np.int64)  # index lists through numpy: torch.tensor of a list is slow
+        at, src = (torch.from_numpy(x).to(rows.device) for x in (at, src))
+        nodes, tokens = rows.new_zeros(b * (m + k), h).index_add(0, at, rows[src]).split([b * m, b * k])
+        g["nodes"] = nodes.view(b, m, h) / torch.from_numpy(counts).to(self.device)[..., None]
+        l["tokens"] = tokens.view(b, k, h)
         return g, l, maps
 
     # -- whole episodes
@@ -304,18 +324,18 @@ class Agent:
                 twin.append(slot[key])
             obs = [self.observe(eps[i], t, iteration) for i in own]
             bases = self.encode_once([eps[i] for i in own], obs, bank, encoded) if share else bank.add(
-                self.encode_batch(obs))
+                self.encode_batch(obs), [o["n_views"] for o in obs])
             for i, j in zip(active, twin):
-                self.update_map(eps[i], obs[j], bases[j])
+                self.update_map(eps[i], obs[j], bank, bases[j])
                 if i != own[j]:  # its twin's observation is the walk's own
                     self.features.count(obs[j]["set"])
             g, l, maps = self.step_inputs([eps[i] for i in own], obs, bank, bases)
             text_rows = [i % n for i in own] if share else own
             if text_rows != list(range(len(ids))):  # the rows of the walks still going
                 at = torch.tensor(text_rows, device=self.device)
-                res = self.model(None, None, g, l, (keys[0][:, :, at], keys[1][at]))
+                res = self.model(None, None, g, l, (keys[0][:, :, at], keys[1][at]), every_token=False)
             else:
-                res = self.model(None, None, g, l, keys)
+                res = self.model(None, None, g, l, keys, every_token=False)
             if len(own) < len(active):  # a twin's outputs are the walk's
                 at = torch.tensor(twin, device=self.device)
                 res = {name: res[name][at] for name in ("fused", "og") if name in res}  # what a rollout reads
@@ -394,9 +414,9 @@ class Agent:
             active = [i for i in range(len(eps)) if t <= ts[i]]
             obs = [self.observe(eps[i], t, iteration) for i in active]
             masks = None if mrm_masks is None else [mrm_masks[i] if t == ts[i] else None for i in active]
-            bases = bank.add(self.encode_batch(obs, masks))
+            bases = bank.add(self.encode_batch(obs, masks), [o["n_views"] for o in obs])
             for i, ob, base in zip(active, obs, bases):
-                self.update_map(eps[i], ob, base)
+                self.update_map(eps[i], ob, bank, base)
                 if t == ts[i]:
                     last[i] = (ob, base)
                 else:
