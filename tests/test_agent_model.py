@@ -632,7 +632,8 @@ def test_self_attention_and_the_panorama_layer_are_torchs_own():
          lambda xi: attn(xi, xi, xi, attn_mask=masked.repeat_interleave(2, dim=0), need_weights=False)[0], attn)
     layer = nn.TransformerEncoderLayer(8, 2, 16, 0.0, activation="gelu", batch_first=True, norm_first=True)
     both(lambda xi: pano_layer(layer, xi, padding_mask(pad)), lambda xi: layer(xi, src_key_padding_mask=pad), layer)
-    assert padding_mask(pad).shape == (3, 1, 1, 5) and padding_mask(pad)[1, 0, 0].tolist() == [0, 0, 0, -np.inf, -np.inf]
+    mask = padding_mask(pad)
+    assert mask.shape == (3, 1, 1, 5) and mask[1, 0, 0].tolist() == [0, 0, 0, -np.inf, -np.inf]
 
 
 def test_a_rollout_computes_the_last_local_layer_on_the_candidates_alone(agent_world):
