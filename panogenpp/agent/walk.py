@@ -56,9 +56,10 @@ def known_distances_batch(eps: list[Episode], maps: list[list[str]]) -> list[tup
         relax[i, :len(nodes)] = [ep.known.degree(x) > 1 for x in nodes]
     for k in np.flatnonzero(relax.any(0)):
         through = d[:, :, k:k + 1] + d[:, k:k + 1, :]
-        shorter = (through < d) & relax[:, k, None, None]
-        d = np.where(shorter, through, d)
-        steps = np.where(shorter, steps[:, :, k:k + 1] + steps[:, k:k + 1, :], steps)
+        shorter = through < d
+        shorter &= relax[:, k, None, None]
+        np.copyto(d, through, where=shorter)
+        np.copyto(steps, steps[:, :, k:k + 1] + steps[:, k:k + 1, :], where=shorter)
     return [(d[i, :len(nodes), :len(nodes)], steps[i, :len(nodes), :len(nodes)]) for i, nodes in enumerate(maps)]
 
 
@@ -228,8 +229,8 @@ class Agent:
         b, m, k = len(eps), 1 + max(map(len, maps)), 1 + max(len(o["types"]) for o in obs)
         # built in numpy (cheap item writes), then moved once
         g = {"steps": np.zeros((b, m), np.int64), "pos": np.zeros((b, m, GLOBAL_POS_DIM), np.float32),
-             "dists": np.zeros((b, m, m), np.float32), "pad": np.ones((b, m), bool),
-             "visited": np.zeros((b, m), bool)}
+             "pad": np.ones((b, m), bool), "visited": np.zeros((b, m), bool)}
+        dists = np.zeros((b, m, m))
         # DUET's local positions: the start seen from here on every token, then the candidate's own
         l = {"pos": np.zeros((b, k, LOCAL_POS_DIM), np.float32), "pad": np.ones((b, k), bool),
              "cand": np.zeros((b, k), bool), "node": np.zeros((b, k), np.int64)}
@@ -241,18 +242,20 @@ class Agent:
         positions = position_feats(eps, maps, [d[j] for (d, _), j in zip(known, heres)],
                                    [st[j] for (_, st), j in zip(known, heres)])
         for i, (ep, ob, base, nodes, (dist, _), pos) in enumerate(zip(eps, obs, bases, maps, known, positions)):
-            n = len(nodes)
+            n, v = len(nodes), len(ep.visited)
             for j, x in enumerate(nodes):  # a node's embedding: the mean of what saw it
-                node_at += [i * m + 1 + j] * len(ep.memory[x])
-                node_from += ep.memory[x]
-                counts[i, 1 + j] = len(ep.memory[x])
+                rows_of = ep.memory[x]
+                node_at += [i * m + 1 + j] * len(rows_of)
+                node_from += rows_of
+                counts[i, 1 + j] = len(rows_of)
             token_at += range(i * k + 1, i * k + 1 + len(ob["types"]))
             token_from += range(base, base + len(ob["types"]))
             g["pos"][i, 1:n + 1] = pos
-            g["dists"][i, 1:n + 1, 1:n + 1] = dist / DIST_SCALE
+            dists[i, 1:n + 1, 1:n + 1] = dist
             g["pad"][i, :n + 1] = False
-            g["visited"][i, 1:n + 1] = [x in ep.visited for x in nodes]
-            g["steps"][i, 1:n + 1] = [min(ep.visited.get(x, 0), self.max_steps + 1) for x in nodes]
+            # the map lists the visited nodes first, in visit order: their steps are 1, 2, ...
+            g["visited"][i, 1:v + 1] = True
+            g["steps"][i, 1:v + 1] = np.minimum(np.arange(1, v + 1), self.max_steps + 1)
             c = len(ob["nodes"])
             l["pad"][i, :len(ob["types"]) + 1] = False
             l["pos"][i, :len(ob["types"]) + 1, :GLOBAL_POS_DIM] = pos[nodes.index(ep.path[0])]
@@ -263,6 +266,7 @@ class Agent:
             l["pos"][i, 1:c + 1, GLOBAL_POS_DIM:] = pos[at]
             if "objects" in ob:
                 l.setdefault("obj", np.zeros((b, k), bool))[i, 1 + ob["n_views"]:1 + len(ob["types"])] = True
+        g["dists"] = (dists / DIST_SCALE).astype(np.float32)
         g = {name: torch.from_numpy(x).to(self.device) for name, x in g.items()}
         l = {name: torch.from_numpy(x).to(self.device) for name, x in l.items()}
         # nodes then tokens in one gather: each gather's backward writes a zero tensor of the whole bank
