@@ -659,3 +659,37 @@ def test_a_rollout_computes_the_last_local_layer_on_the_candidates_alone(agent_w
     assert torch.isinf(whole["local"][:, n:]).all()  # nothing beyond the candidates was read
     for a, b in zip(grads, grads2):
         torch.testing.assert_close(a, b)
+
+
+def test_map_nodes_are_the_mean_of_what_saw_them(agent_world):
+    """A visited node's embedding is the mean of its (last) panorama's view tokens, an observed one's
+    the mean of the candidate tokens that saw it (DUET's graph memory), computed by hand from the
+    encoded panoramas of each step."""
+    agent, episodes = make_agent(agent_world)
+    e = next(x for x in episodes if len(x["path"]) >= 4)
+    encoded, observed = [], []
+    encode, observe = agent.encode_batch, agent.observe
+
+    def recorded_encode(obs, masks=None):
+        out = encode(obs, masks)
+        encoded.append(out[0].detach())
+        return out
+
+    def recorded_observe(ep, step, iteration):
+        ob = observe(ep, step, iteration)
+        observed.append((ep.current, ob))
+        return ob
+
+    agent.encode_batch, agent.observe = recorded_encode, recorded_observe
+    g, l, maps, eps, obs = agent.history([e], [3], 0)
+    seen: dict = {}
+    last: dict = {}
+    for (here, ob), tokens in zip(observed, encoded):
+        last[here] = tokens[:ob["n_views"]].mean(0)
+        for k, node in enumerate(ob["nodes"]):
+            seen.setdefault(node, []).append(tokens[k])
+    for j, node in enumerate(maps[0], start=1):
+        want = last[node] if node in eps[0].visited else torch.stack(seen[node]).mean(0)
+        torch.testing.assert_close(g["nodes"][0, j].detach(), want, rtol=1e-5, atol=1e-6)
+    assert len(eps[0].visited) == 4 and len(maps[0]) > 4  # visited and observed-only nodes both checked
+    assert not g["nodes"][0, 0].any()  # the stop row
