@@ -115,9 +115,9 @@ def draws_dropout(model: torch.nn.Module) -> bool:
 class TokenBank:
     """The panorama tokens one batch of walks encoded, step after step, as rows of one tensor: a
     map node's embedding is a mean of bank rows (Episode.memory), so each step gathers every node
-    at once instead of a tensor operation per node (fewer autograd nodes, the same values). Each
-    panorama's mean over its views (a visited node's embedding) is banked too, as one row computed
-    once, not gathered again from its views at every later step."""
+    at once instead of a tensor operation per node (fewer autograd nodes). Each panorama's mean over
+    its views (a visited node's embedding) is banked too, as one row computed once, not gathered
+    again from its views at every later step."""
 
     def __init__(self):
         self.parts, self.size, self.mean = [], 0, {}  # mean: a panorama's first row -> its views' mean row
