@@ -97,22 +97,34 @@ def feed_forward(hidden: int, ffn: int, dropout: float) -> nn.Sequential:
     return nn.Sequential(nn.Linear(hidden, ffn), nn.GELU(), nn.Dropout(dropout), nn.Linear(ffn, hidden))
 
 
+def query(attn: nn.MultiheadAttention, x):
+    """attn's query projection of x (B, N, H) -> (B, heads, N, H / heads)."""
+    b, n, h = x.shape
+    return F.linear(x, attn.in_proj_weight[:h], attn.in_proj_bias[:h]).view(b, n, attn.num_heads, -1).transpose(1, 2)
+
+
+def attend(attn: nn.MultiheadAttention, q, k, v, mask):
+    """attn's attention of projected q, k, v (B, heads, ., H / heads) with an additive or boolean mask
+    broadcast to (B, heads, N, S), then its output projection: the same kernel and dropout."""
+    b, _, n, _ = q.shape
+    out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=attn.dropout if attn.training else 0.0)
+    return attn.out_proj(out.transpose(1, 2).reshape(b, n, -1))
+
+
 def self_attention(attn: nn.MultiheadAttention, x, mask, source=None):
     """attn(x, source, source) (source: x itself unless given) with an additive float mask broadcast to
-    (B, heads, N, S): the same weights, dropout and attention kernel. On x alone the packed projection is
-    split by one unbind; nn.MultiheadAttention takes q, k and v by three selects, and each select's
-    backward writes a zero tensor of all three."""
+    (B, heads, N, S). On x alone the packed projection is split by one unbind; nn.MultiheadAttention
+    takes q, k and v by three selects, and each select's backward writes a zero tensor of all three."""
     b, n, h = x.shape
-    heads, d = attn.num_heads, h // attn.num_heads
+    heads = attn.num_heads
     if source is None:
-        qkv = F.linear(x, attn.in_proj_weight, attn.in_proj_bias).view(b, n, 3, heads, d)
-        q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)
+        q, k, v = F.linear(x, attn.in_proj_weight, attn.in_proj_bias).view(b, n, 3, heads, -1).permute(
+            2, 0, 3, 1, 4).unbind(0)
     else:
-        q = F.linear(x, attn.in_proj_weight[:h], attn.in_proj_bias[:h]).view(b, n, heads, d).transpose(1, 2)
-        kv = F.linear(source, attn.in_proj_weight[h:], attn.in_proj_bias[h:]).view(b, -1, 2, heads, d)
+        q = query(attn, x)
+        kv = F.linear(source, attn.in_proj_weight[h:], attn.in_proj_bias[h:]).view(b, -1, 2, heads, h // heads)
         k, v = kv.permute(2, 0, 3, 1, 4).unbind(0)
-    out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=attn.dropout if attn.training else 0.0)
-    return attn.out_proj(out.transpose(1, 2).reshape(b, n, h))
+    return attend(attn, q, k, v, mask)
 
 
 def padding_mask(pad):
@@ -154,13 +166,8 @@ class CrossLayer(nn.Module):
 
     def attend_text(self, x, keys):
         """nn.MultiheadAttention's cross(x, txt, txt) from text_keys (the same weights and dropout)."""
-        k, v, attend = keys
-        b, n, h = x.shape
-        a = self.cross
-        q = F.linear(x, a.in_proj_weight[:h], a.in_proj_bias[:h]).view(b, n, self.heads, h // self.heads)
-        out = F.scaled_dot_product_attention(q.transpose(1, 2), k, v, attn_mask=attend,
-                                             dropout_p=a.dropout if self.training else 0.0)
-        return a.out_proj(out.transpose(1, 2).reshape(b, n, h))
+        k, v, mask = keys
+        return attend(self.cross, query(self.cross, x), k, v, mask)
 
     def forward(self, x, x_pad, txt, txt_pad, bias=None, keys=None, queries=None):
         """keys: (k, v, the mask of the text tokens to attend (B, 1, 1, L)) from text_keys, when the
@@ -287,18 +294,18 @@ class DUET(nn.Module):
         with objects the grounding logits "og" (B, K), -inf off the object tokens."""
         x = self.global_inputs(g)
         bias = self.dist_bias(g["dists"].unsqueeze(-1)).squeeze(-1)
-        kv, attend = self.text_keys(txt, txt_pad) if keys is None else keys
+        kv, text_mask = self.text_keys(txt, txt_pad) if keys is None else keys
         n = len(self.global_layers)
         kv = kv.unbind(0)  # one backward node for all layers (a select's backward writes a zero tensor of all)
         for j, layer in enumerate(self.global_layers):
-            x = layer(x, g["pad"], txt, txt_pad, bias, keys=(*kv[j], attend))
+            x = layer(x, g["pad"], txt, txt_pad, bias, keys=(*kv[j], text_mask))
         y = self.local_inputs(l)
         queries = None
         if not every_token and "obj" not in l:  # the stop and candidates come first (walk.step_inputs)
             queries = int(l["cand"].any(0).nonzero().max()) + 1
             l = {**l, "cand": l["cand"][:, :queries], "node": l["node"][:, :queries]}
         for j, layer in enumerate(self.local_layers):
-            y = layer(y, l["pad"], txt, txt_pad, keys=(*kv[n + j], attend),
+            y = layer(y, l["pad"], txt, txt_pad, keys=(*kv[n + j], text_mask),
                       queries=queries if j == len(self.local_layers) - 1 else None)
         g_valid = ~g["pad"] & ~g["visited"]
         g_valid[:, 0] = True
